@@ -16,6 +16,7 @@
 //! ```
 
 mod camera;
+mod goal;
 mod robot;
 mod shape;
 mod tool_call;
@@ -24,6 +25,7 @@ pub use camera::{
     CameraMount, DepthImage, Frame, GroundTruthSegmentation, Intrinsics, SegmentLabel, SensorError,
     VantagePoint, WristCamera,
 };
+pub use goal::Predicate;
 pub use robot::{
     GraspFailure, GraspReport, NamedObstacle, PlanningScene, ReleaseReport, Robot, RobotError,
     Support, Trajectory, TrajectoryPoint,
