@@ -1,0 +1,143 @@
+//! The error every provider returns.
+//!
+//! Messages name the URL, the model and the environment variable that should hold a key, never
+//! the key itself, and say what to do instead.
+
+/// What went wrong talking to a model.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ProviderError {
+    /// The environment variable named in the configuration for the API key is not set.
+    #[error(
+        "the API key for {url} is read from the environment variable {env_var}, which is not set or not unicode: export it, or configure another variable"
+    )]
+    MissingApiKey {
+        /// The variable's name.
+        env_var: String,
+        /// The endpoint's base URL.
+        url: String,
+    },
+    /// The server refused the credentials (HTTP 401 or 403).
+    #[error(
+        "{url} refused the credentials for model {model} (HTTP {status}): check the API key in {key_hint} and that it may use this model; server said: {body}"
+    )]
+    Unauthorized {
+        /// The request URL.
+        url: String,
+        /// The model asked for.
+        model: String,
+        /// 401 or 403.
+        status: u16,
+        /// Where the key came from (an environment variable's name, or "no key configured").
+        key_hint: String,
+        /// The server's answer, shortened.
+        body: String,
+    },
+    /// The endpoint or the model does not exist (HTTP 404, or the server says the model is unknown).
+    #[error(
+        "{url} does not know model {model} or the endpoint does not exist (HTTP {status}): check the base URL (it should end before /chat/completions, e.g. https://api.openai.com/v1) and the model name; server said: {body}"
+    )]
+    NotFound {
+        /// The request URL.
+        url: String,
+        /// The model asked for.
+        model: String,
+        /// The HTTP status.
+        status: u16,
+        /// The server's answer, shortened.
+        body: String,
+    },
+    /// Any other HTTP error status, after the retries allowed for it.
+    #[error("{url} answered HTTP {status} for model {model} after {attempts} attempt(s): {body}")]
+    Http {
+        /// The request URL.
+        url: String,
+        /// The model asked for.
+        model: String,
+        /// The last HTTP status.
+        status: u16,
+        /// How many attempts were made.
+        attempts: u32,
+        /// The server's answer, shortened.
+        body: String,
+    },
+    /// No answer within the timeout, after the retries allowed.
+    #[error(
+        "{url} gave no answer for model {model} within {timeout_secs} s ({attempts} attempt(s))"
+    )]
+    Timeout {
+        /// The request URL.
+        url: String,
+        /// The model asked for.
+        model: String,
+        /// The per-attempt timeout in seconds.
+        timeout_secs: f64,
+        /// How many attempts were made.
+        attempts: u32,
+    },
+    /// The connection failed (refused, DNS, TLS), after the retries allowed.
+    #[error("cannot reach {url} for model {model} ({attempts} attempt(s)): {message}")]
+    Connection {
+        /// The request URL.
+        url: String,
+        /// The model asked for.
+        model: String,
+        /// How many attempts were made.
+        attempts: u32,
+        /// What the transport said.
+        message: String,
+    },
+    /// The server answered 200 with a body that is not a chat completion.
+    #[error("{url} answered model {model} with a body that is not a chat completion: {message}")]
+    InvalidResponse {
+        /// The request URL.
+        url: String,
+        /// The model asked for.
+        model: String,
+        /// What was wrong.
+        message: String,
+    },
+    /// The local model file does not exist.
+    #[error(
+        "no local model file at {path}: run scripts/setup-local-model.sh, or set GRASPGRAPH_MODEL to a GGUF file"
+    )]
+    ModelFileMissing {
+        /// The path looked at.
+        path: String,
+    },
+    /// The in-process model failed (loading, tokenising, decoding, grammar).
+    #[error("local model {model}: {message}")]
+    Local {
+        /// The model file's name.
+        model: String,
+        /// What failed.
+        message: String,
+    },
+    /// The request asks for something this provider cannot do.
+    #[error("{provider} cannot serve this request: {message}")]
+    Unsupported {
+        /// The provider's name.
+        provider: String,
+        /// What is not supported and what to do instead.
+        message: String,
+    },
+    /// A replayed transcript does not match this run.
+    #[error("replay of {path}, exchange {index}: {message}")]
+    Replay {
+        /// The transcript file.
+        path: String,
+        /// The exchange's index (0-based).
+        index: usize,
+        /// What diverged or ran out.
+        message: String,
+    },
+    /// Reading or writing a transcript failed.
+    #[error("transcript {path}: {source}")]
+    Transcript {
+        /// The transcript file.
+        path: String,
+        /// The I/O or JSON error.
+        #[source]
+        source: std::io::Error,
+    },
+}

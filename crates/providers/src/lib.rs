@@ -1,0 +1,49 @@
+//! Model providers for graspgraph: the only crate that talks to models and the network.
+//!
+//! Every layer (interaction, planner, VLM) talks to a model through the [`ChatModel`] trait with
+//! the message types of [`chat`]. Providers:
+//! - an OpenAI-compatible chat-completions client (OpenAI, Gemini's OpenAI endpoint, OpenRouter,
+//!   vLLM, Ollama, llama.cpp's server);
+//! - the in-process llama.cpp model (any GGUF; Gemma 3 270M by default), tool calls and JSON
+//!   answers by constrained decoding;
+//! - transcripts: a recording wrapper and a replay model, with usage totals per layer.
+//!
+//! ```
+//! use graspgraph_providers::{ChatRequest, Message, Role};
+//! let request = ChatRequest::new(vec![Message::system("Be brief."), Message::user("Hello")]);
+//! assert_eq!(request.messages[1].role, Role::User);
+//! assert_eq!(request.messages[1].text_content(), "Hello");
+//! ```
+
+pub mod chat;
+mod error;
+
+pub use chat::{
+    ChatRequest, ChatResponse, ContentPart, Message, ResponseFormat, Role, ToolCallRequest,
+    ToolChoice, ToolSpec, Usage,
+};
+pub use error::ProviderError;
+
+/// A chat model: answers a request with one assistant message.
+///
+/// Blocking: the agent loop is sequential and benchmark trials run on threads.
+pub trait ChatModel: Send {
+    /// Sends the request and returns the model's answer.
+    ///
+    /// # Errors
+    /// A [`ProviderError`] saying what failed (transport, HTTP status, model, replay).
+    fn complete(&mut self, request: &ChatRequest) -> Result<ChatResponse, ProviderError>;
+
+    /// A short name of the model and where it runs, for logs and reports (never a key).
+    fn name(&self) -> String;
+}
+
+impl<M: ChatModel + ?Sized> ChatModel for Box<M> {
+    fn complete(&mut self, request: &ChatRequest) -> Result<ChatResponse, ProviderError> {
+        (**self).complete(request)
+    }
+
+    fn name(&self) -> String {
+        (**self).name()
+    }
+}
