@@ -1,0 +1,21 @@
+//! The execution layer of graspgraph: the robot model, kinematics, collision checking, motion
+//! planning and the pick / place / scan primitives.
+//!
+//! The planner knows no simulator, no scene graph and no model: it plans against a
+//! [`graspgraph_types::PlanningScene`] and drives a [`graspgraph_types::Robot`].
+//!
+//! ```
+//! use graspgraph_execution::RobotModel;
+//! let ur10e = RobotModel::ur10e();
+//! let home = ur10e.base_from_flange(&[0.0; 6]);
+//! // At all-zero joints the UR10e stretches along −x: a2 + a3 = −1.184 m.
+//! assert!((home.translation.x + 1.18425).abs() < 1e-9);
+//! ```
+
+mod model;
+
+pub use graspgraph_types::{Isometry3, Point3, Vector3};
+pub use model::{
+    Capsule, CapsuleGeometry, ChainPoses, DOF, Gripper, Joint, JointVector, Link,
+    RG6_TCP_FROM_FLANGE_M, RobotModel, UrDh,
+};
