@@ -12,8 +12,12 @@
 //! assert!((home.translation.x + 1.18425).abs() < 1e-9);
 //! ```
 
+mod collision;
+mod gjk;
+mod ik;
 mod model;
 
+pub use collision::{Collision, CollisionOptions, CollisionWorld, ObstacleMode, Workspace};
 pub use graspgraph_types::{Isometry3, Point3, Vector3};
 pub use model::{
     Capsule, CapsuleGeometry, ChainPoses, DOF, Gripper, Joint, JointVector, Link,

@@ -158,7 +158,7 @@ pub struct RobotModel {
 /// The RG6 datasheet gives an overall length of 262 mm from the mounting face (with the
 /// single quick changer) to the closed finger tips; the standard fingertip pads are about
 /// 30 mm long, so the middle of the pads — where a top-down grasp holds an object — sits at
-/// about 0.232 m. We use 0.23 m and let the finger tips reach 0.03 m beyond it.
+/// about 0.232 m. We use 0.23 m and let the finger tips reach 0.015 m beyond it.
 pub const RG6_TCP_FROM_FLANGE_M: f64 = 0.23;
 
 impl RobotModel {
@@ -210,7 +210,7 @@ impl RobotModel {
             self_collision_pairs: Vec::new(),
             gripper: Gripper {
                 max_opening_m: 0.16,
-                finger_tip_below_tcp_m: 0.03,
+                finger_tip_below_tcp_m: 0.015,
             },
         };
         model.self_collision_pairs = ur10e_self_pairs();
@@ -366,7 +366,7 @@ fn ur10e_links(dh: &UrDh) -> Vec<Link> {
         .collect();
     // The RG6 on the flange (frame 7): body along the tool axis, and the two fingers at the
     // full opening (0.16 m between the pads) across the flange's y axis, ending at the finger tips.
-    let tips = RG6_TCP_FROM_FLANGE_M + 0.03;
+    let tips = RG6_TCP_FROM_FLANGE_M + 0.015;
     links.push(Link {
         name: "gripper".to_string(),
         frame: DOF + 1,
