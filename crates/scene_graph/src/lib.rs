@@ -1,0 +1,51 @@
+//! The scene graph: graspgraph's central knowledge base.
+//!
+//! In the paper the scene graph holds every object, container and place of the workspace, what
+//! can be done with each (`affordance`), what is inside what (`contains`), free-text notes for
+//! the models, and centroid coordinates in the robot's base frame. The models read it as JSON and
+//! change it through two tools; perception and execution update coordinates and containment.
+//!
+//! This crate keeps that graph as a validated containment forest rooted at `workspace`:
+//! - [`SceneGraph`] reads and writes the paper's JSON format (node order and users' extra
+//!   attributes kept), answers containment queries, and is valid by construction;
+//! - [`ValidationError`] names the node and field of every problem of a document;
+//! - edits with the paper's tool semantics ([`SceneGraph::add_object`], [`SceneGraph::edit`])
+//!   accept the JSON forms models send (see [`coerce`]) and are atomic.
+//!
+//! ```
+//! use graspgraph_scene_graph::SceneGraph;
+//! use serde_json::json;
+//!
+//! let mut graph = SceneGraph::from_json_str(r#"{
+//!   "workspace": {"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []},
+//!   "table": {"affordance": ["fixed in space"], "contains": ["box", "apple"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []},
+//!   "box": {"affordance": ["pickable"], "contains": [], "position_in_cartesian_space": "Position is explicitly defined", "things_to_know": "None", "coordinates": [0.2, -0.6, 0.15]},
+//!   "apple": {"affordance": ["pickable", "edible"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A red apple.", "coordinates": []}
+//! }"#)?;
+//! assert!(graph.is_inside("apple", "workspace"));
+//!
+//! // What a model sends to edit_scenegraph: the box now holds the apple.
+//! graph.edit("box", "contains", &json!(["apple"]))?;
+//! assert_eq!(graph.parent("apple"), Some("box"));
+//! assert_eq!(graph.children("table"), vec!["box"]);
+//!
+//! // A misspelt name is rejected with a suggestion, and the graph is unchanged.
+//! let error = graph.edit("aple", "coordinates", &json!("[0.1, 0.2, 0.3]")).expect_err("no node aple");
+//! assert!(error.to_string().contains("did you mean `apple`"));
+//! # Ok::<(), graspgraph_scene_graph::SceneGraphError>(())
+//! ```
+
+pub mod coerce;
+mod edit;
+mod error;
+mod graph;
+mod node;
+mod strict_json;
+
+pub use edit::{ADD_OBJECT_ARGUMENTS, DEFAULT_CONTAINER, NodeChange, Patch};
+pub use error::{SceneGraphError, ValidationError, ValidationErrors};
+pub use graph::{ROOT, SceneGraph};
+pub use node::{
+    AFFORDANCE, CONTAINS, COORDINATES, Node, POSITION_IN_CARTESIAN_SPACE, STANDARD_ATTRIBUTES,
+    THINGS_TO_KNOW,
+};

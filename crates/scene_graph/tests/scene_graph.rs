@@ -1,0 +1,531 @@
+//! Integration tests of the scene graph: the paper's Exp. III-A graphs, validation errors, edits
+//! with the tools' semantics.
+
+use graspgraph_scene_graph::{SceneGraph, SceneGraphError, ValidationError};
+use serde_json::json;
+
+const INITIAL: &str = include_str!("fixtures/exp_3a_initial.json");
+const FINAL: &str = include_str!("fixtures/exp_3a_final.json");
+
+fn initial() -> SceneGraph {
+    SceneGraph::from_json_str(INITIAL).expect("the paper's initial III-A graph is valid")
+}
+
+fn final_graph() -> SceneGraph {
+    SceneGraph::from_json_str(FINAL).expect("the paper's final III-A graph is valid")
+}
+
+/// The validation errors of a document that must be invalid.
+fn errors_of(text: &str) -> Vec<ValidationError> {
+    match SceneGraph::from_json_str(text) {
+        Err(SceneGraphError::Invalid(errors)) => errors.0,
+        other => panic!("expected validation errors, got {other:?}"),
+    }
+}
+
+/// A minimal valid node with the given `contains`.
+fn node(contains: &[&str]) -> serde_json::Value {
+    json!({"affordance": [], "contains": contains, "position_in_cartesian_space": "",
+           "things_to_know": "", "coordinates": []})
+}
+
+mod paper_graphs {
+    use super::*;
+
+    #[test]
+    fn initial_graph_loads_with_its_structure() {
+        let graph = initial();
+        assert_eq!(
+            graph.names().collect::<Vec<_>>(),
+            vec![
+                "workspace",
+                "table",
+                "orange",
+                "apple",
+                "lemon",
+                "garlic",
+                "red_onion",
+                "small_box",
+                "large_box"
+            ]
+        );
+        assert_eq!(graph.root().name, "workspace");
+        assert_eq!(graph.parent("orange"), Some("table"));
+        assert_eq!(
+            graph.children("table"),
+            vec![
+                "small_box",
+                "large_box",
+                "orange",
+                "apple",
+                "lemon",
+                "garlic",
+                "red_onion"
+            ]
+        );
+        assert_eq!(graph.root().affordance, vec!["None"]);
+        let small_box = graph.node("small_box").expect("small_box exists");
+        assert_eq!(
+            small_box.coordinates,
+            Some([
+                0.19957663118839264,
+                -0.6754058599472046,
+                // The paper prints 0.14970232427120209 here: the same f64.
+                0.1497023242712021
+            ])
+        );
+        assert_eq!(graph.node("apple").and_then(|n| n.coordinates), None);
+    }
+
+    #[test]
+    fn final_graph_has_the_fruit_in_the_boxes() {
+        let graph = final_graph();
+        for fruit in ["orange", "apple", "lemon"] {
+            assert_eq!(graph.parent(fruit), Some("large_box"));
+            assert!(graph.is_inside(fruit, "table"));
+        }
+        for vegetable in ["garlic", "red_onion"] {
+            assert_eq!(graph.parent(vegetable), Some("small_box"));
+        }
+        assert_eq!(graph.children("table"), vec!["small_box", "large_box"]);
+    }
+
+    #[test]
+    fn both_round_trip_with_key_order_kept() {
+        for graph in [initial(), final_graph()] {
+            let written = graph.to_json_pretty();
+            let again = SceneGraph::from_json_str(&written).expect("written graph loads");
+            assert_eq!(graph, again);
+            assert_eq!(
+                graph.names().collect::<Vec<_>>(),
+                again.names().collect::<Vec<_>>()
+            );
+            assert_eq!(again.to_json_pretty(), written, "writing is stable");
+        }
+    }
+
+    #[test]
+    fn the_final_graph_is_written_as_the_paper_prints_it() {
+        // The paper's final listing is serde_json's pretty format, number for number.
+        assert_eq!(final_graph().to_json_pretty(), FINAL.trim_end());
+    }
+
+    #[test]
+    fn save_and_load_through_a_file() {
+        let dir = tempfile::tempdir().expect("temporary directory");
+        let path = dir.path().join("scene.json");
+        initial().save(&path).expect("saves");
+        assert_eq!(SceneGraph::load(&path).expect("loads"), initial());
+        let missing = SceneGraph::load(dir.path().join("missing.json"));
+        assert!(matches!(missing, Err(SceneGraphError::Io { .. })));
+    }
+
+    #[test]
+    fn extra_attributes_survive_a_round_trip_in_order() {
+        let mut value: serde_json::Value = serde_json::from_str(INITIAL).expect("JSON");
+        value["apple"]["weight_kg"] = json!(0.18);
+        value["apple"]["colour"] = json!({"skin": "red", "stripes": ["yellow"]});
+        let graph = SceneGraph::from_json_str(&value.to_string()).expect("valid");
+        let apple = graph.node("apple").expect("apple");
+        assert_eq!(
+            apple.extra.keys().collect::<Vec<_>>(),
+            vec!["weight_kg", "colour"]
+        );
+        let again = SceneGraph::from_json_str(&graph.to_json_pretty()).expect("valid");
+        assert_eq!(again.to_json_value()["apple"], value["apple"]);
+    }
+}
+
+mod validation {
+    use super::*;
+
+    #[test]
+    fn contains_entry_naming_no_node() {
+        let text =
+            json!({"workspace": node(&["table"]), "table": node(&["aple"]), "apple": node(&[])});
+        let errors = errors_of(&text.to_string());
+        assert!(errors.contains(&ValidationError::UnknownContained {
+            container: "table".into(),
+            missing: "aple".into(),
+            suggestions: vec!["apple".into()],
+        }));
+        assert!(
+            errors[0].to_string().starts_with("table: "),
+            "{}",
+            errors[0]
+        );
+        assert!(errors[0].to_string().contains("did you mean `apple`"));
+    }
+
+    #[test]
+    fn node_inside_two_containers() {
+        let text = json!({"workspace": node(&["a", "b"]), "a": node(&["x"]), "b": node(&["x"]), "x": node(&[])});
+        assert_eq!(
+            errors_of(&text.to_string()),
+            vec![ValidationError::MultipleContainers {
+                node: "x".into(),
+                containers: vec!["a".into(), "b".into()]
+            }]
+        );
+    }
+
+    #[test]
+    fn containment_cycle() {
+        let text = json!({"workspace": node(&[]), "a": node(&["b"]), "b": node(&["c"]), "c": node(&["a"])});
+        let errors = errors_of(&text.to_string());
+        assert_eq!(
+            errors,
+            vec![ValidationError::ContainmentCycle {
+                cycle: vec!["a".into(), "b".into(), "c".into()]
+            }]
+        );
+        assert_eq!(
+            errors[0].to_string(),
+            "a: containment cycle a contains b contains c contains a"
+        );
+    }
+
+    #[test]
+    fn node_containing_itself_is_a_cycle() {
+        let text = json!({"workspace": node(&["a"]), "a": node(&["a"])});
+        assert!(
+            errors_of(&text.to_string()).contains(&ValidationError::ContainmentCycle {
+                cycle: vec!["a".into()]
+            })
+        );
+    }
+
+    #[test]
+    fn no_root() {
+        let text = json!({"table": node(&["apple"]), "apple": node(&[])});
+        let errors = errors_of(&text.to_string());
+        assert!(errors.contains(&ValidationError::MissingRoot));
+        assert!(errors.contains(&ValidationError::Uncontained {
+            node: "table".into()
+        }));
+    }
+
+    #[test]
+    fn root_inside_a_container() {
+        let text = json!({"workspace": node(&["table"]), "table": node(&["workspace"])});
+        assert!(
+            errors_of(&text.to_string()).contains(&ValidationError::RootContained {
+                container: "table".into()
+            })
+        );
+    }
+
+    #[test]
+    fn second_root() {
+        let text = json!({"workspace": node(&[]), "shelf": node(&[])});
+        assert_eq!(
+            errors_of(&text.to_string()),
+            vec![ValidationError::Uncontained {
+                node: "shelf".into()
+            }]
+        );
+    }
+
+    #[test]
+    fn coordinates_not_three_finite_numbers() {
+        for bad in [
+            json!([0.1, 0.2]),
+            json!(["0.1", 0.2, 0.3]),
+            json!("0.1, 0.2, 0.3"),
+        ] {
+            let mut apple = node(&[]);
+            apple["coordinates"] = bad.clone();
+            let text = json!({"workspace": node(&["apple"]), "apple": apple});
+            let errors = errors_of(&text.to_string());
+            assert!(
+                matches!(errors.as_slice(), [ValidationError::InvalidCoordinates { node, .. }] if node == "apple"),
+                "{bad}: {errors:?}"
+            );
+        }
+        // JSON has no NaN or infinity; an out-of-range literal is rejected by the parser.
+        let text = r#"{"workspace": {"contains": [], "coordinates": [1e999, 0, 0]}}"#;
+        assert!(matches!(
+            SceneGraph::from_json_str(text),
+            Err(SceneGraphError::Json { .. })
+        ));
+    }
+
+    #[test]
+    fn duplicate_json_keys() {
+        let text = r#"{
+            "workspace": {"contains": ["apple"]},
+            "apple": {"contains": [], "things_to_know": "red", "things_to_know": "green"},
+            "apple": {"contains": []}
+        }"#;
+        assert_eq!(
+            errors_of(text),
+            vec![
+                ValidationError::DuplicateKey {
+                    node: Some("apple".into()),
+                    path: "apple".into(),
+                    key: "things_to_know".into()
+                },
+                ValidationError::DuplicateKey {
+                    node: Some("apple".into()),
+                    path: String::new(),
+                    key: "apple".into()
+                },
+            ]
+        );
+    }
+
+    #[test]
+    fn duplicate_contains_entry() {
+        let text = json!({"workspace": node(&["apple", "apple"]), "apple": node(&[])});
+        assert_eq!(
+            errors_of(&text.to_string()),
+            vec![ValidationError::DuplicateContainsEntry {
+                container: "workspace".into(),
+                entry: "apple".into()
+            }]
+        );
+    }
+
+    #[test]
+    fn wrong_json_types() {
+        let text = r#"{"workspace": {"contains": "apple", "affordance": [1], "position_in_cartesian_space": null},
+                       "apple": 3}"#;
+        let errors = errors_of(text);
+        let wrong = |node: &str, field: &str| {
+            errors.iter().any(|e| matches!(e, ValidationError::WrongType { node: n, field: f, .. } if n == node && f == field))
+        };
+        assert!(wrong("workspace", "contains"));
+        assert!(wrong("workspace", "affordance"));
+        assert!(wrong("workspace", "position_in_cartesian_space"));
+        assert!(errors.contains(&ValidationError::NodeNotAnObject {
+            node: "apple".into(),
+            found: "a number"
+        }));
+        assert_eq!(
+            errors_of("[1, 2]"),
+            vec![ValidationError::NotAnObject { found: "a list" }]
+        );
+    }
+
+    #[test]
+    fn empty_node_name() {
+        let text = json!({"workspace": node(&[""]), "": node(&[])});
+        assert!(errors_of(&text.to_string()).contains(&ValidationError::EmptyName));
+    }
+
+    #[test]
+    fn not_json_reports_line_and_column() {
+        match SceneGraph::from_json_str("{\n  \"workspace\": {,\n}") {
+            Err(SceneGraphError::Json { line, .. }) => assert_eq!(line, 2),
+            other => panic!("expected a JSON error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn every_error_line_starts_with_the_node() {
+        let text = json!({"workspace": node(&["a", "b", "ghost"]), "a": node(&["x"]), "b": node(&["x"]), "x": node(&[]), "lost": node(&[])});
+        for error in errors_of(&text.to_string()) {
+            let line = error.to_string();
+            let node = line.split(':').next().unwrap_or_default();
+            assert!(
+                ["workspace", "x", "lost"].contains(&node),
+                "error line does not start with its node: {line}"
+            );
+        }
+    }
+}
+
+mod edits {
+    use super::*;
+
+    #[test]
+    fn the_paper_run_reproduced_with_tool_edits() {
+        let mut graph = initial();
+        graph
+            .edit(
+                "large_box",
+                "contains",
+                &json!(["orange", "apple", "lemon"]),
+            )
+            .expect("edit");
+        graph
+            .edit("small_box", "contains", &json!("garlic, red_onion"))
+            .expect("edit");
+        for (name, place) in [
+            ("orange", "large_box"),
+            ("apple", "large_box"),
+            ("lemon", "large_box"),
+            ("garlic", "small_box"),
+            ("red_onion", "small_box"),
+        ] {
+            graph
+                .edit(
+                    name,
+                    "position_in_cartesian_space",
+                    &json!(format!("inside {place}")),
+                )
+                .expect("edit");
+        }
+        assert_eq!(graph, final_graph());
+    }
+
+    #[test]
+    fn emptying_a_box_puts_its_contents_where_the_box_is() {
+        let mut graph = final_graph();
+        // The paper's example: edit_scene_graph("box", "contains", None).
+        graph
+            .edit("small_box", "contains", &json!(null))
+            .expect("edit");
+        assert_eq!(graph.parent("garlic"), Some("table"));
+        assert_eq!(graph.parent("red_onion"), Some("table"));
+        assert!(graph.children("small_box").is_empty());
+    }
+
+    #[test]
+    fn add_object_goes_on_the_table_by_default() {
+        let mut graph = initial();
+        let patch = graph
+            .add_object(&json!({
+                "object_name": "temporary_point",
+                "affordance": "placeable",
+                "position_in_cartesian_space": "Position is explicitly defined",
+                "things_to_know": "A free spot between the apple and the lemon.",
+                "coordinates": ["0.1", "-0.5", "0.02"],
+                "contains": "None"
+            }))
+            .expect("add");
+        assert_eq!(graph.parent("temporary_point"), Some("table"));
+        let point = graph.node("temporary_point").expect("added");
+        assert_eq!(point.coordinates, Some([0.1, -0.5, 0.02]));
+        assert_eq!(point.affordance, vec!["placeable"]);
+        assert_eq!(graph.names().last(), Some("temporary_point"));
+        let changed: Vec<&str> = patch.changes.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(changed, vec!["table", "temporary_point"]);
+    }
+
+    #[test]
+    fn add_object_with_contents_and_container() {
+        let mut graph = initial();
+        graph
+            .add_object(&json!({"object_name": "tray", "contains": ["apple", "lemon"], "container": "large_box"}))
+            .expect("add");
+        assert_eq!(
+            graph.path_to_root("apple"),
+            vec!["apple", "tray", "large_box", "table", "workspace"]
+        );
+        assert!(!graph.children("table").contains(&"apple"));
+    }
+
+    #[test]
+    fn rejected_edits_leave_the_graph_unchanged() {
+        let mut graph = final_graph();
+        let before = graph.clone();
+        let attempts: Vec<Result<_, SceneGraphError>> = vec![
+            graph.edit("large_box", "contains", &json!(["table"])),
+            graph.edit("orange", "contains", &json!(["large_box"])),
+            graph.edit("orange", "coordinates", &json!([1, 2])),
+            graph.edit("orange", "coordinates", &json!("somewhere")),
+            graph.edit("orange", "colour", &json!("orange")),
+            graph.edit("ornage", "coordinates", &json!([1, 2, 3])),
+            graph.edit("workspace", "contains", &json!([])),
+            graph.edit("orange", "name", &json!("tangerine")),
+            graph.edit("table", "contains", &json!(["workspace"])),
+            graph.add_object(&json!({"object_name": "apple"})),
+            graph.add_object(&json!({"object_name": "pear", "container": "fridge"})),
+            graph.add_object(&json!({"object_name": "pear", "colour": "green"})),
+            graph.add_object(&json!({"object_name": ""})),
+            graph.add_object(&json!({"object_name": "pear", "affordance": 3})),
+            graph.add_object(
+                &json!({"object_name": "lid", "contains": ["large_box"], "container": "large_box"}),
+            ),
+            graph.move_node("table", "orange"),
+            graph.move_node("workspace", "table"),
+            graph.set_coordinates("apple", Some([f64::NAN, 0.0, 0.0])),
+        ];
+        for attempt in attempts {
+            assert!(attempt.is_err(), "{attempt:?}");
+        }
+        assert_eq!(graph, before);
+    }
+
+    #[test]
+    fn errors_for_models_say_what_to_do() {
+        let mut graph = initial();
+        let unknown = graph
+            .edit("red onion", "contains", &json!([]))
+            .expect_err("must be rejected");
+        assert!(
+            unknown.to_string().contains("did you mean `red_onion`"),
+            "{unknown}"
+        );
+        let attribute = graph
+            .edit("apple", "coordinate", &json!([0, 0, 0]))
+            .expect_err("must be rejected");
+        assert!(
+            attribute.to_string().contains("did you mean `coordinates`"),
+            "{attribute}"
+        );
+        let value = graph
+            .edit("apple", "coordinates", &json!("left of the lemon"))
+            .expect_err("must be rejected");
+        assert!(value.to_string().contains("[x, y, z]"), "{value}");
+        let exists = graph
+            .add_object(&json!({"object_name": "apple"}))
+            .expect_err("must be rejected");
+        assert!(exists.to_string().contains("edit_scenegraph"), "{exists}");
+    }
+
+    #[test]
+    fn typed_moves_and_coordinates() {
+        let mut graph = initial();
+        graph.move_node("orange", "large_box").expect("move");
+        assert_eq!(graph.parent("orange"), Some("large_box"));
+        assert!(!graph.children("table").contains(&"orange"));
+        assert!(
+            graph
+                .move_node("orange", "large_box")
+                .expect("no-op")
+                .is_empty()
+        );
+        graph
+            .set_coordinates("orange", Some([0.1, -0.6, 0.05]))
+            .expect("set");
+        assert_eq!(
+            graph.node("orange").and_then(|n| n.coordinates),
+            Some([0.1, -0.6, 0.05])
+        );
+        graph.set_coordinates("orange", None).expect("forget");
+        assert_eq!(graph.node("orange").and_then(|n| n.coordinates), None);
+    }
+
+    #[test]
+    fn edit_from_tool_arguments() {
+        let mut graph = initial();
+        graph
+            .edit_from_arguments(&json!({"node_name": "apple", "attribute_name": "coordinates", "value": "[0.1, 0.2, 0.3]"}))
+            .expect("edit");
+        assert_eq!(
+            graph.node("apple").and_then(|n| n.coordinates),
+            Some([0.1, 0.2, 0.3])
+        );
+        assert!(graph.edit_from_arguments(&json!({"node_name": 3})).is_err());
+    }
+
+    #[test]
+    fn patches_undo_and_redo_exactly() {
+        let mut graph = initial();
+        let before = graph.clone();
+        let patch = graph
+            .add_object(&json!({"object_name": "tray", "contains": ["apple"]}))
+            .expect("add");
+        let after = graph.clone();
+        graph.apply_patch(&patch.inverse()).expect("undo");
+        assert_eq!(graph, before);
+        graph.apply_patch(&patch).expect("redo");
+        assert_eq!(graph, after);
+        assert!(
+            graph.apply_patch(&patch).is_err(),
+            "a patch applies only to its 'before' state"
+        );
+    }
+}
