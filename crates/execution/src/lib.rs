@@ -16,6 +16,9 @@ mod collision;
 mod gjk;
 mod ik;
 mod model;
+mod planner;
+mod primitives;
+mod timing;
 
 pub use collision::{Collision, CollisionOptions, CollisionWorld, ObstacleMode, Workspace};
 pub use graspgraph_types::{Isometry3, Point3, Vector3};
@@ -23,3 +26,9 @@ pub use model::{
     Capsule, CapsuleGeometry, ChainPoses, DOF, Gripper, Joint, JointVector, Link,
     RG6_TCP_FROM_FLANGE_M, RobotModel, UrDh,
 };
+pub use planner::{MotionPlanner, PathError, PlannerConfig};
+pub use primitives::{
+    ExecutionConfig, Executor, MotionError, PickPlan, PlacePlan, PlaceTarget, scene_after_grasp,
+    top_down,
+};
+pub use timing::{SAMPLE_RATE_HZ, time_parameterize};

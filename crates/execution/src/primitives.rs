@@ -1,0 +1,857 @@
+//! The motion primitives the agent calls: pick, place and move to a vantage point.
+//!
+//! Each primitive first plans every motion it can before moving (so bad input, unreachable or
+//! colliding goals are refused with the arm still), then drives a [`Robot`]. Planning alone is
+//! available as [`Executor::plan_pick`] and [`Executor::plan_place`], which the benchmark uses.
+//!
+//! Grasps are top-down: the tool z axis points down, the fingers close along the tool y axis,
+//! across the narrower side of a box. A pick goes to a pre-grasp pose above the grasp, descends
+//! in a straight line, closes, and lifts straight up; a place goes above the release pose,
+//! descends straight, opens and retreats straight up.
+
+use crate::collision::{Collision, CollisionOptions, CollisionWorld};
+use crate::model::{DOF, JointVector, RobotModel};
+use crate::planner::{MotionPlanner, PathError, PlannerConfig};
+use crate::timing::time_parameterize;
+use crate::{Isometry3, Point3, Vector3};
+use graspgraph_types::{
+    CameraMount, GraspFailure, GraspReport, NamedObstacle, PlacedShape, PlanningScene,
+    ReleaseReport, Robot, RobotError, Shape, Trajectory, UnitQuaternion, VantagePoint,
+};
+use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+
+/// Where to put the held object.
+///
+/// `point` gives the x and y where the held object's centroid should come to rest; its z is not
+/// used: the height follows from what lies under the object there — the table, the top of
+/// another object, or a container's floor (when the object fits through the opening). `onto`
+/// names the body to put it on or into; with `None` the highest surface under the object is used.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlaceTarget {
+    /// Target position of the held object's centroid, base frame (x and y used), metres.
+    pub point: Point3,
+    /// The body to place on or into, when the caller means one.
+    pub onto: Option<String>,
+}
+
+/// Why a primitive refused or failed. The messages are written for the model that called it:
+/// what went wrong and what it can do instead.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum MotionError {
+    /// An input was NaN, infinite or malformed. Nothing moved.
+    #[error("invalid input: {what}. Nothing moved; call again with finite coordinates in metres")]
+    InvalidInput {
+        /// What was wrong.
+        what: String,
+    },
+    /// The named object is not in the robot's planning scene. Nothing moved.
+    #[error(
+        "there is no object '{name}' in the robot's world. Nothing moved; use a name from the scene graph"
+    )]
+    UnknownObject {
+        /// The name given.
+        name: String,
+    },
+    /// The target lies beyond the arm's reach or outside its workspace box. Nothing moved.
+    #[error(
+        "the point ({:.3}, {:.3}, {:.3}) is outside the robot's workspace (reach {reach_m:.2} m from the base). Nothing moved; choose a point closer to the robot",
+        point[0], point[1], point[2]
+    )]
+    TargetOutsideWorkspace {
+        /// The point, base frame.
+        point: [f64; 3],
+        /// The arm's reach, metres.
+        reach_m: f64,
+    },
+    /// No joint configuration puts the tool where the motion needs it. Nothing moved.
+    #[error(
+        "no arm configuration reaches {what}. Nothing moved; the pose is out of reach for the arm: choose another target"
+    )]
+    NoIk {
+        /// The pose, in words.
+        what: String,
+    },
+    /// The arm would collide at the goal. Nothing moved.
+    #[error(
+        "{what} is blocked: {collision}. Nothing moved; clear '{body}' away first or choose another target"
+    )]
+    GoalInCollision {
+        /// The goal, in words.
+        what: String,
+        /// The body in the way.
+        body: String,
+        /// What touches.
+        collision: Collision,
+    },
+    /// The planner found no collision-free motion. Nothing moved.
+    #[error(
+        "no collision-free motion to {what} was found ({reason}). Nothing moved; clear the way or choose another target"
+    )]
+    NoPath {
+        /// The goal, in words.
+        what: String,
+        /// The planner's reason.
+        reason: PathError,
+    },
+    /// The gripper already holds an object. Nothing moved.
+    #[error("the gripper already holds '{object}'. Nothing moved; place it first (place_object)")]
+    AlreadyHolding {
+        /// What it holds.
+        object: String,
+    },
+    /// The gripper holds nothing to place. Nothing moved.
+    #[error(
+        "the gripper holds nothing to place. Nothing moved; pick an object first (pick_object)"
+    )]
+    NotHolding,
+    /// There is nothing under the place target to put the object on. Nothing moved.
+    #[error("nothing lies under ({:.3}, {:.3}){onto} to put the object on. Nothing moved; choose a point over the table, an object or a container", point[0], point[1], onto = .onto.as_ref().map(|o| format!(" on '{o}'")).unwrap_or_default())]
+    NoSupport {
+        /// The target point.
+        point: [f64; 3],
+        /// The body the caller asked for.
+        onto: Option<String>,
+    },
+    /// The gripper did not take hold of the object; the arm went back up empty-handed.
+    #[error("the grasp failed: {0}")]
+    GraspFailed(GraspFailure),
+    /// The robot refused or failed to execute a motion.
+    #[error("the robot failed to execute the motion: {0}")]
+    Robot(RobotError),
+}
+
+/// Settings of the primitives.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExecutionConfig {
+    /// Collision options (margin, obstacle mode, workspace). `ignore` is set per primitive.
+    pub collision: CollisionOptions,
+    /// Planner settings.
+    pub planner: PlannerConfig,
+    /// Height of the pre-grasp and pre-place poses above the grasp and release, metres.
+    pub approach_m: f64,
+    /// How far a pick lifts the object straight up, metres.
+    pub lift_m: f64,
+    /// Gap left under the held object at release, beyond the collision margin, metres.
+    pub release_gap_m: f64,
+    /// How deep the finger pads reach below an object's top at most, metres.
+    pub grasp_depth_m: f64,
+}
+
+impl Default for ExecutionConfig {
+    fn default() -> Self {
+        Self {
+            collision: CollisionOptions::default(),
+            planner: PlannerConfig::default(),
+            approach_m: 0.12,
+            lift_m: 0.15,
+            release_gap_m: 0.005,
+            grasp_depth_m: 0.05,
+        }
+    }
+}
+
+/// The planned motions of a pick, each a trajectory that starts and ends at rest.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PickPlan {
+    /// From the start to the pre-grasp pose.
+    pub approach: Trajectory,
+    /// Straight down to the grasp.
+    pub descend: Trajectory,
+    /// Straight up with the object (planned from the estimated hold; re-planned after closing).
+    pub lift: Trajectory,
+    /// TCP pose at the grasp.
+    pub base_from_tool_grasp: Isometry3,
+    /// Joint positions at the end of the lift.
+    pub lifted: JointVector,
+}
+
+/// The planned motions of a place.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlacePlan {
+    /// From the start to above the release pose.
+    pub approach: Trajectory,
+    /// Straight down to the release pose.
+    pub descend: Trajectory,
+    /// Straight up after opening.
+    pub retreat: Trajectory,
+    /// TCP pose at release.
+    pub base_from_tool_release: Isometry3,
+    /// Joint positions at the end of the retreat.
+    pub retreated: JointVector,
+}
+
+/// Drives a [`Robot`] through the primitives with one robot model and configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Executor {
+    /// The arm.
+    pub model: RobotModel,
+    /// Settings.
+    pub config: ExecutionConfig,
+}
+
+/// Tool orientation pointing straight down, fingers closing along (sin ψ, −cos ψ, 0).
+pub fn top_down(yaw_rad: f64) -> UnitQuaternion {
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw_rad)
+        * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI)
+}
+
+/// `scene` with `object` taken from the obstacles and attached to the tool, held as it lies
+/// when the TCP is at `base_from_tool` (the planner's estimate of a grasp).
+pub fn scene_after_grasp(
+    scene: &PlanningScene,
+    object: &str,
+    base_from_tool: &Isometry3,
+) -> PlanningScene {
+    let tool_from_base = base_from_tool.inverse();
+    let mut out = scene.clone();
+    if let Some(i) = out.obstacles.iter().position(|o| o.name == object) {
+        let body = out.obstacles.remove(i);
+        out.attached = Some(NamedObstacle {
+            shapes: body
+                .shapes
+                .iter()
+                .map(|s| PlacedShape::new(s.shape, tool_from_base * s.pose))
+                .collect(),
+            ..body
+        });
+    }
+    out
+}
+
+impl Executor {
+    /// An executor with the default configuration.
+    pub fn new(model: RobotModel) -> Self {
+        Self {
+            model,
+            config: ExecutionConfig::default(),
+        }
+    }
+
+    /// Horizontal reach from the base axis to the TCP, metres (for the workspace check).
+    pub fn reach_m(&self) -> f64 {
+        match &self.model.dh {
+            Some(dh) => (dh.a[1].abs() + dh.a[2].abs() + dh.d[4]).max(dh.d[3] + dh.d[5]),
+            None => self
+                .model
+                .joints
+                .iter()
+                .map(|j| j.parent_from_joint.translation.vector.norm())
+                .sum(),
+        }
+    }
+
+    fn world(&self, scene: &PlanningScene, ignore: Option<&str>) -> CollisionWorld {
+        CollisionWorld::new(
+            scene,
+            CollisionOptions {
+                ignore: ignore.map(str::to_string),
+                ..self.config.collision.clone()
+            },
+        )
+    }
+
+    fn check_target(&self, p: &Point3) -> Result<(), MotionError> {
+        if !p.iter().all(|c| c.is_finite()) {
+            return Err(MotionError::InvalidInput {
+                what: format!("the target point {p:?} is not finite"),
+            });
+        }
+        let horizontal = p.x.hypot(p.y);
+        if horizontal > self.reach_m() || !self.config.collision.workspace.contains(p) {
+            return Err(MotionError::TargetOutsideWorkspace {
+                point: [p.x, p.y, p.z],
+                reach_m: self.reach_m(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Plans a top-down pick of `object` at `centroid` from joint state `start` in `scene`.
+    /// Everything but the object being grasped is an obstacle.
+    pub fn plan_pick(
+        &self,
+        scene: &PlanningScene,
+        start: &JointVector,
+        object: &str,
+        centroid: &Point3,
+    ) -> Result<PickPlan, MotionError> {
+        check_joints(start)?;
+        if let Some(held) = &scene.attached {
+            return Err(MotionError::AlreadyHolding {
+                object: held.name.clone(),
+            });
+        }
+        self.check_target(centroid)?;
+        let body = scene
+            .obstacles
+            .iter()
+            .find(|o| o.name == object)
+            .ok_or_else(|| MotionError::UnknownObject {
+                name: object.to_string(),
+            })?;
+        let width = body
+            .shapes
+            .iter()
+            .map(|s| s.shape.grasp_width())
+            .fold(0.0, f64::max);
+        if width > self.model.gripper.max_opening_m {
+            return Err(MotionError::GraspFailed(GraspFailure::TooWide {
+                object: object.to_string(),
+                width_m: width,
+                max_m: self.model.gripper.max_opening_m,
+            }));
+        }
+        let top = body
+            .shapes
+            .iter()
+            .map(PlacedShape::top_z)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let bottom = body
+            .shapes
+            .iter()
+            .map(|s| s.pose.translation.z - s.shape.half_height())
+            .fold(f64::INFINITY, f64::min);
+        let lowest_tcp = bottom
+            + self.model.gripper.finger_tip_below_tcp_m
+            + self.config.collision.margin_m
+            + 0.003;
+        let z = centroid
+            .z
+            .max(top - self.config.grasp_depth_m)
+            .max(lowest_tcp);
+        // The approach avoids the object too; only the descent and lift may come close to it.
+        let all = self.world(scene, None);
+        let others = self.world(scene, Some(object));
+        let what = format!("the grasp of '{object}'");
+        let mut last = None;
+        for yaw in grasp_yaws(body) {
+            let grasp = Isometry3::from_parts(
+                Vector3::new(centroid.x, centroid.y, z).into(),
+                top_down(yaw),
+            );
+            match self.plan_pick_at(&all, &others, start, &grasp, &what) {
+                Ok(plan) => return Ok(plan),
+                Err(e) => last = Some(prefer(last, e)),
+            }
+        }
+        Err(last.unwrap_or(MotionError::NoIk { what }))
+    }
+
+    fn plan_pick_at(
+        &self,
+        all: &CollisionWorld,
+        others: &CollisionWorld,
+        start: &JointVector,
+        grasp: &Isometry3,
+        what: &str,
+    ) -> Result<PickPlan, MotionError> {
+        let up = |h: f64| {
+            Isometry3::from_parts(
+                (grasp.translation.vector + Vector3::z() * h).into(),
+                grasp.rotation,
+            )
+        };
+        let pre = up(self.config.approach_m);
+        let q_pre = self.free_ik(
+            all,
+            &pre,
+            start,
+            &format!("the pre-grasp pose above {what}"),
+        )?;
+        let near = MotionPlanner::new(&self.model, others, self.config.planner.clone());
+        let down = near
+            .cartesian(&q_pre, grasp)
+            .map_err(|e| self.segment_error(e, what))?;
+        let q_grasp = *down.last().unwrap_or(&q_pre);
+        // The vertical lift is checked for the arm only: the object rises out of its own
+        // footprint, and whatever lies on top of it makes the grasp itself fail.
+        let lift = near
+            .cartesian(&q_grasp, &up(self.config.lift_m))
+            .map_err(|e| self.segment_error(e, &format!("the lift after {what}")))?;
+        let mut planner = MotionPlanner::new(&self.model, all, self.config.planner.clone());
+        let approach = planner
+            .plan(start, &q_pre)
+            .map_err(|reason| MotionError::NoPath {
+                what: format!("the pre-grasp pose above {what}"),
+                reason,
+            })?;
+        Ok(PickPlan {
+            approach: time_parameterize(&self.model, &approach),
+            descend: time_parameterize(&self.model, &down),
+            lifted: *lift.last().unwrap_or(&q_grasp),
+            lift: time_parameterize(&self.model, &lift),
+            base_from_tool_grasp: *grasp,
+        })
+    }
+
+    /// Plans a place of the held object (`scene.attached`) at `target` from joint state `start`.
+    pub fn plan_place(
+        &self,
+        scene: &PlanningScene,
+        start: &JointVector,
+        target: &PlaceTarget,
+    ) -> Result<PlacePlan, MotionError> {
+        check_joints(start)?;
+        let held = scene.attached.as_ref().ok_or(MotionError::NotHolding)?;
+        self.check_target(&target.point)?;
+        if let Some(onto) = &target.onto
+            && !scene.obstacles.iter().any(|o| &o.name == onto)
+        {
+            return Err(MotionError::UnknownObject { name: onto.clone() });
+        }
+        let world = self.world(scene, None);
+        let start_yaw = yaw_of(&self.model.base_from_tool(start).rotation);
+        let what = format!("the place pose of '{}'", held.name);
+        let mut last = None;
+        for dyaw in [0.0, FRAC_PI_2, -FRAC_PI_2, PI] {
+            let rotation = top_down(start_yaw + dyaw);
+            let release = match self.release_pose(scene, held, &rotation, target) {
+                Some(r) => r,
+                None => {
+                    return Err(MotionError::NoSupport {
+                        point: [target.point.x, target.point.y, target.point.z],
+                        onto: target.onto.clone(),
+                    });
+                }
+            };
+            match self.plan_place_at(scene, &world, start, &release, &what, &held.name) {
+                Ok(plan) => return Ok(plan),
+                Err(e) => last = Some(prefer(last, e)),
+            }
+        }
+        Err(last.unwrap_or(MotionError::NoIk { what }))
+    }
+
+    fn plan_place_at(
+        &self,
+        scene: &PlanningScene,
+        world: &CollisionWorld,
+        start: &JointVector,
+        release: &Isometry3,
+        what: &str,
+        held: &str,
+    ) -> Result<PlacePlan, MotionError> {
+        let up = |p: &Isometry3, h: f64| {
+            Isometry3::from_parts((p.translation.vector + Vector3::z() * h).into(), p.rotation)
+        };
+        let above = up(release, self.config.approach_m);
+        let q_above = self.free_ik(world, &above, start, &format!("the pose above {what}"))?;
+        let planner = MotionPlanner::new(&self.model, world, self.config.planner.clone());
+        let down = planner
+            .cartesian(&q_above, release)
+            .map_err(|e| self.segment_error(e, what))?;
+        let q_release = *down.last().unwrap_or(&q_above);
+        // After release the object stays where it is and the fingers rise around it.
+        let empty = PlanningScene {
+            obstacles: scene.obstacles.clone(),
+            attached: None,
+        };
+        let after = self.world(&empty, Some(held));
+        let retreat_planner = MotionPlanner::new(&self.model, &after, self.config.planner.clone());
+        let retreat = retreat_planner
+            .cartesian(&q_release, &up(release, self.config.approach_m))
+            .map_err(|e| self.segment_error(e, &format!("the retreat after {what}")))?;
+        let mut planner = planner;
+        let approach = planner
+            .plan(start, &q_above)
+            .map_err(|reason| MotionError::NoPath {
+                what: format!("the pose above {what}"),
+                reason,
+            })?;
+        Ok(PlacePlan {
+            approach: time_parameterize(&self.model, &approach),
+            descend: time_parameterize(&self.model, &down),
+            retreated: *retreat.last().unwrap_or(&q_release),
+            retreat: time_parameterize(&self.model, &retreat),
+            base_from_tool_release: *release,
+        })
+    }
+
+    /// The TCP pose that releases `held` with the given tool rotation so that its centroid is
+    /// over the target and its bottom a small gap above the support under it.
+    fn release_pose(
+        &self,
+        scene: &PlanningScene,
+        held: &NamedObstacle,
+        rotation: &UnitQuaternion,
+        target: &PlaceTarget,
+    ) -> Option<Isometry3> {
+        let oriented = Isometry3::from_parts(Vector3::zeros().into(), *rotation);
+        let shapes: Vec<PlacedShape> = held
+            .shapes
+            .iter()
+            .map(|s| PlacedShape::new(s.shape, oriented * s.pose))
+            .collect();
+        let n = shapes.len().max(1) as f64;
+        let centre = shapes
+            .iter()
+            .map(|s| s.pose.translation.vector)
+            .sum::<Vector3>()
+            / n;
+        let bottom = shapes
+            .iter()
+            .map(|s| s.pose.translation.z - s.shape.half_height())
+            .fold(f64::INFINITY, f64::min);
+        let footprint = shapes
+            .iter()
+            .map(|s| {
+                (s.pose.translation.vector.xy() - centre.xy()).norm() + horizontal_radius(&s.shape)
+            })
+            .fold(0.0, f64::max);
+        let xy = target.point.coords.xy();
+        let support = scene
+            .obstacles
+            .iter()
+            .filter(|o| target.onto.as_ref().is_none_or(|n| n == &o.name))
+            .flat_map(|o| o.shapes.iter())
+            .filter(|s| footprint_overlaps(s, &xy, footprint))
+            .map(PlacedShape::top_z)
+            .fold(None, |acc: Option<f64>, z| {
+                Some(acc.map_or(z, |a| a.max(z)))
+            })?;
+        let tcp_z = support + self.config.collision.margin_m + self.config.release_gap_m - bottom;
+        let tcp = Vector3::new(xy.x - centre.x, xy.y - centre.y, tcp_z);
+        Some(Isometry3::from_parts(tcp.into(), *rotation))
+    }
+
+    fn free_ik(
+        &self,
+        world: &CollisionWorld,
+        pose: &Isometry3,
+        seed: &JointVector,
+        what: &str,
+    ) -> Result<JointVector, MotionError> {
+        let solutions = self.model.ik_solutions(pose, seed);
+        if solutions.is_empty() {
+            return Err(MotionError::NoIk {
+                what: what.to_string(),
+            });
+        }
+        let mut first_collision = None;
+        for q in &solutions {
+            match world.check(&self.model, q) {
+                None => return Ok(*q),
+                Some(c) => {
+                    first_collision.get_or_insert(c);
+                }
+            }
+        }
+        let collision = first_collision.unwrap_or(Collision::JointLimit {
+            joint: String::new(),
+        });
+        Err(goal_in_collision(what, collision))
+    }
+
+    fn segment_error(&self, e: PathError, what: &str) -> MotionError {
+        match e {
+            PathError::CartesianUnreachable { .. } => MotionError::NoIk {
+                what: format!("a straight tool motion for {what}"),
+            },
+            PathError::CartesianCollision(c) => goal_in_collision(what, c),
+            reason => MotionError::NoPath {
+                what: what.to_string(),
+                reason,
+            },
+        }
+    }
+
+    /// Picks `object` at `centroid`: plans the approach, descent and lift, moves, closes the
+    /// gripper, and lifts with the object. Returns what the gripper holds.
+    pub fn pick(
+        &self,
+        robot: &mut dyn Robot,
+        object: &str,
+        centroid: Point3,
+    ) -> Result<GraspReport, MotionError> {
+        if let Some(held) = robot.held_object() {
+            return Err(MotionError::AlreadyHolding { object: held });
+        }
+        let start = current_joints(robot)?;
+        let scene = robot.planning_scene();
+        let plan = self.plan_pick(&scene, &start, object, &centroid)?;
+        execute(robot, &plan.approach)?;
+        execute(robot, &plan.descend)?;
+        let report = match robot.close_gripper() {
+            Ok(r) => r,
+            Err(RobotError::Grasp(failure)) => {
+                // Go back up empty-handed so the arm is clear for the next command.
+                execute(robot, &plan.descend.reversed())?;
+                return Err(MotionError::GraspFailed(failure));
+            }
+            Err(e) => return Err(MotionError::Robot(e)),
+        };
+        // Re-plan the lift from where the arm is, without the held object (it rises out of its
+        // own footprint; see `plan_pick_at`).
+        let here = current_joints(robot)?;
+        let lifted = Isometry3::from_parts(
+            (plan.base_from_tool_grasp.translation.vector + Vector3::z() * self.config.lift_m)
+                .into(),
+            plan.base_from_tool_grasp.rotation,
+        );
+        let empty = PlanningScene {
+            attached: None,
+            ..robot.planning_scene()
+        };
+        let world = self.world(&empty, Some(&report.object));
+        let planner = MotionPlanner::new(&self.model, &world, self.config.planner.clone());
+        let lift = planner
+            .cartesian(&here, &lifted)
+            .map_err(|e| self.segment_error(e, &format!("the lift of '{}'", report.object)))?;
+        execute(robot, &time_parameterize(&self.model, &lift))?;
+        Ok(report)
+    }
+
+    /// Places the held object at `target`: plans the approach, descent and retreat, moves,
+    /// opens the gripper and retreats. Returns where the object came to rest.
+    pub fn place(
+        &self,
+        robot: &mut dyn Robot,
+        target: &PlaceTarget,
+    ) -> Result<ReleaseReport, MotionError> {
+        if robot.held_object().is_none() {
+            return Err(MotionError::NotHolding);
+        }
+        let start = current_joints(robot)?;
+        let scene = robot.planning_scene();
+        let plan = self.plan_place(&scene, &start, target)?;
+        execute(robot, &plan.approach)?;
+        execute(robot, &plan.descend)?;
+        let report = robot.open_gripper().map_err(MotionError::Robot)?;
+        execute(robot, &plan.retreat)?;
+        Ok(report)
+    }
+
+    /// Moves the arm so the wrist camera is at `view.camera_position` looking at `view.look_at`,
+    /// the image rotated about the optical axis as far as needed to find a free pose.
+    pub fn move_to_vantage(
+        &self,
+        robot: &mut dyn Robot,
+        mount: &CameraMount,
+        view: &VantagePoint,
+    ) -> Result<(), MotionError> {
+        let start = current_joints(robot)?;
+        let scene = robot.planning_scene();
+        let trajectory = self.plan_vantage(&scene, &start, mount, view)?;
+        execute(robot, &trajectory)
+    }
+
+    /// Plans the motion of [`Executor::move_to_vantage`] without moving.
+    pub fn plan_vantage(
+        &self,
+        scene: &PlanningScene,
+        start: &JointVector,
+        mount: &CameraMount,
+        view: &VantagePoint,
+    ) -> Result<Trajectory, MotionError> {
+        check_joints(start)?;
+        let eye = Point3::from(view.camera_position);
+        let at = Point3::from(view.look_at);
+        if !at.iter().all(|c| c.is_finite()) {
+            return Err(MotionError::InvalidInput {
+                what: format!("the look-at point of vantage '{}' is not finite", view.name),
+            });
+        }
+        self.check_target(&eye)?;
+        let forward = at - eye;
+        if forward.norm() < 1e-6 {
+            return Err(MotionError::InvalidInput {
+                what: format!("vantage '{}' looks at its own camera position", view.name),
+            });
+        }
+        let world = self.world(scene, None);
+        let what = format!("the camera pose of vantage '{}'", view.name);
+        let flange_from_tool = self.model.flange_from_tool;
+        let camera_from_flange = mount.flange_from_camera.inverse();
+        let mut last = None;
+        let rolls = [
+            0.0,
+            FRAC_PI_2,
+            -FRAC_PI_2,
+            PI,
+            FRAC_PI_4,
+            -FRAC_PI_4,
+            3.0 * FRAC_PI_4,
+            -3.0 * FRAC_PI_4,
+        ];
+        for roll in rolls {
+            let base_from_camera =
+                Isometry3::from_parts(eye.coords.into(), look_rotation(&forward, roll));
+            let tool = base_from_camera * camera_from_flange * flange_from_tool;
+            let q = match self.free_ik(&world, &tool, start, &what) {
+                Ok(q) => q,
+                Err(e) => {
+                    last = Some(prefer(last, e));
+                    continue;
+                }
+            };
+            let mut planner = MotionPlanner::new(&self.model, &world, self.config.planner.clone());
+            match planner.plan(start, &q) {
+                Ok(path) => return Ok(time_parameterize(&self.model, &path)),
+                Err(reason) => {
+                    last = Some(prefer(
+                        last,
+                        MotionError::NoPath {
+                            what: what.clone(),
+                            reason,
+                        },
+                    ))
+                }
+            }
+        }
+        Err(last.unwrap_or(MotionError::NoIk { what }))
+    }
+}
+
+/// Rotation of a camera frame (z forward, x right, y down) looking along `forward`, rolled by
+/// `roll` about its optical axis from the pose whose image "down" points most downwards.
+fn look_rotation(forward: &Vector3, roll: f64) -> UnitQuaternion {
+    let z = forward.normalize();
+    // Image-down direction: world down projected off the optical axis, or +x for a view
+    // straight down or up.
+    let down = -Vector3::z();
+    let mut y = down - z * z.dot(&down);
+    if y.norm() < 1e-6 {
+        y = Vector3::x() - z * z.x;
+    }
+    let y = y.normalize();
+    let x = y.cross(&z);
+    let base =
+        nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
+    UnitQuaternion::from_rotation_matrix(&base)
+        * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll)
+}
+
+/// Yaws to try for a top-down grasp: across the narrow side of a box first, then others.
+fn grasp_yaws(body: &NamedObstacle) -> Vec<f64> {
+    let first = body.shapes.first();
+    match first.map(|s| (s.shape, s.pose)) {
+        Some((Shape::Box { half_extents }, pose)) => {
+            let yaw = yaw_of(&pose.rotation);
+            // Fingers close along the box's narrower horizontal axis.
+            let narrow = if half_extents.x <= half_extents.y {
+                yaw
+            } else {
+                yaw + FRAC_PI_2
+            };
+            let y = narrow + FRAC_PI_2;
+            vec![y, y + PI]
+        }
+        _ => (0..8).map(|k| k as f64 * FRAC_PI_4).collect(),
+    }
+}
+
+/// Yaw (rotation about the base z axis) of the frame's x axis.
+fn yaw_of(rotation: &UnitQuaternion) -> f64 {
+    let x = rotation * Vector3::x();
+    x.y.atan2(x.x)
+}
+
+/// Radius of the shape's footprint disc when upright.
+fn horizontal_radius(shape: &Shape) -> f64 {
+    match *shape {
+        Shape::Box { half_extents } => half_extents.x.hypot(half_extents.y),
+        Shape::Cylinder { radius, .. }
+        | Shape::Sphere { radius }
+        | Shape::Capsule { radius, .. } => radius,
+    }
+}
+
+/// Whether the upright shape's footprint overlaps the disc at `xy` with `radius`.
+fn footprint_overlaps(shape: &PlacedShape, xy: &nalgebra::Vector2<f64>, radius: f64) -> bool {
+    let local =
+        shape
+            .pose
+            .inverse_transform_point(&Point3::new(xy.x, xy.y, shape.pose.translation.z));
+    match shape.shape {
+        Shape::Box { half_extents } => {
+            let dx = (local.x.abs() - half_extents.x).max(0.0);
+            let dy = (local.y.abs() - half_extents.y).max(0.0);
+            dx.hypot(dy) < radius
+        }
+        other => local.x.hypot(local.y) < radius + horizontal_radius(&other),
+    }
+}
+
+/// Of two failures, the more informative one for the caller (a named blocking body beats a
+/// planner budget, which beats a missing IK).
+fn prefer(old: Option<MotionError>, new: MotionError) -> MotionError {
+    let rank = |e: &MotionError| match e {
+        MotionError::GoalInCollision { .. } => 3,
+        MotionError::NoPath { .. } => 2,
+        _ => 1,
+    };
+    match old {
+        Some(o) if rank(&o) >= rank(&new) => o,
+        _ => new,
+    }
+}
+
+fn goal_in_collision(what: &str, collision: Collision) -> MotionError {
+    let body = match &collision {
+        Collision::Body { body, .. } => body.clone(),
+        Collision::HeldObject { with, .. } => with.clone(),
+        Collision::SelfCollision { .. } | Collision::JointLimit { .. } => "the arm itself".into(),
+        Collision::OutsideWorkspace { .. } => "the workspace boundary".into(),
+    };
+    MotionError::GoalInCollision {
+        what: what.to_string(),
+        body,
+        collision,
+    }
+}
+
+fn check_joints(q: &JointVector) -> Result<(), MotionError> {
+    if q.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(MotionError::InvalidInput {
+            what: format!("the joint state {q:?} is not finite"),
+        })
+    }
+}
+
+fn current_joints(robot: &dyn Robot) -> Result<JointVector, MotionError> {
+    let q = robot.joint_positions();
+    let q: JointVector = q
+        .as_slice()
+        .try_into()
+        .map_err(|_| MotionError::InvalidInput {
+            what: format!(
+                "the robot reports {} joints; this planner drives {DOF}",
+                q.len()
+            ),
+        })?;
+    check_joints(&q)?;
+    Ok(q)
+}
+
+fn execute(robot: &mut dyn Robot, trajectory: &Trajectory) -> Result<(), MotionError> {
+    if trajectory.points.len() < 2 {
+        return Ok(());
+    }
+    robot.execute(trajectory).map_err(MotionError::Robot)
+}
+
+/// Reversal of a trajectory that starts and ends at rest (same path, backwards in time).
+trait Reversed {
+    fn reversed(&self) -> Self;
+}
+
+impl Reversed for Trajectory {
+    fn reversed(&self) -> Self {
+        let total = self.duration_s();
+        Trajectory {
+            points: self
+                .points
+                .iter()
+                .rev()
+                .map(|p| graspgraph_types::TrajectoryPoint {
+                    time_from_start_s: total - p.time_from_start_s,
+                    positions: p.positions.clone(),
+                    velocities: p.velocities.iter().map(|v| -v).collect(),
+                })
+                .collect(),
+        }
+    }
+}

@@ -1,0 +1,584 @@
+//! Integration tests of the execution layer against a kinematic double of the robot.
+//!
+//! `FakeRobot` is a scripted stand-in for the simulator: it executes trajectories by jumping to
+//! their last sample (after checking them), grasps whatever body contains the TCP, and drops a
+//! released body onto what lies under it. Every trajectory it receives is checked by an
+//! independent collision and limit checker that samples points along the arm's capsules densely
+//! and measures analytic point-to-shape distances (no GJK, no planner code).
+
+use graspgraph_execution::{
+    Collision, CollisionOptions, CollisionWorld, DOF, Executor, JointVector, MotionError,
+    MotionPlanner, ObstacleMode, PlaceTarget, RobotModel, time_parameterize,
+};
+use graspgraph_types::{
+    CameraMount, GraspFailure, GraspReport, Intrinsics, Isometry3, NamedObstacle, PlacedShape,
+    PlanningScene, Point3, ReleaseReport, Robot, RobotError, Shape, Support, Trajectory,
+    VantagePoint, Vector3,
+};
+
+/// Start pose: gripper down above the table in front of the robot (+x side).
+const READY: JointVector = [std::f64::consts::PI, -1.9, 1.9, -1.57, -1.57, 0.0];
+
+fn table() -> NamedObstacle {
+    NamedObstacle {
+        name: "table".into(),
+        shapes: vec![PlacedShape::new(
+            Shape::Box {
+                half_extents: Vector3::new(1.2, 1.2, 0.02),
+            },
+            Isometry3::translation(0.0, 0.0, -0.02),
+        )],
+        manipulable: false,
+    }
+}
+
+fn cube(name: &str, x: f64, y: f64, half: f64) -> NamedObstacle {
+    NamedObstacle {
+        name: name.into(),
+        shapes: vec![PlacedShape::new(
+            Shape::Box {
+                half_extents: Vector3::new(half, half, half),
+            },
+            Isometry3::translation(x, y, half),
+        )],
+        manipulable: true,
+    }
+}
+
+fn tall(name: &str, x: f64, y: f64, half: Vector3) -> NamedObstacle {
+    NamedObstacle {
+        name: name.into(),
+        shapes: vec![PlacedShape::new(
+            Shape::Box { half_extents: half },
+            Isometry3::translation(x, y, half.z),
+        )],
+        manipulable: false,
+    }
+}
+
+/// Distance from a point to a placed shape's surface (0 inside), by closed-form geometry.
+fn point_shape_distance(p: &Point3, s: &PlacedShape) -> f64 {
+    let l = s.pose.inverse_transform_point(p);
+    match s.shape {
+        Shape::Box { half_extents: h } => {
+            let d = Vector3::new(
+                (l.x.abs() - h.x).max(0.0),
+                (l.y.abs() - h.y).max(0.0),
+                (l.z.abs() - h.z).max(0.0),
+            );
+            d.norm()
+        }
+        Shape::Cylinder {
+            radius,
+            half_height,
+        } => {
+            let radial = (l.x.hypot(l.y) - radius).max(0.0);
+            let axial = (l.z.abs() - half_height).max(0.0);
+            radial.hypot(axial)
+        }
+        Shape::Sphere { radius } => (l.coords.norm() - radius).max(0.0),
+        Shape::Capsule {
+            radius,
+            half_height,
+        } => {
+            let z = l.z.clamp(-half_height, half_height);
+            ((l - Point3::new(0.0, 0.0, z)).norm() - radius).max(0.0)
+        }
+    }
+}
+
+/// The independent check of one configuration: every link capsule (but the base) keeps its
+/// radius from every obstacle shape except `except`, sampled every 5 mm along its segment.
+fn independent_collision(
+    model: &RobotModel,
+    scene: &PlanningScene,
+    q: &JointVector,
+    except: Option<&str>,
+) -> Option<String> {
+    for c in model.link_capsules(q) {
+        if c.link == 0 {
+            continue;
+        }
+        let n = ((c.b - c.a).norm() / 0.005).ceil().max(1.0) as usize;
+        for k in 0..=n {
+            let p = c.a + (c.b - c.a) * (k as f64 / n as f64);
+            for body in scene
+                .obstacles
+                .iter()
+                .filter(|b| Some(b.name.as_str()) != except)
+            {
+                for s in &body.shapes {
+                    if point_shape_distance(&p, s) < c.radius - 1e-9 {
+                        return Some(format!("{} hits {}", model.links[c.link].name, body.name));
+                    }
+                }
+            }
+        }
+    }
+    None
+}
+
+/// Checks a trajectory sample by sample and between samples (10 sub-steps): limits, finite
+/// differences of velocity and acceleration, and independent collision checks.
+fn check_trajectory(
+    model: &RobotModel,
+    scene: &PlanningScene,
+    t: &Trajectory,
+    except: Option<&str>,
+) {
+    for p in &t.points {
+        assert_eq!(p.positions.len(), DOF);
+        for j in 0..DOF {
+            let joint = &model.joints[j];
+            assert!(p.positions[j] >= joint.lower_rad && p.positions[j] <= joint.upper_rad);
+            assert!(
+                p.velocities[j].abs() <= model.velocity_limit(j) + 1e-9,
+                "velocity of joint {j}"
+            );
+        }
+    }
+    for w in t.points.windows(2) {
+        let dt = w[1].time_from_start_s - w[0].time_from_start_s;
+        assert!(dt > 0.0, "time must increase");
+        for j in 0..DOF {
+            let v = (w[1].positions[j] - w[0].positions[j]) / dt;
+            assert!(
+                v.abs() <= model.velocity_limit(j) + 1e-6,
+                "mean velocity of joint {j}: {v}"
+            );
+            let a = (w[1].velocities[j] - w[0].velocities[j]) / dt;
+            assert!(
+                a.abs() <= model.acceleration_limit(j) + 1e-6,
+                "acceleration of joint {j}: {a}"
+            );
+        }
+        for k in 0..10 {
+            let s = k as f64 / 10.0;
+            let q: JointVector = std::array::from_fn(|j| {
+                w[0].positions[j] + (w[1].positions[j] - w[0].positions[j]) * s
+            });
+            if let Some(hit) = independent_collision(model, scene, &q, except) {
+                panic!("trajectory collides at {q:?}: {hit}");
+            }
+        }
+    }
+}
+
+/// A kinematic double of the robot.
+struct FakeRobot {
+    model: RobotModel,
+    q: JointVector,
+    scene: PlanningScene,
+    /// Body being manipulated (excluded from the independent check while near the fingers).
+    manipulated: Option<String>,
+    executed: usize,
+    scripted_failure: Option<GraspFailure>,
+}
+
+impl FakeRobot {
+    fn new(obstacles: Vec<NamedObstacle>) -> Self {
+        Self {
+            model: RobotModel::ur10e(),
+            q: READY,
+            scene: PlanningScene {
+                obstacles,
+                attached: None,
+            },
+            manipulated: None,
+            executed: 0,
+            scripted_failure: None,
+        }
+    }
+
+    fn tcp(&self) -> Isometry3 {
+        self.model.base_from_tool(&self.q)
+    }
+}
+
+impl Robot for FakeRobot {
+    fn joint_positions(&self) -> Vec<f64> {
+        self.q.to_vec()
+    }
+
+    fn execute(&mut self, trajectory: &Trajectory) -> Result<(), RobotError> {
+        let first = trajectory
+            .points
+            .first()
+            .ok_or_else(|| RobotError::Malformed("empty".into()))?;
+        let distance = (0..DOF)
+            .map(|j| (first.positions[j] - self.q[j]).abs())
+            .fold(0.0, f64::max);
+        if distance > 1e-6 {
+            return Err(RobotError::StartMismatch {
+                distance_rad: distance,
+            });
+        }
+        check_trajectory(
+            &self.model,
+            &self.scene,
+            trajectory,
+            self.manipulated.as_deref(),
+        );
+        let last = trajectory.points.last().expect("checked non-empty above");
+        self.q = std::array::from_fn(|j| last.positions[j]);
+        self.executed += 1;
+        Ok(())
+    }
+
+    fn close_gripper(&mut self) -> Result<GraspReport, RobotError> {
+        if let Some(a) = &self.scene.attached {
+            return Err(RobotError::AlreadyHolding(a.name.clone()));
+        }
+        if let Some(f) = self.scripted_failure.take() {
+            return Err(RobotError::Grasp(f));
+        }
+        let tcp = self.tcp();
+        let p = Point3::from(tcp.translation.vector);
+        let index = self
+            .scene
+            .obstacles
+            .iter()
+            .position(|b| {
+                b.manipulable && b.shapes.iter().any(|s| point_shape_distance(&p, s) < 1e-6)
+            })
+            .ok_or(RobotError::Grasp(GraspFailure::NothingThere))?;
+        let body = self.scene.obstacles.remove(index);
+        let tool_from_base = tcp.inverse();
+        let tool_from_object = tool_from_base * body.shapes[0].pose;
+        self.scene.attached = Some(NamedObstacle {
+            shapes: body
+                .shapes
+                .iter()
+                .map(|s| PlacedShape::new(s.shape, tool_from_base * s.pose))
+                .collect(),
+            ..body
+        });
+        let name = self
+            .scene
+            .attached
+            .as_ref()
+            .map(|a| a.name.clone())
+            .unwrap_or_default();
+        Ok(GraspReport {
+            object: name,
+            tool_from_object,
+        })
+    }
+
+    fn open_gripper(&mut self) -> Result<ReleaseReport, RobotError> {
+        let held = self.scene.attached.take().ok_or(RobotError::NotHolding)?;
+        let tcp = self.tcp();
+        let mut shapes: Vec<PlacedShape> = held
+            .shapes
+            .iter()
+            .map(|s| PlacedShape::new(s.shape, tcp * s.pose))
+            .collect();
+        let centre = shapes[0].pose.translation.vector;
+        let bottom = shapes[0].pose.translation.z - shapes[0].shape.half_height();
+        // Drop onto the highest body under the centroid.
+        let (support, top) = self
+            .scene
+            .obstacles
+            .iter()
+            .flat_map(|b| b.shapes.iter().map(move |s| (b, s)))
+            .filter(|(_, s)| {
+                point_shape_distance(&Point3::new(centre.x, centre.y, s.pose.translation.z), s)
+                    < 1e-9
+            })
+            .map(|(b, s)| (b.name.clone(), s.top_z()))
+            .filter(|(_, z)| *z <= bottom + 1e-9)
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .ok_or_else(|| RobotError::Fault("nothing under the released body".into()))?;
+        for s in &mut shapes {
+            s.pose.translation.z -= bottom - top;
+        }
+        let position = shapes[0].pose.translation.vector;
+        let name = held.name.clone();
+        self.scene.obstacles.push(NamedObstacle { shapes, ..held });
+        Ok(ReleaseReport {
+            object: name,
+            support: if support == "table" {
+                Support::Table
+            } else {
+                Support::Body(support)
+            },
+            inside: None,
+            toppled: false,
+            position: position.into(),
+        })
+    }
+
+    fn held_object(&self) -> Option<String> {
+        self.scene.attached.as_ref().map(|a| a.name.clone())
+    }
+
+    fn planning_scene(&self) -> PlanningScene {
+        self.scene.clone()
+    }
+}
+
+fn clutter() -> Vec<NamedObstacle> {
+    vec![
+        table(),
+        cube("red_cube", 0.7, 0.0, 0.03),
+        cube("blue_cube", 0.7, 0.2, 0.03),
+        cube("green_cube", 0.55, -0.2, 0.025),
+        tall("box_wall", 0.85, -0.25, Vector3::new(0.05, 0.15, 0.12)),
+    ]
+}
+
+#[test]
+fn pick_and_place_moves_the_object_and_every_motion_is_checked() {
+    let exec = Executor::new(RobotModel::ur10e());
+    let mut robot = FakeRobot::new(clutter());
+    robot.manipulated = Some("red_cube".into());
+    let grasp = exec
+        .pick(&mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03))
+        .expect("pick succeeds");
+    assert_eq!(grasp.object, "red_cube");
+    assert_eq!(robot.held_object().as_deref(), Some("red_cube"));
+    // The lift raised the held cube to lift height above its grasp.
+    assert!(robot.tcp().translation.z > 0.03 + 0.14);
+    let report = exec
+        .place(
+            &mut robot,
+            &PlaceTarget {
+                point: Point3::new(0.5, 0.25, 0.0),
+                onto: None,
+            },
+        )
+        .expect("place succeeds");
+    assert_eq!(report.support, Support::Table);
+    assert!((report.position[0] - 0.5).abs() < 1e-6 && (report.position[1] - 0.25).abs() < 1e-6);
+    // Dropped by at most the margin plus the release gap.
+    assert!((report.position[2] - 0.03).abs() < 1e-9);
+    assert!(robot.held_object().is_none());
+    // approach, descend, lift, approach, descend, retreat
+    assert_eq!(robot.executed, 6);
+}
+
+#[test]
+fn place_onto_another_object_stacks_it() {
+    let exec = Executor::new(RobotModel::ur10e());
+    let mut robot = FakeRobot::new(clutter());
+    robot.manipulated = Some("green_cube".into());
+    exec.pick(&mut robot, "green_cube", Point3::new(0.55, -0.2, 0.025))
+        .expect("pick succeeds");
+    let target = PlaceTarget {
+        point: Point3::new(0.7, 0.2, 0.0),
+        onto: Some("blue_cube".into()),
+    };
+    let report = exec.place(&mut robot, &target).expect("place succeeds");
+    assert_eq!(report.support, Support::Body("blue_cube".into()));
+    assert!((report.position[2] - (0.06 + 0.025)).abs() < 1e-9);
+}
+
+#[test]
+fn bad_input_is_refused_before_any_motion() {
+    let exec = Executor::new(RobotModel::ur10e());
+    let mut robot = FakeRobot::new(clutter());
+    let nan = exec.pick(&mut robot, "red_cube", Point3::new(f64::NAN, 0.0, 0.0));
+    assert!(
+        matches!(nan, Err(MotionError::InvalidInput { .. })),
+        "{nan:?}"
+    );
+    let unknown = exec.pick(&mut robot, "unicorn", Point3::new(0.7, 0.0, 0.03));
+    assert!(matches!(unknown, Err(MotionError::UnknownObject { ref name }) if name == "unicorn"));
+    let far = exec.pick(&mut robot, "red_cube", Point3::new(2.5, 0.0, 0.03));
+    assert!(
+        matches!(far, Err(MotionError::TargetOutsideWorkspace { .. })),
+        "{far:?}"
+    );
+    let not_holding = exec.place(
+        &mut robot,
+        &PlaceTarget {
+            point: Point3::new(0.5, 0.0, 0.0),
+            onto: None,
+        },
+    );
+    assert!(matches!(not_holding, Err(MotionError::NotHolding)));
+    // Within the reach bound but inside the wrist offset around the base axis: no IK exists.
+    let near_axis = exec.pick(&mut robot, "red_cube", Point3::new(0.05, 0.0, 0.3));
+    assert!(
+        matches!(near_axis, Err(MotionError::NoIk { .. })),
+        "{near_axis:?}"
+    );
+    assert_eq!(robot.executed, 0);
+    assert_eq!(robot.q, READY);
+    // The message tells the model what to do.
+    let text = far.expect_err("refused").to_string();
+    assert!(
+        text.contains("outside the robot's workspace") && text.contains("closer"),
+        "{text}"
+    );
+}
+
+#[test]
+fn holding_rules_are_enforced() {
+    let exec = Executor::new(RobotModel::ur10e());
+    let mut robot = FakeRobot::new(clutter());
+    robot.manipulated = Some("red_cube".into());
+    exec.pick(&mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03))
+        .expect("pick succeeds");
+    let moves = robot.executed;
+    let again = exec.pick(&mut robot, "blue_cube", Point3::new(0.7, 0.2, 0.03));
+    assert!(
+        matches!(again, Err(MotionError::AlreadyHolding { ref object }) if object == "red_cube")
+    );
+    assert_eq!(robot.executed, moves);
+}
+
+#[test]
+fn a_failed_grasp_is_passed_through_and_the_arm_backs_off() {
+    let exec = Executor::new(RobotModel::ur10e());
+    let mut robot = FakeRobot::new(clutter());
+    robot.manipulated = Some("red_cube".into());
+    robot.scripted_failure = Some(GraspFailure::Slipped {
+        object: "red_cube".into(),
+    });
+    let r = exec.pick(&mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03));
+    assert!(
+        matches!(
+            r,
+            Err(MotionError::GraspFailed(GraspFailure::Slipped { .. }))
+        ),
+        "{r:?}"
+    );
+    assert!(robot.held_object().is_none());
+    // Back at the pre-grasp height after the failure.
+    assert!(robot.tcp().translation.z > 0.1);
+    // A grasp at an empty spot: the gripper closes on nothing.
+    let mut robot = FakeRobot::new(clutter());
+    let r = exec.pick(&mut robot, "red_cube", Point3::new(0.6, 0.1, 0.03));
+    assert!(
+        matches!(r, Err(MotionError::GraspFailed(GraspFailure::NothingThere))),
+        "{r:?}"
+    );
+}
+
+#[test]
+fn a_blocked_grasp_names_the_body_in_the_way() {
+    let exec = Executor::new(RobotModel::ur10e());
+    // A shelf board 5 cm over the cube: the gripper cannot get down to it.
+    let mut shelf = tall("shelf", 0.7, 0.0, Vector3::new(0.2, 0.2, 0.01));
+    shelf.shapes[0].pose.translation.z = 0.12;
+    let mut robot = FakeRobot::new(vec![table(), cube("red_cube", 0.7, 0.0, 0.03), shelf]);
+    let r = exec.pick(&mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03));
+    match &r {
+        Err(MotionError::GoalInCollision { body, .. }) => assert_eq!(body, "shelf"),
+        other => panic!("expected a blocked goal, got {other:?}"),
+    }
+    assert!(r.expect_err("blocked").to_string().contains("'shelf'"));
+    assert_eq!(robot.executed, 0);
+}
+
+#[test]
+fn no_path_within_budget_is_reported() {
+    let model = RobotModel::ur10e();
+    let mut exec = Executor::new(model);
+    exec.config.planner.max_iterations = 1;
+    // A wall between the start (over +x) and a cube behind the robot (−x).
+    let mut robot = FakeRobot::new(vec![
+        table(),
+        cube("red_cube", -0.7, 0.0, 0.03),
+        tall("wall", 0.0, 0.6, Vector3::new(1.0, 0.02, 0.8)),
+        tall("wall2", 0.0, -0.6, Vector3::new(1.0, 0.02, 0.8)),
+        tall("roof", 0.0, 0.0, Vector3::new(0.02, 0.58, 0.02)),
+    ]);
+    robot.scene.obstacles.last_mut().expect("pushed").shapes[0]
+        .pose
+        .translation = Vector3::new(0.3, 0.0, 1.1).into();
+    let r = exec.pick(&mut robot, "red_cube", Point3::new(-0.7, 0.0, 0.03));
+    assert!(matches!(r, Err(MotionError::NoPath { .. })), "{r:?}");
+    assert_eq!(robot.executed, 0);
+}
+
+#[test]
+fn a_path_around_an_obstacle_is_found_and_checked_independently() {
+    let model = RobotModel::ur10e();
+    // A tall wall straight between two table poses in front of the robot.
+    let scene = PlanningScene {
+        obstacles: vec![
+            table(),
+            tall("wall", 0.65, 0.0, Vector3::new(0.15, 0.02, 0.35)),
+        ],
+        attached: None,
+    };
+    let world = CollisionWorld::new(&scene, CollisionOptions::default());
+    let exec = Executor::new(model.clone());
+    let down = graspgraph_execution::top_down(0.0);
+    let at = |y: f64| Isometry3::from_parts(Vector3::new(0.65, y, 0.1).into(), down);
+    let a = model
+        .ik_nearest(&at(-0.25), &READY, |q| world.is_free(&model, q))
+        .expect("free start");
+    let b = model
+        .ik_nearest(&at(0.25), &a, |q| world.is_free(&model, q))
+        .expect("free goal");
+    let mut planner = MotionPlanner::new(&model, &world, exec.config.planner.clone());
+    assert!(
+        !planner.edge_free(&a, &b),
+        "the straight edge must be blocked for this test"
+    );
+    let path = planner.plan(&a, &b).expect("a path around the wall exists");
+    assert!(path.len() >= 3);
+    assert_eq!(path[0], a);
+    assert_eq!(*path.last().expect("non-empty"), b);
+    check_trajectory(&model, &scene, &time_parameterize(&model, &path), None);
+    // The same seed gives the same path.
+    let mut again = MotionPlanner::new(&model, &world, exec.config.planner.clone());
+    assert_eq!(again.plan(&a, &b).expect("same problem"), path);
+}
+
+#[test]
+fn static_mode_ignores_manipulable_bodies() {
+    let model = RobotModel::ur10e();
+    let down = graspgraph_execution::top_down(0.0);
+    // A box wider than the fingers open, with the TCP sunk into it.
+    let tcp = Isometry3::from_parts(Vector3::new(0.7, 0.0, 0.15).into(), down);
+    let scene = PlanningScene {
+        obstacles: vec![table(), cube("cube", 0.7, 0.0, 0.1)],
+        attached: None,
+    };
+    let all = CollisionWorld::new(&scene, CollisionOptions::default());
+    let stat = CollisionWorld::new(
+        &scene,
+        CollisionOptions {
+            mode: ObstacleMode::StaticOnly,
+            ..Default::default()
+        },
+    );
+    let q = model
+        .ik_nearest(&tcp, &READY, |q| stat.is_free(&model, q))
+        .expect("reachable");
+    assert!(
+        matches!(all.check(&model, &q), Some(Collision::Body { ref body, .. }) if body == "cube")
+    );
+    assert!(stat.is_free(&model, &q));
+}
+
+#[test]
+fn move_to_vantage_puts_the_camera_at_the_view() {
+    let exec = Executor::new(RobotModel::ur10e());
+    let mut robot = FakeRobot::new(clutter());
+    let mount = CameraMount {
+        flange_from_camera: Isometry3::translation(0.0, 0.09, 0.05),
+        intrinsics: Intrinsics::small(),
+    };
+    let view = VantagePoint {
+        name: "top".into(),
+        camera_position: [0.65, 0.0, 0.8],
+        look_at: [0.65, 0.0, 0.0],
+    };
+    exec.move_to_vantage(&mut robot, &mount, &view)
+        .expect("vantage reachable");
+    let camera = robot.model.base_from_flange(&robot.q) * mount.flange_from_camera;
+    assert!((camera.translation.vector - Vector3::new(0.65, 0.0, 0.8)).norm() < 1e-6);
+    let axis = camera.rotation * Vector3::z();
+    assert!((axis - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-6);
+    let bad = VantagePoint {
+        camera_position: [0.65, f64::INFINITY, 0.8],
+        ..view
+    };
+    let r = exec.move_to_vantage(&mut robot, &mount, &bad);
+    assert!(matches!(r, Err(MotionError::InvalidInput { .. })), "{r:?}");
+}
