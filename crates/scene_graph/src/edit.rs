@@ -74,6 +74,11 @@ impl Patch {
         }
     }
 
+    /// The patch that turns `before` into `after`.
+    pub(crate) fn between_graphs(before: &SceneGraph, after: &SceneGraph) -> Patch {
+        Self::between(before.node_map(), after.node_map())
+    }
+
     /// The difference between two node maps, in the order of `after`, then removed nodes.
     fn between(before: &IndexMap<String, Node>, after: &IndexMap<String, Node>) -> Patch {
         let mut changes: Vec<NodeChange> = after

@@ -10,7 +10,14 @@
 //!   attributes kept), answers containment queries, and is valid by construction;
 //! - [`ValidationError`] names the node and field of every problem of a document;
 //! - edits with the paper's tool semantics ([`SceneGraph::add_object`], [`SceneGraph::edit`])
-//!   accept the JSON forms models send (see [`coerce`]) and are atomic.
+//!   accept the JSON forms models send (see [`coerce`]) and are atomic; typed edits
+//!   ([`SceneGraph::move_node`], [`SceneGraph::set_coordinates`]) serve perception and execution;
+//! - [`JournaledGraph`] records every edit to a JSON Lines file as it happens, rebuilds a graph
+//!   by replay and undoes edits ([`journal`]);
+//! - [`diff`] lists the changes between two graphs (moves such as `orange: table -> large_box`);
+//! - renderings: the paper's pretty JSON, a compact text form for models
+//!   ([`SceneGraph::to_compact_text`], about a third of the tokens), a tree for people;
+//! - exports: Graphviz DOT and NetworkX node-link JSON.
 //!
 //! ```
 //! use graspgraph_scene_graph::SceneGraph;
@@ -36,11 +43,20 @@
 //! ```
 
 pub mod coerce;
+mod diff;
 mod edit;
 mod error;
+mod export;
 mod graph;
+pub mod journal;
 mod node;
+mod render;
 mod strict_json;
+
+pub use diff::{Change, diff};
+pub use export::EdgesKey;
+pub use journal::{Edit, JournalEntry, JournaledGraph, Origin};
+pub use render::COMPACT_LEGEND;
 
 pub use edit::{ADD_OBJECT_ARGUMENTS, DEFAULT_CONTAINER, NodeChange, Patch};
 pub use error::{SceneGraphError, ValidationError, ValidationErrors};

@@ -529,3 +529,320 @@ mod edits {
         );
     }
 }
+
+mod diffs {
+    use super::*;
+    use graspgraph_scene_graph::{Change, diff};
+
+    #[test]
+    fn initial_to_final_is_the_papers_five_moves() {
+        let changes = diff(&initial(), &final_graph(), 0.001);
+        let moves: Vec<String> = changes
+            .iter()
+            .filter(|c| matches!(c, Change::Moved { .. }))
+            .map(ToString::to_string)
+            .collect();
+        assert_eq!(
+            moves,
+            vec![
+                "orange: table -> large_box",
+                "apple: table -> large_box",
+                "lemon: table -> large_box",
+                "garlic: table -> small_box",
+                "red_onion: table -> small_box",
+            ]
+        );
+        let others: Vec<&Change> = changes
+            .iter()
+            .filter(|c| !matches!(c, Change::Moved { .. }))
+            .collect();
+        assert_eq!(others.len(), 5, "{others:?}");
+        for change in others {
+            assert!(
+                matches!(change, Change::AttributeChanged { attribute, before: Some(b), .. }
+                    if attribute == "position_in_cartesian_space" && b == "centroid_can_be_obtained"),
+                "{change}"
+            );
+        }
+        assert!(diff(&final_graph(), &final_graph(), 0.0).is_empty());
+    }
+}
+
+mod journal {
+    use super::*;
+    use graspgraph_scene_graph::journal::{journal_path_for, replay};
+    use graspgraph_scene_graph::{Edit, JournaledGraph, Origin};
+
+    #[test]
+    fn every_edit_is_on_disk_and_reopening_rebuilds_the_graph() {
+        let dir = tempfile::tempdir().expect("temporary directory");
+        let path = dir.path().join("scene.json");
+        let mut journaled = JournaledGraph::create(&path, initial()).expect("create");
+        assert_eq!(
+            journal_path_for(&path),
+            dir.path().join("scene.journal.jsonl")
+        );
+        journaled
+            .edit(Origin::Tool, "large_box", "contains", &json!(["orange"]))
+            .expect("edit");
+        journaled
+            .set_coordinates(Origin::Perception, "apple", Some([0.1, -0.7, 0.05]))
+            .expect("scan");
+        assert!(
+            journaled
+                .edit(Origin::Tool, "nothing", "contains", &json!([]))
+                .is_err()
+        );
+        let lines = std::fs::read_to_string(journaled.journal_path()).expect("journal");
+        assert_eq!(lines.lines().count(), 2, "rejected edits are not journaled");
+        let first: serde_json::Value =
+            serde_json::from_str(lines.lines().next().unwrap_or_default()).expect("JSON line");
+        assert_eq!(first["origin"], "tool");
+        assert_eq!(first["edit"]["op"], "edit");
+        assert_eq!(first["patch"][0]["node"], "table");
+        assert_eq!(first["patch"][1]["before"]["contains"], json!([]));
+        assert_eq!(first["patch"][1]["after"]["contains"], json!(["orange"]));
+
+        let current = journaled.graph().clone();
+        drop(journaled);
+        let reopened = JournaledGraph::open(&path).expect("open");
+        assert_eq!(reopened.graph(), &current);
+        assert_eq!(reopened.initial(), &initial());
+        assert_eq!(reopened.entries().len(), 2);
+        assert_eq!(
+            replay(&initial(), reopened.entries()).expect("replay"),
+            current
+        );
+    }
+
+    #[test]
+    fn undo_reverts_the_last_edits_and_is_journaled() {
+        let dir = tempfile::tempdir().expect("temporary directory");
+        let path = dir.path().join("scene.json");
+        let mut journaled = JournaledGraph::create(&path, initial()).expect("create");
+        journaled
+            .add_object(
+                Origin::Tool,
+                &json!({"object_name": "tray", "contains": ["apple"]}),
+            )
+            .expect("add");
+        let after_add = journaled.graph().clone();
+        journaled
+            .move_node(Origin::Execution, "lemon", "tray")
+            .expect("move");
+        journaled
+            .move_node(Origin::Execution, "orange", "tray")
+            .expect("move");
+        journaled.undo(Origin::User, 2).expect("undo");
+        assert_eq!(journaled.graph(), &after_add);
+        assert_eq!(journaled.undoable(), 1);
+        assert!(matches!(
+            journaled.undo(Origin::User, 2),
+            Err(SceneGraphError::NothingToUndo {
+                requested: 2,
+                available: 1
+            })
+        ));
+        journaled.undo(Origin::User, 1).expect("undo");
+        assert_eq!(journaled.graph(), &initial());
+        assert!(matches!(
+            journaled.entries().last().map(|e| &e.edit),
+            Some(Edit::Undo { count: 1 })
+        ));
+        drop(journaled);
+        let reopened = JournaledGraph::open(&path).expect("open");
+        assert_eq!(reopened.graph(), &initial());
+        assert_eq!(reopened.undoable(), 0);
+    }
+
+    #[test]
+    fn a_corrupt_journal_line_is_reported_with_its_number() {
+        let dir = tempfile::tempdir().expect("temporary directory");
+        let path = dir.path().join("scene.json");
+        let mut journaled = JournaledGraph::create(&path, initial()).expect("create");
+        journaled
+            .move_node(Origin::User, "apple", "large_box")
+            .expect("move");
+        let journal = journaled.journal_path().to_owned();
+        drop(journaled);
+        let mut text = std::fs::read_to_string(&journal).expect("journal");
+        text.push_str("{\"seq\": 1, \"truncated\n");
+        std::fs::write(&journal, text).expect("write");
+        assert!(matches!(
+            JournaledGraph::open(&path),
+            Err(SceneGraphError::Journal { line: 2, .. })
+        ));
+    }
+}
+
+mod properties {
+    use super::*;
+    use graspgraph_scene_graph::journal::replay;
+    use graspgraph_scene_graph::{JournaledGraph, Origin};
+    use proptest::prelude::*;
+
+    /// Values of the forms models send, good and bad.
+    fn model_value() -> impl Strategy<Value = serde_json::Value> {
+        prop_oneof![
+            Just(json!(null)),
+            Just(json!([])),
+            Just(json!("None")),
+            Just(json!(["pickable", "edible"])),
+            Just(json!("inside large_box")),
+            Just(json!([0.1, -0.6, 0.15])),
+            Just(json!("[0.2, -0.5, 0.1]")),
+            Just(json!(["0.1", "0.2"])),
+            Just(json!({"x": 1})),
+            Just(json!(7)),
+            (0usize..12).prop_map(|i| json!([NAMES[i]])),
+            (0usize..12, 0usize..12).prop_map(|(i, j)| json!([NAMES[i], NAMES[j]])),
+            (0usize..12).prop_map(|i| json!(NAMES[i])),
+        ]
+    }
+
+    /// The fixture's names, new names, a misspelling and the root.
+    const NAMES: [&str; 12] = [
+        "workspace",
+        "table",
+        "orange",
+        "apple",
+        "lemon",
+        "garlic",
+        "red_onion",
+        "small_box",
+        "large_box",
+        "tray",
+        "bowl",
+        "appel",
+    ];
+    const ATTRIBUTES: [&str; 7] = [
+        "affordance",
+        "contains",
+        "position_in_cartesian_space",
+        "things_to_know",
+        "coordinates",
+        "colour",
+        "name",
+    ];
+
+    #[derive(Debug, Clone)]
+    enum Op {
+        Add(usize, serde_json::Value, Option<usize>),
+        Edit(usize, usize, serde_json::Value),
+        Move(usize, usize),
+        Coordinates(usize, Option<[f64; 3]>),
+        Undo(usize),
+    }
+
+    fn op() -> impl Strategy<Value = Op> {
+        prop_oneof![
+            1 => (0usize..12, model_value(), proptest::option::of(0usize..12))
+                .prop_map(|(n, contains, container)| Op::Add(n, contains, container)),
+            3 => (0usize..12, 0usize..7, model_value()).prop_map(|(n, a, v)| Op::Edit(n, a, v)),
+            2 => (0usize..12, 0usize..12).prop_map(|(n, c)| Op::Move(n, c)),
+            1 => (0usize..12, proptest::option::of(proptest::array::uniform3(-1.0f64..1.0)))
+                .prop_map(|(n, c)| Op::Coordinates(n, c)),
+            1 => (1usize..3).prop_map(Op::Undo),
+        ]
+    }
+
+    fn apply(graph: &mut JournaledGraph, op: &Op) -> Result<(), SceneGraphError> {
+        match op {
+            Op::Add(name, contains, container) => {
+                let mut arguments = json!({"object_name": NAMES[*name], "contains": contains});
+                if let Some(container) = container {
+                    arguments["container"] = json!(NAMES[*container]);
+                }
+                graph.add_object(Origin::Tool, &arguments)
+            }
+            Op::Edit(name, attribute, value) => {
+                graph.edit(Origin::Tool, NAMES[*name], ATTRIBUTES[*attribute], value)
+            }
+            Op::Move(name, container) => {
+                graph.move_node(Origin::Execution, NAMES[*name], NAMES[*container])
+            }
+            Op::Coordinates(name, xyz) => {
+                graph.set_coordinates(Origin::Perception, NAMES[*name], *xyz)
+            }
+            Op::Undo(count) => graph.undo(Origin::User, *count),
+        }
+        .map(|_| ())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+        #[test]
+        fn random_edits_keep_the_graph_valid_and_replay_rebuilds_it(ops in proptest::collection::vec(op(), 1..24)) {
+            let dir = tempfile::tempdir().expect("temporary directory");
+            let path = dir.path().join("scene.json");
+            let mut graph = JournaledGraph::create(&path, initial()).expect("create");
+            for op in &ops {
+                let before = graph.graph().clone();
+                if apply(&mut graph, op).is_err() {
+                    prop_assert_eq!(graph.graph(), &before, "a rejected edit changed the graph: {:?}", op);
+                }
+                // Validity: what the graph writes loads again (loading validates) as the same graph.
+                let written = graph.graph().to_json_pretty();
+                let reloaded = SceneGraph::from_json_str(&written);
+                prop_assert!(reloaded.is_ok(), "invalid after {:?}: {:?}", op, reloaded);
+                prop_assert_eq!(&reloaded.expect("checked"), graph.graph());
+            }
+            let current = graph.graph().clone();
+            prop_assert_eq!(replay(&initial(), graph.entries()).expect("replay"), current.clone());
+            drop(graph);
+            let reopened = JournaledGraph::open(&path).expect("reopen");
+            prop_assert_eq!(reopened.graph(), &current);
+        }
+
+        #[test]
+        fn loading_arbitrary_text_never_panics(text in "\\PC{0,200}") {
+            let _ = SceneGraph::from_json_str(&text);
+        }
+
+        #[test]
+        fn loading_a_damaged_fixture_never_panics(cuts in proptest::collection::vec((0usize..2700, "[\\[\\]{}\",:a-z0-9 ]{0,3}"), 1..4)) {
+            let mut text = INITIAL.to_owned();
+            for (at, insert) in cuts {
+                let at = at.min(text.len());
+                if text.is_char_boundary(at) {
+                    text.replace_range(at..(at + 1).min(text.len()), &insert);
+                }
+            }
+            if let Ok(graph) = SceneGraph::from_json_str(&text) {
+                prop_assert_eq!(SceneGraph::from_json_str(&graph.to_json_pretty()).ok(), Some(graph));
+            }
+        }
+
+        #[test]
+        fn arbitrary_json_values_never_panic(value in arbitrary_json()) {
+            let _ = SceneGraph::from_json_value(&value);
+            let _ = SceneGraph::from_json_str(&value.to_string());
+            let mut graph = initial();
+            let _ = graph.add_object(&value);
+            let _ = graph.edit_from_arguments(&value);
+            let _ = graph.edit("apple", "coordinates", &value);
+            let _ = graph.edit("table", "contains", &value);
+        }
+    }
+
+    fn arbitrary_json() -> impl Strategy<Value = serde_json::Value> {
+        let leaf = prop_oneof![
+            Just(serde_json::Value::Null),
+            any::<bool>().prop_map(serde_json::Value::from),
+            any::<f64>().prop_map(serde_json::Value::from),
+            (0usize..12).prop_map(|i| serde_json::Value::from(NAMES[i])),
+            "\\PC{0,12}".prop_map(serde_json::Value::from),
+        ];
+        leaf.prop_recursive(4, 48, 6, |inner| {
+            prop_oneof![
+                proptest::collection::vec(inner.clone(), 0..6).prop_map(serde_json::Value::from),
+                proptest::collection::vec(
+                    ((0usize..12).prop_map(|i| NAMES[i].to_owned()), inner),
+                    0..6
+                )
+                .prop_map(|entries| serde_json::Value::Object(entries.into_iter().collect())),
+            ]
+        })
+    }
+}
