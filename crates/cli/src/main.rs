@@ -1,0 +1,37 @@
+//! The `graspgraph` command line.
+//!
+//! One subcommand group per concern, each in its own module `src/<group>.rs` with an `Args`
+//! struct (clap derive) and `pub fn run(args) -> anyhow::Result<ExitCode>`. To add a group:
+//! write the module, add `mod <group>;`, one variant to [`Command`] and one arm to `main`.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod graph;
+
+/// graspgraph: language-to-action robotic manipulation through scene graphs.
+#[derive(Debug, Parser)]
+#[command(name = "graspgraph", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// The subcommand groups.
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Scene-graph files: validate, show, diff, export.
+    Graph(graph::GraphArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Graph(args) => graph::run(args),
+    };
+    result.unwrap_or_else(|error| {
+        eprintln!("error: {error:#}");
+        ExitCode::from(2)
+    })
+}

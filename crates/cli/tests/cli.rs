@@ -1,0 +1,135 @@
+//! Runs the built `graspgraph` binary on the scene-graph fixtures.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../scene_graph/tests/fixtures")
+        .join(name)
+}
+
+fn graspgraph(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_graspgraph"))
+        .args(args)
+        .output()
+        .expect("the graspgraph binary runs")
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+fn path(p: &std::path::Path) -> &str {
+    p.to_str().expect("test paths are UTF-8")
+}
+
+#[test]
+fn validate_accepts_the_paper_graphs() {
+    for name in ["exp_3a_initial.json", "exp_3a_final.json"] {
+        let output = graspgraph(&["graph", "validate", path(&fixture(name))]);
+        assert!(output.status.success(), "{}", text(&output.stderr));
+        assert!(text(&output.stdout).contains("valid, 9 nodes"));
+    }
+}
+
+#[test]
+fn validate_rejects_an_invalid_graph_one_error_per_line() {
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let file = dir.path().join("bad.json");
+    std::fs::write(
+        &file,
+        r#"{"workspace": {"contains": ["table", "ghost"]},
+            "table": {"contains": ["apple"], "coordinates": [1, 2]},
+            "box": {"contains": ["apple"]},
+            "apple": {}}"#,
+    )
+    .expect("write");
+    let output = graspgraph(&["graph", "validate", path(&file)]);
+    assert_eq!(output.status.code(), Some(1));
+    let stderr = text(&output.stderr);
+    let lines: Vec<&str> = stderr.lines().collect();
+    assert_eq!(lines.len(), 4, "{stderr}");
+    for (line, node) in lines.iter().zip(["table:", "workspace:", "box:", "apple:"]) {
+        assert!(line.starts_with(node), "{line} should start with {node}");
+    }
+}
+
+#[test]
+fn validate_reports_a_missing_file() {
+    let output = graspgraph(&["graph", "validate", "/nonexistent/scene.json"]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(text(&output.stderr).contains("/nonexistent/scene.json"));
+}
+
+#[test]
+fn show_prints_the_tree_with_coordinates() {
+    let output = graspgraph(&["graph", "show", path(&fixture("exp_3a_final.json"))]);
+    assert!(output.status.success());
+    let stdout = text(&output.stdout);
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines[0], "workspace  (coordinates unknown)");
+    assert_eq!(lines[2], "    small_box  (0.200, -0.675, 0.150) m");
+    assert_eq!(lines[3], "      garlic  (coordinates unknown)");
+    assert_eq!(lines.len(), 9);
+    let compact = graspgraph(&[
+        "graph",
+        "show",
+        "--compact",
+        path(&fixture("exp_3a_final.json")),
+    ]);
+    assert!(text(&compact.stdout).starts_with("# one node per line"));
+}
+
+#[test]
+fn diff_prints_the_papers_moves() {
+    let output = graspgraph(&[
+        "graph",
+        "diff",
+        path(&fixture("exp_3a_initial.json")),
+        path(&fixture("exp_3a_final.json")),
+    ]);
+    assert!(output.status.success());
+    let stdout = text(&output.stdout);
+    for line in [
+        "orange: table -> large_box",
+        "apple: table -> large_box",
+        "lemon: table -> large_box",
+        "garlic: table -> small_box",
+        "red_onion: table -> small_box",
+    ] {
+        assert!(
+            stdout.lines().any(|l| l == line),
+            "missing {line} in\n{stdout}"
+        );
+    }
+    assert_eq!(stdout.lines().count(), 10, "{stdout}");
+}
+
+#[test]
+fn exports_are_well_formed() {
+    let file = fixture("exp_3a_initial.json");
+    let dot = text(&graspgraph(&["graph", "dot", path(&file)]).stdout);
+    assert!(dot.starts_with("digraph scene_graph {") && dot.trim_end().ends_with('}'));
+    let networkx = graspgraph(&["graph", "networkx", "--links", path(&file)]);
+    let data: serde_json::Value = serde_json::from_slice(&networkx.stdout).expect("JSON");
+    assert_eq!(data["links"].as_array().map(Vec::len), Some(8));
+    assert_eq!(data["directed"], true);
+}
+
+#[test]
+fn every_command_has_help() {
+    for args in [
+        vec!["--help"],
+        vec!["graph", "--help"],
+        vec!["graph", "validate", "--help"],
+        vec!["graph", "show", "--help"],
+        vec!["graph", "diff", "--help"],
+        vec!["graph", "dot", "--help"],
+        vec!["graph", "networkx", "--help"],
+    ] {
+        let output = graspgraph(&args);
+        assert!(output.status.success(), "{args:?}");
+        assert!(text(&output.stdout).contains("Usage:"), "{args:?}");
+    }
+}
