@@ -16,7 +16,8 @@ use crate::coerce;
 use crate::error::SceneGraphError;
 use crate::graph::{ROOT, SceneGraph};
 use crate::node::{
-    AFFORDANCE, CONTAINS, COORDINATES, Node, POSITION_IN_CARTESIAN_SPACE, THINGS_TO_KNOW,
+    AFFORDANCE, CONTAINS, COORDINATES, Node, POSITION_IN_CARTESIAN_SPACE, STANDARD_ATTRIBUTES,
+    THINGS_TO_KNOW,
 };
 
 /// Name of the default container of new objects, when the graph has it.
@@ -276,8 +277,13 @@ impl SceneGraph {
         value: &Value,
     ) -> Result<Patch, SceneGraphError> {
         let node_name = node_name.trim();
-        let attribute = attribute_name.trim();
         let current = self.require(node_name)?;
+        // `Things to know` and `CONTAINS` mean the standard attributes; extra ones match exactly.
+        let folded = crate::graph::fold(attribute_name);
+        let attribute = STANDARD_ATTRIBUTES
+            .into_iter()
+            .find(|standard| *standard == folded)
+            .unwrap_or_else(|| attribute_name.trim());
         let bad = |expected: &'static str| SceneGraphError::BadValue {
             node: node_name.to_owned(),
             field: attribute.to_owned(),

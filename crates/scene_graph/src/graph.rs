@@ -36,6 +36,20 @@ impl PartialEq for SceneGraph {
     }
 }
 
+impl Default for SceneGraph {
+    /// A graph holding only the root `workspace`, with the attributes the paper gives it.
+    fn default() -> Self {
+        let mut root = Node::new(ROOT);
+        root.affordance = vec!["None".to_owned()];
+        root.position_in_cartesian_space = "irrelevant".to_owned();
+        root.things_to_know = "None".to_owned();
+        let mut nodes = IndexMap::new();
+        nodes.insert(ROOT.to_owned(), root);
+        // One root and nothing else is valid by the rules `from_node_map` checks.
+        Self::from_node_map(nodes).expect("a lone workspace is a valid graph")
+    }
+}
+
 impl SceneGraph {
     /// Parses the paper's JSON format, reporting every duplicate key, wrong type and structural
     /// problem found (not only the first).
@@ -375,7 +389,7 @@ impl SceneGraph {
     }
 
     /// Up to `n` existing node names closest to `query` (case, spaces and dashes ignored;
-    /// Levenshtein distance), best first, for "did you mean" answers. Names too far from the
+    /// edit distance with transpositions), best first, for "did you mean" answers. Names too far from the
     /// query to be a plausible misspelling are left out.
     pub fn closest_names(&self, query: &str, n: usize) -> Vec<&str> {
         closest(self.names(), query, n)
@@ -423,7 +437,7 @@ fn cycle_through(scc: &[NodeIndex], containers: &[Vec<usize>], names: &[&String]
 }
 
 /// Folds case, spaces and dashes so that `Red Onion` matches `red_onion`.
-fn fold(name: &str) -> String {
+pub(crate) fn fold(name: &str) -> String {
     name.trim()
         .chars()
         .map(|c| match c {
@@ -442,7 +456,8 @@ pub(crate) fn closest<'a>(
     let mut scored: Vec<(usize, &str)> = candidates
         .filter_map(|candidate| {
             let folded = fold(candidate);
-            let distance = strsim::levenshtein(&query, &folded);
+            // Optimal string alignment: a swapped pair of letters (`tabel`) costs one edit.
+            let distance = strsim::osa_distance(&query, &folded);
             let longest = query.chars().count().max(folded.chars().count());
             let substring =
                 !query.is_empty() && (folded.contains(&query) || query.contains(&folded));
@@ -525,6 +540,7 @@ mod tests {
         );
         assert_eq!(g.closest_names("Red Onion", 1), vec!["red_onion"]);
         assert_eq!(g.closest_names("lemmon", 2), vec!["lemon"]);
+        assert_eq!(g.closest_names("lmeon", 2), vec!["lemon"]);
         assert_eq!(g.closest_names("box", 3), vec!["large_box"]);
         assert!(g.closest_names("giraffe", 3).is_empty());
     }
@@ -535,5 +551,13 @@ mod tests {
         let b = graph(r#"{"workspace": {"contains": ["a", "b"]}, "b": {}, "a": {}}"#);
         assert_ne!(a, b);
         assert_eq!(a, a.clone());
+    }
+
+    #[test]
+    fn default_is_a_lone_workspace() {
+        let g = SceneGraph::default();
+        assert_eq!(g.names().collect::<Vec<_>>(), vec!["workspace"]);
+        assert_eq!(g.default_container(), "workspace");
+        assert_eq!(SceneGraph::from_json_str(&g.to_json_pretty()).ok(), Some(g));
     }
 }

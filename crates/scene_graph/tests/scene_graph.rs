@@ -476,6 +476,22 @@ mod edits {
     }
 
     #[test]
+    fn standard_attribute_names_tolerate_case_and_spaces() {
+        let mut graph = initial();
+        graph
+            .edit("apple", "Things to know", &json!("Bruised on one side."))
+            .expect("edit");
+        assert_eq!(
+            graph.node("apple").map(|n| n.things_to_know.as_str()),
+            Some("Bruised on one side.")
+        );
+        graph
+            .edit("large_box", " CONTAINS ", &json!(["apple"]))
+            .expect("edit");
+        assert_eq!(graph.parent("apple"), Some("large_box"));
+    }
+
+    #[test]
     fn typed_moves_and_coordinates() {
         let mut graph = initial();
         graph.move_node("orange", "large_box").expect("move");
@@ -844,5 +860,64 @@ mod properties {
                 .prop_map(|entries| serde_json::Value::Object(entries.into_iter().collect())),
             ]
         })
+    }
+}
+
+mod exports {
+    use super::*;
+    use graspgraph_scene_graph::EdgesKey;
+    use std::io::Write as _;
+    use std::process::{Command, Stdio};
+
+    /// Reads the export with the installed NetworkX's default `node_link_graph`, when Python has
+    /// NetworkX (the paper's stack); prints why and passes when it does not.
+    #[test]
+    fn networkx_reads_the_export_with_its_defaults() {
+        let probe = Command::new("python3")
+            .args(["-c", "import networkx; print(networkx.__version__)"])
+            .output();
+        let Some(version) = probe
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_owned())
+        else {
+            eprintln!("python3 with networkx not found: NetworkX read-back not checked");
+            return;
+        };
+        let mut parts = version.split('.').map(|p| p.parse::<u32>().unwrap_or(0));
+        let (major, minor) = (parts.next().unwrap_or(0), parts.next().unwrap_or(0));
+        let key = if (major, minor) >= (3, 6) {
+            EdgesKey::Edges
+        } else {
+            EdgesKey::Links
+        };
+        let data = final_graph().to_networkx_json(key).to_string();
+        let script = "import json, sys, networkx as nx\n\
+            g = nx.node_link_graph(json.load(sys.stdin))\n\
+            print(type(g).__name__, g.number_of_nodes(), g.number_of_edges(), \
+            sorted(g.successors('large_box')), g.nodes['small_box']['coordinates'][0])";
+        let mut child = Command::new("python3")
+            .args(["-c", script])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("python3 runs");
+        child
+            .stdin
+            .take()
+            .expect("stdin is piped")
+            .write_all(data.as_bytes())
+            .expect("write to python");
+        let output = child.wait_with_output().expect("python3 finishes");
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        assert_eq!(
+            String::from_utf8_lossy(&output.stdout).trim(),
+            "DiGraph 9 8 ['apple', 'lemon', 'orange'] 0.19957663118839264"
+        );
     }
 }
