@@ -7,6 +7,8 @@
 //! nothing. Opening the pair replays the journal onto the initial state; replay applies the
 //! recorded patches, not the edit logic, so it rebuilds the graph exactly even if that logic
 //! changes. Undo is itself a journaled edit, so the journal stays append-only.
+//! [`JournaledGraph::in_memory`] keeps the same record without a file, for tests and simulated
+//! runs.
 
 use std::fs::{File, OpenOptions};
 use std::io::{BufRead, BufReader, Write};
@@ -109,8 +111,8 @@ pub struct JournaledGraph {
     entries: Vec<JournalEntry>,
     /// Entries that undo can still revert, oldest first.
     undoable: Vec<usize>,
-    journal_path: PathBuf,
-    journal: File,
+    /// The journal file and its path; `None` for an in-memory journal.
+    file: Option<(PathBuf, File)>,
 }
 
 /// The journal file that belongs to a graph file: `scene.json` → `scene.journal.jsonl`.
@@ -156,13 +158,21 @@ impl JournaledGraph {
             source,
         })?;
         Ok(Self {
+            file: Some((journal_path, journal)),
+            ..Self::in_memory(initial)
+        })
+    }
+
+    /// A journaled graph whose journal lives only in memory (for tests and simulated runs):
+    /// entries, replay and undo work as with a file.
+    pub fn in_memory(initial: SceneGraph) -> Self {
+        Self {
             graph: initial.clone(),
             initial,
             entries: Vec::new(),
             undoable: Vec::new(),
-            journal_path,
-            journal,
-        })
+            file: None,
+        }
     }
 
     /// Opens a journaled graph: loads the initial state from `graph_path`, replays the journal
@@ -212,8 +222,7 @@ impl JournaledGraph {
             initial,
             entries,
             undoable,
-            journal_path,
-            journal,
+            file: Some((journal_path, journal)),
         })
     }
 
@@ -232,9 +241,9 @@ impl JournaledGraph {
         &self.entries
     }
 
-    /// The journal file.
-    pub fn journal_path(&self) -> &Path {
-        &self.journal_path
+    /// The journal file; `None` for an in-memory journal.
+    pub fn journal_path(&self) -> Option<&Path> {
+        self.file.as_ref().map(|(path, _)| path.as_path())
     }
 
     /// How many edits [`JournaledGraph::undo`] can still revert.
@@ -387,15 +396,17 @@ impl JournaledGraph {
             edit,
             patch: patch.clone(),
         };
-        // A journal entry is plain data (strings, numbers, JSON values): serialising cannot fail.
-        let mut line = serde_json::to_string(&entry).expect("journal entries always serialise");
-        line.push('\n');
-        let io = |source| SceneGraphError::Io {
-            path: self.journal_path.clone(),
-            source,
-        };
-        self.journal.write_all(line.as_bytes()).map_err(io)?;
-        self.journal.sync_data().map_err(io)?;
+        if let Some((path, file)) = &mut self.file {
+            // A journal entry is plain data (strings, numbers, JSON values): serialising cannot fail.
+            let mut line = serde_json::to_string(&entry).expect("journal entries always serialise");
+            line.push('\n');
+            let io = |source| SceneGraphError::Io {
+                path: path.clone(),
+                source,
+            };
+            file.write_all(line.as_bytes()).map_err(io)?;
+            file.sync_data().map_err(io)?;
+        }
         if !matches!(entry.edit, Edit::Undo { .. }) {
             self.undoable.push(entry.seq);
         }

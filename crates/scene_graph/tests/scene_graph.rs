@@ -609,7 +609,8 @@ mod journal {
                 .edit(Origin::Tool, "nothing", "contains", &json!([]))
                 .is_err()
         );
-        let lines = std::fs::read_to_string(journaled.journal_path()).expect("journal");
+        let lines =
+            std::fs::read_to_string(journaled.journal_path().expect("on disk")).expect("journal");
         assert_eq!(lines.lines().count(), 2, "rejected edits are not journaled");
         let first: serde_json::Value =
             serde_json::from_str(lines.lines().next().unwrap_or_default()).expect("JSON line");
@@ -672,6 +673,24 @@ mod journal {
     }
 
     #[test]
+    fn an_in_memory_journal_replays_and_undoes() {
+        let mut journaled = JournaledGraph::in_memory(initial());
+        assert!(journaled.journal_path().is_none());
+        journaled
+            .edit(Origin::Tool, "small_box", "contains", &json!(["garlic"]))
+            .expect("edit");
+        journaled
+            .set_coordinates(Origin::Perception, "garlic", Some([0.2, -0.67, 0.16]))
+            .expect("scan");
+        assert_eq!(
+            replay(journaled.initial(), journaled.entries()).expect("replay"),
+            *journaled.graph()
+        );
+        journaled.undo(Origin::User, 2).expect("undo");
+        assert_eq!(journaled.graph(), &initial());
+    }
+
+    #[test]
     fn a_corrupt_journal_line_is_reported_with_its_number() {
         let dir = tempfile::tempdir().expect("temporary directory");
         let path = dir.path().join("scene.json");
@@ -679,7 +698,7 @@ mod journal {
         journaled
             .move_node(Origin::User, "apple", "large_box")
             .expect("move");
-        let journal = journaled.journal_path().to_owned();
+        let journal = journaled.journal_path().expect("on disk").to_owned();
         drop(journaled);
         let mut text = std::fs::read_to_string(&journal).expect("journal");
         text.push_str("{\"seq\": 1, \"truncated\n");
