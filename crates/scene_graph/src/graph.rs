@@ -242,7 +242,7 @@ impl SceneGraph {
     /// Reads a graph file in the paper's JSON format.
     ///
     /// # Errors
-    /// [`SceneGraphError::Io`] when the file cannot be read, else as [`SceneGraphError::from_json_str`].
+    /// [`SceneGraphError::Io`] when the file cannot be read, else as [`SceneGraph::from_json_str`].
     pub fn load(path: impl AsRef<Path>) -> Result<Self, SceneGraphError> {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path).map_err(|source| SceneGraphError::Io {

@@ -163,6 +163,16 @@ mod tests {
     }
 
     #[test]
+    fn compact_text_snapshot_of_the_final_graph() {
+        let graph = SceneGraph::from_json_str(include_str!("../tests/fixtures/exp_3a_final.json"))
+            .expect("valid");
+        assert_eq!(
+            graph.to_compact_text(),
+            include_str!("../tests/fixtures/exp_3a_final.compact.txt")
+        );
+    }
+
+    #[test]
     fn tree_text_shows_containment_and_coordinates() {
         let graph = SceneGraph::from_json_str(include_str!("../tests/fixtures/exp_3a_final.json"))
             .expect("valid");
