@@ -1,0 +1,373 @@
+//! The plan format: an ordered list of tool calls, each with its arguments and a reason, where a
+//! string argument may stand for an earlier step's result.
+//!
+//! In JSON a plan is `{"steps": [{"tool": "pick_object", "arguments": {"object_name": "orange"},
+//! "why": "..."}]}`. A placeholder `{{step_N}}` (N is the 1-based index of an earlier step) inside
+//! a string argument stands for that step's result: the argument `"{{step_2}}"` alone becomes the
+//! result itself (e.g. the `[x, y, z]` of a point query), and a placeholder inside longer text is
+//! replaced by the result's text. The planner writes plans in this format, scenarios write their
+//! reference plans in it, and [`crate::parse_plan`] reads it from what models send.
+
+use graspgraph_providers::ResponseFormat;
+use graspgraph_types::ToolCall;
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value, json};
+
+use crate::tools::{ToolName, ToolSet};
+
+/// An exhaustive plan: the tool calls to make, in order.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Plan {
+    /// The steps, in order; step N of the text is `steps[N - 1]`.
+    pub steps: Vec<Step>,
+}
+
+/// One step of a plan: a tool call with its arguments.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Step {
+    /// The tool to call.
+    pub tool: ToolName,
+    /// Its arguments by parameter name; strings may hold `{{step_N}}` placeholders.
+    pub arguments: Map<String, Value>,
+    /// Why the planner takes this step (for people and for the executing model).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub why: Option<String>,
+}
+
+impl Step {
+    /// A step of `tool` with `arguments`; anything but a JSON object gives no arguments.
+    pub fn new(tool: ToolName, arguments: Value) -> Self {
+        let arguments = match arguments {
+            Value::Object(map) => map,
+            _ => Map::new(),
+        };
+        Self {
+            tool,
+            arguments,
+            why: None,
+        }
+    }
+
+    /// The same step with a reason.
+    pub fn because(mut self, why: impl Into<String>) -> Self {
+        self.why = Some(why.into());
+        self
+    }
+
+    /// The step as a tool call (placeholders left as they are).
+    pub fn to_tool_call(&self) -> ToolCall {
+        ToolCall::new(self.tool.as_str(), Value::Object(self.arguments.clone()))
+    }
+
+    /// The earlier steps (1-based) this step's arguments refer to, in order of first mention.
+    pub fn step_references(&self) -> Vec<usize> {
+        let mut out = Vec::new();
+        for value in self.arguments.values() {
+            collect_references(value, &mut out);
+        }
+        out
+    }
+}
+
+impl Plan {
+    /// A plan of these steps.
+    pub fn new(steps: Vec<Step>) -> Self {
+        Self { steps }
+    }
+
+    /// The plan as pretty JSON in the format the planner is asked for.
+    pub fn to_json_pretty(&self) -> String {
+        // A plan is maps, strings and JSON values only, which always serialise.
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// The plan as a numbered list of `tool(arg=value, ...)` lines, for people and prompts.
+    pub fn to_lines(&self) -> String {
+        let mut out = String::new();
+        for (index, step) in self.steps.iter().enumerate() {
+            let arguments: Vec<String> = step
+                .arguments
+                .iter()
+                .map(|(key, value)| format!("{key}={value}"))
+                .collect();
+            out.push_str(&format!(
+                "{}. {}({})",
+                index + 1,
+                step.tool,
+                arguments.join(", ")
+            ));
+            if let Some(why) = &step.why {
+                out.push_str(&format!("  # {why}"));
+            }
+            out.push('\n');
+        }
+        out
+    }
+
+    /// The JSON schema response format a planner is asked to answer in: an object with `steps`,
+    /// each step one of the offered tools with that tool's arguments. Node names are free strings
+    /// here, because a plan may name nodes that an earlier step adds.
+    pub fn response_format(tools: &ToolSet) -> ResponseFormat {
+        let variants: Vec<Value> = tools
+            .iter()
+            .map(|tool| {
+                let mut arguments = tool.parameters_schema(&[]);
+                if tool == ToolName::AddObjectToScenegraph {
+                    // In a plan the coordinates usually come from an earlier step.
+                    arguments["properties"]["coordinates"] = json!({
+                        "anyOf": [
+                            {"type": "array", "items": {"type": "number"}},
+                            {"type": "string", "description": "A placeholder such as {{step_2}}."}
+                        ]
+                    });
+                }
+                json!({
+                    "type": "object",
+                    "properties": {
+                        "tool": {"type": "string", "enum": [tool.as_str()]},
+                        "arguments": arguments,
+                        "why": {"type": "string"}
+                    },
+                    "required": ["tool", "arguments", "why"],
+                    "additionalProperties": false
+                })
+            })
+            .collect();
+        ResponseFormat {
+            name: "plan".to_owned(),
+            schema: json!({
+                "type": "object",
+                "properties": {
+                    "steps": {"type": "array", "items": {"anyOf": variants}, "minItems": 1}
+                },
+                "required": ["steps"],
+                "additionalProperties": false
+            }),
+            strict: false,
+        }
+    }
+}
+
+/// A placeholder found in a string: where it is and which step it names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct PlaceholderSpan {
+    start: usize,
+    end: usize,
+    step: usize,
+}
+
+/// Finds `{{step_N}}` placeholders in `text`. Tolerated spellings: `{{ step_2 }}`, `{{step 2}}`,
+/// `{{step-2}}`, `{{step2}}`, any case. Step 0 is kept (and refused later as out of range).
+fn placeholder_spans(text: &str) -> Vec<PlaceholderSpan> {
+    let mut spans = Vec::new();
+    let mut from = 0;
+    while let Some(offset) = text[from..].find("{{") {
+        let start = from + offset;
+        let Some(close) = text[start..].find("}}") else {
+            break;
+        };
+        let end = start + close + 2;
+        let inner = text[start + 2..end - 2].trim().to_ascii_lowercase();
+        let number = inner
+            .strip_prefix("step")
+            .map(|rest| rest.trim_start_matches(['_', '-', ' ']))
+            .filter(|digits| !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit()))
+            .and_then(|digits| digits.parse::<usize>().ok());
+        match number {
+            Some(step) => {
+                spans.push(PlaceholderSpan { start, end, step });
+                from = end;
+            }
+            None => from = start + 2,
+        }
+    }
+    spans
+}
+
+fn collect_references(value: &Value, out: &mut Vec<usize>) {
+    match value {
+        Value::String(text) => {
+            for span in placeholder_spans(text) {
+                if !out.contains(&span.step) {
+                    out.push(span.step);
+                }
+            }
+        }
+        Value::Array(items) => items.iter().for_each(|v| collect_references(v, out)),
+        Value::Object(map) => map.values().for_each(|v| collect_references(v, out)),
+        _ => {}
+    }
+}
+
+/// The steps (1-based) that placeholders anywhere in `value` refer to, in order of first mention.
+pub fn step_references(value: &Value) -> Vec<usize> {
+    let mut out = Vec::new();
+    collect_references(value, &mut out);
+    out
+}
+
+/// A placeholder that cannot be filled in.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlaceholderError {
+    /// The placeholder names a step that has no result yet (itself, a later step, or step 0).
+    #[error(
+        "`{{{{step_{step}}}}}` refers to step {step}, but only steps 1 to {available} have results so far; a placeholder may only name an earlier step"
+    )]
+    NotYetAvailable {
+        /// The step named.
+        step: usize,
+        /// How many steps have results.
+        available: usize,
+    },
+}
+
+/// Fills in every `{{step_N}}` placeholder of `value` from `results`, where `results[i]` is the
+/// result of step `i + 1`. A string that is only a placeholder becomes the result itself; a
+/// placeholder inside longer text is replaced by the result's text (a string as it is, anything
+/// else as compact JSON).
+///
+/// # Errors
+/// [`PlaceholderError::NotYetAvailable`] when a placeholder names a step without a result.
+pub fn resolve_placeholders(value: &Value, results: &[Value]) -> Result<Value, PlaceholderError> {
+    match value {
+        Value::String(text) => resolve_text(text, results),
+        Value::Array(items) => items
+            .iter()
+            .map(|item| resolve_placeholders(item, results))
+            .collect::<Result<Vec<_>, _>>()
+            .map(Value::Array),
+        Value::Object(map) => map
+            .iter()
+            .map(|(key, item)| Ok((key.clone(), resolve_placeholders(item, results)?)))
+            .collect::<Result<Map<_, _>, _>>()
+            .map(Value::Object),
+        other => Ok(other.clone()),
+    }
+}
+
+fn resolve_text(text: &str, results: &[Value]) -> Result<Value, PlaceholderError> {
+    let spans = placeholder_spans(text);
+    let lookup = |step: usize| {
+        step.checked_sub(1)
+            .and_then(|index| results.get(index))
+            .ok_or(PlaceholderError::NotYetAvailable {
+                step,
+                available: results.len(),
+            })
+    };
+    if let [only] = spans.as_slice()
+        && text[..only.start].trim().is_empty()
+        && text[only.end..].trim().is_empty()
+    {
+        return lookup(only.step).cloned();
+    }
+    let mut out = String::with_capacity(text.len());
+    let mut from = 0;
+    for span in &spans {
+        out.push_str(&text[from..span.start]);
+        match lookup(span.step)? {
+            Value::String(s) => out.push_str(s),
+            other => out.push_str(&other.to_string()),
+        }
+        from = span.end;
+    }
+    out.push_str(&text[from..]);
+    Ok(Value::String(out))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_lone_placeholder_becomes_the_result_itself() {
+        let results = vec![json!("picked"), json!([0.1, -0.5, 0.02])];
+        let resolved = resolve_placeholders(&json!({"coordinates": "{{step_2}}"}), &results)
+            .expect("step 2 has a result");
+        assert_eq!(resolved, json!({"coordinates": [0.1, -0.5, 0.02]}));
+        let spaced = resolve_placeholders(&json!(" {{ Step 2 }} "), &results).expect("resolves");
+        assert_eq!(spaced, json!([0.1, -0.5, 0.02]));
+    }
+
+    #[test]
+    fn placeholders_inside_text_are_replaced_by_text() {
+        let results = vec![json!("a red apple"), json!([1.0, 2.0, 3.0])];
+        let resolved = resolve_placeholders(
+            &json!({"things_to_know": "near {{step_1}} at {{step_2}}", "n": 3, "list": ["{{step2}}"]}),
+            &results,
+        )
+        .expect("resolves");
+        assert_eq!(
+            resolved,
+            json!({"things_to_know": "near a red apple at [1.0,2.0,3.0]", "n": 3, "list": [[1.0, 2.0, 3.0]]})
+        );
+    }
+
+    #[test]
+    fn a_placeholder_for_a_step_without_result_is_refused() {
+        let results = vec![json!("ok")];
+        let error = resolve_placeholders(&json!("{{step_2}}"), &results).expect_err("no step 2");
+        assert_eq!(
+            error,
+            PlaceholderError::NotYetAvailable {
+                step: 2,
+                available: 1
+            }
+        );
+        assert!(error.to_string().contains("{{step_2}}"));
+        let zero = resolve_placeholders(&json!("x {{step_0}}"), &results).expect_err("no step 0");
+        assert!(matches!(
+            zero,
+            PlaceholderError::NotYetAvailable { step: 0, .. }
+        ));
+    }
+
+    #[test]
+    fn text_that_only_looks_like_a_placeholder_is_left_alone() {
+        let results = vec![json!(1)];
+        let value = json!("{{not a step}} and {{stepx}} {{");
+        assert_eq!(resolve_placeholders(&value, &results), Ok(value.clone()));
+        assert!(step_references(&value).is_empty());
+    }
+
+    #[test]
+    fn step_references_are_listed_once_in_order() {
+        let step = Step::new(
+            ToolName::AddObjectToScenegraph,
+            json!({"coordinates": "{{step_3}}", "things_to_know": "from {{step_1}} and {{step_3}}"}),
+        );
+        assert_eq!(step.step_references(), vec![3, 1]);
+    }
+
+    #[test]
+    fn response_format_offers_only_the_selected_tools() {
+        let format = Plan::response_format(&ToolSet::apriltag());
+        let variants = format.schema["properties"]["steps"]["items"]["anyOf"]
+            .as_array()
+            .expect("one variant per tool")
+            .clone();
+        let tools: Vec<&str> = variants
+            .iter()
+            .filter_map(|v| v["properties"]["tool"]["enum"][0].as_str())
+            .collect();
+        assert!(tools.contains(&"get_current_position_of_visible_apriltags"));
+        assert!(!tools.contains(&"scan_and_update_coordinates_in_scene_graph"));
+        assert_eq!(tools.len(), ToolSet::apriltag().iter().count());
+    }
+
+    #[test]
+    fn plans_print_as_numbered_calls() {
+        let plan = Plan::new(vec![
+            Step::new(ToolName::PickObject, json!({"object_name": "orange"})).because("fruit"),
+            Step::new(
+                ToolName::PlaceObject,
+                json!({"place_position_name": "large_box"}),
+            ),
+        ]);
+        assert_eq!(
+            plan.to_lines(),
+            "1. pick_object(object_name=\"orange\")  # fruit\n2. place_object(place_position_name=\"large_box\")\n"
+        );
+    }
+}
