@@ -137,6 +137,11 @@ pub fn problems(count: usize, seed: u64) -> Vec<MotionProblem> {
         .collect()
 }
 
+/// The benchmark's figures for `problems`, every body an obstacle (what `--json` prints).
+pub fn measure(problems: &[MotionProblem]) -> MotionReport {
+    report(&run(&executor(ObstacleMode::AllBodies), problems))
+}
+
 /// Plans every problem with `executor`, timing each.
 pub fn run(executor: &Executor, problems: &[MotionProblem]) -> Vec<Outcome> {
     problems.iter().map(|p| solve(executor, p)).collect()

@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod graph;
 
 /// graspgraph: language-to-action robotic manipulation through scene graphs.
@@ -23,12 +24,15 @@ struct Cli {
 enum Command {
     /// Scene-graph files: validate, show, diff, export.
     Graph(graph::GraphArgs),
+    /// Benchmarks: motion planning.
+    Bench(bench::BenchArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Graph(args) => graph::run(args),
+        Command::Bench(args) => bench::run(args),
     };
     result.unwrap_or_else(|error| {
         eprintln!("error: {error:#}");
