@@ -8,7 +8,8 @@
 use serde_json::Value;
 
 /// Expected form of a list attribute, for error messages.
-pub const EXPECTED_LIST: &str = "a list of strings such as [\"pickable\", \"edible\"], a single string, or null/[]/\"None\" for none";
+pub const EXPECTED_LIST: &str =
+    "a list of strings such as [\"a\", \"b\"], one string, or null/[]/\"None\" for none";
 /// Expected form of a text attribute, for error messages.
 pub const EXPECTED_TEXT: &str = "a string";
 /// Expected form of coordinates, for error messages.

@@ -249,12 +249,16 @@ impl SceneGraph {
         node_mut(&mut nodes, container)?.contains.push(name.clone());
         for entry in &entries {
             if entry == container || self.is_inside(container, entry) {
-                return Err(SceneGraphError::Forbidden {
-                    node: name,
-                    reason: format!(
-                        "cannot contain `{entry}`, because `{entry}` holds `{container}`, where the new node goes; name another container"
-                    ),
-                });
+                let reason = if entry == container {
+                    format!(
+                        "cannot contain `{entry}`, where the new node goes; name another container or other contents"
+                    )
+                } else {
+                    format!(
+                        "cannot contain `{entry}`, because `{entry}` holds `{container}`, where the new node goes; name another container or other contents"
+                    )
+                };
+                return Err(SceneGraphError::Forbidden { node: name, reason });
             }
         }
         self.set_contains_in(&mut nodes, &name, entries)?;
@@ -384,9 +388,13 @@ impl SceneGraph {
         if name == new_container || self.is_inside(new_container, name) {
             return Err(SceneGraphError::Forbidden {
                 node: name.to_owned(),
-                reason: format!(
-                    "cannot move into `{new_container}`, because `{new_container}` is `{name}` or inside it; name another container"
-                ),
+                reason: if name == new_container {
+                    "cannot be moved into itself; name another container".to_owned()
+                } else {
+                    format!(
+                        "cannot move into `{new_container}`, because `{new_container}` is inside `{name}`; a node cannot go inside what it holds"
+                    )
+                },
             });
         }
         if self.parent(name) == Some(new_container) {
@@ -453,9 +461,13 @@ impl SceneGraph {
             if entry == container || self.is_inside(container, entry) {
                 return Err(SceneGraphError::Forbidden {
                     node: container.to_owned(),
-                    reason: format!(
-                        "cannot contain `{entry}`, because `{container}` is `{entry}` or inside it; a container cannot go inside what it holds"
-                    ),
+                    reason: if entry == container {
+                        "cannot contain itself; list other nodes in `contains`".to_owned()
+                    } else {
+                        format!(
+                            "cannot contain `{entry}`, because `{container}` is inside `{entry}`; a node cannot hold what holds it"
+                        )
+                    },
                 });
             }
         }

@@ -137,6 +137,15 @@ fn cycle_text(cycle: &[String]) -> String {
     text
 }
 
+/// `"node: "`, or nothing for an empty node name.
+fn node_prefix(node: &str) -> String {
+    if node.is_empty() {
+        String::new()
+    } else {
+        format!("{node}: ")
+    }
+}
+
 /// `" (did you mean `a` or `b`?)"`, or nothing when there are no suggestions.
 pub(crate) fn did_you_mean(suggestions: &[String]) -> String {
     if suggestions.is_empty() {
@@ -215,7 +224,7 @@ pub enum SceneGraphError {
         name: String,
     },
     /// An edit names an attribute the node does not have.
-    #[error("node `{node}` has no attribute `{attribute}`{}; its attributes are: {}", did_you_mean(.suggestions), .available.join(", "))]
+    #[error("node `{node}` has no attribute `{attribute}`{}; its attributes are: {}. To note a new fact, edit `things_to_know`", did_you_mean(.suggestions), .available.join(", "))]
     UnknownAttribute {
         /// The node.
         node: String,
@@ -237,9 +246,9 @@ pub enum SceneGraphError {
         accepted: String,
     },
     /// An edit argument has a form that cannot be read.
-    #[error("{node}: value for `{field}` is not usable: expected {expected}, got {got}")]
+    #[error("{}value for `{field}` is not usable: expected {expected}, got {got}", node_prefix(.node))]
     BadValue {
-        /// The node.
+        /// The node (empty when the node itself is what is missing).
         node: String,
         /// The attribute or argument.
         field: String,

@@ -469,6 +469,15 @@ mod edits {
             .edit("apple", "coordinates", &json!("left of the lemon"))
             .expect_err("must be rejected");
         assert!(value.to_string().contains("[x, y, z]"), "{value}");
+        let unnamed = graph
+            .add_object(&json!({"affordance": ["pickable"]}))
+            .expect_err("must be rejected");
+        assert!(
+            unnamed
+                .to_string()
+                .starts_with("value for `object_name` is not usable"),
+            "{unnamed}"
+        );
         let exists = graph
             .add_object(&json!({"object_name": "apple"}))
             .expect_err("must be rejected");
