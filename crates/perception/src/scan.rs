@@ -1,0 +1,621 @@
+//! The perception tools: scanning targets into 3D positions, point queries and visual questions.
+//!
+//! Moving the camera is the caller's job, through [`Viewpoints`]; every function here refuses while
+//! the gripper holds an object (it hangs in front of the lens), before moving anything.
+
+use crate::annotate::{AnnotationError, Annotator, Mark};
+use crate::cloud::{CloudConfig, CloudError, StageTimings, fuse_views, ms};
+use crate::geometry::{GeometryError, lift_pixel};
+use crate::locate::{ViewBoxes, locate};
+use crate::parse::{ParseError, parse_boxes, parse_point, parse_presence};
+use crate::vlm::{Vlm, VlmError, VlmQuery};
+use graspgraph_types::{Frame, SensorError, VantagePoint};
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Why a frame could not be captured at a vantage point.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CaptureError {
+    /// The arm could not bring the camera to the vantage point.
+    #[error("the camera could not be moved to vantage point '{view}': {reason}")]
+    Unreachable {
+        /// The vantage point's name.
+        view: String,
+        /// Why (from the motion planner).
+        reason: String,
+    },
+    /// The camera failed.
+    #[error(transparent)]
+    Sensor(#[from] SensorError),
+}
+
+/// What the perception layer needs from the robot: where the camera can look from, and frames
+/// captured there. The interaction layer implements it with the execution layer and the camera.
+pub trait Viewpoints {
+    /// The object in the gripper, if any: while there is one, the camera sees only it.
+    fn held_object(&self) -> Option<String>;
+    /// The vantage points of a scan. The one named `top` (or else the first) is the top view that
+    /// point queries, VQA and AprilTags use.
+    fn vantage_points(&self) -> Vec<VantagePoint>;
+    /// Moves the camera to `view` and captures one RGB-D frame there.
+    ///
+    /// # Errors
+    /// [`CaptureError`] when the arm cannot get there or the camera fails.
+    fn capture_at(&mut self, view: &VantagePoint) -> Result<Frame, CaptureError>;
+}
+
+/// Why a perception tool failed. Written for the model that called the tool.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PerceptionError {
+    /// The gripper holds an object that blocks the camera.
+    #[error(
+        "the camera is blocked: the gripper is holding '{held}'. Place it first (place_object), then use the camera"
+    )]
+    CameraBlocked {
+        /// The held object.
+        held: String,
+    },
+    /// The robot offers no vantage point.
+    #[error("no vantage points are configured for the camera")]
+    NoVantagePoints,
+    /// No target names were given to scan.
+    #[error("no targets to scan: name the objects whose coordinates you want")]
+    NoTargets,
+    /// Capturing at a vantage point failed.
+    #[error("capture at vantage point '{view}' failed: {source}")]
+    Capture {
+        /// The vantage point.
+        view: String,
+        /// The cause.
+        #[source]
+        source: CaptureError,
+    },
+    /// The VLM failed.
+    #[error(transparent)]
+    Vlm(#[from] VlmError),
+    /// The VLM's answer could not be read.
+    #[error("in view '{view}': {source}")]
+    Parse {
+        /// The vantage point.
+        view: String,
+        /// The cause.
+        #[source]
+        source: ParseError,
+    },
+    /// The AprilTag detector failed.
+    #[error(transparent)]
+    AprilTag(#[from] crate::apriltags::AprilTagError),
+    /// A pixel could not be lifted to 3D.
+    #[error(transparent)]
+    Geometry(#[from] GeometryError),
+    /// The point clouds could not be processed.
+    #[error(transparent)]
+    Cloud(#[from] CloudError),
+    /// An annotated image could not be saved.
+    #[error(transparent)]
+    Annotation(#[from] AnnotationError),
+    /// The annotation folder could not be created.
+    #[error("could not use the annotation folder {path}: {source}")]
+    AnnotationDir {
+        /// The folder.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Options shared by the perception tools.
+#[derive(Debug, Clone, Default)]
+pub struct PerceptionOptions {
+    /// The cloud pipeline's tunables.
+    pub cloud: CloudConfig,
+    /// Folder for the annotated images of every VLM call; `None` saves nothing.
+    pub annotations: Option<PathBuf>,
+}
+
+impl PerceptionOptions {
+    fn annotator(&self) -> Result<Option<Annotator>, PerceptionError> {
+        self.annotations
+            .as_ref()
+            .map(|dir| {
+                Annotator::new(dir).map_err(|source| PerceptionError::AnnotationDir {
+                    path: dir.clone(),
+                    source,
+                })
+            })
+            .transpose()
+    }
+}
+
+/// One target found by a scan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LocatedObject {
+    /// The target's name, as asked.
+    pub name: String,
+    /// Its centroid in the robot's base frame, metres.
+    pub position: [f64; 3],
+    /// Names of the vantage points whose boxes found it.
+    pub seen_from: Vec<String>,
+    /// Voxels of the fused cloud assigned to it.
+    pub voxels: usize,
+}
+
+/// The result of a scan, as data: the caller writes the scene graph.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ScanReport {
+    /// Targets found, with positions.
+    pub located: Vec<LocatedObject>,
+    /// Targets the VLM did not see in any view.
+    pub not_seen: Vec<String>,
+    /// Targets the VLM saw but that matched no 3D cluster (e.g. lying flat in the table plane).
+    pub unlocated: Vec<String>,
+    /// What went wrong on the way without failing the scan (unreadable VLM answers).
+    pub notes: Vec<String>,
+    /// Names of the vantage points visited.
+    pub views: Vec<String>,
+    /// Cloud pipeline timings.
+    pub timings: StageTimings,
+    /// Time spent waiting for the VLM, milliseconds.
+    pub vlm_ms: f64,
+    /// Time spent moving and capturing, milliseconds.
+    pub capture_ms: f64,
+}
+
+impl ScanReport {
+    /// A one-paragraph summary for the model that asked: positions found, targets not seen.
+    pub fn summary(&self) -> String {
+        let mut parts: Vec<String> = self
+            .located
+            .iter()
+            .map(|o| {
+                format!(
+                    "{} at [{:.3}, {:.3}, {:.3}]",
+                    o.name, o.position[0], o.position[1], o.position[2]
+                )
+            })
+            .collect();
+        if !self.not_seen.is_empty() {
+            parts.push(format!(
+                "not seen (hidden or absent, coordinates unchanged): {}",
+                self.not_seen.join(", ")
+            ));
+        }
+        if !self.unlocated.is_empty() {
+            parts.push(format!(
+                "seen but not localised in 3D: {}",
+                self.unlocated.join(", ")
+            ));
+        }
+        parts.join("; ")
+    }
+}
+
+/// Refuses while the gripper holds something.
+fn ensure_camera_free(viewpoints: &(impl Viewpoints + ?Sized)) -> Result<(), PerceptionError> {
+    match viewpoints.held_object() {
+        Some(held) => Err(PerceptionError::CameraBlocked { held }),
+        None => Ok(()),
+    }
+}
+
+/// The vantage point named `top`, or the first one.
+fn top_view(viewpoints: &(impl Viewpoints + ?Sized)) -> Result<VantagePoint, PerceptionError> {
+    let views = viewpoints.vantage_points();
+    views
+        .iter()
+        .find(|v| v.name == "top")
+        .or(views.first())
+        .cloned()
+        .ok_or(PerceptionError::NoVantagePoints)
+}
+
+fn capture(
+    viewpoints: &mut (impl Viewpoints + ?Sized),
+    view: &VantagePoint,
+) -> Result<Frame, PerceptionError> {
+    viewpoints
+        .capture_at(view)
+        .map_err(|source| PerceptionError::Capture {
+            view: view.name.clone(),
+            source,
+        })
+}
+
+/// Normalised label for matching a box label to a target name.
+fn label_key(text: &str) -> String {
+    text.to_lowercase()
+        .replace(['_', '-'], " ")
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// Assigns parsed boxes to the asked targets by label; with a single target asked, an unlabelled
+/// or differently labelled single box is taken as that target's.
+fn assign_boxes(
+    boxes: &[crate::parse::BoxDetection],
+    asked: &[usize],
+    targets: &[String],
+) -> ViewBoxes {
+    let mut assigned: ViewBoxes = Vec::new();
+    for &t in asked {
+        let key = label_key(&targets[t]);
+        let found = boxes
+            .iter()
+            .find(|b| label_key(&b.label) == key)
+            .or_else(|| {
+                boxes.iter().find(|b| {
+                    let label = label_key(&b.label);
+                    !label.is_empty() && (label.contains(&key) || key.contains(&label))
+                })
+            })
+            .or_else(|| (asked.len() == 1 && boxes.len() == 1).then(|| &boxes[0]));
+        if let Some(b) = found {
+            assigned.push((t, b.bbox_px));
+        }
+    }
+    assigned
+}
+
+/// Scans `targets`: visits every vantage point, captures RGB-D, asks the VLM whether each target
+/// is present and for the boxes of those that are, fuses the views' clouds, and returns the
+/// centroid of the cluster matched to each target's boxes. Targets no view saw are reported as
+/// not seen, never guessed.
+///
+/// # Errors
+/// [`PerceptionError::CameraBlocked`] while holding an object; capture, VLM transport and cloud
+/// errors. An unreadable VLM answer does not fail the scan: it is noted and that view skipped.
+pub fn scan(
+    viewpoints: &mut (impl Viewpoints + ?Sized),
+    vlm: &mut (impl Vlm + ?Sized),
+    targets: &[String],
+    options: &PerceptionOptions,
+) -> Result<ScanReport, PerceptionError> {
+    ensure_camera_free(viewpoints)?;
+    if targets.is_empty() {
+        return Err(PerceptionError::NoTargets);
+    }
+    let views = viewpoints.vantage_points();
+    if views.is_empty() {
+        return Err(PerceptionError::NoVantagePoints);
+    }
+    let mut annotator = options.annotator()?;
+    let mut report = ScanReport {
+        views: views.iter().map(|v| v.name.clone()).collect(),
+        ..ScanReport::default()
+    };
+    let mut frames = Vec::with_capacity(views.len());
+    let mut boxes: Vec<ViewBoxes> = Vec::with_capacity(views.len());
+    let mut presence_seen = vec![false; targets.len()];
+    for view in &views {
+        let clock = Instant::now();
+        let frame = capture(viewpoints, view)?;
+        report.capture_ms += ms(clock);
+        let (w, h) = (frame.depth.width, frame.depth.height);
+        let clock = Instant::now();
+        let mut present = Vec::new();
+        for (t, target) in targets.iter().enumerate() {
+            let query = VlmQuery::Presence {
+                object: target.clone(),
+            };
+            let answer = vlm.ask(&query, &frame)?;
+            if let Some(a) = annotator.as_mut() {
+                a.save(&frame, &view.name, &query, &[])?;
+            }
+            match parse_presence(&answer) {
+                Ok(true) => present.push(t),
+                Ok(false) => {}
+                Err(e) => report
+                    .notes
+                    .push(format!("view '{}', {target}: {e}", view.name)),
+            }
+        }
+        let mut view_boxes = Vec::new();
+        if !present.is_empty() {
+            let query = VlmQuery::Boxes {
+                objects: present.iter().map(|&t| targets[t].clone()).collect(),
+            };
+            let answer = vlm.ask(&query, &frame)?;
+            match parse_boxes(&answer, vlm.profile(), w, h) {
+                Ok(parsed) => {
+                    view_boxes = assign_boxes(&parsed, &present, targets);
+                    if let Some(a) = annotator.as_mut() {
+                        let marks: Vec<Mark> =
+                            parsed.iter().map(|b| Mark::Box(b.bbox_px)).collect();
+                        a.save(&frame, &view.name, &query, &marks)?;
+                    }
+                }
+                Err(e) => report.notes.push(format!("view '{}': {e}", view.name)),
+            }
+            for &t in &present {
+                presence_seen[t] = true;
+            }
+        }
+        report.vlm_ms += ms(clock);
+        frames.push(frame);
+        boxes.push(view_boxes);
+    }
+
+    let fused = fuse_views(&frames, &options.cloud)?;
+    report.timings = fused.timings;
+    let clock = Instant::now();
+    let located = locate(
+        &fused,
+        &frames,
+        &boxes,
+        targets.len(),
+        options.cloud.voxel_m,
+    );
+    report.timings.match_ms = ms(clock);
+    for (t, target) in targets.iter().enumerate() {
+        match &located[t] {
+            Some(found) => report.located.push(LocatedObject {
+                name: target.clone(),
+                position: found.position,
+                seen_from: found.views.iter().map(|&i| views[i].name.clone()).collect(),
+                voxels: found.voxels,
+            }),
+            None if presence_seen[t] => report.unlocated.push(target.clone()),
+            None => report.not_seen.push(target.clone()),
+        }
+    }
+    Ok(report)
+}
+
+/// The answer to a point query.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointAnswer {
+    /// The point in the robot's base frame, metres.
+    pub position: [f64; 3],
+    /// The pixel the VLM pointed at, in the original image.
+    pub pixel: [f64; 2],
+    /// The VLM's raw answer.
+    pub answer: String,
+}
+
+/// Asks the VLM to point at `request` in the top view and lifts the pixel to 3D with the robust
+/// depth around it.
+///
+/// # Errors
+/// [`PerceptionError::CameraBlocked`] while holding; a parse error when the VLM gave no point; a
+/// geometry error when the depth camera saw nothing there.
+pub fn point(
+    viewpoints: &mut (impl Viewpoints + ?Sized),
+    vlm: &mut (impl Vlm + ?Sized),
+    request: &str,
+    options: &PerceptionOptions,
+) -> Result<PointAnswer, PerceptionError> {
+    ensure_camera_free(viewpoints)?;
+    let view = top_view(viewpoints)?;
+    let frame = capture(viewpoints, &view)?;
+    let query = VlmQuery::Point {
+        request: request.to_string(),
+    };
+    let answer = vlm.ask(&query, &frame)?;
+    let parsed = parse_point(
+        &answer,
+        vlm.profile(),
+        frame.depth.width,
+        frame.depth.height,
+    );
+    if let Some(mut a) = options.annotator()? {
+        let marks: Vec<Mark> = parsed.iter().map(|p| Mark::Point(*p)).collect();
+        a.save(&frame, &view.name, &query, &marks)?;
+    }
+    let pixel = parsed.map_err(|source| PerceptionError::Parse {
+        view: view.name.clone(),
+        source,
+    })?;
+    let p = lift_pixel(&frame, pixel[0], pixel[1])?;
+    Ok(PointAnswer {
+        position: [p.x, p.y, p.z],
+        pixel,
+        answer,
+    })
+}
+
+/// Asks the VLM one question about the top view (single turn, no chat history) and returns its
+/// answer.
+///
+/// # Errors
+/// [`PerceptionError::CameraBlocked`] while holding; capture and VLM errors.
+pub fn vqa(
+    viewpoints: &mut (impl Viewpoints + ?Sized),
+    vlm: &mut (impl Vlm + ?Sized),
+    question: &str,
+    options: &PerceptionOptions,
+) -> Result<String, PerceptionError> {
+    ensure_camera_free(viewpoints)?;
+    let view = top_view(viewpoints)?;
+    let frame = capture(viewpoints, &view)?;
+    let query = VlmQuery::Vqa {
+        question: question.to_string(),
+    };
+    let answer = vlm.ask(&query, &frame)?;
+    if let Some(mut a) = options.annotator()? {
+        a.save(&frame, &view.name, &query, &[])?;
+    }
+    Ok(answer.trim().to_string())
+}
+
+/// Captures the top view, for tools that need one frame (AprilTags).
+pub(crate) fn capture_top(
+    viewpoints: &mut (impl Viewpoints + ?Sized),
+) -> Result<Frame, PerceptionError> {
+    ensure_camera_free(viewpoints)?;
+    let view = top_view(viewpoints)?;
+    capture(viewpoints, &view)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::simulator_vlm::SimulatorVlm;
+    use crate::synth::{SynthObject, SynthScene};
+    use std::collections::HashMap;
+
+    /// Vantage points over a synthetic scene; `held` blocks the camera.
+    struct SynthRig {
+        scene: SynthScene,
+        views: Vec<VantagePoint>,
+        held: Option<String>,
+        captures: usize,
+    }
+
+    impl SynthRig {
+        fn new(scene: SynthScene, n: usize) -> Self {
+            let views = scene
+                .vantage_points(n)
+                .into_iter()
+                .enumerate()
+                .map(|(i, (camera_position, look_at))| VantagePoint {
+                    name: if i == 0 {
+                        "top".into()
+                    } else {
+                        format!("side_{i}")
+                    },
+                    camera_position,
+                    look_at,
+                })
+                .collect();
+            Self {
+                scene,
+                views,
+                held: None,
+                captures: 0,
+            }
+        }
+    }
+
+    impl Viewpoints for SynthRig {
+        fn held_object(&self) -> Option<String> {
+            self.held.clone()
+        }
+        fn vantage_points(&self) -> Vec<VantagePoint> {
+            self.views.clone()
+        }
+        fn capture_at(&mut self, view: &VantagePoint) -> Result<Frame, CaptureError> {
+            self.captures += 1;
+            Ok(self.scene.render(
+                view.camera_position,
+                view.look_at,
+                0.0003,
+                self.captures as u64,
+            ))
+        }
+    }
+
+    fn rig() -> SynthRig {
+        SynthRig::new(
+            SynthScene::table_with(
+                0.0,
+                vec![
+                    SynthObject::sphere("orange", [0.45, -0.12], 0.04),
+                    SynthObject::cylinder("small_box", [0.65, 0.1], 0.06, 0.05),
+                ],
+            ),
+            5,
+        )
+    }
+
+    #[test]
+    fn scan_locates_visible_targets_and_reports_absent_ones() {
+        let mut rig = rig();
+        let mut vlm = SimulatorVlm::new(HashMap::new());
+        let dir = tempfile::tempdir().expect("temp dir");
+        let options = PerceptionOptions {
+            annotations: Some(dir.path().to_path_buf()),
+            ..PerceptionOptions::default()
+        };
+        let targets = ["orange".to_string(), "small_box".into(), "yarn".into()];
+        let report = scan(&mut rig, &mut vlm, &targets, &options).expect("scan");
+        assert_eq!(report.not_seen, vec!["yarn".to_string()]);
+        assert_eq!(report.located.len(), 2);
+        for found in &report.located {
+            let object = rig
+                .scene
+                .objects
+                .iter()
+                .find(|o| o.name == found.name)
+                .expect("known");
+            let truth = object.centre(0.0);
+            let error = (graspgraph_types::Point3::from(found.position) - truth).norm();
+            assert!(error < 0.005, "{}: {:.1} mm", found.name, error * 1e3);
+            assert_eq!(found.seen_from.len(), 5);
+        }
+        assert!(report.summary().contains("not seen (hidden or absent"));
+        // 5 views × (3 presence + 1 boxes) annotated images.
+        assert_eq!(std::fs::read_dir(dir.path()).expect("dir").count(), 20);
+    }
+
+    #[test]
+    fn every_camera_tool_refuses_while_holding() {
+        let mut rig = rig();
+        rig.held = Some("lemon".into());
+        let mut vlm = SimulatorVlm::new(HashMap::new());
+        let options = PerceptionOptions::default();
+        let errors = [
+            scan(&mut rig, &mut vlm, &["orange".into()], &options).err(),
+            point(&mut rig, &mut vlm, "free spot on the table", &options).err(),
+            vqa(&mut rig, &mut vlm, "Is there an orange?", &options).err(),
+            capture_top(&mut rig).err(),
+        ];
+        for error in errors {
+            let error = error.expect("refused");
+            assert!(matches!(error, PerceptionError::CameraBlocked { .. }));
+            assert!(error.to_string().contains("holding 'lemon'"));
+        }
+        assert_eq!(rig.captures, 0, "the camera never moved");
+    }
+
+    #[test]
+    fn point_and_vqa_use_the_top_view() {
+        let mut rig = rig();
+        let mut vlm = SimulatorVlm::new(HashMap::new());
+        let options = PerceptionOptions::default();
+        let answer = point(&mut rig, &mut vlm, "on top of the orange", &options).expect("point");
+        let [x, y, z] = answer.position;
+        assert!(
+            (x - 0.45).hypot(y + 0.12) < 0.015 && (z - 0.08).abs() < 0.01,
+            "{answer:?}"
+        );
+        assert_eq!(
+            vqa(&mut rig, &mut vlm, "How many oranges are there?", &options).expect("vqa"),
+            "1"
+        );
+        let garbled = point(&mut rig, &mut vlm, "the meaning of life", &options);
+        assert!(matches!(garbled, Err(PerceptionError::Parse { .. })));
+    }
+
+    #[test]
+    fn box_labels_are_matched_loosely() {
+        use crate::parse::BoxDetection;
+        let targets = ["red_onion".to_string(), "lemon".into()];
+        let boxes = [
+            BoxDetection {
+                label: "Red onion".into(),
+                bbox_px: [0.0, 0.0, 1.0, 1.0],
+            },
+            BoxDetection {
+                label: "a lemon".into(),
+                bbox_px: [2.0, 2.0, 3.0, 3.0],
+            },
+        ];
+        assert_eq!(
+            assign_boxes(&boxes, &[0, 1], &targets),
+            vec![(0, [0.0, 0.0, 1.0, 1.0]), (1, [2.0, 2.0, 3.0, 3.0])]
+        );
+        let unlabelled = [BoxDetection {
+            label: String::new(),
+            bbox_px: [4.0, 4.0, 5.0, 5.0],
+        }];
+        assert_eq!(
+            assign_boxes(&unlabelled, &[1], &targets),
+            vec![(1, [4.0, 4.0, 5.0, 5.0])]
+        );
+    }
+}
