@@ -1,0 +1,95 @@
+//! The robot cell: the arm with its wrist camera, the execution layer's primitives, and the
+//! vantage points of a scan. It is what the perception layer sees as [`Viewpoints`].
+
+use graspgraph_execution::{Executor, MotionError, PlaceTarget, Point3};
+use graspgraph_perception::scan::{CaptureError, Viewpoints};
+use graspgraph_types::{Frame, GraspReport, ReleaseReport, Robot, VantagePoint, WristCamera};
+
+/// A robot with a wrist camera: what the interaction layer drives. The simulator is the first
+/// backend; a real arm implements the same two traits.
+pub trait RobotBackend: Robot + WristCamera + Send {}
+
+impl<T: Robot + WristCamera + Send> RobotBackend for T {}
+
+/// The arm, its primitives and the vantage points it scans from.
+pub struct RobotCell {
+    robot: Box<dyn RobotBackend>,
+    executor: Executor,
+    vantage_points: Vec<VantagePoint>,
+}
+
+impl RobotCell {
+    /// Builds a cell from a backend, the execution layer's executor (robot model and planner
+    /// settings) and the scan's vantage points (the one named `top` is the top view).
+    pub fn new(
+        robot: Box<dyn RobotBackend>,
+        executor: Executor,
+        vantage_points: Vec<VantagePoint>,
+    ) -> Self {
+        Self {
+            robot,
+            executor,
+            vantage_points,
+        }
+    }
+
+    /// The backend, for reading its state.
+    pub fn robot(&self) -> &dyn RobotBackend {
+        self.robot.as_ref()
+    }
+
+    /// The backend, mutably (benchmarks read ground truth from it through a downcast of their own).
+    pub fn robot_mut(&mut self) -> &mut dyn RobotBackend {
+        self.robot.as_mut()
+    }
+
+    /// Picks `object` whose centroid is at `centroid` (base frame).
+    ///
+    /// # Errors
+    /// The execution layer's [`MotionError`], written for the model.
+    pub fn pick(&mut self, object: &str, centroid: [f64; 3]) -> Result<GraspReport, MotionError> {
+        let robot: &mut dyn Robot = self.robot.as_mut();
+        self.executor.pick(robot, object, Point3::from(centroid))
+    }
+
+    /// Places the held object at `point`, on or into `onto` when given.
+    ///
+    /// # Errors
+    /// The execution layer's [`MotionError`], written for the model.
+    pub fn place(
+        &mut self,
+        point: [f64; 3],
+        onto: Option<String>,
+    ) -> Result<ReleaseReport, MotionError> {
+        let robot: &mut dyn Robot = self.robot.as_mut();
+        self.executor.place(
+            robot,
+            &PlaceTarget {
+                point: Point3::from(point),
+                onto,
+            },
+        )
+    }
+}
+
+impl Viewpoints for RobotCell {
+    fn held_object(&self) -> Option<String> {
+        self.robot.held_object()
+    }
+
+    fn vantage_points(&self) -> Vec<VantagePoint> {
+        self.vantage_points.clone()
+    }
+
+    fn capture_at(&mut self, view: &VantagePoint) -> Result<Frame, CaptureError> {
+        let mount = self.robot.mount();
+        let robot: &mut dyn Robot = self.robot.as_mut();
+        self.executor
+            .move_to_vantage(robot, &mount, view)
+            .map_err(|e| CaptureError::Unreachable {
+                view: view.name.clone(),
+                reason: e.to_string(),
+            })?;
+        Ok(self.robot.capture()?)
+    }
+}

@@ -1,0 +1,25 @@
+//! The interaction layer of graspgraph (the paper's execution-oriented LLM in a feedback loop).
+//!
+//! It takes the user's request, gets a plan from the cognitive layer (`plan_using_advanced_llm`),
+//! asks the user to confirm, then executes the paper's tools one movement at a time, reads every
+//! result, updates the scene graph from what the robot and the camera report, and re-plans on
+//! failure within budgets. The rules are enforced in [`Toolbox::call`], whoever calls: a model
+//! ([`run_session`]) or a given plan ([`run_plan`]).
+//!
+//! The interaction layer knows no simulator: the robot comes in as a [`RobotBackend`] (the
+//! execution layer's `Robot` plus a `WristCamera`), the VLM as a perception-layer `Vlm`.
+
+mod cell;
+mod plan_runner;
+mod prompt;
+mod session;
+mod toolbox;
+
+pub use cell::{RobotBackend, RobotCell};
+pub use plan_runner::{PlanRun, run_plan};
+pub use prompt::system_prompt;
+pub use session::{Ending, GoAheadUser, SessionOutcome, User, run_session};
+pub use toolbox::{
+    AlwaysConfirm, Budgets, Confirmer, PlannedTask, TaskPlanner, ToolCallRecord, ToolOutcome,
+    Toolbox, ToolboxParts,
+};

@@ -1,0 +1,50 @@
+//! Runs a given plan (a scenario's reference plan: the benchmark's `--planner oracle`) through
+//! the same toolbox and rules as a model's calls, one step per turn, resolving `{{step_N}}`
+//! placeholders from earlier results.
+
+use crate::toolbox::Toolbox;
+use graspgraph_cognitive::{Plan, resolve_placeholders};
+use serde::Serialize;
+use serde_json::Value;
+
+/// How far a plan got.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlanRun {
+    /// Steps that succeeded.
+    pub steps_done: usize,
+    /// Steps in the plan.
+    pub steps_total: usize,
+    /// The first failure: step number (1-based) and what the tool said.
+    pub failure: Option<(usize, String)>,
+}
+
+/// Executes `plan` step by step; stops at the first failed step.
+pub fn run_plan(toolbox: &mut Toolbox, plan: &Plan) -> PlanRun {
+    let mut results: Vec<Value> = Vec::with_capacity(plan.steps.len());
+    let steps_total = plan.steps.len();
+    for (i, step) in plan.steps.iter().enumerate() {
+        let fail = |text: String| PlanRun {
+            steps_done: i,
+            steps_total,
+            failure: Some((i + 1, text)),
+        };
+        let arguments = match resolve_placeholders(
+            &serde_json::Value::Object(step.arguments.clone()),
+            &results,
+        ) {
+            Ok(a) => a,
+            Err(e) => return fail(e.to_string()),
+        };
+        toolbox.begin_turn();
+        let outcome = toolbox.call(step.tool.as_str(), &arguments.to_string());
+        if !outcome.ok {
+            return fail(outcome.text);
+        }
+        results.push(outcome.value);
+    }
+    PlanRun {
+        steps_done: steps_total,
+        steps_total,
+        failure: None,
+    }
+}

@@ -1,0 +1,140 @@
+//! The interaction loop: the model gets the request, calls tools, reads every result, and ends
+//! with a report to the user, within the run's budgets.
+
+use crate::prompt::system_prompt;
+use crate::toolbox::Toolbox;
+use graspgraph_providers::{ChatModel, ChatRequest, Message, ToolChoice};
+use serde::Serialize;
+use std::time::Instant;
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Ending {
+    /// The model finished and reported to the user.
+    Finished,
+    /// The user declined the plan.
+    Declined,
+    /// A budget (turns, tool calls, wall time) ran out.
+    BudgetSpent,
+    /// The model could not be reached, after the provider's retries.
+    ModelFailed,
+}
+
+/// The end of a run of the interaction loop.
+#[derive(Debug, Clone, Serialize)]
+pub struct SessionOutcome {
+    /// How it ended.
+    pub ending: Ending,
+    /// The model's last message to the user, or what stopped the run.
+    pub final_message: String,
+    /// Model turns taken.
+    pub turns: usize,
+    /// Wall-clock seconds.
+    pub wall_s: f64,
+}
+
+/// Answers the model when it stops calling tools and speaks to the user.
+pub trait User: Send {
+    /// The user's reply to `assistant_text`, or `None` to end the conversation.
+    fn reply(&mut self, assistant_text: &str) -> Option<String>;
+}
+
+/// The non-interactive user of `graspgraph run`: when the model asks before anything moved
+/// (typically to confirm the plan), it answers once with a go-ahead — the code's own
+/// confirmation gate still decides whether the robot may move — and otherwise ends the run.
+#[derive(Debug, Default)]
+pub struct GoAheadUser {
+    replies: usize,
+}
+
+impl User for GoAheadUser {
+    fn reply(&mut self, _assistant_text: &str) -> Option<String> {
+        // Two go-aheads cover "shall I proceed?" after the plan and after a re-plan.
+        (self.replies < 2).then(|| {
+            self.replies += 1;
+            "Yes, go ahead and carry out the plan.".to_string()
+        })
+    }
+}
+
+/// Runs the interaction loop for `request` until the model finishes or a budget runs out.
+pub fn run_session(
+    model: &mut dyn ChatModel,
+    toolbox: &mut Toolbox,
+    user: &mut dyn User,
+    request: &str,
+    perception_note: &str,
+) -> SessionOutcome {
+    let started = Instant::now();
+    let budgets = toolbox.budgets();
+    let mut messages = vec![
+        Message::system(system_prompt(perception_note)),
+        Message::user(request),
+    ];
+    let mut turns = 0;
+    let end = |ending, final_message: String, turns| SessionOutcome {
+        ending,
+        final_message,
+        turns,
+        wall_s: started.elapsed().as_secs_f64(),
+    };
+    loop {
+        if turns >= budgets.max_turns {
+            return end(
+                Ending::BudgetSpent,
+                format!("stopped after {turns} model turns"),
+                turns,
+            );
+        }
+        if started.elapsed().as_secs_f64() > budgets.max_wall_s {
+            return end(
+                Ending::BudgetSpent,
+                format!("stopped after {:.0} s of wall time", budgets.max_wall_s),
+                turns,
+            );
+        }
+        if toolbox.records().len() >= budgets.max_tool_calls {
+            return end(
+                Ending::BudgetSpent,
+                format!("stopped after {} tool calls", budgets.max_tool_calls),
+                turns,
+            );
+        }
+        turns += 1;
+        toolbox.begin_turn();
+        let names: Vec<String> = toolbox.graph().names().map(str::to_string).collect();
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        let request = ChatRequest {
+            tools: toolbox.tools().tool_specs(&names),
+            tool_choice: ToolChoice::Auto,
+            ..ChatRequest::new(messages.clone())
+        };
+        let response = match model.complete(&request) {
+            Ok(r) => r,
+            Err(e) => return end(Ending::ModelFailed, e.to_string(), turns),
+        };
+        let message = response.message;
+        messages.push(message.clone());
+        if message.tool_calls.is_empty() {
+            let text = message.text_content();
+            if toolbox.declined() {
+                return end(Ending::Declined, text, turns);
+            }
+            match user.reply(&text) {
+                Some(reply) => messages.push(Message::user(reply)),
+                None => return end(Ending::Finished, text, turns),
+            }
+            continue;
+        }
+        for call in &message.tool_calls {
+            let outcome = toolbox.call(&call.name, &call.arguments);
+            let text = if outcome.ok {
+                outcome.text
+            } else {
+                format!("FAILED: {}", outcome.text)
+            };
+            messages.push(Message::tool_result(call.id.clone(), text));
+        }
+    }
+}
