@@ -174,23 +174,25 @@ pub struct FusedCloud {
     pub timings: StageTimings,
 }
 
-/// Multiplicative hash for voxel keys (the FxHash step): the std SipHash costs more than the rest
-/// of a voxel update, and the keys are not attacker-controlled.
+/// Hash for voxel keys: one multiply and a fold of the high half into the low half (the
+/// std SipHash costs more than the rest of a voxel update, and the keys are not
+/// attacker-controlled). The fold matters: the table indexes buckets by the low bits, which a
+/// bare multiply leaves depending on the key's low bits (the z coordinate) only.
 #[derive(Default, Clone, Copy)]
 struct KeyHasher(u64);
 
 impl Hasher for KeyHasher {
     fn finish(&self) -> u64 {
-        self.0
+        let x = self.0.wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        x ^ (x >> 29) ^ (x >> 47)
     }
     fn write(&mut self, bytes: &[u8]) {
         for b in bytes {
-            self.0 =
-                (self.0.rotate_left(5) ^ u64::from(*b)).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+            self.0 = (self.0 << 8) ^ u64::from(*b) ^ (self.0 >> 56);
         }
     }
     fn write_u64(&mut self, key: u64) {
-        self.0 = (self.0.rotate_left(5) ^ key).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+        self.0 ^= key;
     }
 }
 
@@ -397,24 +399,36 @@ fn voxelize_rows(
     let mut sums = VoxelSums::default();
     let mut last_key = u64::MAX;
     let mut last_slot = 0usize;
-    for v in rows {
+    // Heights above the plane of one row, computed in a branch-free (vectorisable) pass: most
+    // pixels are table and are rejected on this number alone. A missing depth (0 or NaN) gives
+    // `d_c` or NaN here and is caught by the validity test of the second pass.
+    let mut heights = vec![0.0f32; w];
+    for v in rows.filter(|&v| v > 0 && v + 1 < h) {
         let row = &depth[v * w..(v + 1) * w];
-        for u in 0..w {
+        match rays {
+            Rays::Pinhole { xs, ys } => {
+                let a = n_c.y * ys[v] + n_c.z;
+                for ((height, &d), &x) in heights.iter_mut().zip(row).zip(xs) {
+                    *height = d * (n_c.x * x + a) + d_c;
+                }
+            }
+            Rays::Table(table) => {
+                let table_row = &table[v * w..(v + 1) * w];
+                for ((height, &d), &[x, y]) in heights.iter_mut().zip(row).zip(table_row) {
+                    *height = d * (n_c.x * x + n_c.y * y + n_c.z) + d_c;
+                }
+            }
+        }
+        for u in 1..w.saturating_sub(1) {
+            let height = heights[u];
+            if !(height > low && height < high) {
+                continue;
+            }
             let d = row[u];
-            if !valid(d) {
-                continue;
-            }
-            let (x, y) = rays.at(u, v, w);
-            let height = d * (n_c.x * x + n_c.y * y + n_c.z) + d_c;
-            if height <= low || height >= high {
-                continue;
-            }
-            // Flying pixels: every grid neighbour must be valid and close in depth.
+            // Flying pixels: the pixel and its four grid neighbours must be valid and close in
+            // depth.
             let close = |n: f32| valid(n) && (n - d).abs() <= jump;
-            if u == 0
-                || u + 1 == w
-                || v == 0
-                || v + 1 == h
+            if !valid(d)
                 || !close(row[u - 1])
                 || !close(row[u + 1])
                 || !close(depth[(v - 1) * w + u])
@@ -422,6 +436,7 @@ fn voxelize_rows(
             {
                 continue;
             }
+            let (x, y) = rays.at(u, v, w);
             let p = base_from_camera * nalgebra::Point3::new(x * d, y * d, d);
             let key = pack(
                 (p.x * inv_voxel).floor() as i64,

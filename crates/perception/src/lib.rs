@@ -15,7 +15,8 @@
 //! Every camera function refuses while the gripper holds an object. Moving the camera is the
 //! caller's job, through [`Viewpoints`]. The crate knows no simulator: [`SimulatorVlm`] reads
 //! the ground truth a simulator puts in a [`graspgraph_types::Frame`], and answers in a real
-//! model's text format.
+//! model's text format; [`EndpointVlm`] talks to any OpenAI-compatible vision endpoint through
+//! the providers crate.
 //!
 //! ```
 //! use graspgraph_perception::{ModelProfile, parse::parse_boxes};
@@ -29,6 +30,7 @@
 pub mod annotate;
 pub mod apriltags;
 pub mod cloud;
+pub mod endpoint;
 pub mod geometry;
 pub mod locate;
 pub mod parse;
@@ -39,6 +41,7 @@ mod synth;
 pub mod vlm;
 
 pub use apriltags::{AprilTagError, TagSighting, detect_apriltags, visible_apriltags};
+pub use endpoint::EndpointVlm;
 pub use scan::{
     CaptureError, LocatedObject, PerceptionError, PerceptionOptions, PointAnswer, ScanReport,
     Viewpoints, point, scan, vqa,
