@@ -174,9 +174,9 @@ pub struct CollisionWorld {
     options: CollisionOptions,
 }
 
-/// Links the held object is checked against (the arm up to the forearm; the wrist and gripper
-/// hold it).
-const HELD_VS_LINKS: usize = 4;
+/// The held object is checked against links carried by frames up to this one (base, shoulder,
+/// upper arm, forearm); the wrist and gripper hold it.
+const HELD_VS_FRAMES: usize = 3;
 
 impl CollisionWorld {
     /// Builds the world for one query. Bodies named like the held object are left out (the
@@ -251,7 +251,7 @@ impl CollisionWorld {
         let poses = model.chain_poses(q);
         let mut best = f64::INFINITY;
         model.for_each_capsule(&poses, |c| {
-            if c.link == 0 {
+            if model.links[c.link].frame == 0 {
                 return;
             }
             let seg = Core::Segment(c.a.coords, c.b.coords);
@@ -291,7 +291,7 @@ impl CollisionWorld {
         });
         let caps = &caps[..n];
         for &(link, a, b, r) in caps {
-            if link == 0 {
+            if model.links[link].frame == 0 {
                 // The base stands on the mounting surface: neither obstacles nor the box apply.
                 continue;
             }
@@ -356,7 +356,10 @@ impl CollisionWorld {
                     });
                 }
             }
-            for &(link, p, q, r) in caps.iter().filter(|c| c.0 < HELD_VS_LINKS) {
+            for &(link, p, q, r) in caps
+                .iter()
+                .filter(|c| model.links[c.0].frame <= HELD_VS_FRAMES)
+            {
                 let reach = swept + r;
                 if point_segment_distance(&centre, &p, &q) > bound + reach {
                     continue;

@@ -19,6 +19,7 @@ mod model;
 mod planner;
 mod primitives;
 mod timing;
+mod urdf;
 
 pub use collision::{Collision, CollisionOptions, CollisionWorld, ObstacleMode, Workspace};
 pub use graspgraph_types::{Isometry3, Point3, Vector3};
@@ -32,3 +33,4 @@ pub use primitives::{
     top_down,
 };
 pub use timing::{SAMPLE_RATE_HZ, time_parameterize};
+pub use urdf::ModelError;

@@ -264,8 +264,8 @@ impl RobotModel {
     /// `gripper`, attached to the flange).
     ///
     /// The simulator can use it to find bodies the arm sweeps through: a body is hit when any
-    /// capsule's segment comes closer to it than the capsule's radius. The base link (index 0)
-    /// stands on the table, so a table contact with it is not a collision.
+    /// capsule's segment comes closer to it than the capsule's radius. Links carried by the base
+    /// frame (frame 0) stand on the table, so a table contact with them is not a collision.
     pub fn link_capsules(&self, q: &JointVector) -> Vec<Capsule> {
         let poses = self.chain_poses(q);
         let mut out = Vec::with_capacity(16);
