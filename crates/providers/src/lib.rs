@@ -17,12 +17,30 @@
 
 pub mod chat;
 mod error;
+#[cfg(feature = "local")]
+mod local;
+mod model_path;
+mod openai;
+#[cfg(feature = "testing")]
+pub mod testing;
+mod transcript;
+mod wire;
 
 pub use chat::{
     ChatRequest, ChatResponse, ContentPart, Message, ResponseFormat, Role, ToolCallRequest,
     ToolChoice, ToolSpec, Usage,
 };
 pub use error::ProviderError;
+#[cfg(feature = "local")]
+pub use local::{LocalModel, LocalModelConfig};
+pub use model_path::{
+    DEFAULT_MODEL_BYTES, DEFAULT_MODEL_RELATIVE_PATH, MODEL_ENV_VAR, default_model_path,
+};
+pub use openai::{EndpointConfig, OpenAiClient};
+pub use transcript::{
+    LayerUsage, Recorded, ReplayModel, TranscriptEntry, TranscriptWriter, UsageTotals,
+    read_transcript,
+};
 
 /// A chat model: answers a request with one assistant message.
 ///

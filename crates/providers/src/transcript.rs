@@ -1,0 +1,416 @@
+//! Transcripts, replay and usage totals.
+//!
+//! [`Recorded`] wraps any [`ChatModel`] and appends every exchange to a `transcript.jsonl`
+//! (one [`TranscriptEntry`] per line, flushed per line; several layers may share one
+//! [`TranscriptWriter`]) and adds it to the [`UsageTotals`] of its layer. [`ReplayModel`] serves
+//! a transcript's answers back in order for a deterministic re-run, and fails when this run's
+//! request differs from the recorded one or the transcript runs out.
+//!
+//! Requests are stored as [`ChatRequest`]s (our types, images as base64): API keys are never part
+//! of them, as they live only inside the HTTP client.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead as _, BufReader, Write as _};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+use serde::{Deserialize, Serialize};
+
+use crate::ChatModel;
+use crate::chat::{ChatRequest, ChatResponse, Usage};
+use crate::error::ProviderError;
+
+/// One model exchange as stored in `transcript.jsonl`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TranscriptEntry {
+    /// The layer that asked: `interaction`, `planner`, `vlm`, ...
+    pub layer: String,
+    /// The provider's name ([`ChatModel::name`]).
+    pub provider: String,
+    /// When the exchange started, seconds since the Unix epoch.
+    pub started_unix_s: f64,
+    /// Wall time of the exchange in seconds.
+    pub latency_s: f64,
+    /// Token counts (zero when it failed).
+    pub usage: Usage,
+    /// What was asked.
+    pub request: ChatRequest,
+    /// The answer, when there was one.
+    pub response: Option<ChatResponse>,
+    /// The error's message, when it failed.
+    pub error: Option<String>,
+}
+
+/// An append-only `transcript.jsonl`, shareable between layers (clones write to the same file).
+#[derive(Debug, Clone)]
+pub struct TranscriptWriter {
+    path: PathBuf,
+    file: Arc<Mutex<File>>,
+}
+
+impl TranscriptWriter {
+    /// Opens `path` for appending, creating it (not its folder) when missing.
+    ///
+    /// # Errors
+    /// [`ProviderError::Transcript`] when the file cannot be opened.
+    pub fn append(path: impl Into<PathBuf>) -> Result<Self, ProviderError> {
+        let path = path.into();
+        let file = OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .map_err(|source| ProviderError::Transcript {
+                path: path.display().to_string(),
+                source,
+            })?;
+        Ok(Self {
+            path,
+            file: Arc::new(Mutex::new(file)),
+        })
+    }
+
+    /// The file written to.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Appends one entry as a line and flushes it.
+    ///
+    /// # Errors
+    /// [`ProviderError::Transcript`] when writing fails.
+    pub fn write(&self, entry: &TranscriptEntry) -> Result<(), ProviderError> {
+        let mut line = serde_json::to_string(entry).map_err(|error| ProviderError::Transcript {
+            path: self.path.display().to_string(),
+            source: error.into(),
+        })?;
+        line.push('\n');
+        let mut file = self.file.lock().unwrap_or_else(PoisonError::into_inner);
+        // One write call per line keeps lines whole even with several writers.
+        file.write_all(line.as_bytes())
+            .and_then(|()| file.flush())
+            .map_err(|source| ProviderError::Transcript {
+                path: self.path.display().to_string(),
+                source,
+            })
+    }
+}
+
+/// Reads every entry of a transcript file.
+///
+/// # Errors
+/// [`ProviderError::Transcript`] naming the file (and line) that cannot be read or parsed.
+pub fn read_transcript(path: &Path) -> Result<Vec<TranscriptEntry>, ProviderError> {
+    let transcript_error = |source: std::io::Error| ProviderError::Transcript {
+        path: path.display().to_string(),
+        source,
+    };
+    let file = File::open(path).map_err(transcript_error)?;
+    let mut entries = Vec::new();
+    for (index, line) in BufReader::new(file).lines().enumerate() {
+        let line = line.map_err(transcript_error)?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let entry = serde_json::from_str(&line).map_err(|error| {
+            transcript_error(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("line {}: {error}", index + 1),
+            ))
+        })?;
+        entries.push(entry);
+    }
+    Ok(entries)
+}
+
+/// Totals of one layer's exchanges.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct LayerUsage {
+    /// Exchanges made (failed ones included).
+    pub calls: u64,
+    /// Exchanges that failed.
+    pub errors: u64,
+    /// Prompt tokens.
+    pub prompt_tokens: u64,
+    /// Completion tokens.
+    pub completion_tokens: u64,
+    /// Wall time spent waiting for the model, in seconds.
+    pub seconds: f64,
+}
+
+/// Usage totals per layer, shared by clones (one per task, handed to every layer's model).
+#[derive(Debug, Clone, Default)]
+pub struct UsageTotals(Arc<Mutex<BTreeMap<String, LayerUsage>>>);
+
+impl UsageTotals {
+    /// Empty totals.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds one exchange of `layer`.
+    pub fn add(&self, layer: &str, usage: Usage, seconds: f64, failed: bool) {
+        let mut totals = self.0.lock().unwrap_or_else(PoisonError::into_inner);
+        let layer = totals.entry(layer.to_owned()).or_default();
+        layer.calls += 1;
+        layer.errors += u64::from(failed);
+        layer.prompt_tokens += usage.prompt_tokens;
+        layer.completion_tokens += usage.completion_tokens;
+        layer.seconds += seconds;
+    }
+
+    /// The totals so far, by layer name.
+    pub fn snapshot(&self) -> BTreeMap<String, LayerUsage> {
+        self.0
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone()
+    }
+}
+
+/// A model whose exchanges are written to a transcript and totalled per layer.
+#[derive(Debug)]
+pub struct Recorded<M> {
+    inner: M,
+    layer: String,
+    transcript: Option<TranscriptWriter>,
+    usage: UsageTotals,
+}
+
+impl<M: ChatModel> Recorded<M> {
+    /// Wraps `inner` as layer `layer`; `transcript` None totals usage without writing a file.
+    pub fn new(
+        inner: M,
+        layer: impl Into<String>,
+        transcript: Option<TranscriptWriter>,
+        usage: UsageTotals,
+    ) -> Self {
+        Self {
+            inner,
+            layer: layer.into(),
+            transcript,
+            usage,
+        }
+    }
+
+    /// The wrapped model.
+    pub fn inner(&self) -> &M {
+        &self.inner
+    }
+}
+
+impl<M: ChatModel> ChatModel for Recorded<M> {
+    /// Completes through the wrapped model; a failed transcript write is returned as the error
+    /// (a run whose transcript is incomplete cannot be replayed).
+    fn complete(&mut self, request: &ChatRequest) -> Result<ChatResponse, ProviderError> {
+        let started_unix_s = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0.0, |since| since.as_secs_f64());
+        let started = Instant::now();
+        let result = self.inner.complete(request);
+        let latency_s = started.elapsed().as_secs_f64();
+        let usage = result
+            .as_ref()
+            .map_or_else(|_| Usage::default(), |r| r.usage);
+        self.usage
+            .add(&self.layer, usage, latency_s, result.is_err());
+        if let Some(transcript) = &self.transcript {
+            transcript.write(&TranscriptEntry {
+                layer: self.layer.clone(),
+                provider: self.inner.name(),
+                started_unix_s,
+                latency_s,
+                usage,
+                request: request.clone(),
+                response: result.as_ref().ok().cloned(),
+                error: result.as_ref().err().map(ToString::to_string),
+            })?;
+        }
+        result
+    }
+
+    fn name(&self) -> String {
+        self.inner.name()
+    }
+}
+
+/// Serves a transcript's answers back in order.
+#[derive(Debug)]
+pub struct ReplayModel {
+    path: String,
+    entries: VecDeque<TranscriptEntry>,
+    next_index: usize,
+}
+
+impl ReplayModel {
+    /// Replays the exchanges of `layer` in the transcript at `path` (all layers when None).
+    ///
+    /// # Errors
+    /// [`ProviderError::Transcript`] when the file cannot be read.
+    pub fn open(path: &Path, layer: Option<&str>) -> Result<Self, ProviderError> {
+        let entries = read_transcript(path)?
+            .into_iter()
+            .filter(|entry| layer.is_none_or(|layer| entry.layer == layer))
+            .collect();
+        Ok(Self::from_entries(path.display().to_string(), entries))
+    }
+
+    /// Replays these entries; `source` names them in errors.
+    pub fn from_entries(source: impl Into<String>, entries: Vec<TranscriptEntry>) -> Self {
+        Self {
+            path: source.into(),
+            entries: entries.into(),
+            next_index: 0,
+        }
+    }
+
+    /// Exchanges not yet replayed.
+    pub fn remaining(&self) -> usize {
+        self.entries.len()
+    }
+}
+
+/// Where two requests first differ, in words.
+fn first_difference(recorded: &ChatRequest, now: &ChatRequest) -> String {
+    if let Some(index) = recorded
+        .messages
+        .iter()
+        .zip(&now.messages)
+        .position(|(a, b)| a != b)
+    {
+        return format!(
+            "message {index} differs: recorded {:?}, now {:?}",
+            crate::wire::clip(&recorded.messages[index].text_content()),
+            crate::wire::clip(&now.messages[index].text_content())
+        );
+    }
+    if recorded.messages.len() != now.messages.len() {
+        return format!(
+            "recorded {} messages, now {}",
+            recorded.messages.len(),
+            now.messages.len()
+        );
+    }
+    if recorded.tools != now.tools {
+        return "the tools offered differ".to_owned();
+    }
+    "the settings differ (tool_choice, response_format, temperature or max_tokens)".to_owned()
+}
+
+impl ChatModel for ReplayModel {
+    fn complete(&mut self, request: &ChatRequest) -> Result<ChatResponse, ProviderError> {
+        let index = self.next_index;
+        let replay_error = |message: String| ProviderError::Replay {
+            path: self.path.clone(),
+            index,
+            message,
+        };
+        let entry = self.entries.pop_front().ok_or_else(|| {
+            replay_error(
+                "the transcript has no more exchanges: this run asks more than the recorded one"
+                    .to_owned(),
+            )
+        })?;
+        self.next_index += 1;
+        if entry.request != *request {
+            return Err(replay_error(format!(
+                "this run's request diverges from the recorded one: {}",
+                first_difference(&entry.request, request)
+            )));
+        }
+        match (entry.response, entry.error) {
+            (Some(response), _) => Ok(response),
+            (None, error) => Err(replay_error(format!(
+                "the recorded exchange failed: {}",
+                error.unwrap_or_else(|| "no response and no error recorded".to_owned())
+            ))),
+        }
+    }
+
+    fn name(&self) -> String {
+        format!("replay of {}", self.path)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::chat::Message;
+
+    /// Answers every request with its last message's text reversed.
+    struct Echo;
+
+    impl ChatModel for Echo {
+        fn complete(&mut self, request: &ChatRequest) -> Result<ChatResponse, ProviderError> {
+            let last = request
+                .messages
+                .last()
+                .map(Message::text_content)
+                .unwrap_or_default();
+            Ok(ChatResponse {
+                message: Message::assistant(last.chars().rev().collect::<String>()),
+                usage: Usage {
+                    prompt_tokens: 10,
+                    completion_tokens: 3,
+                },
+                latency_s: 0.0,
+                model: "echo".into(),
+            })
+        }
+
+        fn name(&self) -> String {
+            "echo".into()
+        }
+    }
+
+    fn ask(text: &str) -> ChatRequest {
+        ChatRequest::new(vec![Message::user(text)])
+    }
+
+    #[test]
+    fn recorded_exchanges_replay_in_order_per_layer() {
+        let folder = tempfile::tempdir().expect("temp dir");
+        let path = folder.path().join("transcript.jsonl");
+        let writer = TranscriptWriter::append(&path).expect("creates");
+        let usage = UsageTotals::new();
+        let mut planner = Recorded::new(Echo, "planner", Some(writer.clone()), usage.clone());
+        let mut interaction = Recorded::new(Echo, "interaction", Some(writer), usage.clone());
+        planner.complete(&ask("abc")).expect("echo answers");
+        interaction.complete(&ask("xyz")).expect("echo answers");
+        planner.complete(&ask("def")).expect("echo answers");
+
+        let totals = usage.snapshot();
+        assert_eq!(totals["planner"].calls, 2);
+        assert_eq!(totals["planner"].prompt_tokens, 20);
+        assert_eq!(totals["interaction"].completion_tokens, 3);
+
+        let mut replay = ReplayModel::open(&path, Some("planner")).expect("reads");
+        assert_eq!(replay.remaining(), 2);
+        let first = replay.complete(&ask("abc")).expect("recorded");
+        assert_eq!(first.message.text_content(), "cba");
+        let diverged = replay.complete(&ask("zzz")).expect_err("differs");
+        assert!(diverged.to_string().contains("diverges"), "{diverged}");
+        let exhausted = replay.complete(&ask("def")).expect_err("ran out");
+        assert!(
+            exhausted.to_string().contains("no more exchanges"),
+            "{exhausted}"
+        );
+    }
+
+    #[test]
+    fn transcript_lines_are_whole_json_objects() {
+        let folder = tempfile::tempdir().expect("temp dir");
+        let path = folder.path().join("transcript.jsonl");
+        let writer = TranscriptWriter::append(&path).expect("creates");
+        let mut model = Recorded::new(Echo, "vlm", Some(writer), UsageTotals::new());
+        model.complete(&ask("one")).expect("echo answers");
+        model.complete(&ask("two")).expect("echo answers");
+        let text = std::fs::read_to_string(&path).expect("written");
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 2);
+        let entry: TranscriptEntry = serde_json::from_str(lines[1]).expect("a whole entry");
+        assert_eq!(entry.layer, "vlm");
+        assert_eq!(entry.request.messages[0].text_content(), "two");
+    }
+}

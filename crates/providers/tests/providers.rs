@@ -1,0 +1,348 @@
+//! Integration tests of the providers crate: the OpenAI-compatible client against the loopback
+//! test server (real HTTP), transcripts of real exchanges, and the embedded local model.
+
+use graspgraph_providers::testing::{Reply, TestServer};
+use graspgraph_providers::{
+    ChatModel, ChatRequest, EndpointConfig, Message, OpenAiClient, ProviderError, Recorded,
+    ReplayModel, ToolChoice, ToolSpec, TranscriptWriter, UsageTotals,
+};
+use serde_json::json;
+
+const SECRET: &str = "sk-test-5f1b2c9e-this-must-never-leak";
+const KEY_VAR: &str = "GRASPGRAPH_TEST_API_KEY";
+
+/// A client for `endpoint` whose key variable holds [`SECRET`] (tests cannot set process
+/// environment variables safely while other tests run).
+fn client_with_key(endpoint: EndpointConfig) -> OpenAiClient {
+    OpenAiClient::with_env(endpoint.with_api_key_env(KEY_VAR), |name| {
+        (name == KEY_VAR).then(|| SECRET.to_owned())
+    })
+    .expect("the key variable is set")
+}
+
+fn pick_tool() -> ToolSpec {
+    ToolSpec {
+        name: "pick_object".into(),
+        description: "Pick up the named object.".into(),
+        parameters: json!({
+            "type": "object",
+            "properties": {"object_name": {"type": "string", "enum": ["orange", "cup"]}},
+            "required": ["object_name"],
+        }),
+    }
+}
+
+fn pick_request() -> ChatRequest {
+    ChatRequest {
+        tools: vec![pick_tool()],
+        tool_choice: ToolChoice::Required,
+        ..ChatRequest::new(vec![
+            Message::system("You control a robot arm."),
+            Message::user("Pick up the orange."),
+        ])
+    }
+}
+
+#[test]
+fn tool_call_round_trip_sends_bearer_key_tools_and_messages() {
+    let server = TestServer::scripted([Reply::tool_call(
+        "pick_object",
+        r#"{"object_name":"orange"}"#,
+    )]);
+    let mut client = client_with_key(server.endpoint("gpt-4.1"));
+    let response = client
+        .complete(&pick_request())
+        .expect("the server answers");
+    let call = &response.message.tool_calls[0];
+    assert_eq!(call.name, "pick_object");
+    assert_eq!(
+        call.parse_arguments().expect("valid JSON")["object_name"],
+        "orange"
+    );
+    assert!(!call.id.is_empty());
+    assert!(response.usage.prompt_tokens > 0);
+    assert_eq!(response.model, "gpt-4.1");
+
+    let received = server.received();
+    assert_eq!(received.len(), 1);
+    assert_eq!(received[0].path, "/v1/chat/completions");
+    assert_eq!(
+        received[0].header("authorization"),
+        Some(format!("Bearer {SECRET}").as_str())
+    );
+    let sent = received[0].chat.as_ref().expect("a chat request");
+    assert_eq!(sent, &pick_request());
+    assert_eq!(received[0].model.as_deref(), Some("gpt-4.1"));
+}
+
+#[test]
+fn malformed_tool_arguments_reach_the_caller_verbatim() {
+    let broken = r#"{"object_name": "orange""#;
+    let server = TestServer::scripted([Reply::tool_call("pick_object", broken)]);
+    let mut client = OpenAiClient::new(server.endpoint("m")).expect("no key needed");
+    let response = client.complete(&pick_request()).expect("HTTP succeeded");
+    assert_eq!(response.message.tool_calls[0].arguments, broken);
+    assert!(response.message.tool_calls[0].parse_arguments().is_err());
+}
+
+#[test]
+fn server_errors_and_rate_limits_are_retried_then_succeed() {
+    let server = TestServer::scripted([
+        Reply::status(500, "internal error"),
+        Reply::Status {
+            status: 429,
+            body: "slow down".into(),
+            retry_after_secs: Some(0),
+        },
+        Reply::status(503, "overloaded"),
+        Reply::text("done"),
+    ]);
+    let mut client = OpenAiClient::new(server.endpoint("m")).expect("no key needed");
+    let response = client
+        .complete(&ChatRequest::new(vec![Message::user("hi")]))
+        .expect("fourth attempt succeeds");
+    assert_eq!(response.message.text_content(), "done");
+    assert_eq!(server.received().len(), 4);
+}
+
+#[test]
+fn retries_are_bounded_and_the_error_names_status_attempts_and_url() {
+    let server = TestServer::scripted(std::iter::repeat_n(Reply::status(502, "bad gateway"), 10));
+    let endpoint = EndpointConfig {
+        max_retries: 2,
+        ..server.endpoint("m")
+    };
+    let mut client = OpenAiClient::new(endpoint).expect("no key needed");
+    let error = client
+        .complete(&ChatRequest::new(vec![Message::user("hi")]))
+        .expect_err("every attempt fails");
+    assert!(
+        matches!(
+            error,
+            ProviderError::Http {
+                status: 502,
+                attempts: 3,
+                ..
+            }
+        ),
+        "{error:?}"
+    );
+    assert!(error.to_string().contains(server.base_url()), "{error}");
+    assert_eq!(server.received().len(), 3);
+}
+
+#[test]
+fn a_slow_server_times_out_and_is_retried_within_bounds() {
+    let server =
+        TestServer::scripted([Reply::text("too late").delayed(2.0), Reply::text("in time")]);
+    let endpoint = EndpointConfig {
+        timeout_secs: 0.3,
+        max_retries: 1,
+        ..server.endpoint("m")
+    };
+    let mut client = OpenAiClient::new(endpoint.clone()).expect("no key needed");
+    let response = client
+        .complete(&ChatRequest::new(vec![Message::user("hi")]))
+        .expect("the retry is answered in time");
+    assert_eq!(response.message.text_content(), "in time");
+
+    let server = TestServer::scripted([
+        Reply::text("late").delayed(2.0),
+        Reply::text("late").delayed(2.0),
+    ]);
+    let mut client = OpenAiClient::new(EndpointConfig {
+        base_url: server.base_url().to_owned(),
+        ..endpoint
+    })
+    .expect("no key needed");
+    let error = client
+        .complete(&ChatRequest::new(vec![Message::user("hi")]))
+        .expect_err("both attempts time out");
+    assert!(
+        matches!(error, ProviderError::Timeout { attempts: 2, .. }),
+        "{error:?}"
+    );
+}
+
+#[test]
+fn unauthorized_names_url_model_and_variable_but_never_the_key() {
+    // The server echoes the key back, as some real servers do in part.
+    let server = TestServer::with_handler(|request| {
+        Reply::status(
+            401,
+            format!(
+                "invalid key {}",
+                request.header("authorization").unwrap_or_default()
+            ),
+        )
+    });
+    let mut client = client_with_key(server.endpoint("gpt-4.1"));
+    let error = client
+        .complete(&pick_request())
+        .expect_err("the key is refused");
+    let message = error.to_string();
+    assert!(matches!(
+        error,
+        ProviderError::Unauthorized { status: 401, .. }
+    ));
+    assert!(message.contains(server.base_url()), "{message}");
+    assert!(message.contains("gpt-4.1"), "{message}");
+    assert!(message.contains(KEY_VAR), "{message}");
+    assert!(!message.contains(SECRET), "{message}");
+    assert!(!format!("{error:?}").contains(SECRET));
+    assert!(!format!("{client:?}").contains(SECRET));
+    assert_eq!(server.received().len(), 1, "401 is not retried");
+}
+
+#[test]
+fn unknown_model_is_reported_as_not_found() {
+    let server = TestServer::scripted([
+        Reply::status(
+            404,
+            r#"{"error":{"message":"The model `gpt-9` does not exist"}}"#,
+        ),
+        Reply::status(
+            400,
+            r#"{"error":"model 'gpt-9' not found, try pulling it first"}"#,
+        ),
+    ]);
+    let mut client = OpenAiClient::new(server.endpoint("gpt-9")).expect("no key needed");
+    let request = ChatRequest::new(vec![Message::user("hi")]);
+    for _ in 0..2 {
+        let error = client.complete(&request).expect_err("unknown model");
+        assert!(matches!(error, ProviderError::NotFound { .. }), "{error:?}");
+        assert!(error.to_string().contains("gpt-9"), "{error}");
+    }
+}
+
+#[test]
+fn a_body_that_is_not_a_completion_is_an_invalid_response() {
+    let server = TestServer::scripted([Reply::RawBody("<html>proxy error</html>".into())]);
+    let mut client = OpenAiClient::new(server.endpoint("m")).expect("no key needed");
+    let error = client
+        .complete(&ChatRequest::new(vec![Message::user("hi")]))
+        .expect_err("not JSON");
+    assert!(
+        matches!(error, ProviderError::InvalidResponse { .. }),
+        "{error:?}"
+    );
+    assert!(error.to_string().contains("proxy error"), "{error}");
+}
+
+#[test]
+fn a_refused_connection_is_retried_then_reported() {
+    // Bind a port, then free it: nothing listens there.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|listener| listener.local_addr())
+        .expect("a free port")
+        .port();
+    let endpoint = EndpointConfig {
+        timeout_secs: 2.0,
+        max_retries: 1,
+        initial_backoff_secs: 0.01,
+        ..EndpointConfig::new(format!("http://127.0.0.1:{port}/v1"), "m")
+    };
+    let mut client = OpenAiClient::new(endpoint).expect("no key needed");
+    let error = client
+        .complete(&ChatRequest::new(vec![Message::user("hi")]))
+        .expect_err("nobody listens");
+    assert!(
+        matches!(error, ProviderError::Connection { attempts: 2, .. }),
+        "{error:?}"
+    );
+}
+
+#[test]
+fn images_travel_as_png_data_urls() {
+    let server = TestServer::scripted([Reply::text("a red cube")]);
+    let mut client = OpenAiClient::new(server.endpoint("qwen2.5-vl")).expect("no key needed");
+    let png = vec![0x89, b'P', b'N', b'G', 13, 10];
+    client
+        .complete(&ChatRequest::new(vec![Message::user_with_image(
+            "What is this?",
+            png.clone(),
+        )]))
+        .expect("answers");
+    let received = &server.received()[0];
+    assert!(received.body.contains("data:image/png;base64,iVBORw0K"));
+    let sent = received.chat.as_ref().expect("parsed");
+    assert_eq!(
+        sent.messages[0].content[1],
+        graspgraph_providers::ContentPart::ImagePng(png)
+    );
+}
+
+#[test]
+fn recorded_http_exchanges_keep_the_key_out_and_replay_identically() {
+    let server = TestServer::scripted([
+        Reply::tool_call("pick_object", r#"{"object_name":"cup"}"#),
+        Reply::status(401, format!("bad key {SECRET}")),
+    ]);
+    let folder = tempfile::tempdir().expect("temp dir");
+    let path = folder.path().join("transcript.jsonl");
+    let usage = UsageTotals::new();
+    let writer = TranscriptWriter::append(&path).expect("creates");
+    let mut model = Recorded::new(
+        client_with_key(server.endpoint("gpt-4.1")),
+        "interaction",
+        Some(writer),
+        usage.clone(),
+    );
+    let first = model.complete(&pick_request()).expect("answers");
+    model
+        .complete(&pick_request())
+        .expect_err("the second exchange is refused");
+
+    let text = std::fs::read_to_string(&path).expect("written");
+    assert_eq!(text.lines().count(), 2);
+    assert!(!text.contains(SECRET), "the key leaked into the transcript");
+    assert!(text.contains("HTTP 401"));
+    let totals = usage.snapshot();
+    assert_eq!(totals["interaction"].calls, 2);
+    assert_eq!(totals["interaction"].errors, 1);
+
+    let mut replay = ReplayModel::open(&path, Some("interaction")).expect("reads");
+    assert_eq!(replay.complete(&pick_request()).expect("recorded"), first);
+    let error = replay
+        .complete(&pick_request())
+        .expect_err("the recorded error");
+    assert!(error.to_string().contains("HTTP 401"), "{error}");
+}
+
+#[test]
+fn logs_at_trace_level_never_contain_the_key() {
+    use std::sync::{Arc, Mutex};
+
+    #[derive(Clone, Default)]
+    struct Capture(Arc<Mutex<Vec<u8>>>);
+    impl std::io::Write for Capture {
+        fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
+            self.0
+                .lock()
+                .expect("not poisoned")
+                .extend_from_slice(bytes);
+            Ok(bytes.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    let capture = Capture::default();
+    let writer = capture.clone();
+    let subscriber = tracing_subscriber::fmt()
+        .with_max_level(tracing::Level::TRACE)
+        .with_writer(move || writer.clone())
+        .finish();
+    let server = TestServer::scripted([Reply::status(500, "boom"), Reply::text("ok")]);
+    tracing::subscriber::with_default(subscriber, || {
+        let mut client = client_with_key(server.endpoint("m"));
+        client
+            .complete(&ChatRequest::new(vec![Message::user("hi")]))
+            .expect("answers after a retry");
+    });
+    let logged =
+        String::from_utf8(capture.0.lock().expect("not poisoned").clone()).expect("utf-8 logs");
+    assert!(logged.contains("retrying"), "the retry is logged: {logged}");
+    assert!(!logged.contains(SECRET), "{logged}");
+}
