@@ -16,8 +16,16 @@
 
 pub mod parse;
 pub mod plan;
+pub mod symbolic;
+#[cfg(test)]
+mod test_support;
 pub mod tools;
+pub mod verify;
+pub mod violation;
 
 pub use parse::{PlanParseError, parse_plan};
 pub use plan::{PlaceholderError, Plan, Step, resolve_placeholders, step_references};
+pub use symbolic::{CoordinateSource, Effects, Localisation, StepValue, SymbolicState};
 pub use tools::{ToolName, ToolSet, UnknownTool};
+pub use verify::{VerifyReport, verify};
+pub use violation::{Violation, ViolationList};

@@ -10,6 +10,7 @@
 //! of our own: serde_json is strict by design and the relaxed-JSON crates do not read Python-style
 //! call arguments, which the line format needs anyway.
 
+use graspgraph_types::ToolCall;
 use serde_json::{Map, Value};
 
 use crate::plan::{Plan, Step};
@@ -89,6 +90,45 @@ pub fn parse_plan(text: &str) -> Result<Plan, PlanParseError> {
         None => Err(best_error.unwrap_or_else(|| PlanParseError::NoPlan {
             excerpt: text.chars().take(80).collect(),
         })),
+    }
+}
+
+impl Plan {
+    /// A plan of these tool calls, e.g. a scenario's reference plan.
+    ///
+    /// # Errors
+    /// [`PlanParseError::UnknownTool`] for a name that is no tool, [`PlanParseError::BadStep`] for
+    /// arguments that are not a JSON object, [`PlanParseError::NoSteps`] for no calls.
+    pub fn from_tool_calls(calls: &[ToolCall]) -> Result<Plan, PlanParseError> {
+        if calls.is_empty() {
+            return Err(PlanParseError::NoSteps);
+        }
+        calls
+            .iter()
+            .enumerate()
+            .map(|(index, call)| {
+                let step = index + 1;
+                let tool: ToolName = call
+                    .name
+                    .parse()
+                    .map_err(|source| PlanParseError::UnknownTool { step, source })?;
+                match &call.arguments {
+                    Value::Object(arguments) => Ok(Step {
+                        tool,
+                        arguments: arguments.clone(),
+                        why: None,
+                    }),
+                    Value::Null => Ok(Step::new(tool, Value::Null)),
+                    other => Err(PlanParseError::BadStep {
+                        step,
+                        reason: format!(
+                            "the arguments of {tool} must be a JSON object, found {other}"
+                        ),
+                    }),
+                }
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .map(Plan::new)
     }
 }
 
@@ -713,6 +753,22 @@ mod tests {
         assert!(matches!(
             parse_plan(&deep),
             Err(PlanParseError::BadStep { .. })
+        ));
+    }
+
+    #[test]
+    fn reference_plans_come_as_tool_calls() {
+        let calls = vec![
+            ToolCall::new("pick_object", json!({"object_name": "disc_1"})),
+            ToolCall::new("place_object", json!({"place_position_name": "base_3"})),
+        ];
+        let plan = Plan::from_tool_calls(&calls).expect("known tools");
+        assert_eq!(plan.steps[1].tool, ToolName::PlaceObject);
+        assert_eq!(plan.steps[0].to_tool_call(), calls[0]);
+        let bad = [ToolCall::new("pick_object", json!(["disc_1"]))];
+        assert!(matches!(
+            Plan::from_tool_calls(&bad),
+            Err(PlanParseError::BadStep { step: 1, .. })
         ));
     }
 

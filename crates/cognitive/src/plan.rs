@@ -148,17 +148,20 @@ impl Plan {
     }
 }
 
-/// A placeholder found in a string: where it is and which step it names.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct PlaceholderSpan {
-    start: usize,
-    end: usize,
-    step: usize,
+/// A placeholder found in a string: where it is, which step it names, and the field path after
+/// the step (`tag_3` in `{{step_7.tag_3}}`; empty for the whole result).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) struct PlaceholderSpan {
+    pub(crate) start: usize,
+    pub(crate) end: usize,
+    pub(crate) step: usize,
+    pub(crate) path: Vec<String>,
 }
 
-/// Finds `{{step_N}}` placeholders in `text`. Tolerated spellings: `{{ step_2 }}`, `{{step 2}}`,
-/// `{{step-2}}`, `{{step2}}`, any case. Step 0 is kept (and refused later as out of range).
-fn placeholder_spans(text: &str) -> Vec<PlaceholderSpan> {
+/// Finds `{{step_N}}` and `{{step_N.field}}` placeholders in `text`. Tolerated spellings:
+/// `{{ step_2 }}`, `{{step 2}}`, `{{step-2}}`, `{{step2}}`, any case. Step 0 is kept (and refused
+/// later as out of range).
+pub(crate) fn placeholder_spans(text: &str) -> Vec<PlaceholderSpan> {
     let mut spans = Vec::new();
     let mut from = 0;
     while let Some(offset) = text[from..].find("{{") {
@@ -167,21 +170,47 @@ fn placeholder_spans(text: &str) -> Vec<PlaceholderSpan> {
             break;
         };
         let end = start + close + 2;
-        let inner = text[start + 2..end - 2].trim().to_ascii_lowercase();
-        let number = inner
-            .strip_prefix("step")
-            .map(|rest| rest.trim_start_matches(['_', '-', ' ']))
-            .filter(|digits| !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit()))
-            .and_then(|digits| digits.parse::<usize>().ok());
-        match number {
-            Some(step) => {
-                spans.push(PlaceholderSpan { start, end, step });
+        match parse_placeholder(&text[start + 2..end - 2]) {
+            Some((step, path)) => {
+                spans.push(PlaceholderSpan {
+                    start,
+                    end,
+                    step,
+                    path,
+                });
                 from = end;
             }
             None => from = start + 2,
         }
     }
     spans
+}
+
+/// `step_7.tag_3` → `(7, ["tag_3"])`.
+fn parse_placeholder(inner: &str) -> Option<(usize, Vec<String>)> {
+    let inner = inner.trim();
+    let rest = inner
+        .get(..4)
+        .filter(|head| head.eq_ignore_ascii_case("step"))
+        .map(|_| inner[4..].trim_start_matches(['_', '-', ' ']))?;
+    let digits = rest.bytes().take_while(u8::is_ascii_digit).count();
+    let step = rest[..digits].parse::<usize>().ok()?;
+    let path = &rest[digits..];
+    if path.is_empty() {
+        return Some((step, Vec::new()));
+    }
+    let fields: Vec<String> = path
+        .strip_prefix('.')?
+        .split('.')
+        .map(str::to_owned)
+        .collect();
+    let valid = |field: &String| {
+        !field.is_empty()
+            && field
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+    };
+    fields.iter().all(valid).then_some((step, fields))
 }
 
 fn collect_references(value: &Value, out: &mut Vec<usize>) {
@@ -220,6 +249,20 @@ pub enum PlaceholderError {
         /// How many steps have results.
         available: usize,
     },
+    /// The placeholder names a field the step's result does not have.
+    #[error(
+        "`{placeholder}` asks for the field `{field}`, which the result of step {step} does not have; its result is {result}"
+    )]
+    NoSuchField {
+        /// The placeholder as written.
+        placeholder: String,
+        /// The step named.
+        step: usize,
+        /// The missing field.
+        field: String,
+        /// The step's result, as compact JSON.
+        result: String,
+    },
 }
 
 /// Fills in every `{{step_N}}` placeholder of `value` from `results`, where `results[i]` is the
@@ -248,26 +291,42 @@ pub fn resolve_placeholders(value: &Value, results: &[Value]) -> Result<Value, P
 
 fn resolve_text(text: &str, results: &[Value]) -> Result<Value, PlaceholderError> {
     let spans = placeholder_spans(text);
-    let lookup = |step: usize| {
-        step.checked_sub(1)
+    let lookup = |span: &PlaceholderSpan| -> Result<Value, PlaceholderError> {
+        let mut value = span
+            .step
+            .checked_sub(1)
             .and_then(|index| results.get(index))
             .ok_or(PlaceholderError::NotYetAvailable {
-                step,
+                step: span.step,
                 available: results.len(),
-            })
+            })?;
+        for field in &span.path {
+            let next = match value {
+                Value::Object(map) => map.get(field),
+                Value::Array(items) => field.parse::<usize>().ok().and_then(|i| items.get(i)),
+                _ => None,
+            };
+            value = next.ok_or_else(|| PlaceholderError::NoSuchField {
+                placeholder: text[span.start..span.end].to_owned(),
+                step: span.step,
+                field: field.clone(),
+                result: value.to_string(),
+            })?;
+        }
+        Ok(value.clone())
     };
     if let [only] = spans.as_slice()
         && text[..only.start].trim().is_empty()
         && text[only.end..].trim().is_empty()
     {
-        return lookup(only.step).cloned();
+        return lookup(only);
     }
     let mut out = String::with_capacity(text.len());
     let mut from = 0;
     for span in &spans {
         out.push_str(&text[from..span.start]);
-        match lookup(span.step)? {
-            Value::String(s) => out.push_str(s),
+        match lookup(span)? {
+            Value::String(s) => out.push_str(&s),
             other => out.push_str(&other.to_string()),
         }
         from = span.end;
@@ -324,9 +383,30 @@ mod tests {
     }
 
     #[test]
+    fn a_placeholder_may_pick_a_field_of_the_result() {
+        let tags = json!({"tag_3": [0.1, 0.2, 0.03], "tag_4": [0.3, 0.2, 0.03]});
+        let results = vec![json!("ok"), tags];
+        assert_eq!(
+            resolve_placeholders(&json!("{{step_2.tag_4}}"), &results),
+            Ok(json!([0.3, 0.2, 0.03]))
+        );
+        assert_eq!(
+            resolve_placeholders(&json!("{{step_2.tag_4.1}}"), &results),
+            Ok(json!(0.2))
+        );
+        let missing =
+            resolve_placeholders(&json!("{{step_2.tag_9}}"), &results).expect_err("no tag 9");
+        assert!(
+            matches!(missing, PlaceholderError::NoSuchField { step: 2, ref field, .. } if field == "tag_9")
+        );
+        assert!(missing.to_string().contains("tag_3"));
+        assert_eq!(step_references(&json!("{{step_7.tag_3}}")), vec![7]);
+    }
+
+    #[test]
     fn text_that_only_looks_like_a_placeholder_is_left_alone() {
         let results = vec![json!(1)];
-        let value = json!("{{not a step}} and {{stepx}} {{");
+        let value = json!("{{not a step}} and {{stepx}} {{step_1.}} {{");
         assert_eq!(resolve_placeholders(&value, &results), Ok(value.clone()));
         assert!(step_references(&value).is_empty());
     }
