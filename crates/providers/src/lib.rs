@@ -16,6 +16,7 @@
 //! ```
 
 pub mod chat;
+mod config;
 mod error;
 #[cfg(feature = "local")]
 mod local;
@@ -30,9 +31,10 @@ pub use chat::{
     ChatRequest, ChatResponse, ContentPart, Message, ResponseFormat, Role, ToolCallRequest,
     ToolChoice, ToolSpec, Usage,
 };
+pub use config::{LocalModelConfig, ModelConfig};
 pub use error::ProviderError;
 #[cfg(feature = "local")]
-pub use local::{LocalModel, LocalModelConfig};
+pub use local::LocalModel;
 pub use model_path::{
     DEFAULT_MODEL_BYTES, DEFAULT_MODEL_RELATIVE_PATH, MODEL_ENV_VAR, default_model_path,
 };
