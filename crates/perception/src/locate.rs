@@ -6,11 +6,13 @@
 //! most positive votes. When several targets claim one cluster (objects touching each other),
 //! each voxel goes to the target whose boxes it fell in most often.
 //!
-//! The position of a matched object is the centre of its voxels' bounding box in the base frame,
-//! with the bottom taken down to the table plane when the object stands on it. A camera never sees
-//! an object's underside, so the plain mean of the visible points lies above the true centroid by
-//! up to half the object's height; the box centre does not have that bias for the upright
-//! primitive shapes of a tabletop (spheres, cylinders, boxes, containers).
+//! A camera never sees an object's underside, and a few vantage points rarely see all of its sides,
+//! so the plain mean of the visible points is biased towards the cameras (by up to half the
+//! object's size). The position of a matched object is therefore fitted to its shape: a sphere
+//! (fruit, balls) or an upright cylinder (cans, discs, round boxes) fitted by linear least squares
+//! to the visible surface when either explains it to within a few percent of its radius, and
+//! otherwise the centre of the voxels' bounding box, with the bottom taken down to the table plane
+//! when the object stands on it.
 
 use crate::cloud::FusedCloud;
 use crate::geometry::project;
@@ -125,13 +127,114 @@ pub fn locate(
                 continue;
             }
             located[target] = Some(Located {
-                position: box_centre(fused, &members),
+                position: centroid_estimate(fused, &members),
                 voxels: members.len(),
                 views: voted_views[target].clone(),
             });
         }
     }
     located
+}
+
+/// A fit accepts a shape whose RMS residual is below this fraction of its radius (or the floor).
+const FIT_TOLERANCE: f64 = 0.04;
+/// Smallest RMS residual accepted whatever the radius, metres.
+const FIT_FLOOR_M: f64 = 0.0005;
+
+/// The object's centroid from its voxels: sphere fit, upright-cylinder fit, else bounding box.
+fn centroid_estimate(fused: &FusedCloud, members: &[usize]) -> [f64; 3] {
+    let points: Vec<[f64; 3]> = members.iter().map(|&j| fused.voxels[j].centroid).collect();
+    let bbox = box_centre(fused, members);
+    let (lo_z, hi_z) = points
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p[2]), hi.max(p[2]))
+        });
+    let accept = |rms: f64, radius: f64| rms < (FIT_TOLERANCE * radius).max(FIT_FLOOR_M);
+    if let Some((centre, radius, rms)) = fit_sphere(&points)
+        && accept(rms, radius)
+        && centre[2] - radius < lo_z + 0.01
+        && centre[2] + radius > hi_z - 0.01
+    {
+        return centre;
+    }
+    // The side wall of an upright cylinder: voxels below the top cap.
+    let side: Vec<[f64; 3]> = points
+        .iter()
+        .copied()
+        .filter(|p| p[2] < hi_z - 0.006)
+        .collect();
+    if let Some(([x, y], radius, rms)) = fit_circle(&side)
+        && accept(rms, radius)
+    {
+        return [x, y, bbox[2]];
+    }
+    bbox
+}
+
+/// Least-squares sphere through points: centre, radius, RMS radial residual.
+fn fit_sphere(points: &[[f64; 3]]) -> Option<([f64; 3], f64, f64)> {
+    if points.len() < 10 {
+        return None;
+    }
+    // |p|² = 2a·p + d, linear in (a, d); solved on coordinates relative to the mean.
+    let n = points.len() as f64;
+    let mean = points.iter().fold([0.0; 3], |m, p| {
+        [m[0] + p[0] / n, m[1] + p[1] / n, m[2] + p[2] / n]
+    });
+    let mut ata = nalgebra::Matrix4::<f64>::zeros();
+    let mut atb = nalgebra::Vector4::<f64>::zeros();
+    for p in points {
+        let q = [p[0] - mean[0], p[1] - mean[1], p[2] - mean[2]];
+        let row = nalgebra::Vector4::new(2.0 * q[0], 2.0 * q[1], 2.0 * q[2], 1.0);
+        ata += row * row.transpose();
+        atb += row * (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]);
+    }
+    let x = ata.lu().solve(&atb)?;
+    let radius = (x[3] + x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+    let centre = [x[0] + mean[0], x[1] + mean[1], x[2] + mean[2]];
+    let rms = (points
+        .iter()
+        .map(|p| {
+            let d = ((p[0] - centre[0]).powi(2)
+                + (p[1] - centre[1]).powi(2)
+                + (p[2] - centre[2]).powi(2))
+            .sqrt();
+            (d - radius).powi(2)
+        })
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    radius.is_finite().then_some((centre, radius, rms))
+}
+
+/// Least-squares circle through the points' (x, y): centre, radius, RMS radial residual.
+fn fit_circle(points: &[[f64; 3]]) -> Option<([f64; 2], f64, f64)> {
+    if points.len() < 10 {
+        return None;
+    }
+    let n = points.len() as f64;
+    let mean = points
+        .iter()
+        .fold([0.0; 2], |m, p| [m[0] + p[0] / n, m[1] + p[1] / n]);
+    let mut ata = nalgebra::Matrix3::<f64>::zeros();
+    let mut atb = nalgebra::Vector3::<f64>::zeros();
+    for p in points {
+        let q = [p[0] - mean[0], p[1] - mean[1]];
+        let row = nalgebra::Vector3::new(2.0 * q[0], 2.0 * q[1], 1.0);
+        ata += row * row.transpose();
+        atb += row * (q[0] * q[0] + q[1] * q[1]);
+    }
+    let x = ata.lu().solve(&atb)?;
+    let radius = (x[2] + x[0] * x[0] + x[1] * x[1]).sqrt();
+    let centre = [x[0] + mean[0], x[1] + mean[1]];
+    let rms = (points
+        .iter()
+        .map(|p| ((p[0] - centre[0]).hypot(p[1] - centre[1]) - radius).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    radius.is_finite().then_some((centre, radius, rms))
 }
 
 /// Centre of the members' bounding box, bottom extended to the table when standing on it.

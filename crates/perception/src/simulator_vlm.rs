@@ -23,8 +23,9 @@
 //! - visual questions about presence ("is there…", "do you see…"), count ("how many…") and colour
 //!   ("what colour is…"); anything else gets "I cannot tell.".
 
+use crate::geometry::pixel_to_ray;
 use crate::vlm::{ModelProfile, Vlm, VlmError, VlmQuery};
-use graspgraph_types::{Frame, GroundTruthSegmentation};
+use graspgraph_types::{Frame, GroundTruthSegmentation, Point3};
 use regex::Regex;
 use std::collections::HashMap;
 use std::sync::LazyLock;
@@ -393,6 +394,7 @@ impl<'a> FreeGrid<'a> {
         let rows = h.div_ceil(step) as usize;
         let mut cells = Vec::with_capacity(cols * rows);
         let mut depth = Vec::with_capacity(cols * rows);
+        let mut heights = Vec::with_capacity(cols * rows);
         for r in 0..rows as u32 {
             for c in 0..cols as u32 {
                 let (u, v) = ((c * step).min(w - 1), (r * step).min(h - 1));
@@ -404,8 +406,25 @@ impl<'a> FreeGrid<'a> {
                         l.body.as_str()
                     }
                 });
+                let d = frame.depth.get(u, v).unwrap_or(0.0);
+                let (x, y) = pixel_to_ray(&frame.intrinsics, f64::from(u), f64::from(v));
+                let d64 = f64::from(d);
+                let z = (frame.base_from_camera * Point3::new(x * d64, y * d64, d64)).z;
                 cells.push(body);
-                depth.push(frame.depth.get(u, v).unwrap_or(0.0));
+                depth.push(d);
+                heights.push((id == 0 && d > 0.0).then_some(z));
+            }
+        }
+        // Unlabelled pixels are the table when they lie at the height most of them share (the
+        // floor past the table's edge lies far lower).
+        let mut background: Vec<f64> = heights.iter().flatten().copied().collect();
+        if !background.is_empty() {
+            let mid = background.len() / 2;
+            let (_, &mut table_z, _) = background.select_nth_unstable_by(mid, f64::total_cmp);
+            for (cell, z) in cells.iter_mut().zip(&heights) {
+                if z.is_some_and(|z| (z - table_z).abs() < 0.02) {
+                    *cell = Some(TABLE);
+                }
             }
         }
         Self {
@@ -543,7 +562,6 @@ mod tests {
     use crate::geometry::lift_pixel;
     use crate::parse::{parse_boxes, parse_point, parse_presence};
     use crate::synth::{SynthObject, SynthScene};
-    use graspgraph_types::Point3;
 
     fn scene() -> SynthScene {
         SynthScene::table_with(
