@@ -85,7 +85,7 @@ pub enum Localisation {
     Fresh(CoordinateSource),
     /// The node moved after it was last localised.
     Stale {
-        /// The step that moved it.
+        /// The step that moved it (0: before the plan).
         moved_at_step: usize,
     },
 }
@@ -218,6 +218,27 @@ impl SymbolicState {
             added: BTreeSet::new(),
             results: Vec::new(),
         }
+    }
+
+    /// The same state with these nodes' coordinates out of date, as after moves before the plan
+    /// (for a re-plan in the middle of a task). Unknown names are ignored.
+    pub fn with_stale<'a>(mut self, names: impl IntoIterator<Item = &'a str>) -> Self {
+        for name in names {
+            if let Some(localisation) = self.localisation.get_mut(name) {
+                *localisation = Localisation::Stale { moved_at_step: 0 };
+            }
+        }
+        self
+    }
+
+    /// The same state with `object` in the gripper (for a re-plan while holding it). An unknown
+    /// name leaves the state as it is.
+    pub fn with_holding(mut self, object: &str) -> Self {
+        if self.graph.contains_node(object) {
+            self.resting_on.remove(object);
+            self.hand = Some(object.to_owned());
+        }
+        self
     }
 
     /// The scene graph as the tools have left it.

@@ -24,7 +24,9 @@ use crate::violation::{Violation, ViolationList};
 pub struct VerifyReport {
     /// Every broken precondition or rule, with its 1-based step, in plan order.
     pub violations: Vec<(usize, Violation)>,
-    /// Whether the goal holds symbolically after the plan; `None` when no goal was given.
+    /// Whether the goal holds symbolically in the state the plan leaves, steps with violations
+    /// taken as if they had worked; `None` when no goal was given. Planning Feasibility is
+    /// [`VerifyReport::planning_feasible`], which also needs no violations.
     pub goal_reached_symbolically: Option<bool>,
     /// The state the plan leaves (steps with violations applied as if they had worked).
     pub final_state: SymbolicState,

@@ -150,12 +150,13 @@ pub enum Violation {
     },
     /// A node that moved since it was last localised.
     #[error(
-        "`{node}` was moved at step {moved_at_step} and not localised since, so its coordinates are out of date and {tool} would go to where it was; update its coordinates (scan it, or write a new point query's or AprilTag result into them) first"
+        "`{node}` was moved {} and not localised since, so its coordinates are out of date and {tool} would go to where it was; update its coordinates (scan it, or write a new point query's or AprilTag result into them) first",
+        moved_when(*.moved_at_step)
     )]
     StaleCoordinates {
         /// The node.
         node: String,
-        /// The step that moved it.
+        /// The step that moved it (0: before the plan).
         moved_at_step: usize,
         /// The tool that needed them.
         tool: ToolName,
@@ -254,6 +255,13 @@ pub enum Violation {
         /// The held object.
         holding: String,
     },
+}
+
+fn moved_when(step: usize) -> String {
+    match step {
+        0 => "before this plan".to_owned(),
+        step => format!("at step {step}"),
+    }
 }
 
 fn list(tools: &[ToolName]) -> String {
