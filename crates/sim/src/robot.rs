@@ -1,0 +1,317 @@
+//! The simulated robot: a UR10e (the execution layer's [`RobotModel`]) with an RG6 gripper and a
+//! wrist camera, acting on a [`World`]. Implements [`Robot`] and [`WristCamera`].
+//!
+//! `execute` refuses a trajectory that is malformed, does not start at the current joint state or
+//! breaks a position or velocity limit, before moving. While the arm moves, every body its links,
+//! its gripper or the held body sweep through is pushed aside or knocked over. `capture` renders
+//! the world from the camera's pose; a held body hangs in front of the lens and shows in the image.
+
+use crate::geometry::Capsule;
+use crate::render::{self, RenderOptions};
+use crate::world::{Gripper, World};
+use graspgraph_execution::{DOF, JointVector, RobotModel, top_down};
+use graspgraph_types::{
+    CameraMount, Frame, GraspFailure, GraspReport, Intrinsics, Isometry3, PlanningScene,
+    ReleaseReport, Robot, RobotError, SensorError, Trajectory, Vector3, WristCamera,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Largest joint step between the arm poses at which sweeps are checked, radians.
+const SWEEP_STEP_RAD: f64 = 0.01;
+/// How far a trajectory may start from the current state, radians.
+const START_TOLERANCE_RAD: f64 = 1e-3;
+/// Slack on velocity limits for rounding in the time parameterisation.
+const VELOCITY_SLACK: f64 = 1.05;
+
+/// The wrist camera's default mounting: beside the gripper on the flange, 75 mm off the tool
+/// axis and 60 mm out from the flange plate, looking along the tool axis.
+pub fn default_flange_from_camera() -> Isometry3 {
+    Isometry3::translation(0.075, 0.0, 0.06)
+}
+
+/// The simulated UR10e with its gripper, camera and world.
+#[derive(Debug, Clone)]
+pub struct SimRobot {
+    world: World,
+    model: RobotModel,
+    joints: JointVector,
+    mount: CameraMount,
+    gripper: Gripper,
+    slip_probability: f64,
+    render_options: RenderOptions,
+    rng: ChaCha8Rng,
+    captures: u64,
+}
+
+impl SimRobot {
+    /// A robot over `world` in its ready pose (tool pointing down 0.5 m above the table's centre),
+    /// with the small camera preset, no slip, and randomness from `seed`.
+    pub fn new(world: World, seed: u64) -> Self {
+        let model = RobotModel::ur10e();
+        let table = world.table();
+        let ready = Isometry3::from_parts(
+            Vector3::new(table.centre_xy[0], table.centre_xy[1], table.height_m + 0.5).into(),
+            top_down(0.0),
+        );
+        let seed_joints = [0.0, -1.2, 1.6, -1.97, -1.57, 0.0];
+        let joints = model
+            .ik_solutions(&ready, &seed_joints)
+            .into_iter()
+            .next()
+            .unwrap_or(seed_joints);
+        Self {
+            world,
+            model,
+            joints,
+            mount: CameraMount {
+                flange_from_camera: default_flange_from_camera(),
+                intrinsics: Intrinsics::small(),
+            },
+            gripper: Gripper::default(),
+            slip_probability: 0.0,
+            render_options: RenderOptions {
+                seed,
+                ..RenderOptions::default()
+            },
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            captures: 0,
+        }
+    }
+
+    /// Uses the given camera intrinsics (e.g. [`Intrinsics::zivid2`]).
+    pub fn with_intrinsics(mut self, intrinsics: Intrinsics) -> Self {
+        self.mount.intrinsics = intrinsics;
+        self
+    }
+
+    /// Makes each grasp slip out with this probability (seeded), for fault tests.
+    pub fn with_slip_probability(mut self, probability: f64) -> Self {
+        self.slip_probability = probability.clamp(0.0, 1.0);
+        self
+    }
+
+    /// Uses these depth-noise settings (the seed is kept from [`SimRobot::new`] unless set here).
+    pub fn with_render_options(mut self, options: RenderOptions) -> Self {
+        self.render_options = options;
+        self
+    }
+
+    /// Puts the arm at `joints` without moving through the world (initial setup only).
+    pub fn with_joints(mut self, joints: JointVector) -> Self {
+        self.joints = joints;
+        self
+    }
+
+    /// The world, for ground-truth queries.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The arm's model (kinematics, limits).
+    pub fn model(&self) -> &RobotModel {
+        &self.model
+    }
+
+    /// Current TCP pose in the base frame.
+    pub fn base_from_tool(&self) -> Isometry3 {
+        self.model.base_from_tool(&self.joints)
+    }
+
+    /// Current camera pose in the base frame.
+    pub fn base_from_camera(&self) -> Isometry3 {
+        self.model.base_from_flange(&self.joints) * self.mount.flange_from_camera
+    }
+
+    fn check(&self, trajectory: &Trajectory) -> Result<(), RobotError> {
+        let first = trajectory
+            .points
+            .first()
+            .ok_or_else(|| RobotError::Malformed("the trajectory has no points".to_string()))?;
+        if first.positions.len() == DOF {
+            let distance = first
+                .positions
+                .iter()
+                .zip(&self.joints)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            if distance > START_TOLERANCE_RAD {
+                return Err(RobotError::StartMismatch {
+                    distance_rad: distance,
+                });
+            }
+        }
+        let mut previous: Option<&graspgraph_types::TrajectoryPoint> = None;
+        for (k, p) in trajectory.points.iter().enumerate() {
+            if p.positions.len() != DOF || (!p.velocities.is_empty() && p.velocities.len() != DOF) {
+                return Err(RobotError::Malformed(format!(
+                    "point {k} has {} positions and {} velocities; the UR10e has {DOF} joints",
+                    p.positions.len(),
+                    p.velocities.len()
+                )));
+            }
+            if !p.time_from_start_s.is_finite()
+                || p.positions
+                    .iter()
+                    .chain(&p.velocities)
+                    .any(|v| !v.is_finite())
+            {
+                return Err(RobotError::Malformed(format!(
+                    "point {k} holds a non-finite value"
+                )));
+            }
+            for (i, joint) in self.model.joints.iter().enumerate() {
+                let q = p.positions[i];
+                if q < joint.lower_rad - 1e-9 || q > joint.upper_rad + 1e-9 {
+                    return Err(RobotError::LimitViolation {
+                        joint: i,
+                        detail: format!(
+                            "position {q:.4} rad at point {k} is outside [{:.4}, {:.4}]",
+                            joint.lower_rad, joint.upper_rad
+                        ),
+                    });
+                }
+                let limit = self.model.velocity_limit(i) * VELOCITY_SLACK;
+                if let Some(&v) = p.velocities.get(i)
+                    && v.abs() > limit
+                {
+                    return Err(RobotError::LimitViolation {
+                        joint: i,
+                        detail: format!(
+                            "velocity {v:.4} rad/s at point {k} exceeds {limit:.4} rad/s"
+                        ),
+                    });
+                }
+            }
+            if let Some(prev) = previous {
+                let dt = p.time_from_start_s - prev.time_from_start_s;
+                if dt <= 0.0 {
+                    return Err(RobotError::Malformed(format!(
+                        "time does not increase at point {k}"
+                    )));
+                }
+                for i in 0..DOF {
+                    let v = (p.positions[i] - prev.positions[i]).abs() / dt;
+                    let limit = self.model.velocity_limit(i) * VELOCITY_SLACK + 1e-6;
+                    if v > limit {
+                        return Err(RobotError::LimitViolation {
+                            joint: i,
+                            detail: format!(
+                                "moving {v:.4} rad/s between points {} and {k} exceeds {limit:.4} rad/s",
+                                k - 1
+                            ),
+                        });
+                    }
+                }
+            }
+            previous = Some(p);
+        }
+        Ok(())
+    }
+
+    /// Moves the arm to `q`, carrying the held body and sweeping bodies out of the way.
+    fn step_to(&mut self, q: JointVector) {
+        self.joints = q;
+        let tool = self.base_from_tool();
+        self.world.carry(&tool);
+        let gripper_link = self.model.link_index("gripper");
+        let (mut arm, mut gripper) = (Vec::new(), Vec::new());
+        for c in self.model.link_capsules(&q) {
+            let capsule = Capsule {
+                a: c.a,
+                b: c.b,
+                radius: c.radius,
+            };
+            if Some(c.link) == gripper_link {
+                gripper.push(capsule);
+            } else {
+                arm.push(capsule);
+            }
+        }
+        let tcp = tool.translation.vector;
+        self.world.sweep(&arm, &gripper, [tcp.x, tcp.y]);
+    }
+}
+
+impl Robot for SimRobot {
+    fn joint_positions(&self) -> Vec<f64> {
+        self.joints.to_vec()
+    }
+
+    fn execute(&mut self, trajectory: &Trajectory) -> Result<(), RobotError> {
+        self.check(trajectory)?;
+        let mut current = self.joints;
+        for p in &trajectory.points {
+            let mut target = [0.0; DOF];
+            target.copy_from_slice(&p.positions);
+            let span = (0..DOF)
+                .map(|i| (target[i] - current[i]).abs())
+                .fold(0.0, f64::max);
+            let steps = ((span / SWEEP_STEP_RAD).ceil() as usize).max(1);
+            for s in 1..=steps {
+                let f = s as f64 / steps as f64;
+                let mut q = [0.0; DOF];
+                for i in 0..DOF {
+                    q[i] = current[i] + (target[i] - current[i]) * f;
+                }
+                self.step_to(q);
+            }
+            current = target;
+        }
+        Ok(())
+    }
+
+    fn close_gripper(&mut self) -> Result<GraspReport, RobotError> {
+        if let Some(held) = self.world.held() {
+            return Err(RobotError::AlreadyHolding(held.to_string()));
+        }
+        let tool = self.base_from_tool();
+        let report = self.world.grasp(&tool, &self.gripper)?;
+        if self.slip_probability > 0.0 && self.rng.random::<f64>() < self.slip_probability {
+            self.world
+                .release(&tool)
+                .map_err(|e| RobotError::Fault(e.to_string()))?;
+            return Err(RobotError::Grasp(GraspFailure::Slipped {
+                object: report.object,
+            }));
+        }
+        Ok(report)
+    }
+
+    fn open_gripper(&mut self) -> Result<ReleaseReport, RobotError> {
+        let tool = self.base_from_tool();
+        self.world
+            .release(&tool)
+            .map_err(|_| RobotError::NotHolding)
+    }
+
+    fn held_object(&self) -> Option<String> {
+        self.world.held().map(str::to_string)
+    }
+
+    fn planning_scene(&self) -> PlanningScene {
+        self.world.planning_scene(&self.base_from_tool())
+    }
+}
+
+impl WristCamera for SimRobot {
+    fn mount(&self) -> CameraMount {
+        self.mount
+    }
+
+    /// Renders the truth, held body included: refusing the camera while holding is the
+    /// perception layer's rule, not the sensor's.
+    fn capture(&mut self) -> Result<Frame, SensorError> {
+        self.captures += 1;
+        let options = RenderOptions {
+            seed: self.render_options.seed ^ self.captures.wrapping_mul(0x9E37_79B9),
+            ..self.render_options
+        };
+        Ok(render::render(
+            &self.world,
+            &self.base_from_camera(),
+            &self.mount.intrinsics,
+            &options,
+        ))
+    }
+}

@@ -1,0 +1,1063 @@
+//! Scenarios: the paper's experiments as files, and trials built from them.
+//!
+//! # File format (TOML, `version = 1`)
+//!
+//! Unknown fields are errors everywhere. Lengths in metres, angles in radians, colours sRGB.
+//!
+//! ```toml
+//! version = 1
+//! id = "exp1a"                          # unique id
+//! title = "Orange between apple and yarn"
+//! description = "..."                   # optional
+//! tools = ["pick_object", "place_object", ...]   # the paper's tool names the agent is offered
+//! requests = ["Move the orange between the apple and yarn", ...]  # the paper's phrasing first
+//! scene_graph = '''{ ... }'''           # optional: the initial scene graph (paper JSON);
+//!                                       # generated from the world when absent
+//! goal = { op = "between", object = "orange", a = "apple", b = "yarn" }  # graspgraph_types::Predicate
+//!
+//! [table]                               # optional, these are the defaults
+//! height_m = 0.0
+//! centre_xy = [0.0, -0.65]
+//! size_m = [1.4, 0.9]
+//!
+//! [[bodies]]
+//! name = "orange"                       # snake_case; the scene-graph node name
+//! shape = { type = "sphere", radius_m = 0.037 }   # box | cylinder | sphere | container | lid
+//! colour = [255, 130, 0]
+//! category = "fruit"
+//! mass_kg = 0.15
+//! aliases = ["orange fruit"]            # optional; names the simulator VLM also answers to
+//! apriltag = { id = 3, size_m = 0.04 }  # optional; tag36h11 on the top face
+//! fixed = false                         # optional; fixed to the table
+//! at = [0.3, -0.5]                      # exactly one of: at (table xy), on = "body", inside = "container"
+//! offset_xy = [0.0, 0.0]                # optional, with on / inside
+//! yaw_rad = 0.0                         # optional
+//! jitter_m = 0.04                       # optional; per-trial uniform ± offset in x and y
+//! node = { affordance = ["pickable", "edible"], things_to_know = "...",
+//!          position_in_cartesian_space = "centroid_can_be_obtained", coordinates_known = false }
+//!
+//! [[reference_plan]]                    # optional; the tool calls a correct agent makes
+//! name = "get_a_specific_coordinate_point_using_vlm"
+//! arguments = { prompt_to_vlm = "free spot between the apple and the yarn" }
+//!
+//! [reference_answers]                   # optional; what a correct VLM answers, by 1-based step
+//! 1 = [0.0, -0.7, 0.0]
+//!
+//! [[vantage_points]]                    # optional; defaults: top, left, right, front
+//! name = "top"
+//! camera_position = [0.0, -0.65, 0.9]
+//! look_at = [0.0, -0.65, 0.0]
+//!
+//! [[configurations]]                    # optional start/end variants (Tower of Hanoi)
+//! name = "base_1_to_base_3"
+//! placements = [{ body = "disc_3", on = "base_1" }]   # override where bodies start
+//! requests = ["..."]                    # optional overrides of the top-level fields
+//! goal = { ... }
+//! reference_plan = [{ name = "...", arguments = { ... } }]
+//! ```
+//!
+//! A string argument of a reference-plan step may stand for an earlier step's result with
+//! `{{step_N}}` (N is the 1-based step index), or for one member of an object result with
+//! `{{step_N.KEY}}` (e.g. `{{step_3.tag_4}}`: tag 4 of an AprilTag query).
+//!
+//! Rules a reference plan obeys (checked by [`Scenario::validate`]): tools are among those offered,
+//! with the paper's parameter names; a pick and its place alternate; no camera tool while holding;
+//! an object is picked, or placed upon, only with fresh coordinates (given in the initial scene
+//! graph, scanned, or edited from a query) taken after it last moved.
+
+use crate::body::{AprilTag, Body, BodyShape};
+use crate::goal::{self, GoalError};
+use crate::robot::SimRobot;
+use crate::world::{Placement, Table, World, WorldError};
+use graspgraph_scene_graph::{Node, SceneGraph};
+use graspgraph_types::{Predicate, Support, ToolCall, VantagePoint};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The scenario file format version this crate reads.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Every tool of the paper with its parameter names.
+pub const KNOWN_TOOLS: [(&str, &[&str]); 8] = [
+    ("pick_object", &["object_name"]),
+    ("place_object", &["place_position_name"]),
+    ("ask_vqa_vlm", &["query_to_vlm"]),
+    (
+        "scan_and_update_coordinates_in_scene_graph",
+        &["targets_to_scan"],
+    ),
+    (
+        "get_a_specific_coordinate_point_using_vlm",
+        &["prompt_to_vlm"],
+    ),
+    ("get_current_position_of_visible_apriltags", &["trigger"]),
+    (
+        "add_object_to_scenegraph",
+        &[
+            "object_name",
+            "affordance",
+            "position_in_cartesian_space",
+            "things_to_know",
+            "coordinates",
+            "contains",
+        ],
+    ),
+    ("edit_scenegraph", &["node_name", "attribute_name", "value"]),
+];
+
+/// Tools that use the wrist camera (forbidden while the gripper holds something).
+pub const CAMERA_TOOLS: [&str; 4] = [
+    "ask_vqa_vlm",
+    "scan_and_update_coordinates_in_scene_graph",
+    "get_a_specific_coordinate_point_using_vlm",
+    "get_current_position_of_visible_apriltags",
+];
+
+/// Ids of the embedded scenarios: the paper's ten experiments.
+pub const EMBEDDED_IDS: [&str; 10] = [
+    "exp1a", "exp1b1", "exp1b2", "exp1c", "exp1d", "exp2a", "exp2b", "exp3a", "exp3b", "exp3c",
+];
+
+fn embedded_text(id: &str) -> Option<&'static str> {
+    Some(match id {
+        "exp1a" => include_str!("../scenarios/exp1a.toml"),
+        "exp1b1" => include_str!("../scenarios/exp1b1.toml"),
+        "exp1b2" => include_str!("../scenarios/exp1b2.toml"),
+        "exp1c" => include_str!("../scenarios/exp1c.toml"),
+        "exp1d" => include_str!("../scenarios/exp1d.toml"),
+        "exp2a" => include_str!("../scenarios/exp2a.toml"),
+        "exp2b" => include_str!("../scenarios/exp2b.toml"),
+        "exp3a" => include_str!("../scenarios/exp3a.toml"),
+        "exp3b" => include_str!("../scenarios/exp3b.toml"),
+        "exp3c" => include_str!("../scenarios/exp3c.toml"),
+        _ => return None,
+    })
+}
+
+/// Why a scenario could not be read or does not hold together. Each names the file, the field
+/// and (where there is one) the body.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("cannot read scenario file '{file}': {message}")]
+    Read {
+        /// The file.
+        file: String,
+        /// The system's message.
+        message: String,
+    },
+    /// Not valid TOML, an unknown field, or a value of the wrong type.
+    #[error("scenario '{file}': {message}")]
+    Parse {
+        /// The file.
+        file: String,
+        /// What the parser said, with the line and the field.
+        message: String,
+    },
+    /// The content does not hold together.
+    #[error("scenario '{file}', field `{field}`: {message}")]
+    Invalid {
+        /// The file.
+        file: String,
+        /// The field, e.g. `bodies[3].on`.
+        field: String,
+        /// What is wrong, naming the body.
+        message: String,
+    },
+    /// No embedded scenario has this id and no file has this path.
+    #[error("no scenario '{0}': give one of {ids} or a path to a .toml file", ids = EMBEDDED_IDS.join(", "))]
+    Unknown(String),
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TableSpec {
+    #[serde(default)]
+    height_m: f64,
+    #[serde(default = "default_table_centre")]
+    centre_xy: [f64; 2],
+    #[serde(default = "default_table_size")]
+    size_m: [f64; 2],
+    #[serde(default = "default_table_colour")]
+    colour: [u8; 3],
+}
+
+fn default_table_centre() -> [f64; 2] {
+    [0.0, -0.65]
+}
+fn default_table_size() -> [f64; 2] {
+    [1.4, 0.9]
+}
+fn default_table_colour() -> [u8; 3] {
+    [196, 170, 132]
+}
+
+impl Default for TableSpec {
+    fn default() -> Self {
+        Self {
+            height_m: 0.0,
+            centre_xy: default_table_centre(),
+            size_m: default_table_size(),
+            colour: default_table_colour(),
+        }
+    }
+}
+
+/// The scene-graph attributes of a body's node.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NodeSpec {
+    /// Affordances, e.g. `["pickable", "edible"]`.
+    pub affordance: Vec<String>,
+    /// Notes for the models.
+    pub things_to_know: String,
+    /// Where it is, as text (`centroid_can_be_obtained`, `Position is explicitly defined`).
+    pub position_in_cartesian_space: String,
+    /// Whether the initial graph states its coordinates (its centroid); otherwise `[]`.
+    #[serde(default)]
+    pub coordinates_known: bool,
+}
+
+/// A body as the scenario file describes it.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodySpec {
+    /// Name (scene-graph node name).
+    pub name: String,
+    /// Shape.
+    pub shape: BodyShape,
+    /// Colour, sRGB.
+    pub colour: [u8; 3],
+    /// Semantic category.
+    pub category: String,
+    /// Mass, kilograms.
+    pub mass_kg: f64,
+    /// Other names.
+    #[serde(default)]
+    pub aliases: Vec<String>,
+    /// AprilTag on the top face.
+    #[serde(default)]
+    pub apriltag: Option<AprilTag>,
+    /// Fixed to the table.
+    #[serde(default)]
+    pub fixed: bool,
+    /// Centre on the table.
+    #[serde(default)]
+    pub at: Option<[f64; 2]>,
+    /// The body it stands on.
+    #[serde(default)]
+    pub on: Option<String>,
+    /// The container it is in.
+    #[serde(default)]
+    pub inside: Option<String>,
+    /// Offset from the centre of `on` / `inside`.
+    #[serde(default)]
+    pub offset_xy: [f64; 2],
+    /// Rotation about z.
+    #[serde(default)]
+    pub yaw_rad: f64,
+    /// Per-trial uniform random offset in x and y, ± metres.
+    #[serde(default)]
+    pub jitter_m: f64,
+    /// Scene-graph attributes.
+    pub node: NodeSpec,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PlacementSpec {
+    body: String,
+    #[serde(default)]
+    at: Option<[f64; 2]>,
+    #[serde(default)]
+    on: Option<String>,
+    #[serde(default)]
+    inside: Option<String>,
+    #[serde(default)]
+    offset_xy: [f64; 2],
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ConfigurationSpec {
+    name: String,
+    #[serde(default)]
+    placements: Vec<PlacementSpec>,
+    #[serde(default)]
+    requests: Option<Vec<String>>,
+    #[serde(default)]
+    goal: Option<Predicate>,
+    #[serde(default)]
+    reference_plan: Option<Vec<ToolCall>>,
+    #[serde(default)]
+    reference_answers: Option<BTreeMap<String, serde_json::Value>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    version: u32,
+    id: String,
+    title: String,
+    #[serde(default)]
+    description: String,
+    #[serde(default)]
+    table: TableSpec,
+    tools: Vec<String>,
+    requests: Vec<String>,
+    #[serde(default)]
+    scene_graph: Option<String>,
+    goal: Predicate,
+    bodies: Vec<BodySpec>,
+    #[serde(default)]
+    reference_plan: Vec<ToolCall>,
+    #[serde(default)]
+    reference_answers: BTreeMap<String, serde_json::Value>,
+    #[serde(default)]
+    vantage_points: Vec<VantagePoint>,
+    #[serde(default)]
+    configurations: Vec<ConfigurationSpec>,
+}
+
+/// One start/end variant of a scenario, with everything that may differ between variants.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Configuration {
+    /// Name (`default` when the file has no configurations).
+    pub name: String,
+    /// Bodies in placement order, with this configuration's placements applied.
+    pub bodies: Vec<BodySpec>,
+    /// Request phrasings, the paper's own first.
+    pub requests: Vec<String>,
+    /// Goal, as written (with `for_all`).
+    pub goal: Predicate,
+    /// Reference plan.
+    pub reference_plan: Vec<ToolCall>,
+    /// What a correct VLM answers at some steps of the reference plan, by 1-based step index.
+    pub reference_answers: BTreeMap<usize, serde_json::Value>,
+}
+
+/// A loaded scenario: the file's content, checked for syntax; [`Scenario::validate`] checks the rest.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// Where it came from (a path, or `embedded:ID`).
+    pub source: String,
+    /// Id.
+    pub id: String,
+    /// One-line title.
+    pub title: String,
+    /// Longer description.
+    pub description: String,
+    /// The table.
+    pub table: Table,
+    /// The tools offered to the agent, the paper's names.
+    pub tools: Vec<String>,
+    /// Named camera viewpoints for scanning.
+    pub vantage_points: Vec<VantagePoint>,
+    /// Start/end variants; at least one.
+    pub configurations: Vec<Configuration>,
+    scene_graph: Option<String>,
+}
+
+/// One trial of a scenario: a world laid out for a seed, and what the agent gets and is judged on.
+#[derive(Debug, Clone)]
+pub struct Trial {
+    /// Scenario id.
+    pub scenario: String,
+    /// Configuration name.
+    pub configuration: String,
+    /// The seed it was laid out with.
+    pub seed: u64,
+    /// The world.
+    pub world: World,
+    /// The initial scene graph given to the agent.
+    pub scene_graph: SceneGraph,
+    /// Request phrasings, the paper's own first.
+    pub requests: Vec<String>,
+    /// The goal with `for_all` expanded over this world's bodies.
+    pub goal: Predicate,
+    /// The tools offered.
+    pub tools: Vec<String>,
+    /// Vantage points for scanning.
+    pub vantage_points: Vec<VantagePoint>,
+    /// The reference plan.
+    pub reference_plan: Vec<ToolCall>,
+    /// What a correct VLM answers at some reference-plan steps (1-based).
+    pub reference_answers: BTreeMap<usize, serde_json::Value>,
+}
+
+impl Trial {
+    /// The simulated robot over this trial's world, noise and slips seeded by `seed`.
+    pub fn robot(&self, seed: u64) -> SimRobot {
+        SimRobot::new(self.world.clone(), seed)
+    }
+
+    /// Whether the goal holds in `world` (the Hanoi rule over its whole episode log).
+    pub fn goal_met(&self, world: &World) -> Result<bool, GoalError> {
+        goal::evaluate(world, &self.goal)
+    }
+}
+
+impl Scenario {
+    /// The embedded scenario with this id (one of [`EMBEDDED_IDS`]).
+    pub fn embedded(id: &str) -> Result<Self, ScenarioError> {
+        let text = embedded_text(id).ok_or_else(|| ScenarioError::Unknown(id.to_string()))?;
+        Self::from_toml_str(text, &format!("embedded:{id}"))
+    }
+
+    /// All ten embedded scenarios, in the paper's order.
+    pub fn all_embedded() -> Result<Vec<Self>, ScenarioError> {
+        EMBEDDED_IDS.iter().map(|id| Self::embedded(id)).collect()
+    }
+
+    /// An embedded id, or else a path to a scenario file.
+    pub fn resolve(id_or_path: &str) -> Result<Self, ScenarioError> {
+        if embedded_text(id_or_path).is_some() {
+            return Self::embedded(id_or_path);
+        }
+        let path = Path::new(id_or_path);
+        if path.exists() {
+            return Self::load(path);
+        }
+        Err(ScenarioError::Unknown(id_or_path.to_string()))
+    }
+
+    /// Reads a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Read {
+            file: file.clone(),
+            message: e.to_string(),
+        })?;
+        Self::from_toml_str(&text, &file)
+    }
+
+    /// Parses scenario text; `source` names it in errors.
+    pub fn from_toml_str(text: &str, source: &str) -> Result<Self, ScenarioError> {
+        let parse = |message: String| ScenarioError::Parse {
+            file: source.to_string(),
+            message,
+        };
+        let file: ScenarioFile = toml::from_str(text).map_err(|e| parse(e.to_string()))?;
+        let invalid = |field: &str, message: String| ScenarioError::Invalid {
+            file: source.to_string(),
+            field: field.to_string(),
+            message,
+        };
+        if file.version != FORMAT_VERSION {
+            return Err(invalid(
+                "version",
+                format!(
+                    "version {} is not supported; this build reads version {FORMAT_VERSION}",
+                    file.version
+                ),
+            ));
+        }
+        let table = Table {
+            height_m: file.table.height_m,
+            centre_xy: file.table.centre_xy,
+            size_m: file.table.size_m,
+            colour: file.table.colour,
+        };
+        let vantage_points = if file.vantage_points.is_empty() {
+            default_vantage_points(&table)
+        } else {
+            file.vantage_points.clone()
+        };
+        let answers = |map: &BTreeMap<String, serde_json::Value>, field: &str| {
+            map.iter()
+                .map(|(k, v)| {
+                    k.parse::<usize>().map(|n| (n, v.clone())).map_err(|_| {
+                        invalid(
+                            field,
+                            format!("key '{k}' is not a step number (1-based integer)"),
+                        )
+                    })
+                })
+                .collect::<Result<BTreeMap<_, _>, _>>()
+        };
+        let default_answers = answers(&file.reference_answers, "reference_answers")?;
+        let mut configurations = Vec::new();
+        if file.configurations.is_empty() {
+            configurations.push(Configuration {
+                name: "default".to_string(),
+                bodies: file.bodies.clone(),
+                requests: file.requests.clone(),
+                goal: file.goal.clone(),
+                reference_plan: file.reference_plan.clone(),
+                reference_answers: default_answers.clone(),
+            });
+        }
+        for (k, c) in file.configurations.iter().enumerate() {
+            let mut bodies = file.bodies.clone();
+            for (p_index, p) in c.placements.iter().enumerate() {
+                let field = format!("configurations[{k}].placements[{p_index}]");
+                let Some(body) = bodies.iter_mut().find(|b| b.name == p.body) else {
+                    return Err(invalid(
+                        &field,
+                        format!("body '{}' is not defined in `bodies`", p.body),
+                    ));
+                };
+                body.at = p.at;
+                body.on = p.on.clone();
+                body.inside = p.inside.clone();
+                body.offset_xy = p.offset_xy;
+            }
+            configurations.push(Configuration {
+                name: c.name.clone(),
+                bodies: placement_order(bodies),
+                requests: c.requests.clone().unwrap_or_else(|| file.requests.clone()),
+                goal: c.goal.clone().unwrap_or_else(|| file.goal.clone()),
+                reference_plan: c
+                    .reference_plan
+                    .clone()
+                    .unwrap_or_else(|| file.reference_plan.clone()),
+                reference_answers: match &c.reference_answers {
+                    Some(map) => answers(map, &format!("configurations[{k}].reference_answers"))?,
+                    None => default_answers.clone(),
+                },
+            });
+        }
+        Ok(Self {
+            source: source.to_string(),
+            id: file.id,
+            title: file.title,
+            description: file.description,
+            table,
+            tools: file.tools,
+            vantage_points,
+            configurations,
+            scene_graph: file.scene_graph,
+        })
+    }
+
+    /// The trial of configuration `configuration` (index) laid out with `seed`: each body's
+    /// position is jittered within its `jitter_m`; layouts that would overlap are redrawn.
+    pub fn trial(&self, configuration: usize, seed: u64) -> Result<Trial, ScenarioError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut last = None;
+        for _draw in 0..64 {
+            match self.build(configuration, Some(&mut rng)) {
+                Ok(mut trial) => {
+                    trial.seed = seed;
+                    return Ok(trial);
+                }
+                Err(e) => last = Some(e),
+            }
+        }
+        Err(last.unwrap_or_else(|| self.invalid("bodies", "no layout fits".to_string())))
+    }
+
+    /// The trial of configuration `configuration` exactly as the file lays it out (no jitter).
+    pub fn nominal(&self, configuration: usize) -> Result<Trial, ScenarioError> {
+        self.build(configuration, None)
+    }
+
+    fn invalid(&self, field: &str, message: String) -> ScenarioError {
+        ScenarioError::Invalid {
+            file: self.source.clone(),
+            field: field.to_string(),
+            message,
+        }
+    }
+
+    fn build(
+        &self,
+        configuration: usize,
+        mut rng: Option<&mut ChaCha8Rng>,
+    ) -> Result<Trial, ScenarioError> {
+        let config = self.configurations.get(configuration).ok_or_else(|| {
+            self.invalid(
+                "configurations",
+                format!(
+                    "configuration {configuration} does not exist; there are {}",
+                    self.configurations.len()
+                ),
+            )
+        })?;
+        let mut world = World::new(self.table);
+        for spec in &config.bodies {
+            let field = format!("bodies[{}]", body_index(&config.bodies, &spec.name));
+            let mut jitter = [0.0, 0.0];
+            if let Some(rng) = rng.as_deref_mut()
+                && spec.jitter_m > 0.0
+            {
+                jitter = [
+                    rng.random_range(-spec.jitter_m..=spec.jitter_m),
+                    rng.random_range(-spec.jitter_m..=spec.jitter_m),
+                ];
+            }
+            let placement = match (&spec.at, &spec.on, &spec.inside) {
+                (Some(xy), None, None) => Placement::Table {
+                    xy: [xy[0] + jitter[0], xy[1] + jitter[1]],
+                    yaw: spec.yaw_rad,
+                },
+                (None, Some(support), None) => Placement::On {
+                    support: support.clone(),
+                    offset_xy: [spec.offset_xy[0] + jitter[0], spec.offset_xy[1] + jitter[1]],
+                    yaw: spec.yaw_rad,
+                },
+                (None, None, Some(container)) => Placement::Inside {
+                    container: container.clone(),
+                    offset_xy: [spec.offset_xy[0] + jitter[0], spec.offset_xy[1] + jitter[1]],
+                    yaw: spec.yaw_rad,
+                },
+                _ => {
+                    return Err(self.invalid(
+                        &field,
+                        format!(
+                            "body '{}' needs exactly one of `at`, `on` and `inside`",
+                            spec.name
+                        ),
+                    ));
+                }
+            };
+            let body = Body {
+                name: spec.name.clone(),
+                shape: spec.shape,
+                colour: spec.colour,
+                category: spec.category.clone(),
+                mass_kg: spec.mass_kg,
+                aliases: spec.aliases.clone(),
+                apriltag: spec.apriltag,
+                fixed: spec.fixed,
+            };
+            if !(spec.mass_kg.is_finite() && spec.mass_kg > 0.0) {
+                return Err(self.invalid(
+                    &format!("{field}.mass_kg"),
+                    format!("body '{}' needs a positive mass", spec.name),
+                ));
+            }
+            world.add_body(body, placement).map_err(|e| {
+                let sub = match e {
+                    WorldError::UnknownReference { .. } => {
+                        if spec.on.is_some() {
+                            ".on"
+                        } else {
+                            ".inside"
+                        }
+                    }
+                    WorldError::InvalidShape(_) => ".shape",
+                    _ => "",
+                };
+                self.invalid(&format!("{field}{sub}"), e.to_string())
+            })?;
+        }
+        let scene_graph = match &self.scene_graph {
+            Some(text) => {
+                let graph = SceneGraph::from_json_str(text)
+                    .map_err(|e| self.invalid("scene_graph", e.to_string()))?;
+                check_graph_against_world(&graph, &world)
+                    .map_err(|m| self.invalid("scene_graph", m))?;
+                graph
+            }
+            None => generate_scene_graph(&world, &config.bodies)
+                .map_err(|m| self.invalid("bodies", m))?,
+        };
+        for name in config.goal.bodies() {
+            if world.body(name).is_none() {
+                return Err(self.invalid(
+                    "goal",
+                    format!("the goal names '{name}', which is not a body of the scenario"),
+                ));
+            }
+        }
+        let goal = goal::expand_for_all(&config.goal, &world);
+        Ok(Trial {
+            scenario: self.id.clone(),
+            configuration: config.name.clone(),
+            seed: 0,
+            world,
+            scene_graph,
+            requests: config.requests.clone(),
+            goal,
+            tools: self.tools.clone(),
+            vantage_points: self.vantage_points.clone(),
+            reference_plan: config.reference_plan.clone(),
+            reference_answers: config.reference_answers.clone(),
+        })
+    }
+
+    /// Checks everything: every configuration lays out (nominally and for a few seeds) without
+    /// overlaps, the scene graph agrees with the world, the goal names only bodies and `for_all`
+    /// categories that exist, the tools are the paper's, and the reference plan obeys the rules.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let known: Vec<&str> = KNOWN_TOOLS.iter().map(|(n, _)| *n).collect();
+        for (k, tool) in self.tools.iter().enumerate() {
+            if !known.contains(&tool.as_str()) {
+                return Err(self.invalid(
+                    &format!("tools[{k}]"),
+                    format!(
+                        "'{tool}' is not one of the paper's tools ({})",
+                        known.join(", ")
+                    ),
+                ));
+            }
+        }
+        if self.configurations.iter().any(|c| c.requests.is_empty()) {
+            return Err(self.invalid("requests", "give at least one request".to_string()));
+        }
+        for (k, config) in self.configurations.iter().enumerate() {
+            let trial = self.nominal(k)?;
+            check_categories(&config.goal, &trial.world).map_err(|m| self.invalid("goal", m))?;
+            for seed in 1..4 {
+                self.trial(k, seed)?;
+            }
+            let field = if self.configurations.len() > 1 {
+                format!("configurations[{k}].reference_plan")
+            } else {
+                "reference_plan".to_string()
+            };
+            check_plan(&config.reference_plan, &self.tools, &trial)
+                .map_err(|(step, m)| self.invalid(&format!("{field}[{step}]"), m))?;
+        }
+        Ok(())
+    }
+}
+
+fn body_index(bodies: &[BodySpec], name: &str) -> usize {
+    bodies.iter().position(|b| b.name == name).unwrap_or(0)
+}
+
+/// Orders bodies so every body comes after the body it stands on or in (a configuration may put
+/// a body on one defined later in the file).
+fn placement_order(mut bodies: Vec<BodySpec>) -> Vec<BodySpec> {
+    let mut out: Vec<BodySpec> = Vec::with_capacity(bodies.len());
+    while !bodies.is_empty() {
+        let ready = bodies.iter().position(|b| {
+            let under = b.on.as_ref().or(b.inside.as_ref());
+            under.is_none_or(|u| {
+                out.iter().any(|o| &o.name == u) || !bodies.iter().any(|x| &x.name == u)
+            })
+        });
+        match ready {
+            Some(i) => out.push(bodies.remove(i)),
+            // A cycle: keep the file's order and let placement report the missing reference.
+            None => out.append(&mut bodies),
+        }
+    }
+    out
+}
+
+/// The default vantage points over a table: a top view and three oblique views.
+pub fn default_vantage_points(table: &Table) -> Vec<VantagePoint> {
+    let [cx, cy] = table.centre_xy;
+    let z = table.height_m;
+    let view = |name: &str, p: [f64; 3]| VantagePoint {
+        name: name.to_string(),
+        camera_position: p,
+        look_at: [cx, cy, z],
+    };
+    vec![
+        view("top", [cx, cy, z + 0.9]),
+        view("left", [cx - 0.4, cy + 0.1, z + 0.55]),
+        view("right", [cx + 0.4, cy + 0.1, z + 0.55]),
+        view("front", [cx, cy + 0.35, z + 0.6]),
+    ]
+}
+
+/// The scene-graph parent of a body in the world: its container, the body it stands on, or the table.
+fn world_parent(world: &World, name: &str) -> String {
+    match world.support(name) {
+        Some(Support::Table) | None => "table".to_string(),
+        Some(Support::Body(b) | Support::Container(b)) => b.clone(),
+    }
+}
+
+/// The initial scene graph in the paper's format, generated from the world and the bodies' node
+/// attributes: `workspace` holds `table`, which holds what stands on it.
+pub fn generate_scene_graph(world: &World, bodies: &[BodySpec]) -> Result<SceneGraph, String> {
+    let mut workspace = Node::new("workspace");
+    workspace.affordance = vec!["None".to_string()];
+    workspace.contains = vec!["table".to_string()];
+    workspace.position_in_cartesian_space = "irrelevant".to_string();
+    workspace.things_to_know = "None".to_string();
+    let mut table = Node::new("table");
+    table.affordance = vec!["fixed in space".to_string()];
+    table.position_in_cartesian_space = "irrelevant: the table is the whole reachable workspace and has no single coordinate. To put something on the table, get a specific free point on it first.".to_string();
+    table.things_to_know = "None".to_string();
+    let mut nodes = Vec::new();
+    for spec in bodies {
+        let mut node = Node::new(spec.name.clone());
+        node.affordance = spec.node.affordance.clone();
+        node.things_to_know = spec.node.things_to_know.clone();
+        node.position_in_cartesian_space = spec.node.position_in_cartesian_space.clone();
+        if spec.node.coordinates_known {
+            let c = world
+                .centroid(&spec.name)
+                .ok_or_else(|| format!("body '{}' is missing from the world", spec.name))?;
+            node.coordinates = Some([round_mm(c.x), round_mm(c.y), round_mm(c.z)]);
+        }
+        node.contains = bodies
+            .iter()
+            .filter(|b| world_parent(world, &b.name) == spec.name)
+            .map(|b| b.name.clone())
+            .collect();
+        nodes.push(node);
+    }
+    table.contains = bodies
+        .iter()
+        .filter(|b| world_parent(world, &b.name) == "table")
+        .map(|b| b.name.clone())
+        .collect();
+    SceneGraph::from_nodes([workspace, table].into_iter().chain(nodes)).map_err(|e| e.to_string())
+}
+
+fn round_mm(v: f64) -> f64 {
+    (v * 1000.0).round() / 1000.0
+}
+
+/// Checks that a given scene graph agrees with the world: every body has a node, every node but
+/// `workspace` and `table` is a body, and each body's parent is where it rests (its container
+/// when it is inside one, else its support or something under it).
+pub fn check_graph_against_world(graph: &SceneGraph, world: &World) -> Result<(), String> {
+    for body in world.bodies() {
+        if !graph.contains_node(&body.name) {
+            return Err(format!(
+                "body '{}' has no node in the scene graph",
+                body.name
+            ));
+        }
+    }
+    for name in graph.names() {
+        if name != "workspace" && name != "table" && world.body(name).is_none() {
+            return Err(format!("node '{name}' is not a body of the world"));
+        }
+    }
+    for body in world.bodies() {
+        let name = body.name.as_str();
+        let parent = graph.parent(name).unwrap_or("workspace");
+        // What the body rests on, down to the table.
+        let mut chain = Vec::new();
+        let mut current = name.to_string();
+        while chain.len() <= world.bodies().len() {
+            let under = world_parent(world, &current);
+            chain.push(under.clone());
+            if under == "table" {
+                break;
+            }
+            current = under;
+        }
+        let in_chain = chain.iter().any(|c| c == parent);
+        let container_ok = match world.inside(name) {
+            Some(c) => parent == c || graph.is_inside(parent, c),
+            None => true,
+        };
+        if !in_chain || !container_ok {
+            let truth = match world.inside(name) {
+                Some(c) => format!("inside '{c}'"),
+                None => format!("on '{}'", chain.first().map_or("table", String::as_str)),
+            };
+            return Err(format!(
+                "the scene graph puts body '{name}' in '{parent}', but in the world it is {truth}"
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn check_categories(predicate: &Predicate, world: &World) -> Result<(), String> {
+    match predicate {
+        Predicate::ForAll {
+            category,
+            predicate,
+        } => {
+            if !world.bodies().iter().any(|b| &b.category == category) {
+                return Err(format!(
+                    "for_all names category '{category}', which no body has"
+                ));
+            }
+            check_categories(predicate, world)
+        }
+        Predicate::Not { predicate } => check_categories(predicate, world),
+        Predicate::All { predicates } => predicates
+            .iter()
+            .try_for_each(|p| check_categories(p, world)),
+        _ => Ok(()),
+    }
+}
+
+/// Checks a reference plan against the rules; the error carries the 0-based step index.
+fn check_plan(plan: &[ToolCall], tools: &[String], trial: &Trial) -> Result<(), (usize, String)> {
+    let world = &trial.world;
+    let graph = &trial.scene_graph;
+    // Objects with coordinates the agent may use now.
+    let mut fresh: Vec<String> = graph
+        .nodes()
+        .filter(|n| n.coordinates.is_some())
+        .map(|n| n.name.clone())
+        .collect();
+    let mut added: Vec<String> = Vec::new();
+    let mut held: Option<String> = None;
+    let mut query_steps: Vec<usize> = Vec::new();
+    let tagged: Vec<String> = world
+        .bodies()
+        .iter()
+        .filter(|b| b.apriltag.is_some())
+        .map(|b| b.name.clone())
+        .collect();
+    for (k, call) in plan.iter().enumerate() {
+        let step = k + 1;
+        if !tools.contains(&call.name) {
+            return Err((
+                k,
+                format!("tool '{}' is not offered by this scenario", call.name),
+            ));
+        }
+        let params = KNOWN_TOOLS
+            .iter()
+            .find(|(n, _)| *n == call.name)
+            .map(|(_, p)| *p)
+            .unwrap_or(&[]);
+        let Some(args) = call.arguments.as_object() else {
+            return Err((k, "arguments must be a JSON object".to_string()));
+        };
+        for p in params {
+            if !args.contains_key(*p) {
+                return Err((k, format!("'{}' needs the argument '{p}'", call.name)));
+            }
+        }
+        if let Some(extra) = args.keys().find(|a| !params.contains(&a.as_str())) {
+            return Err((k, format!("'{}' has no parameter '{extra}'", call.name)));
+        }
+        for reference in placeholders(&call.arguments) {
+            if !query_steps.contains(&reference) || reference >= step {
+                return Err((
+                    k,
+                    format!("{{{{step_{reference}}}}} does not refer to an earlier query step"),
+                ));
+            }
+        }
+        let text = |key: &str| {
+            args.get(key)
+                .and_then(|v| v.as_str())
+                .unwrap_or("")
+                .to_string()
+        };
+        if CAMERA_TOOLS.contains(&call.name.as_str()) {
+            if let Some(h) = &held {
+                return Err((
+                    k,
+                    format!("'{}' uses the camera while '{h}' is held", call.name),
+                ));
+            }
+            query_steps.push(step);
+        }
+        match call.name.as_str() {
+            "pick_object" => {
+                let object = text("object_name");
+                if let Some(h) = &held {
+                    return Err((k, format!("picks '{object}' while still holding '{h}'")));
+                }
+                if world.body(&object).is_none() {
+                    return Err((k, format!("picks '{object}', which is not a body")));
+                }
+                if !fresh.contains(&object) {
+                    return Err((
+                        k,
+                        format!(
+                            "picks '{object}' without fresh coordinates: scan it after it last moved"
+                        ),
+                    ));
+                }
+                fresh.retain(|f| f != &object);
+                held = Some(object);
+            }
+            "place_object" => {
+                let target = text("place_position_name");
+                let Some(object) = held.take() else {
+                    return Err((k, format!("places at '{target}' with nothing held")));
+                };
+                let known = world.body(&target).is_some() || added.contains(&target);
+                if !known {
+                    return Err((
+                        k,
+                        format!("places at '{target}', which is neither a body nor an added point"),
+                    ));
+                }
+                if world.body(&target).is_some() && !fresh.contains(&target) {
+                    return Err((
+                        k,
+                        format!(
+                            "places '{object}' on '{target}' without fresh coordinates of '{target}'"
+                        ),
+                    ));
+                }
+                // A point is used up once something stands on it.
+                added.retain(|a| a != &target);
+            }
+            "scan_and_update_coordinates_in_scene_graph" => {
+                let targets: Vec<String> = match args.get("targets_to_scan") {
+                    Some(serde_json::Value::Array(items)) => items
+                        .iter()
+                        .filter_map(|v| v.as_str().map(str::to_string))
+                        .collect(),
+                    Some(serde_json::Value::String(s)) => {
+                        s.split(',').map(|t| t.trim().to_string()).collect()
+                    }
+                    _ => Vec::new(),
+                };
+                for t in targets {
+                    if world.body(&t).is_none() {
+                        return Err((k, format!("scans '{t}', which is not a body")));
+                    }
+                    if !fresh.contains(&t) {
+                        fresh.push(t);
+                    }
+                }
+            }
+            "get_current_position_of_visible_apriltags" => {}
+            "add_object_to_scenegraph" => added.push(text("object_name")),
+            "edit_scenegraph" => {
+                let node = text("node_name");
+                if text("attribute_name") == "coordinates"
+                    && !placeholders(args.get("value").unwrap_or(&serde_json::Value::Null))
+                        .is_empty()
+                    && !fresh.contains(&node)
+                {
+                    fresh.push(node);
+                }
+            }
+            _ => {}
+        }
+        // AprilTag queries refresh every tagged body (the plan edits them from the answer).
+        if call.name == "get_current_position_of_visible_apriltags" {
+            for t in &tagged {
+                if !fresh.contains(t) && held.as_deref() != Some(t.as_str()) {
+                    fresh.push(t.clone());
+                }
+            }
+        }
+    }
+    if let Some(h) = held {
+        return Err((
+            plan.len().saturating_sub(1),
+            format!("the plan ends holding '{h}'"),
+        ));
+    }
+    Ok(())
+}
+
+/// Step numbers referenced by `{{step_N}}` or `{{step_N.KEY}}` anywhere in a JSON value.
+pub fn placeholders(value: &serde_json::Value) -> Vec<usize> {
+    match value {
+        serde_json::Value::String(s) => {
+            let mut out = Vec::new();
+            let mut rest = s.as_str();
+            while let Some(start) = rest.find("{{step_") {
+                rest = &rest[start + 7..];
+                let digits: String = rest.chars().take_while(char::is_ascii_digit).collect();
+                if let Ok(n) = digits.parse() {
+                    out.push(n);
+                }
+            }
+            out
+        }
+        serde_json::Value::Array(items) => items.iter().flat_map(placeholders).collect(),
+        serde_json::Value::Object(map) => map.values().flat_map(placeholders).collect(),
+        _ => Vec::new(),
+    }
+}

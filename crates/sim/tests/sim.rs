@@ -1,0 +1,672 @@
+//! Integration tests of the simulator: the ten scenarios, the physics rules, the robot, rendering.
+
+use graspgraph_sim::body::{AprilTag, Body, BodyShape};
+use graspgraph_sim::goal;
+use graspgraph_sim::render::{RenderOptions, look_at, render};
+use graspgraph_sim::robot::SimRobot;
+use graspgraph_sim::scenario::{EMBEDDED_IDS, Scenario, ScenarioError, Trial};
+use graspgraph_sim::world::{Gripper, Placement, Table, World};
+use graspgraph_types::{
+    GraspFailure, Intrinsics, Isometry3, Predicate, Robot, RobotError, Support, Trajectory,
+    TrajectoryPoint, UnitQuaternion, Vector3, WristCamera,
+};
+use std::collections::BTreeMap;
+
+fn table() -> Table {
+    Table {
+        height_m: 0.0,
+        centre_xy: [0.0, -0.65],
+        size_m: [1.4, 0.9],
+        colour: [196, 170, 132],
+    }
+}
+
+fn body(name: &str, shape: BodyShape) -> Body {
+    Body {
+        name: name.to_string(),
+        shape,
+        colour: [200, 50, 50],
+        category: "block".to_string(),
+        mass_kg: 0.1,
+        aliases: Vec::new(),
+        apriltag: None,
+        fixed: false,
+    }
+}
+
+fn cube(name: &str, side: f64) -> Body {
+    body(
+        name,
+        BodyShape::Box {
+            size_m: [side, side, side],
+        },
+    )
+}
+
+fn container() -> Body {
+    Body {
+        fixed: true,
+        ..body(
+            "box",
+            BodyShape::Container {
+                size_m: [0.3, 0.24, 0.12],
+                round: false,
+                wall_m: 0.006,
+            },
+        )
+    }
+}
+
+fn lid() -> Body {
+    body(
+        "lid",
+        BodyShape::Lid {
+            size_m: [0.3, 0.24],
+            round: false,
+            thickness_m: 0.01,
+            knob_radius_m: 0.015,
+            knob_height_m: 0.03,
+        },
+    )
+}
+
+fn on_table(xy: [f64; 2]) -> Placement {
+    Placement::Table { xy, yaw: 0.0 }
+}
+
+/// The tool pose holding the TCP at `p`, pointing down.
+fn tool_at(p: [f64; 3]) -> Isometry3 {
+    Isometry3::from_parts(
+        Vector3::new(p[0], p[1], p[2]).into(),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+    )
+}
+
+/// Grasps `name` at its grasp point with a top-down tool, the way the oracle agent does.
+fn grasp(world: &mut World, name: &str) -> Result<(), GraspFailure> {
+    let pose = world.pose(name).expect("body exists");
+    let shape = world.body(name).expect("body exists").shape;
+    let p = pose * graspgraph_types::Point3::new(0.0, 0.0, shape.grasp_height_m());
+    world
+        .grasp(&tool_at([p.x, p.y, p.z]), &Gripper::default())
+        .map(|_| ())
+}
+
+/// Moves the held body (grasped by [`grasp`]) so its bottom is at `bottom_z` over `xy`, and
+/// lets it go.
+fn release_over(world: &mut World, xy: [f64; 2], bottom_z: f64) -> graspgraph_types::ReleaseReport {
+    let held = world.held().expect("holding").to_string();
+    let grasp_height = world.body(&held).expect("held body").shape.grasp_height_m();
+    world
+        .release(&tool_at([xy[0], xy[1], bottom_z + grasp_height]))
+        .expect("holding")
+}
+
+#[test]
+fn all_ten_scenarios_validate_render_and_name_the_papers_nodes() {
+    let scenarios = Scenario::all_embedded().expect("embedded scenarios parse");
+    let ids: Vec<&str> = scenarios.iter().map(|s| s.id.as_str()).collect();
+    assert_eq!(ids, EMBEDDED_IDS);
+    for scenario in &scenarios {
+        scenario
+            .validate()
+            .unwrap_or_else(|e| panic!("{} does not validate: {e}", scenario.id));
+        let trial = scenario.nominal(0).expect("validated");
+        assert!(trial.scene_graph.contains_node("workspace"));
+        assert!(trial.scene_graph.contains_node("table"));
+        let top = trial
+            .vantage_points
+            .iter()
+            .find(|v| v.name == "top")
+            .expect("every scenario has a top view");
+        let frame = render(
+            &trial.world,
+            &look_at(top.camera_position, top.look_at),
+            &Intrinsics::small(),
+            &RenderOptions::default(),
+        );
+        let seg = frame
+            .ground_truth
+            .expect("simulated frames carry ground truth");
+        let seen: std::collections::BTreeSet<u16> = seg.ids.iter().copied().collect();
+        // Every body that nothing covers shows in the top view.
+        for (k, b) in trial.world.bodies().iter().enumerate() {
+            let covered = trial.world.bodies().iter().any(
+                |o| matches!(trial.world.support(&o.name), Some(Support::Body(s)) if s == &b.name),
+            ) || trial
+                .world
+                .inside(&b.name)
+                .is_some_and(|c| trial.world.is_closed(c));
+            if !covered {
+                assert!(
+                    seen.contains(&((k + 1) as u16)),
+                    "{}: '{}' is not visible from the top",
+                    scenario.id,
+                    b.name
+                );
+            }
+        }
+    }
+    let exp3a = Scenario::embedded("exp3a").expect("exp3a");
+    let names: Vec<&str> = exp3a.configurations[0]
+        .bodies
+        .iter()
+        .map(|b| b.name.as_str())
+        .collect();
+    for n in [
+        "orange",
+        "apple",
+        "lemon",
+        "garlic",
+        "red_onion",
+        "small_box",
+        "large_box",
+    ] {
+        assert!(names.contains(&n), "exp3a lacks {n}");
+    }
+}
+
+#[test]
+fn same_seed_gives_the_same_world_and_other_seeds_move_bodies() {
+    let scenario = Scenario::embedded("exp3a").expect("exp3a");
+    let a = scenario.trial(0, 7).expect("lays out");
+    let b = scenario.trial(0, 7).expect("lays out");
+    let c = scenario.trial(0, 8).expect("lays out");
+    let pose = |t: &Trial| t.world.pose("orange").expect("orange");
+    assert_eq!(pose(&a), pose(&b));
+    assert_ne!(pose(&a), pose(&c));
+    assert_eq!(
+        a.scene_graph.to_json_pretty(),
+        b.scene_graph.to_json_pretty()
+    );
+    // Fixed boxes do not jitter.
+    assert_eq!(a.world.pose("large_box"), c.world.pose("large_box"));
+}
+
+/// Runs a trial's reference plan with perfect perception: picks at the true grasp point, places
+/// on the named body or at the point a correct VLM gave.
+fn run_reference_plan(trial: &Trial) -> World {
+    let mut world = trial.world.clone();
+    let mut points: BTreeMap<String, [f64; 3]> = BTreeMap::new();
+    for (k, call) in trial.reference_plan.iter().enumerate() {
+        let arg = |key: &str| call.arguments[key].as_str().unwrap_or("").to_string();
+        match call.name.as_str() {
+            "pick_object" => grasp(&mut world, &arg("object_name"))
+                .unwrap_or_else(|e| panic!("{} step {}: {e}", trial.scenario, k + 1)),
+            "place_object" => {
+                let target = arg("place_position_name");
+                let (xy, z) = if let Some(p) = points.get(&target) {
+                    ([p[0], p[1]], p[2] + 0.005)
+                } else {
+                    let c = world.centroid(&target).expect("target body");
+                    let top = world.pose(&target).expect("target").translation.z
+                        + world.body(&target).expect("target").shape.height_m();
+                    ([c.x, c.y], top + 0.005)
+                };
+                release_over(&mut world, xy, z);
+            }
+            "add_object_to_scenegraph" => {
+                let coords = arg("coordinates");
+                let step: usize = coords
+                    .trim_start_matches("{{step_")
+                    .trim_end_matches("}}")
+                    .parse()
+                    .expect("a step placeholder");
+                let answer = &trial.reference_answers[&step];
+                let p: [f64; 3] = serde_json::from_value(answer.clone()).expect("a point");
+                points.insert(arg("object_name"), p);
+            }
+            _ => {}
+        }
+    }
+    world
+}
+
+#[test]
+fn reference_plans_reach_the_goal_with_perfect_perception() {
+    for scenario in Scenario::all_embedded().expect("embedded") {
+        for k in 0..scenario.configurations.len() {
+            let trial = scenario.nominal(k).expect("lays out");
+            assert!(
+                !trial.goal_met(&trial.world).expect("evaluates"),
+                "{} starts solved",
+                scenario.id
+            );
+            if trial.reference_plan.is_empty() {
+                continue;
+            }
+            let end = run_reference_plan(&trial);
+            let unmet = goal::unmet(&end, &trial.goal).expect("evaluates");
+            assert!(
+                unmet.is_empty(),
+                "{}/{}: unmet {unmet:?}",
+                scenario.id,
+                trial.configuration
+            );
+        }
+    }
+}
+
+#[test]
+fn released_body_lands_in_a_container_on_a_stack_or_on_the_table() {
+    let mut world = World::new(table());
+    world
+        .add_body(container(), on_table([0.2, -0.7]))
+        .expect("fits");
+    world
+        .add_body(cube("a", 0.05), on_table([-0.2, -0.6]))
+        .expect("fits");
+    world
+        .add_body(cube("b", 0.05), on_table([-0.1, -0.6]))
+        .expect("fits");
+    grasp(&mut world, "a").expect("graspable");
+    let report = release_over(&mut world, [0.21, -0.7], 0.2);
+    assert_eq!(report.support, Support::Container("box".to_string()));
+    assert_eq!(report.inside.as_deref(), Some("box"));
+    assert!((report.position[2] - (0.006 + 0.025)).abs() < 1e-9);
+    grasp(&mut world, "b").expect("graspable");
+    let report = release_over(&mut world, [0.21, -0.7], 0.2);
+    assert_eq!(report.support, Support::Body("a".to_string()));
+    assert_eq!(
+        report.inside.as_deref(),
+        Some("box"),
+        "on a body inside counts as inside"
+    );
+    assert!(world.is_inside("b", "box"));
+    // Picking the lower cube is refused: another rests on it.
+    assert_eq!(
+        grasp(&mut world, "a"),
+        Err(GraspFailure::Covered {
+            object: "a".to_string(),
+            by: "b".to_string()
+        })
+    );
+}
+
+#[test]
+fn stacks_hold_when_centred_and_topple_when_the_centre_of_mass_overhangs() {
+    let mut world = World::new(table());
+    world
+        .add_body(cube("base", 0.05), on_table([0.0, -0.6]))
+        .expect("fits");
+    world
+        .add_body(cube("top", 0.05), on_table([0.2, -0.6]))
+        .expect("fits");
+    grasp(&mut world, "top").expect("graspable");
+    let stable = release_over(&mut world, [0.01, -0.6], 0.06);
+    assert_eq!(stable.support, Support::Body("base".to_string()));
+    assert!(!stable.toppled);
+    assert!((stable.position[2] - 0.075).abs() < 1e-9);
+    grasp(&mut world, "top").expect("graspable");
+    let toppled = release_over(&mut world, [0.04, -0.6], 0.06);
+    assert!(
+        toppled.toppled,
+        "centre of mass 4 cm off a 2.5 cm half-width"
+    );
+    assert_eq!(toppled.support, Support::Table);
+    assert!(toppled.position[0] > 0.04);
+    assert!(matches!(
+        world.rest("top"),
+        Some(graspgraph_sim::world::Rest::Resting { toppled: true, .. })
+    ));
+}
+
+#[test]
+fn a_closed_lid_blocks_grasps_and_the_view_into_its_container() {
+    let mut world = World::new(table());
+    world
+        .add_body(container(), on_table([0.0, -0.7]))
+        .expect("fits");
+    let mut lemon = body("lemon", BodyShape::Sphere { radius_m: 0.03 });
+    lemon.colour = [250, 225, 40];
+    world
+        .add_body(
+            lemon,
+            Placement::Inside {
+                container: "box".to_string(),
+                offset_xy: [0.0, 0.0],
+                yaw: 0.0,
+            },
+        )
+        .expect("fits inside");
+    world
+        .add_body(
+            lid(),
+            Placement::On {
+                support: "box".to_string(),
+                offset_xy: [0.0, 0.0],
+                yaw: 0.0,
+            },
+        )
+        .expect("rests on the rim");
+    assert!(world.is_closed("box"));
+    assert_eq!(world.lid_on("box"), Some("lid"));
+    assert_eq!(
+        grasp(&mut world, "lemon"),
+        Err(GraspFailure::Covered {
+            object: "lemon".to_string(),
+            by: "lid".to_string()
+        })
+    );
+    let camera = look_at([0.0, -0.7, 0.7], [0.0, -0.7, 0.0]);
+    let lemon_id = 2u16;
+    let visible = |w: &World| {
+        let frame = render(w, &camera, &Intrinsics::small(), &RenderOptions::default());
+        let seg = frame.ground_truth.expect("ground truth");
+        seg.ids.iter().filter(|&&i| i == lemon_id).count()
+    };
+    assert_eq!(visible(&world), 0, "the lid hides the lemon");
+    grasp(&mut world, "lid").expect("the knob is free");
+    release_over(&mut world, [0.4, -0.45], 0.05);
+    assert!(!world.is_closed("box"));
+    assert!(visible(&world) > 100, "open box: the lemon shows");
+}
+
+#[test]
+fn grasps_fail_with_reasons() {
+    let mut world = World::new(table());
+    world
+        .add_body(cube("wide", 0.2), on_table([0.0, -0.6]))
+        .expect("fits");
+    let mut heavy = cube("heavy", 0.05);
+    heavy.mass_kg = 8.0;
+    world.add_body(heavy, on_table([0.3, -0.6])).expect("fits");
+    assert!(matches!(
+        grasp(&mut world, "wide"),
+        Err(GraspFailure::TooWide { .. })
+    ));
+    assert!(matches!(
+        grasp(&mut world, "heavy"),
+        Err(GraspFailure::TooHeavy { .. })
+    ));
+    assert_eq!(
+        world.grasp(&tool_at([-0.3, -0.6, 0.02]), &Gripper::default()),
+        Err(GraspFailure::NothingThere)
+    );
+}
+
+fn trajectory(from: &[f64], to: &[f64], seconds: f64) -> Trajectory {
+    let n = 50;
+    Trajectory {
+        points: (0..=n)
+            .map(|k| {
+                let f = k as f64 / n as f64;
+                TrajectoryPoint {
+                    time_from_start_s: seconds * f,
+                    positions: from.iter().zip(to).map(|(a, b)| a + (b - a) * f).collect(),
+                    velocities: from
+                        .iter()
+                        .zip(to)
+                        .map(|(a, b)| (b - a) / seconds)
+                        .collect(),
+                }
+            })
+            .collect(),
+    }
+}
+
+#[test]
+fn the_robot_refuses_bad_trajectories_and_knocks_over_what_it_sweeps() {
+    let mut world = World::new(table());
+    let mut bottle = body(
+        "bottle",
+        BodyShape::Cylinder {
+            radius_m: 0.025,
+            height_m: 0.2,
+        },
+    );
+    bottle.colour = [60, 30, 20];
+    let model = graspgraph_execution::RobotModel::ur10e();
+    let seed = [0.0, -1.2, 1.6, -1.97, -1.57, 0.0];
+    // Put the bottle where the TCP passes 5 cm above the table.
+    let low = model
+        .ik_solutions(&tool_at([0.0, -0.7, 0.05]), &seed)
+        .into_iter()
+        .next()
+        .expect("reachable");
+    let high = model
+        .ik_solutions(&tool_at([0.3, -0.7, 0.05]), &seed)
+        .into_iter()
+        .next()
+        .expect("reachable");
+    world
+        .add_body(bottle, on_table([0.15, -0.7]))
+        .expect("fits");
+    let mut robot = SimRobot::new(world, 1).with_joints(low);
+    let start = robot.joint_positions();
+    // Not starting at the current state.
+    let off: Vec<f64> = start.iter().map(|q| q + 0.1).collect();
+    assert!(matches!(
+        robot.execute(&trajectory(&off, &high, 3.0)),
+        Err(RobotError::StartMismatch { .. })
+    ));
+    // Too fast for the velocity limits.
+    assert!(matches!(
+        robot.execute(&trajectory(&start, &high, 0.01)),
+        Err(RobotError::LimitViolation { .. })
+    ));
+    assert!(robot.world().log().is_empty(), "refused before moving");
+    robot
+        .execute(&trajectory(&start, &high, 4.0))
+        .expect("within limits");
+    let moved = robot.world().log().iter().any(|e| {
+        matches!(&e.event, graspgraph_sim::world::Event::Pushed { object, toppled: true } if object == "bottle")
+    });
+    assert!(
+        moved,
+        "the gripper swept through the tall bottle and knocked it over"
+    );
+    assert!(robot.world().pose("bottle").expect("bottle").translation.x > 0.15);
+    let tcp = robot.base_from_tool().translation.vector;
+    assert!((tcp.x - 0.3).abs() < 1e-6);
+}
+
+#[test]
+fn the_robot_picks_carries_and_places_and_the_camera_sees_the_held_body() {
+    let mut world = World::new(table());
+    let mut orange = body("orange", BodyShape::Sphere { radius_m: 0.037 });
+    orange.colour = [255, 130, 0];
+    world.add_body(orange, on_table([0.1, -0.6])).expect("fits");
+    let model = graspgraph_execution::RobotModel::ur10e();
+    let seed = [0.0, -1.2, 1.6, -1.97, -1.57, 0.0];
+    let ik = |p: [f64; 3]| {
+        model
+            .ik_solutions(&tool_at(p), &seed)
+            .into_iter()
+            .next()
+            .expect("reachable")
+    };
+    let grasp_q = ik([0.1, -0.6, 0.037]);
+    let lift_q = ik([0.1, -0.6, 0.3]);
+    let place_q = ik([-0.2, -0.7, 0.04]);
+    let mut robot = SimRobot::new(world, 3).with_joints(grasp_q);
+    let report = robot.close_gripper().expect("orange between the fingers");
+    assert_eq!(report.object, "orange");
+    assert_eq!(robot.held_object().as_deref(), Some("orange"));
+    let scene = robot.planning_scene();
+    assert!(scene.obstacles.iter().all(|o| o.name != "orange"));
+    assert_eq!(
+        scene.attached.as_ref().map(|a| a.name.as_str()),
+        Some("orange")
+    );
+    let start = robot.joint_positions();
+    robot
+        .execute(&trajectory(&start, &lift_q, 3.0))
+        .expect("lift");
+    let frame = robot.capture().expect("the sensor renders the truth");
+    let seg = frame.ground_truth.expect("ground truth");
+    let held_pixels = seg.ids.iter().filter(|&&i| i == 1).count();
+    assert!(
+        held_pixels * 10 > seg.ids.len(),
+        "the held orange fills a large part of the image ({held_pixels} px)"
+    );
+    let start = robot.joint_positions();
+    robot
+        .execute(&trajectory(&start, &place_q, 4.0))
+        .expect("place");
+    let release = robot.open_gripper().expect("holding");
+    assert_eq!(release.support, Support::Table);
+    assert!((release.position[0] + 0.2).abs() < 0.01 && (release.position[1] + 0.7).abs() < 0.01);
+    assert!(matches!(robot.open_gripper(), Err(RobotError::NotHolding)));
+}
+
+#[test]
+fn slip_probability_one_always_slips() {
+    let mut world = World::new(table());
+    world
+        .add_body(cube("a", 0.05), on_table([0.1, -0.6]))
+        .expect("fits");
+    let model = graspgraph_execution::RobotModel::ur10e();
+    let q = model
+        .ik_solutions(
+            &tool_at([0.1, -0.6, 0.025]),
+            &[0.0, -1.2, 1.6, -1.97, -1.57, 0.0],
+        )
+        .into_iter()
+        .next()
+        .expect("reachable");
+    let mut robot = SimRobot::new(world, 5)
+        .with_joints(q)
+        .with_slip_probability(1.0);
+    assert!(matches!(
+        robot.close_gripper(),
+        Err(RobotError::Grasp(GraspFailure::Slipped { .. }))
+    ));
+    assert_eq!(robot.held_object(), None);
+    assert_eq!(robot.world().support("a"), Some(&Support::Table));
+}
+
+#[test]
+fn hanoi_rule_is_checked_over_the_whole_episode() {
+    let scenario = Scenario::embedded("exp2b").expect("exp2b");
+    let trial = scenario.nominal(0).expect("lays out");
+    let mut world = trial.world.clone();
+    let rule = Predicate::HanoiRule {
+        discs: vec!["disc_1".into(), "disc_2".into(), "disc_3".into()],
+    };
+    assert!(goal::evaluate(&world, &rule).expect("evaluates"));
+    // disc_1 to base_3, then disc_2 onto disc_1 (illegal), then back off again.
+    grasp(&mut world, "disc_1").expect("top disc");
+    let b3 = world.centroid("base_3").expect("base");
+    release_over(&mut world, [b3.x, b3.y], 0.02);
+    grasp(&mut world, "disc_2").expect("now on top");
+    let d1 = world.centroid("disc_1").expect("disc");
+    release_over(&mut world, [d1.x, d1.y], 0.05);
+    assert_eq!(
+        world.support("disc_2"),
+        Some(&Support::Body("disc_1".into()))
+    );
+    assert!(!goal::evaluate(&world, &rule).expect("evaluates"));
+    grasp(&mut world, "disc_2").expect("on top");
+    let b2 = world.centroid("base_2").expect("base");
+    release_over(&mut world, [b2.x, b2.y], 0.02);
+    assert!(
+        !goal::evaluate(&world, &rule).expect("evaluates"),
+        "the violation stays in the episode"
+    );
+}
+
+#[test]
+fn apriltags_render_as_decodable_tag36h11() {
+    let mut world = World::new(table());
+    let mut plate = cube("plate", 0.1);
+    plate.shape = BodyShape::Box {
+        size_m: [0.12, 0.12, 0.01],
+    };
+    plate.colour = [200, 200, 200];
+    plate.apriltag = Some(AprilTag {
+        id: 17,
+        size_m: 0.1,
+    });
+    world.add_body(plate, on_table([0.0, -0.6])).expect("fits");
+    let camera = look_at([0.0, -0.6, 0.5], [0.0, -0.6, 0.0]);
+    let frame = render(
+        &world,
+        &camera,
+        &Intrinsics::small(),
+        &RenderOptions::default(),
+    );
+    let gray = image::DynamicImage::ImageRgb8(frame.rgb).into_luma8();
+    let (w, h) = gray.dimensions();
+    let mut img =
+        apriltag::Image::zeros_with_stride(w as usize, h as usize, w as usize).expect("allocates");
+    for (x, y, p) in gray.enumerate_pixels() {
+        img[(x as usize, y as usize)] = p.0[0];
+    }
+    let mut detector = apriltag::DetectorBuilder::new()
+        .add_family_bits(apriltag::Family::tag_36h11(), 1)
+        .build()
+        .expect("detector");
+    let ids: Vec<usize> = detector.detect(&img).iter().map(|d| d.id()).collect();
+    assert_eq!(ids, vec![17]);
+}
+
+#[test]
+fn bad_scenarios_name_the_file_the_field_and_the_body() {
+    let base = include_str!("../scenarios/exp1a.toml");
+    let unknown = base.replacen("mass_kg = 0.18", "mass_kg = 0.18\nweight = 1", 1);
+    let err = Scenario::from_toml_str(&unknown, "bad.toml").expect_err("unknown field");
+    assert!(
+        matches!(&err, ScenarioError::Parse { file, message } if file == "bad.toml" && message.contains("weight")),
+        "{err}"
+    );
+    let overlap = base.replacen("at = [0.18, -0.72]", "at = [-0.17, -0.72]", 1);
+    let err = Scenario::from_toml_str(&overlap, "overlap.toml")
+        .expect("parses")
+        .validate()
+        .expect_err("yarn overlaps the apple");
+    let text = err.to_string();
+    assert!(
+        text.contains("overlap.toml") && text.contains("bodies[1]") && text.contains("yarn"),
+        "{text}"
+    );
+    let ghost = base.replacen("a = \"apple\"", "a = \"pear\"", 1);
+    let err = Scenario::from_toml_str(&ghost, "ghost.toml")
+        .expect("parses")
+        .validate()
+        .expect_err("pear is no body");
+    let text = err.to_string();
+    assert!(
+        text.contains("ghost.toml") && text.contains("`goal`") && text.contains("pear"),
+        "{text}"
+    );
+    let graph = r#"scene_graph = '''{
+  "workspace": {"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []},
+  "table": {"affordance": ["fixed in space"], "contains": ["apple", "yarn"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []},
+  "apple": {"affordance": ["pickable"], "contains": ["orange"], "position_in_cartesian_space": "x", "things_to_know": "x", "coordinates": []},
+  "yarn": {"affordance": ["pickable"], "contains": [], "position_in_cartesian_space": "x", "things_to_know": "x", "coordinates": []},
+  "orange": {"affordance": ["pickable"], "contains": [], "position_in_cartesian_space": "x", "things_to_know": "x", "coordinates": []}
+}'''
+"#;
+    let disagreeing = base.replacen("goal =", &format!("{graph}goal ="), 1);
+    let err = Scenario::from_toml_str(&disagreeing, "graph.toml")
+        .expect("parses")
+        .validate()
+        .expect_err("the graph puts the orange in the apple");
+    let text = err.to_string();
+    assert!(
+        text.contains("graph.toml") && text.contains("scene_graph") && text.contains("orange"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_reference_plan_breaking_the_rules_is_refused() {
+    let base = include_str!("../scenarios/exp1c.toml");
+    // Drop the scan: the screwdriver is picked without coordinates.
+    let no_scan = base.replacen(
+        "[[reference_plan]]\nname = \"scan_and_update_coordinates_in_scene_graph\"",
+        "[[reference_plan]]\nname = \"ask_vqa_vlm\"",
+        1,
+    );
+    let no_scan = no_scan.replacen(
+        "arguments = { targets_to_scan = [\"screwdriver\"] }",
+        "arguments = { query_to_vlm = \"Is there a screwdriver?\" }",
+        1,
+    );
+    let err = Scenario::from_toml_str(&no_scan, "plan.toml")
+        .expect("parses")
+        .validate()
+        .expect_err("pick without coordinates");
+    assert!(err.to_string().contains("reference_plan[1]"), "{err}");
+}
