@@ -162,6 +162,8 @@ pub struct PickPlan {
     pub lift: Trajectory,
     /// TCP pose at the grasp.
     pub base_from_tool_grasp: Isometry3,
+    /// TCP pose at the end of the lift.
+    pub base_from_tool_lifted: Isometry3,
     /// Joint positions at the end of the lift.
     pub lifted: JointVector,
 }
@@ -320,17 +322,27 @@ impl Executor {
             .z
             .max(top - self.config.grasp_depth_m)
             .max(lowest_tcp);
+        // Above whatever stands around the object (container walls, tall neighbours) before
+        // moving sideways: the finger tips at the pre-grasp, the object's bottom after the lift.
+        let margin = self.config.collision.margin_m + 0.01;
+        let xy = centroid.coords.xy();
+        let around = surround_top(scene, &xy, SURROUND_M, Some(object));
+        let pre_m = self
+            .config
+            .approach_m
+            .max(around + self.model.gripper.finger_tip_below_tcp_m + margin - z);
+        let lift_m = self.config.lift_m.max(around + margin - bottom);
         // The approach avoids the object too; only the descent and lift may come close to it.
         let all = self.world(scene, None);
         let others = self.world(scene, Some(object));
         let what = format!("the grasp of '{object}'");
         let mut last = None;
-        for yaw in grasp_yaws(body) {
+        for yaw in grasp_yaws(body, self.model.gripper.max_opening_m) {
             let grasp = Isometry3::from_parts(
                 Vector3::new(centroid.x, centroid.y, z).into(),
                 top_down(yaw),
             );
-            match self.plan_pick_at(&all, &others, start, &grasp, &what) {
+            match self.plan_pick_at(&all, &others, start, &grasp, [pre_m, lift_m], &what) {
                 Ok(plan) => return Ok(plan),
                 Err(e) => last = Some(prefer(last, e)),
             }
@@ -344,6 +356,7 @@ impl Executor {
         others: &CollisionWorld,
         start: &JointVector,
         grasp: &Isometry3,
+        [pre_m, lift_m]: [f64; 2],
         what: &str,
     ) -> Result<PickPlan, MotionError> {
         let up = |h: f64| {
@@ -352,7 +365,8 @@ impl Executor {
                 grasp.rotation,
             )
         };
-        let pre = up(self.config.approach_m);
+        let pre = up(pre_m);
+        let lifted = up(lift_m);
         let q_pre = self.free_ik(
             all,
             &pre,
@@ -367,7 +381,7 @@ impl Executor {
         // The vertical lift is checked for the arm only: the object rises out of its own
         // footprint, and whatever lies on top of it makes the grasp itself fail.
         let lift = near
-            .cartesian(&q_grasp, &up(self.config.lift_m))
+            .cartesian(&q_grasp, &lifted)
             .map_err(|e| self.segment_error(e, &format!("the lift after {what}")))?;
         let mut planner = MotionPlanner::new(&self.model, all, self.config.planner.clone());
         let approach = planner
@@ -382,6 +396,7 @@ impl Executor {
             lifted: *lift.last().unwrap_or(&q_grasp),
             lift: time_parameterize(&self.model, &lift),
             base_from_tool_grasp: *grasp,
+            base_from_tool_lifted: lifted,
         })
     }
 
@@ -401,12 +416,18 @@ impl Executor {
             return Err(MotionError::UnknownObject { name: onto.clone() });
         }
         let world = self.world(scene, None);
+        // After release the object stays where it is and the fingers rise around it.
+        let empty = PlanningScene {
+            obstacles: scene.obstacles.clone(),
+            attached: None,
+        };
+        let after = self.world(&empty, Some(&held.name));
         let start_yaw = yaw_of(&self.model.base_from_tool(start).rotation);
         let what = format!("the place pose of '{}'", held.name);
         let mut last = None;
         for dyaw in [0.0, FRAC_PI_2, -FRAC_PI_2, PI] {
             let rotation = top_down(start_yaw + dyaw);
-            let release = match self.release_pose(scene, held, &rotation, target) {
+            let (release, drop_m) = match self.release_pose(scene, held, &rotation, target) {
                 Some(r) => r,
                 None => {
                     return Err(MotionError::NoSupport {
@@ -415,7 +436,19 @@ impl Executor {
                     });
                 }
             };
-            match self.plan_place_at(scene, &world, start, &release, &what, &held.name) {
+            // Above the walls or neighbours around the target with the held object's bottom, and
+            // with the finger tips on the way out.
+            let xy = target.point.coords.xy();
+            let around = surround_top(scene, &xy, SURROUND_M, None);
+            let clear = self.config.collision.margin_m + 0.01;
+            let tip = self.model.gripper.finger_tip_below_tcp_m;
+            let z = release.translation.z;
+            let above_m = self
+                .config
+                .approach_m
+                .max(around + clear + drop_m - z)
+                .max(around + clear + tip - z);
+            match self.plan_place_at(&world, &after, start, &release, above_m, &what) {
                 Ok(plan) => return Ok(plan),
                 Err(e) => last = Some(prefer(last, e)),
             }
@@ -423,34 +456,29 @@ impl Executor {
         Err(last.unwrap_or(MotionError::NoIk { what }))
     }
 
+    /// Plans a place at one release pose; `after` is the world once the object is let go.
     fn plan_place_at(
         &self,
-        scene: &PlanningScene,
         world: &CollisionWorld,
+        after: &CollisionWorld,
         start: &JointVector,
         release: &Isometry3,
+        above_m: f64,
         what: &str,
-        held: &str,
     ) -> Result<PlacePlan, MotionError> {
         let up = |p: &Isometry3, h: f64| {
             Isometry3::from_parts((p.translation.vector + Vector3::z() * h).into(), p.rotation)
         };
-        let above = up(release, self.config.approach_m);
+        let above = up(release, above_m);
         let q_above = self.free_ik(world, &above, start, &format!("the pose above {what}"))?;
         let planner = MotionPlanner::new(&self.model, world, self.config.planner.clone());
         let down = planner
             .cartesian(&q_above, release)
             .map_err(|e| self.segment_error(e, what))?;
         let q_release = *down.last().unwrap_or(&q_above);
-        // After release the object stays where it is and the fingers rise around it.
-        let empty = PlanningScene {
-            obstacles: scene.obstacles.clone(),
-            attached: None,
-        };
-        let after = self.world(&empty, Some(held));
-        let retreat_planner = MotionPlanner::new(&self.model, &after, self.config.planner.clone());
+        let retreat_planner = MotionPlanner::new(&self.model, after, self.config.planner.clone());
         let retreat = retreat_planner
-            .cartesian(&q_release, &up(release, self.config.approach_m))
+            .cartesian(&q_release, &above)
             .map_err(|e| self.segment_error(e, &format!("the retreat after {what}")))?;
         let mut planner = planner;
         let approach = planner
@@ -469,14 +497,15 @@ impl Executor {
     }
 
     /// The TCP pose that releases `held` with the given tool rotation so that its centroid is
-    /// over the target and its bottom a small gap above the support under it.
+    /// over the target and its bottom a small gap above the support under it, and the height of
+    /// the TCP above the held object's bottom.
     fn release_pose(
         &self,
         scene: &PlanningScene,
         held: &NamedObstacle,
         rotation: &UnitQuaternion,
         target: &PlaceTarget,
-    ) -> Option<Isometry3> {
+    ) -> Option<(Isometry3, f64)> {
         let oriented = Isometry3::from_parts(Vector3::zeros().into(), *rotation);
         let shapes: Vec<PlacedShape> = held
             .shapes
@@ -512,7 +541,7 @@ impl Executor {
             })?;
         let tcp_z = support + self.config.collision.margin_m + self.config.release_gap_m - bottom;
         let tcp = Vector3::new(xy.x - centre.x, xy.y - centre.y, tcp_z);
-        Some(Isometry3::from_parts(tcp.into(), *rotation))
+        Some((Isometry3::from_parts(tcp.into(), *rotation), -bottom))
     }
 
     fn free_ik(
@@ -584,11 +613,7 @@ impl Executor {
         // Re-plan the lift from where the arm is, without the held object (it rises out of its
         // own footprint; see `plan_pick_at`).
         let here = current_joints(robot)?;
-        let lifted = Isometry3::from_parts(
-            (plan.base_from_tool_grasp.translation.vector + Vector3::z() * self.config.lift_m)
-                .into(),
-            plan.base_from_tool_grasp.rotation,
-        );
+        let lifted = plan.base_from_tool_lifted;
         let empty = PlanningScene {
             attached: None,
             ..robot.planning_scene()
@@ -722,8 +747,31 @@ fn look_rotation(forward: &Vector3, roll: f64) -> UnitQuaternion {
         * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll)
 }
 
-/// Yaws to try for a top-down grasp: across the narrow side of a box first, then others.
-fn grasp_yaws(body: &NamedObstacle) -> Vec<f64> {
+/// Radius around a grasp or release point within which walls and neighbours set the height of
+/// the approach, lift and retreat poses, metres (a container's walls stand within it).
+const SURROUND_M: f64 = 0.2;
+
+/// Highest top of the bodies (but `except`) whose footprint overlaps the disc at `xy`; the
+/// lowest finite value when there are none.
+fn surround_top(
+    scene: &PlanningScene,
+    xy: &nalgebra::Vector2<f64>,
+    radius: f64,
+    except: Option<&str>,
+) -> f64 {
+    scene
+        .obstacles
+        .iter()
+        .filter(|o| Some(o.name.as_str()) != except)
+        .flat_map(|o| o.shapes.iter())
+        .filter(|s| footprint_overlaps(s, xy, radius))
+        .map(PlacedShape::top_z)
+        .fold(f64::MIN, f64::max)
+}
+
+/// Yaws to try for a top-down grasp: across the narrow side of a box first, then across its
+/// long side when that fits in the gripper; eight directions for round bodies.
+fn grasp_yaws(body: &NamedObstacle, max_opening_m: f64) -> Vec<f64> {
     let first = body.shapes.first();
     match first.map(|s| (s.shape, s.pose)) {
         Some((Shape::Box { half_extents }, pose)) => {
@@ -735,7 +783,11 @@ fn grasp_yaws(body: &NamedObstacle) -> Vec<f64> {
                 yaw + FRAC_PI_2
             };
             let y = narrow + FRAC_PI_2;
-            vec![y, y + PI]
+            let mut yaws = vec![y, y + PI];
+            if 2.0 * half_extents.x.max(half_extents.y) <= max_opening_m {
+                yaws.extend([y + FRAC_PI_2, y - FRAC_PI_2]);
+            }
+            yaws
         }
         _ => (0..8).map(|k| k as f64 * FRAC_PI_4).collect(),
     }

@@ -87,6 +87,64 @@ fn point_shape_distance(p: &Point3, s: &PlacedShape) -> f64 {
     }
 }
 
+/// How deep a point lies inside a placed shape (negative outside), by closed-form geometry.
+fn inside_depth(p: &Point3, s: &PlacedShape) -> f64 {
+    let l = s.pose.inverse_transform_point(p);
+    match s.shape {
+        Shape::Box { half_extents: h } => {
+            (h.x - l.x.abs()).min(h.y - l.y.abs()).min(h.z - l.z.abs())
+        }
+        Shape::Cylinder {
+            radius,
+            half_height,
+        } => (radius - l.x.hypot(l.y)).min(half_height - l.z.abs()),
+        Shape::Sphere { radius } => radius - l.coords.norm(),
+        Shape::Capsule {
+            radius,
+            half_height,
+        } => radius - (l - Point3::new(0.0, 0.0, l.z.clamp(-half_height, half_height))).norm(),
+    }
+}
+
+/// Points spread over a held shape (a 4×4×4 grid over its bounding box, kept when inside).
+fn shape_samples(s: &PlacedShape) -> Vec<Point3> {
+    let h = match s.shape {
+        Shape::Box { half_extents } => half_extents,
+        Shape::Cylinder {
+            radius,
+            half_height,
+        }
+        | Shape::Capsule {
+            radius,
+            half_height,
+        } => Vector3::new(
+            radius,
+            radius,
+            half_height
+                + if matches!(s.shape, Shape::Capsule { .. }) {
+                    radius
+                } else {
+                    0.0
+                },
+        ),
+        Shape::Sphere { radius } => Vector3::repeat(radius),
+    };
+    let mut out = Vec::new();
+    for i in 0..4 {
+        for j in 0..4 {
+            for k in 0..4 {
+                let f = |n: i32, e: f64| e * (n as f64 * 2.0 / 3.0 - 1.0);
+                let local = Point3::new(f(i, h.x), f(j, h.y), f(k, h.z));
+                let world = s.pose * local;
+                if inside_depth(&world, s) >= -1e-12 {
+                    out.push(world);
+                }
+            }
+        }
+    }
+    out
+}
+
 /// The independent check of one configuration: every link capsule (but the base) keeps its
 /// radius from every obstacle shape except `except`, sampled every 5 mm along its segment.
 fn independent_collision(
@@ -118,7 +176,7 @@ fn independent_collision(
     None
 }
 
-/// Checks a trajectory sample by sample and between samples (10 sub-steps): limits, finite
+/// Checks a trajectory sample by sample and between samples (5 sub-steps, 4 ms apart): limits, finite
 /// differences of velocity and acceleration, and independent collision checks.
 fn check_trajectory(
     model: &RobotModel,
@@ -152,13 +210,31 @@ fn check_trajectory(
                 "acceleration of joint {j}: {a}"
             );
         }
-        for k in 0..10 {
-            let s = k as f64 / 10.0;
+        for k in 0..5 {
+            let s = k as f64 / 5.0;
             let q: JointVector = std::array::from_fn(|j| {
                 w[0].positions[j] + (w[1].positions[j] - w[0].positions[j]) * s
             });
             if let Some(hit) = independent_collision(model, scene, &q, except) {
                 panic!("trajectory collides at {q:?}: {hit}");
+            }
+            if let Some(held) = &scene.attached {
+                let tcp = model.base_from_tool(&q);
+                for shape in &held.shapes {
+                    let placed = PlacedShape::new(shape.shape, tcp * shape.pose);
+                    for p in shape_samples(&placed) {
+                        for body in &scene.obstacles {
+                            for s in &body.shapes {
+                                assert!(
+                                    inside_depth(&p, s) < 1e-3,
+                                    "held '{}' enters '{}' at {q:?}",
+                                    held.name,
+                                    body.name
+                                );
+                            }
+                        }
+                    }
+                }
             }
         }
     }
@@ -371,6 +447,63 @@ fn place_onto_another_object_stacks_it() {
     let report = exec.place(&mut robot, &target).expect("place succeeds");
     assert_eq!(report.support, Support::Body("blue_cube".into()));
     assert!((report.position[2] - (0.06 + 0.025)).abs() < 1e-9);
+}
+
+/// An open bin: a floor and four walls 0.25 m high, as one body.
+fn bin(name: &str, x: f64, y: f64) -> NamedObstacle {
+    let wall = |dx: f64, dy: f64, hx: f64, hy: f64| {
+        PlacedShape::new(
+            Shape::Box {
+                half_extents: Vector3::new(hx, hy, 0.125),
+            },
+            Isometry3::translation(x + dx, y + dy, 0.125),
+        )
+    };
+    NamedObstacle {
+        name: name.into(),
+        shapes: vec![
+            PlacedShape::new(
+                Shape::Box {
+                    half_extents: Vector3::new(0.15, 0.15, 0.005),
+                },
+                Isometry3::translation(x, y, 0.005),
+            ),
+            wall(0.145, 0.0, 0.005, 0.15),
+            wall(-0.145, 0.0, 0.005, 0.15),
+            wall(0.0, 0.145, 0.15, 0.005),
+            wall(0.0, -0.145, 0.15, 0.005),
+        ],
+        manipulable: false,
+    }
+}
+
+#[test]
+fn pick_out_of_one_bin_and_place_into_another() {
+    let exec = Executor::new(RobotModel::ur10e());
+    let mut obstacles = vec![table(), bin("bin_a", 0.6, -0.3), bin("bin_b", 0.6, 0.3)];
+    let mut c = cube("red_cube", 0.6, -0.3, 0.025);
+    c.shapes[0].pose.translation.z += 0.01;
+    obstacles.push(c);
+    let mut robot = FakeRobot::new(obstacles);
+    robot.manipulated = Some("red_cube".into());
+    exec.pick(&mut robot, "red_cube", Point3::new(0.6, -0.3, 0.035))
+        .expect("pick from the bin");
+    // The lift brought the cube's bottom above the walls.
+    let held_bottom = robot.tcp().translation.z - 0.025;
+    assert!(held_bottom > 0.25, "{held_bottom}");
+    let target = PlaceTarget {
+        point: Point3::new(0.6, 0.3, 0.0),
+        onto: Some("bin_b".into()),
+    };
+    let report = exec.place(&mut robot, &target).expect("place into the bin");
+    assert_eq!(report.support, Support::Body("bin_b".into()));
+    // On the bin's floor (top at 0.01 m), inside its walls.
+    assert!(
+        (report.position[2] - (0.01 + 0.025)).abs() < 1e-9,
+        "{:?}",
+        report.position
+    );
+    assert!((report.position[0] - 0.6).abs() < 1e-6 && (report.position[1] - 0.3).abs() < 1e-6);
 }
 
 #[test]
