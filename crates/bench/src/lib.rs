@@ -5,4 +5,5 @@
 //! assert_eq!(set.len(), 1);
 //! ```
 
+pub mod episode;
 pub mod motion;

@@ -7,9 +7,17 @@ use graspgraph_types::{Frame, GraspReport, ReleaseReport, Robot, VantagePoint, W
 
 /// A robot with a wrist camera: what the interaction layer drives. The simulator is the first
 /// backend; a real arm implements the same two traits.
-pub trait RobotBackend: Robot + WristCamera + Send {}
+pub trait RobotBackend: Robot + WristCamera + Send {
+    /// The backend as `Any`, so the code that built it (a benchmark reading the simulator's
+    /// ground truth) can get its concrete type back.
+    fn as_any(&self) -> &dyn std::any::Any;
+}
 
-impl<T: Robot + WristCamera + Send> RobotBackend for T {}
+impl<T: Robot + WristCamera + Send + 'static> RobotBackend for T {
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}
 
 /// The arm, its primitives and the vantage points it scans from.
 pub struct RobotCell {
@@ -36,11 +44,6 @@ impl RobotCell {
     /// The backend, for reading its state.
     pub fn robot(&self) -> &dyn RobotBackend {
         self.robot.as_ref()
-    }
-
-    /// The backend, mutably (benchmarks read ground truth from it through a downcast of their own).
-    pub fn robot_mut(&mut self) -> &mut dyn RobotBackend {
-        self.robot.as_mut()
     }
 
     /// Picks `object` whose centroid is at `centroid` (base frame).

@@ -210,11 +210,6 @@ impl Toolbox {
         &self.cell
     }
 
-    /// The robot cell, mutably.
-    pub fn cell_mut(&mut self) -> &mut RobotCell {
-        &mut self.cell
-    }
-
     /// The tools offered.
     pub fn tools(&self) -> &ToolSet {
         &self.tools
@@ -390,9 +385,24 @@ impl Toolbox {
         match self.cell.pick(&name, coordinates) {
             Ok(report) => {
                 self.fresh.remove(&report.object);
+                let held = json!("in the gripper");
+                self.graph
+                    .edit(
+                        Origin::Execution,
+                        &report.object,
+                        "position_in_cartesian_space",
+                        &held,
+                    )
+                    .and_then(|_| {
+                        self.graph
+                            .set_coordinates(Origin::Execution, &report.object, None)
+                    })
+                    .map_err(|e| {
+                        format!("picked '{name}', but the scene graph could not be updated: {e}")
+                    })?;
                 Ok(ToolOutcome::ok(
                     format!(
-                        "picked '{}': it is in the gripper now. Its coordinates are stale until it is placed and localised again; the camera is blocked until it is placed",
+                        "picked '{}': it is in the gripper now. Scene graph updated: its coordinates are cleared until it is placed and localised again. The camera is blocked until it is placed",
                         report.object
                     ),
                     Value::Null,
@@ -547,10 +557,11 @@ impl Toolbox {
                 format!("tag {}: [{x:.4}, {y:.4}, {z:.4}]", t.id)
             })
             .collect();
+        // Keyed `tag_<id>` so a plan can say `{{step_N.tag_3}}`.
         let value = json!(
             tags.iter()
-                .map(|t| json!({"id": t.id, "position": t.position}))
-                .collect::<Vec<_>>()
+                .map(|t| (format!("tag_{}", t.id), json!(t.position)))
+                .collect::<serde_json::Map<_, _>>()
         );
         Ok(ToolOutcome::ok(
             format!(

@@ -1,0 +1,402 @@
+//! One episode: a scenario trial on the simulator, run by the interaction layer (a model, or the
+//! scenario's reference plan), then scored on the simulator's ground truth.
+//!
+//! `graspgraph run` runs one episode; `graspgraph bench paper` runs many.
+
+use graspgraph_cognitive::{Plan, Step, ToolName, ToolSet};
+use graspgraph_execution::{Executor, ObstacleMode, RobotModel};
+use graspgraph_interaction::{
+    AlwaysConfirm, Budgets, Confirmer, Ending, GoAheadUser, PlanRun, RobotCell, TaskPlanner,
+    ToolCallRecord, Toolbox, ToolboxParts, run_plan, run_session,
+};
+use graspgraph_perception::Vlm;
+use graspgraph_perception::scan::PerceptionOptions;
+use graspgraph_perception::simulator_vlm::SimulatorVlm;
+use graspgraph_providers::ChatModel;
+use graspgraph_scene_graph::{JournaledGraph, SceneGraph, SceneGraphError};
+use graspgraph_sim::robot::SimRobot;
+use graspgraph_sim::scenario::{Scenario, ScenarioError, Trial};
+use graspgraph_sim::world::World;
+use serde::Serialize;
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Who drives the episode.
+pub enum Driver {
+    /// A tool-calling model (the interaction layer) with a planner behind
+    /// `plan_using_advanced_llm`.
+    Model {
+        /// The interaction model.
+        interaction: Box<dyn ChatModel>,
+        /// The cognitive layer.
+        planner: Box<dyn TaskPlanner>,
+    },
+    /// The scenario's reference plan, run through the same toolbox and rules.
+    ReferencePlan,
+}
+
+/// How one episode is set up.
+pub struct EpisodeSpec {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// Which start/end configuration (index).
+    pub configuration: usize,
+    /// Seed of the trial's layout and the simulator's noise.
+    pub seed: u64,
+    /// The request; `None` takes the scenario's request variant `seed % variants`.
+    pub request: Option<String>,
+    /// Whether manipulable bodies are obstacles for the planner (the paper's planner ignored them).
+    pub obstacles: ObstacleMode,
+    /// The VLM; `None` uses the simulator's stand-in VLM.
+    pub vlm: Option<Box<dyn Vlm + Send>>,
+    /// Who confirms the plan (`--yes`: [`AlwaysConfirm`]).
+    pub confirmer: Box<dyn Confirmer>,
+    /// Where to write annotated images and the scene graph with its journal; `None` keeps all in memory.
+    pub out_dir: Option<PathBuf>,
+    /// Budgets of the run.
+    pub budgets: Budgets,
+}
+
+impl EpisodeSpec {
+    /// A spec with defaults: first configuration, simulator VLM, dynamic obstacles, `--yes`.
+    pub fn new(scenario: Scenario, seed: u64) -> Self {
+        Self {
+            scenario,
+            configuration: 0,
+            seed,
+            request: None,
+            obstacles: ObstacleMode::AllBodies,
+            vlm: None,
+            confirmer: Box::new(AlwaysConfirm),
+            out_dir: None,
+            budgets: Budgets::default(),
+        }
+    }
+}
+
+/// What an episode did and how it scored.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpisodeReport {
+    /// Scenario id.
+    pub scenario: String,
+    /// Configuration name.
+    pub configuration: String,
+    /// Seed.
+    pub seed: u64,
+    /// The request.
+    pub request: String,
+    /// Whether the scenario's goal holds on the simulator's ground truth at the end.
+    pub completed: bool,
+    /// Goal conjuncts that do not hold at the end.
+    pub unmet: Vec<String>,
+    /// Whether the final scene graph agrees with ground truth (containment exactly,
+    /// claimed coordinates as [`SGH_TOLERANCE_M`] says).
+    pub scene_graph_correct: bool,
+    /// Where the final scene graph disagrees with ground truth, one line each.
+    pub scene_graph_errors: Vec<String>,
+    /// Every tool call.
+    pub tool_calls: Vec<ToolCallRecord>,
+    /// How the run ended (`finished`, `declined`, `budget_spent`, `model_failed`, or `plan_failed`
+    /// / `plan_done` for a reference plan).
+    pub ending: String,
+    /// The model's last words, or the failed step's message.
+    pub final_message: String,
+    /// Wall-clock seconds.
+    pub wall_s: f64,
+    /// The plans the planner made (the reference plan for [`Driver::ReferencePlan`]).
+    #[serde(skip)]
+    pub plans: Vec<Plan>,
+    /// The initial scene graph.
+    #[serde(skip)]
+    pub initial_graph: SceneGraph,
+    /// The final scene graph.
+    #[serde(skip)]
+    pub final_graph: SceneGraph,
+}
+
+/// Claimed coordinates count as correct when they lie within this horizontal distance of the
+/// body's centroid and within its vertical extent (give or take the same distance): a point
+/// query returns a point on the object's surface, not its centroid.
+pub const SGH_TOLERANCE_M: f64 = 0.03;
+
+/// Why an episode could not run.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum EpisodeError {
+    /// The scenario could not be laid out.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The scene graph or its journal could not be written.
+    #[error(transparent)]
+    SceneGraph(#[from] SceneGraphError),
+    /// The scenario's reference plan or tool list names an unknown tool.
+    #[error("scenario '{scenario}': {detail}")]
+    BadScenario {
+        /// Scenario id.
+        scenario: String,
+        /// What is wrong.
+        detail: String,
+    },
+}
+
+/// The tools a trial offers, as a [`ToolSet`].
+pub fn offered_tools(trial: &Trial) -> Result<ToolSet, EpisodeError> {
+    let tools = trial
+        .tools
+        .iter()
+        .map(|t| t.parse::<ToolName>())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| EpisodeError::BadScenario {
+            scenario: trial.scenario.clone(),
+            detail: e.to_string(),
+        })?;
+    Ok(ToolSet::of(tools))
+}
+
+/// The trial's reference plan as a [`Plan`].
+pub fn reference_plan(trial: &Trial) -> Result<Plan, EpisodeError> {
+    let steps = trial
+        .reference_plan
+        .iter()
+        .enumerate()
+        .map(|(i, call)| {
+            let bad = |detail: String| EpisodeError::BadScenario {
+                scenario: trial.scenario.clone(),
+                detail: format!("reference plan step {}: {detail}", i + 1),
+            };
+            let tool = call
+                .name
+                .parse::<ToolName>()
+                .map_err(|e| bad(e.to_string()))?;
+            Ok(Step::new(tool, call.arguments.clone()))
+        })
+        .collect::<Result<Vec<_>, EpisodeError>>()?;
+    Ok(Plan::new(steps))
+}
+
+/// The simulator VLM for a world: every body answers to its name and aliases.
+pub fn simulator_vlm(world: &World) -> SimulatorVlm {
+    let aliases: HashMap<String, Vec<String>> = world
+        .bodies()
+        .iter()
+        .map(|b| (b.name.clone(), b.aliases.clone()))
+        .collect();
+    SimulatorVlm::new(aliases)
+}
+
+/// Runs one episode and scores it.
+///
+/// # Errors
+/// [`EpisodeError`] when the scenario cannot be laid out or the out folder cannot be written;
+/// everything that goes wrong during the run is part of the report instead.
+pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, EpisodeError> {
+    let started = Instant::now();
+    let trial = spec.scenario.trial(spec.configuration, spec.seed)?;
+    let tools = offered_tools(&trial)?;
+    let request = spec.request.clone().unwrap_or_else(|| {
+        let n = trial.requests.len().max(1);
+        trial
+            .requests
+            .get(spec.seed as usize % n)
+            .cloned()
+            .unwrap_or_default()
+    });
+    let graph = match &spec.out_dir {
+        Some(dir) => {
+            std::fs::create_dir_all(dir).map_err(|source| SceneGraphError::Io {
+                path: dir.clone(),
+                source,
+            })?;
+            JournaledGraph::create(
+                dir.join("initial_scene_graph.json"),
+                trial.scene_graph.clone(),
+            )?
+        }
+        None => JournaledGraph::in_memory(trial.scene_graph.clone()),
+    };
+    let robot = trial.robot(spec.seed);
+    let mut executor = Executor::new(RobotModel::ur10e());
+    executor.config.collision.mode = spec.obstacles;
+    executor.config.planner.seed = spec.seed;
+    let cell = RobotCell::new(Box::new(robot), executor, trial.vantage_points.clone());
+    let vlm = spec
+        .vlm
+        .unwrap_or_else(|| Box::new(simulator_vlm(&trial.world)));
+    let perception = PerceptionOptions {
+        annotations: spec.out_dir.as_ref().map(|d| d.join("images")),
+        ..PerceptionOptions::default()
+    };
+    let (planner, interaction): (Box<dyn TaskPlanner>, Option<Box<dyn ChatModel>>) = match driver {
+        Driver::Model {
+            interaction,
+            planner,
+        } => (planner, Some(interaction)),
+        Driver::ReferencePlan => (Box::new(FixedPlanner(reference_plan(&trial)?)), None),
+    };
+    let mut toolbox = Toolbox::new(ToolboxParts {
+        graph,
+        cell,
+        vlm,
+        planner,
+        confirmer: spec.confirmer,
+        tools: tools.clone(),
+        perception,
+        budgets: spec.budgets,
+    });
+    let (ending, final_message, plans) = match interaction {
+        Some(mut model) => {
+            let note = perception_note(&tools);
+            let outcome = run_session(
+                model.as_mut(),
+                &mut toolbox,
+                &mut GoAheadUser::default(),
+                &request,
+                note,
+            );
+            (
+                ending_name(&outcome.ending).to_string(),
+                outcome.final_message,
+                toolbox.plans().to_vec(),
+            )
+        }
+        None => {
+            let plan = reference_plan(&trial)?;
+            let run: PlanRun = run_plan(&mut toolbox, &plan);
+            match run.failure {
+                Some((step, text)) => (
+                    "plan_failed".to_string(),
+                    format!("step {step}: {text}"),
+                    vec![plan],
+                ),
+                None => (
+                    "plan_done".to_string(),
+                    "the reference plan ran to its end".to_string(),
+                    vec![plan],
+                ),
+            }
+        }
+    };
+    let world = toolbox
+        .cell()
+        .robot()
+        .as_any()
+        .downcast_ref::<SimRobot>()
+        .map(|r| r.world().clone())
+        .ok_or_else(|| EpisodeError::BadScenario {
+            scenario: trial.scenario.clone(),
+            detail: "the robot backend is not the simulator".into(),
+        })?;
+    let unmet: Vec<String> = graspgraph_sim::goal::unmet(&world, &trial.goal)
+        .map(|u| u.iter().map(|p| format!("{p:?}")).collect())
+        .unwrap_or_else(|e| vec![e.to_string()]);
+    let final_graph = toolbox.graph().clone();
+    if let Some(dir) = &spec.out_dir {
+        final_graph.save(dir.join("scene_graph.json"))?;
+    }
+    let scene_graph_errors = scene_graph_errors(&final_graph, &world);
+    Ok(EpisodeReport {
+        scenario: trial.scenario.clone(),
+        configuration: trial.configuration.clone(),
+        seed: spec.seed,
+        request,
+        completed: unmet.is_empty(),
+        unmet,
+        scene_graph_correct: scene_graph_errors.is_empty(),
+        scene_graph_errors,
+        tool_calls: toolbox.records().to_vec(),
+        ending,
+        final_message,
+        wall_s: started.elapsed().as_secs_f64(),
+        plans,
+        initial_graph: trial.scene_graph.clone(),
+        final_graph,
+    })
+}
+
+/// Where the final scene graph disagrees with the world: every node that is a body must sit in
+/// the container (or on the body, or on the table) the body rests in or on, and coordinates it
+/// claims must be within [`SGH_TOLERANCE_M`] of the body's centroid.
+pub fn scene_graph_errors(graph: &SceneGraph, world: &World) -> Vec<String> {
+    let mut errors = Vec::new();
+    for body in world.bodies() {
+        let Some(node) = graph.node(&body.name) else {
+            continue;
+        };
+        let expected = ground_truth_parent(world, &body.name, graph);
+        let actual = graph.parent(&body.name).unwrap_or("(none)");
+        if actual != expected {
+            errors.push(format!(
+                "{}: scene graph says in '{actual}', world says '{expected}'",
+                body.name
+            ));
+        }
+        if let (Some(c), Some(truth), Some(pose)) = (
+            node.coordinates,
+            world.centroid(&body.name),
+            world.pose(&body.name),
+        ) {
+            let horizontal = (c[0] - truth.x).hypot(c[1] - truth.y);
+            let bottom = pose.translation.z;
+            let top = bottom + body.shape.height_m();
+            let vertical_ok = c[2] >= bottom - SGH_TOLERANCE_M && c[2] <= top + SGH_TOLERANCE_M;
+            if horizontal > SGH_TOLERANCE_M || !vertical_ok {
+                errors.push(format!(
+                    "{}: coordinates [{:.3}, {:.3}, {:.3}] are {horizontal:.3} m across from the body's centroid (z span {bottom:.3}..{top:.3})",
+                    body.name, c[0], c[1], c[2]
+                ));
+            }
+        }
+    }
+    errors
+}
+
+/// The scene-graph parent a body should have: the innermost container it is inside, else the
+/// body it rests on, else the table (the graph's default container).
+fn ground_truth_parent<'g>(world: &World, name: &str, graph: &'g SceneGraph) -> &'g str {
+    let in_graph = |n: &str| graph.names().find(|g| *g == n);
+    if let Some(c) = world.inside(name).and_then(in_graph) {
+        return c;
+    }
+    if let Some(graspgraph_types::Support::Body(b)) = world.support(name)
+        && let Some(b) = in_graph(b)
+    {
+        return b;
+    }
+    graph.default_container()
+}
+
+fn ending_name(ending: &Ending) -> &'static str {
+    match ending {
+        Ending::Finished => "finished",
+        Ending::Declined => "declined",
+        Ending::BudgetSpent => "budget_spent",
+        Ending::ModelFailed => "model_failed",
+    }
+}
+
+/// The line that ends the interaction model's system prompt, from the scenario's tools.
+fn perception_note(tools: &ToolSet) -> &'static str {
+    if tools.contains(ToolName::GetCurrentPositionOfVisibleApriltags) {
+        "In this task the camera localises objects by their AprilTags; there is no VLM."
+    } else {
+        "The camera's images are read by a VLM: it answers presence, boxes, points and simple questions."
+    }
+}
+
+/// A planner that always returns the same plan (the reference plan).
+struct FixedPlanner(Plan);
+
+impl TaskPlanner for FixedPlanner {
+    fn plan(
+        &mut self,
+        _request: &str,
+        _graph: &SceneGraph,
+        _tools: &ToolSet,
+    ) -> Result<graspgraph_interaction::PlannedTask, String> {
+        Ok(graspgraph_interaction::PlannedTask {
+            plan: self.0.clone(),
+            text: self.0.to_lines(),
+        })
+    }
+}
