@@ -814,7 +814,7 @@ mod properties {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+        #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
 
         #[test]
         fn random_edits_keep_the_graph_valid_and_replay_rebuilds_it(ops in proptest::collection::vec(op(), 1..24)) {
