@@ -123,6 +123,11 @@ impl<'a> MotionPlanner<'a> {
     }
 
     fn edge_interior_free(&self, a: &JointVector, b: &JointVector) -> bool {
+        self.edge_interior_hit(a, b).is_none()
+    }
+
+    /// The first intermediate state of the edge found in collision, if any.
+    fn edge_interior_hit(&self, a: &JointVector, b: &JointVector) -> Option<JointVector> {
         let n = self.edge_checks(a, b).max(1);
         // Visit the states in bisection order, so a collision in the middle is found early.
         let mut stride = n.next_power_of_two();
@@ -133,14 +138,14 @@ impl<'a> MotionPlanner<'a> {
                 if !k.is_multiple_of(stride) {
                     let q = lerp(a, b, k as f64 / n as f64);
                     if !self.world.is_free(self.model, &q) {
-                        return false;
+                        return Some(q);
                     }
                 }
                 k += half;
             }
             stride = half;
         }
-        true
+        None
     }
 
     /// A collision-free joint-space path from `start` to `goal`: the straight edge when free,
@@ -281,16 +286,11 @@ impl<'a> MotionPlanner<'a> {
             if let Some(c) = self.world.check(self.model, &w[1]) {
                 return Err(PathError::CartesianCollision(c));
             }
-            if !self.edge_interior_free(&w[0], &w[1]) {
-                let mid = lerp(&w[0], &w[1], 0.5);
-                let c = self.world.check(self.model, &mid);
-                return Err(match c {
-                    Some(c) => PathError::CartesianCollision(c),
-                    None => PathError::CartesianCollision(crate::Collision::Body {
-                        link: "arm".into(),
-                        body: "an obstacle between checked states".into(),
-                    }),
-                });
+            if let Some(c) = self
+                .edge_interior_hit(&w[0], &w[1])
+                .and_then(|q| self.world.check(self.model, &q))
+            {
+                return Err(PathError::CartesianCollision(c));
             }
         }
         Ok(path)

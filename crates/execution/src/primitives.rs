@@ -605,7 +605,7 @@ impl Executor {
             Ok(r) => r,
             Err(RobotError::Grasp(failure)) => {
                 // Go back up empty-handed so the arm is clear for the next command.
-                execute(robot, &plan.descend.reversed())?;
+                execute(robot, &reversed(&plan.descend))?;
                 return Err(MotionError::GraspFailed(failure));
             }
             Err(e) => return Err(MotionError::Robot(e)),
@@ -885,25 +885,19 @@ fn execute(robot: &mut dyn Robot, trajectory: &Trajectory) -> Result<(), MotionE
     robot.execute(trajectory).map_err(MotionError::Robot)
 }
 
-/// Reversal of a trajectory that starts and ends at rest (same path, backwards in time).
-trait Reversed {
-    fn reversed(&self) -> Self;
-}
-
-impl Reversed for Trajectory {
-    fn reversed(&self) -> Self {
-        let total = self.duration_s();
-        Trajectory {
-            points: self
-                .points
-                .iter()
-                .rev()
-                .map(|p| graspgraph_types::TrajectoryPoint {
-                    time_from_start_s: total - p.time_from_start_s,
-                    positions: p.positions.clone(),
-                    velocities: p.velocities.iter().map(|v| -v).collect(),
-                })
-                .collect(),
-        }
+/// The same path backwards in time (for a trajectory that starts and ends at rest).
+fn reversed(trajectory: &Trajectory) -> Trajectory {
+    let total = trajectory.duration_s();
+    Trajectory {
+        points: trajectory
+            .points
+            .iter()
+            .rev()
+            .map(|p| graspgraph_types::TrajectoryPoint {
+                time_from_start_s: total - p.time_from_start_s,
+                positions: p.positions.clone(),
+                velocities: p.velocities.iter().map(|v| -v).collect(),
+            })
+            .collect(),
     }
 }
