@@ -136,6 +136,9 @@ struct Obstacle {
     swept_m: f64,
     bound_centre: Vector3,
     bound_radius: f64,
+    /// Axis-aligned bounds of the shape with its swept radius, base frame.
+    aabb_min: Vector3,
+    aabb_max: Vector3,
 }
 
 /// A shape of the held object in the tool frame.
@@ -196,12 +199,16 @@ impl CollisionWorld {
             names.push(body.name.clone());
             for shape in &body.shapes {
                 let (core, swept_m) = core_of(shape, &Isometry3::identity());
+                let half = aabb_half_extents(shape) + Vector3::repeat(swept_m);
+                let centre = shape.pose.translation.vector;
                 obstacles.push(Obstacle {
                     body: index,
                     core,
                     swept_m,
-                    bound_centre: shape.pose.translation.vector,
+                    bound_centre: centre,
                     bound_radius: shape.shape.bounding_radius(),
+                    aabb_min: centre - half,
+                    aabb_max: centre + half,
                 });
             }
         }
@@ -303,7 +310,14 @@ impl CollisionWorld {
                 return Some(Hit::Outside { link: Some(link) });
             }
             let seg = Core::Segment(a, b);
+            let inflate = Vector3::repeat(r + margin);
+            let (lo, hi) = (a.inf(&b) - inflate, a.sup(&b) + inflate);
             for o in &self.obstacles {
+                // Cheap rejections first: bounding boxes (the table's sphere is huge), then the
+                // bounding sphere (tight for rotated shapes).
+                if (0..3).any(|i| lo[i] > o.aabb_max[i] || hi[i] < o.aabb_min[i]) {
+                    continue;
+                }
                 let reach = r + margin + o.swept_m;
                 if point_segment_distance(&o.bound_centre, &a, &b) > o.bound_radius + reach {
                     continue;
@@ -403,6 +417,22 @@ impl CollisionWorld {
             },
         }
     }
+}
+
+/// Half extents of the axis-aligned box around a placed shape's core (without swept radius).
+fn aabb_half_extents(shape: &PlacedShape) -> Vector3 {
+    let r = shape.pose.rotation.to_rotation_matrix();
+    let abs = r.matrix().abs();
+    let local = match shape.shape {
+        Shape::Box { half_extents } => half_extents,
+        Shape::Cylinder {
+            radius,
+            half_height,
+        } => Vector3::new(radius, radius, half_height),
+        Shape::Sphere { .. } => Vector3::zeros(),
+        Shape::Capsule { half_height, .. } => Vector3::new(0.0, 0.0, half_height),
+    };
+    abs * local
 }
 
 /// The GJK core of a placed shape moved by `frame`, and its sphere-swept radius.
