@@ -268,7 +268,9 @@ pub enum PlaceholderError {
 /// Fills in every `{{step_N}}` placeholder of `value` from `results`, where `results[i]` is the
 /// result of step `i + 1`. A string that is only a placeholder becomes the result itself; a
 /// placeholder inside longer text is replaced by the result's text (a string as it is, anything
-/// else as compact JSON).
+/// else as compact JSON). `{{step_N.field}}` takes a field of an object result, an element of a
+/// list by index, or, in a list of AprilTag readings `[{"id": 3, "position": [x, y, z]}, ...]`,
+/// the position of the tag named `tag_3`.
 ///
 /// # Errors
 /// [`PlaceholderError::NotYetAvailable`] when a placeholder names a step without a result.
@@ -289,6 +291,20 @@ pub fn resolve_placeholders(value: &Value, results: &[Value]) -> Result<Value, P
     }
 }
 
+/// In a list of AprilTag readings `[{"id": 3, "position": [x, y, z]}, ...]`, the field `tag_3`
+/// is the position of tag 3 (the reading itself when it has no `position`).
+fn tag_reading<'a>(items: &'a [Value], field: &str) -> Option<&'a Value> {
+    let id: u64 = field
+        .strip_prefix("tag")?
+        .trim_start_matches('_')
+        .parse()
+        .ok()?;
+    let reading = items
+        .iter()
+        .find(|item| item.get("id").and_then(Value::as_u64) == Some(id))?;
+    Some(reading.get("position").unwrap_or(reading))
+}
+
 fn resolve_text(text: &str, results: &[Value]) -> Result<Value, PlaceholderError> {
     let spans = placeholder_spans(text);
     let lookup = |span: &PlaceholderSpan| -> Result<Value, PlaceholderError> {
@@ -303,7 +319,11 @@ fn resolve_text(text: &str, results: &[Value]) -> Result<Value, PlaceholderError
         for field in &span.path {
             let next = match value {
                 Value::Object(map) => map.get(field),
-                Value::Array(items) => field.parse::<usize>().ok().and_then(|i| items.get(i)),
+                Value::Array(items) => field
+                    .parse::<usize>()
+                    .ok()
+                    .and_then(|i| items.get(i))
+                    .or_else(|| tag_reading(items, field)),
                 _ => None,
             };
             value = next.ok_or_else(|| PlaceholderError::NoSuchField {
@@ -401,6 +421,19 @@ mod tests {
         );
         assert!(missing.to_string().contains("tag_3"));
         assert_eq!(step_references(&json!("{{step_7.tag_3}}")), vec![7]);
+        let readings = vec![json!([
+            {"id": 3, "position": [0.1, 0.2, 0.03]},
+            {"id": 4, "position": [0.3, 0.2, 0.03]}
+        ])];
+        assert_eq!(
+            resolve_placeholders(&json!("{{step_1.tag_4}}"), &readings),
+            Ok(json!([0.3, 0.2, 0.03]))
+        );
+        assert_eq!(
+            resolve_placeholders(&json!("{{step_1.1}}"), &readings),
+            Ok(json!({"id": 4, "position": [0.3, 0.2, 0.03]}))
+        );
+        assert!(resolve_placeholders(&json!("{{step_1.tag_5}}"), &readings).is_err());
     }
 
     #[test]

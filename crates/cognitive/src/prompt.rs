@@ -226,7 +226,13 @@ mod tests {
             rendering: GraphRendering::Compact,
         };
         insta::assert_snapshot!("default_system", prompt.system());
-        insta::assert_snapshot!("default_user", prompt.user());
+        // The scene graph's own rendering is the scene graph crate's to snapshot.
+        let user = prompt.user();
+        let (head, graph) = user
+            .split_once("\nThe scene graph as it is now:\n")
+            .expect("the user message shows the graph last");
+        insta::assert_snapshot!("default_user", head);
+        assert_eq!(graph, state.graph().to_compact_text());
     }
 
     #[test]
