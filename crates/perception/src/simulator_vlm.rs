@@ -169,26 +169,32 @@ impl SimulatorVlm {
             .max()
     }
 
-    /// Per-body pixel statistics of the frame.
+    /// Per-body pixel statistics of the frame (one pass, indexed by instance id).
     fn body_views(frame: &Frame, gt: &GroundTruthSegmentation) -> Vec<BodyView> {
         let width = frame.depth.width.max(1);
-        let mut views: HashMap<u16, BodyView> = HashMap::new();
-        for (i, &id) in gt.ids.iter().enumerate() {
-            if id == 0 {
-                continue;
-            }
-            let Some(label) = gt.labels.iter().find(|l| l.id == id) else {
-                continue;
-            };
-            // i indexes a width×height image: both fit in u32.
-            let (u, v) = (i as u32 % width, i as u32 / width);
-            let view = views.entry(id).or_insert_with(|| BodyView {
+        let slots = gt
+            .labels
+            .iter()
+            .map(|l| usize::from(l.id) + 1)
+            .max()
+            .unwrap_or(1);
+        let mut views: Vec<Option<BodyView>> = vec![None; slots];
+        for label in gt.labels.iter().filter(|l| l.id != 0) {
+            views[usize::from(label.id)] = Some(BodyView {
                 body: label.body.clone(),
                 pixels: 0,
                 bbox: [u32::MAX, u32::MAX, 0, 0],
                 sum_uv: [0.0; 2],
                 sum_rgb: [0.0; 3],
             });
+        }
+        let rgb = frame.rgb.as_raw();
+        for (i, &id) in gt.ids.iter().enumerate() {
+            let Some(Some(view)) = views.get_mut(usize::from(id)) else {
+                continue;
+            };
+            // i indexes a width×height image: both fit in u32.
+            let (u, v) = (i as u32 % width, i as u32 / width);
             view.pixels += 1;
             view.bbox = [
                 view.bbox[0].min(u),
@@ -198,13 +204,17 @@ impl SimulatorVlm {
             ];
             view.sum_uv[0] += f64::from(u);
             view.sum_uv[1] += f64::from(v);
-            if let Some(px) = frame.rgb.get_pixel_checked(u, v) {
-                for (s, c) in view.sum_rgb.iter_mut().zip(px.0) {
-                    *s += f64::from(c);
+            if let Some(px) = rgb.get(3 * i..3 * i + 3) {
+                for (s, c) in view.sum_rgb.iter_mut().zip(px) {
+                    *s += f64::from(*c);
                 }
             }
         }
-        let mut out: Vec<BodyView> = views.into_values().collect();
+        let mut out: Vec<BodyView> = views
+            .into_iter()
+            .flatten()
+            .filter(|v| v.pixels > 0)
+            .collect();
         out.sort_by(|a, b| a.body.cmp(&b.body));
         out
     }

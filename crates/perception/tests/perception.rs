@@ -1,0 +1,235 @@
+//! The perception tools on simulator scenes: the paper's experiments rendered by graspgraph-sim,
+//! seen through the stand-in VLM's text answers, the parsers and the cloud pipeline.
+
+use graspgraph_perception::{
+    CaptureError, PerceptionError, PerceptionOptions, SimulatorVlm, Viewpoints, point, scan,
+    visible_apriltags, vqa,
+};
+use graspgraph_sim::render::{RenderOptions, look_at, render};
+use graspgraph_sim::scenario::Scenario;
+use graspgraph_sim::world::World;
+use graspgraph_types::{Frame, Intrinsics, Point3, VantagePoint};
+use std::collections::HashMap;
+
+/// The simulated camera over a trial's world, moved to vantage points by decree (the execution
+/// layer's job in the real system).
+struct SimViews {
+    world: World,
+    views: Vec<VantagePoint>,
+    held: Option<String>,
+    captures: u64,
+}
+
+impl SimViews {
+    fn new(scenario: &str) -> Self {
+        let trial = Scenario::embedded(scenario)
+            .and_then(|s| s.nominal(0))
+            .unwrap_or_else(|e| panic!("{scenario}: {e}"));
+        Self {
+            world: trial.world,
+            views: trial.vantage_points,
+            held: None,
+            captures: 0,
+        }
+    }
+
+    /// Node names of every body but the table.
+    fn bodies(&self) -> Vec<String> {
+        self.world.bodies().iter().map(|b| b.name.clone()).collect()
+    }
+
+    /// The stand-in VLM with the bodies' aliases and categories.
+    fn vlm(&self) -> SimulatorVlm {
+        SimulatorVlm::new(
+            self.world
+                .bodies()
+                .iter()
+                .map(|b| {
+                    let mut names = b.aliases.clone();
+                    names.push(b.category.clone());
+                    (b.name.clone(), names)
+                })
+                .collect::<HashMap<_, _>>(),
+        )
+    }
+}
+
+impl Viewpoints for SimViews {
+    fn held_object(&self) -> Option<String> {
+        self.held.clone()
+    }
+
+    fn vantage_points(&self) -> Vec<VantagePoint> {
+        self.views.clone()
+    }
+
+    fn capture_at(&mut self, view: &VantagePoint) -> Result<Frame, CaptureError> {
+        self.captures += 1;
+        let options = RenderOptions {
+            depth_noise_std_m: 0.0003,
+            seed: self.captures,
+            ..RenderOptions::default()
+        };
+        Ok(render(
+            &self.world,
+            &look_at(view.camera_position, view.look_at),
+            &Intrinsics::small(),
+            &options,
+        ))
+    }
+}
+
+fn error_m(world: &World, name: &str, position: [f64; 3]) -> f64 {
+    let truth = world
+        .centroid(name)
+        .unwrap_or_else(|| panic!("{name} is in the world"));
+    (Point3::from(position) - truth).norm()
+}
+
+#[test]
+fn every_object_of_exp3a_is_localised_within_5_mm() {
+    let mut views = SimViews::new("exp3a");
+    let mut vlm = views.vlm();
+    let targets = views.bodies();
+    let report = scan(
+        &mut views,
+        &mut vlm,
+        &targets,
+        &PerceptionOptions::default(),
+    )
+    .expect("scan");
+    assert!(
+        report.not_seen.is_empty() && report.unlocated.is_empty(),
+        "{report:?}"
+    );
+    assert_eq!(report.located.len(), targets.len());
+    for found in &report.located {
+        let error = error_m(&views.world, &found.name, found.position);
+        assert!(error < 0.005, "{}: {:.1} mm off", found.name, error * 1e3);
+    }
+}
+
+#[test]
+fn objects_inside_a_closed_box_are_reported_not_seen() {
+    let mut views = SimViews::new("exp3c");
+    let mut vlm = views.vlm();
+    let hidden: Vec<String> = views
+        .bodies()
+        .into_iter()
+        .filter(|b| {
+            views
+                .world
+                .inside(b)
+                .is_some_and(|c| views.world.is_closed(c))
+        })
+        .collect();
+    assert!(
+        !hidden.is_empty(),
+        "exp3c starts with the toolbox closed over its contents"
+    );
+    let report = scan(&mut views, &mut vlm, &hidden, &PerceptionOptions::default()).expect("scan");
+    assert_eq!(report.not_seen, hidden);
+    assert!(report.located.is_empty());
+}
+
+#[test]
+fn camera_tools_refuse_while_holding_and_do_not_move() {
+    let mut views = SimViews::new("exp3a");
+    views.held = Some("orange".into());
+    let mut vlm = views.vlm();
+    let options = PerceptionOptions::default();
+    let refused = [
+        scan(&mut views, &mut vlm, &["apple".into()], &options).err(),
+        point(&mut views, &mut vlm, "a free spot on the table", &options).err(),
+        vqa(&mut views, &mut vlm, "How many fruits are there?", &options).err(),
+        visible_apriltags(&mut views).err(),
+    ];
+    for error in refused {
+        let error = error.expect("refused");
+        assert!(
+            matches!(error, PerceptionError::CameraBlocked { .. }),
+            "{error}"
+        );
+        assert!(error.to_string().contains("holding 'orange'"));
+    }
+    assert_eq!(views.captures, 0);
+}
+
+#[test]
+fn a_free_spot_on_the_table_is_on_the_table_and_clear_of_objects() {
+    let mut views = SimViews::new("exp3c");
+    let mut vlm = views.vlm();
+    let answer = point(
+        &mut views,
+        &mut vlm,
+        "a free spot on the table",
+        &PerceptionOptions::default(),
+    )
+    .expect("point");
+    let table_z = views.world.table().height_m;
+    assert!((answer.position[2] - table_z).abs() < 0.005, "{answer:?}");
+    for body in views.bodies() {
+        let c = views.world.centroid(&body).expect("placed");
+        let gap = (c.x - answer.position[0]).hypot(c.y - answer.position[1]);
+        assert!(gap > 0.08, "{answer:?} is {gap:.3} m from {body}");
+    }
+}
+
+#[test]
+fn vqa_counts_the_fruits_of_exp3a() {
+    let mut views = SimViews::new("exp3a");
+    let mut vlm = views.vlm();
+    let fruits = views
+        .world
+        .bodies()
+        .iter()
+        .filter(|b| b.category == "fruit")
+        .count();
+    let answer = vqa(
+        &mut views,
+        &mut vlm,
+        "How many fruits are on the table?",
+        &PerceptionOptions::default(),
+    )
+    .expect("vqa");
+    assert_eq!(answer, fruits.to_string());
+}
+
+#[test]
+fn exp2b_tags_are_found_with_ids_and_positions_and_covered_ones_are_not() {
+    let mut views = SimViews::new("exp2b");
+    let sightings = visible_apriltags(&mut views).expect("tags");
+    let world = &views.world;
+    let tagged: Vec<_> = world
+        .bodies()
+        .iter()
+        .filter_map(|b| Some((b.name.clone(), b.apriltag?.id)))
+        .collect();
+    // A tag is visible when nothing rests on the body carrying it.
+    let covered = |name: &str| {
+        world.bodies().iter().any(|other| {
+            matches!(world.support(&other.name), Some(graspgraph_types::Support::Body(b)) if b == name)
+        })
+    };
+    let mut expected: Vec<u16> = tagged
+        .iter()
+        .filter(|(name, _)| !covered(name))
+        .map(|(_, id)| *id)
+        .collect();
+    expected.sort_unstable();
+    let seen: Vec<u16> = sightings.iter().map(|s| s.id as u16).collect();
+    assert_eq!(seen, expected);
+    for s in &sightings {
+        let (name, _) = tagged
+            .iter()
+            .find(|(_, id)| usize::from(*id) == s.id)
+            .expect("a tagged body");
+        let c = world.centroid(name).expect("placed");
+        // The tag lies on the top face, centred over the centroid.
+        assert!(
+            (c.x - s.position[0]).hypot(c.y - s.position[1]) < 0.005,
+            "{name}: {s:?}"
+        );
+        assert!(s.position[2] > c.z, "{name}: {s:?}");
+    }
+}
