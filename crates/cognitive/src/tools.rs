@@ -364,6 +364,20 @@ impl ToolSet {
         Self(tools.into_iter().collect())
     }
 
+    /// The tools named, as a scenario file lists them.
+    ///
+    /// # Errors
+    /// [`UnknownTool`] for the first name that is no tool.
+    pub fn from_names<S: AsRef<str>>(
+        names: impl IntoIterator<Item = S>,
+    ) -> Result<Self, UnknownTool> {
+        names
+            .into_iter()
+            .map(|name| name.as_ref().parse())
+            .collect::<Result<_, _>>()
+            .map(Self)
+    }
+
     /// This selection plus `tool`.
     pub fn with(mut self, tool: ToolName) -> Self {
         self.0.insert(tool);
@@ -479,5 +493,11 @@ mod tests {
         assert_eq!(json[0], "pick_object");
         let back: ToolSet = serde_json::from_value(json).expect("deserialises");
         assert_eq!(back, apriltag);
+        let named = ToolSet::from_names(["pick_object", "place_object"]).expect("known");
+        assert_eq!(
+            named,
+            ToolSet::of([ToolName::PickObject, ToolName::PlaceObject])
+        );
+        assert!(ToolSet::from_names(["pick_object", "teleport"]).is_err());
     }
 }
