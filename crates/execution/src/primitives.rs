@@ -292,11 +292,24 @@ impl Executor {
             .ok_or_else(|| MotionError::UnknownObject {
                 name: object.to_string(),
             })?;
-        let width = body
+        // The part the fingers close on: the highest shape of the body over the centroid (a
+        // lid's knob), or the shape nearest to it when none is.
+        let xy = centroid.coords.xy();
+        let horizontal = |s: &PlacedShape| (s.pose.translation.vector.xy() - xy).norm();
+        let part = body
             .shapes
             .iter()
-            .map(|s| s.shape.grasp_width())
-            .fold(0.0, f64::max);
+            .filter(|s| footprint_overlaps(s, &xy, 1e-9))
+            .max_by(|a, b| a.top_z().total_cmp(&b.top_z()))
+            .or_else(|| {
+                body.shapes
+                    .iter()
+                    .min_by(|a, b| horizontal(a).total_cmp(&horizontal(b)))
+            })
+            .ok_or_else(|| MotionError::InvalidInput {
+                what: format!("object '{object}' has no shape in the robot's world"),
+            })?;
+        let width = part.shape.grasp_width();
         if width > self.model.gripper.max_opening_m {
             return Err(MotionError::GraspFailed(GraspFailure::TooWide {
                 object: object.to_string(),
@@ -304,17 +317,22 @@ impl Executor {
                 max_m: self.model.gripper.max_opening_m,
             }));
         }
-        let top = body
-            .shapes
-            .iter()
-            .map(PlacedShape::top_z)
-            .fold(f64::NEG_INFINITY, f64::max);
+        let top = part.top_z();
+        let part_bottom = part.pose.translation.z - part.shape.half_height();
         let bottom = body
             .shapes
             .iter()
             .map(|s| s.pose.translation.z - s.shape.half_height())
             .fold(f64::INFINITY, f64::min);
-        let lowest_tcp = bottom
+        // The finger tips stay above the part's own bottom and above any other part of the
+        // body beneath it (a lid's plate under its knob).
+        let floor = body
+            .shapes
+            .iter()
+            .filter(|s| !std::ptr::eq(*s, part) && s.top_z() <= part.pose.translation.z)
+            .map(PlacedShape::top_z)
+            .fold(part_bottom, f64::max);
+        let lowest_tcp = floor
             + self.model.gripper.finger_tip_below_tcp_m
             + self.config.collision.margin_m
             + 0.003;
@@ -325,7 +343,6 @@ impl Executor {
         // Above whatever stands around the object (container walls, tall neighbours) before
         // moving sideways: the finger tips at the pre-grasp, the object's bottom after the lift.
         let margin = self.config.collision.margin_m + 0.01;
-        let xy = centroid.coords.xy();
         let around = surround_top(scene, &xy, SURROUND_M, Some(object));
         let pre_m = self
             .config
@@ -337,7 +354,7 @@ impl Executor {
         let others = self.world(scene, Some(object));
         let what = format!("the grasp of '{object}'");
         let mut last = None;
-        for yaw in grasp_yaws(body, self.model.gripper.max_opening_m) {
+        for yaw in grasp_yaws(part, self.model.gripper.max_opening_m) {
             let grasp = Isometry3::from_parts(
                 Vector3::new(centroid.x, centroid.y, z).into(),
                 top_down(yaw),
@@ -769,12 +786,11 @@ fn surround_top(
         .fold(f64::MIN, f64::max)
 }
 
-/// Yaws to try for a top-down grasp: across the narrow side of a box first, then across its
-/// long side when that fits in the gripper; eight directions for round bodies.
-fn grasp_yaws(body: &NamedObstacle, max_opening_m: f64) -> Vec<f64> {
-    let first = body.shapes.first();
-    match first.map(|s| (s.shape, s.pose)) {
-        Some((Shape::Box { half_extents }, pose)) => {
+/// Yaws to try for a top-down grasp of a part: across the narrow side of a box first, then
+/// across its long side when that fits in the gripper; eight directions for round parts.
+fn grasp_yaws(part: &PlacedShape, max_opening_m: f64) -> Vec<f64> {
+    match (part.shape, part.pose) {
+        (Shape::Box { half_extents }, pose) => {
             let yaw = yaw_of(&pose.rotation);
             // Fingers close along the box's narrower horizontal axis.
             let narrow = if half_extents.x <= half_extents.y {

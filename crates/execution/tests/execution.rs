@@ -507,6 +507,54 @@ fn pick_out_of_one_bin_and_place_into_another() {
 }
 
 #[test]
+fn a_lid_is_picked_by_its_knob_and_a_wide_box_is_refused() {
+    let exec = Executor::new(RobotModel::ur10e());
+    let lid = NamedObstacle {
+        name: "lid".into(),
+        shapes: vec![
+            PlacedShape::new(
+                Shape::Box {
+                    half_extents: Vector3::new(0.17, 0.13, 0.005),
+                },
+                Isometry3::translation(0.7, -0.1, 0.005),
+            ),
+            PlacedShape::new(
+                Shape::Cylinder {
+                    radius: 0.015,
+                    half_height: 0.015,
+                },
+                Isometry3::translation(0.7, -0.1, 0.025),
+            ),
+        ],
+        manipulable: true,
+    };
+    let mut robot = FakeRobot::new(vec![table(), lid]);
+    robot.manipulated = Some("lid".into());
+    let grasp = exec
+        .pick(&mut robot, "lid", Point3::new(0.7, -0.1, 0.008))
+        .expect("the knob fits the gripper");
+    assert_eq!(grasp.object, "lid");
+    // Held at the knob: the TCP was between the plate's top (0.01 m) and the knob's top (0.04 m).
+    // The tool z axis points down: the plate's centre (z 0.005 m) lies that far below the TCP.
+    let tcp_z = 0.005 + grasp.tool_from_object.translation.z;
+    assert!(tcp_z > 0.01 && tcp_z < 0.04, "{tcp_z}");
+    let mut robot = FakeRobot::new(vec![
+        table(),
+        tall("wide_box", 0.5, 0.35, Vector3::new(0.13, 0.13, 0.05)),
+    ]);
+    robot.scene.obstacles[1].manipulable = true;
+    let r = exec.pick(&mut robot, "wide_box", Point3::new(0.5, 0.35, 0.05));
+    assert!(
+        matches!(
+            r,
+            Err(MotionError::GraspFailed(GraspFailure::TooWide { .. }))
+        ),
+        "{r:?}"
+    );
+    assert_eq!(robot.executed, 0);
+}
+
+#[test]
 fn bad_input_is_refused_before_any_motion() {
     let exec = Executor::new(RobotModel::ur10e());
     let mut robot = FakeRobot::new(clutter());
