@@ -48,6 +48,11 @@ impl Default for RenderOptions {
 struct Target {
     /// Instance id (body index + 1).
     id: u16,
+    /// Index of this target in the list.
+    index: usize,
+    /// Centre of the part in the base frame, and the radius of a sphere around it holding it.
+    centre_in_base: Vector3,
+    radius: f64,
     solid: Solid,
     /// Rotation from the camera frame into the part frame.
     part_from_camera: Matrix3<f64>,
@@ -67,6 +72,24 @@ struct Target {
     screen: [i64; 4],
     /// Rectangle of its shadow on the table plane: min x, min y, max x, max y.
     shadow_rect: [f64; 4],
+}
+
+/// What a shadow ray needs of a part, packed apart from [`Target`] so the shadow loop touches
+/// little memory.
+struct Caster {
+    solid: Solid,
+    /// Whether the part is convex (a convex part does not shadow itself where it faces the light).
+    convex: bool,
+    /// Rectangle of its shadow on the table plane: min x, min y, max x, max y.
+    rect: [f64; 4],
+    /// Centre in the base frame and the radius of a sphere holding the part.
+    centre: Vector3,
+    radius: f64,
+    /// Rotation from the base frame into the part frame, and the base origin in the part frame.
+    part_from_base_rot: Matrix3<f64>,
+    base_origin_in_part: Vector3,
+    /// Direction towards the light in the part frame.
+    light_in_part: Vector3,
 }
 
 struct Tag {
@@ -91,7 +114,6 @@ pub fn render(
     let table_z = world.table().height_m;
     let targets = targets(world, base_from_camera, intrinsics, &light, table_z);
     let grid = ShadowGrid::new(&targets);
-    let gamma = gamma_table();
     let (w, h) = (intrinsics.width as usize, intrinsics.height as usize);
     let mut rgb = vec![0u8; w * h * 3];
     let mut depth = vec![0f32; w * h];
@@ -99,10 +121,24 @@ pub fn render(
     let camera = base_from_camera.translation.vector;
     let base_from_camera_rot = base_from_camera.rotation.to_rotation_matrix().into_inner();
     let table = world.table();
+    let casters: Vec<Caster> = targets
+        .iter()
+        .map(|t| Caster {
+            solid: t.solid,
+            convex: !matches!(t.solid, Solid::Tube { .. }),
+            rect: t.shadow_rect,
+            centre: t.centre_in_base,
+            radius: t.radius,
+            part_from_base_rot: t.part_from_base_rot,
+            base_origin_in_part: t.base_origin_in_part,
+            light_in_part: t.light_in_part,
+        })
+        .collect();
     let scene = Scene {
-        targets: &targets,
+        casters: &casters,
         grid: &grid,
         light,
+        shadow_slope: [-light.x / light.z, -light.y / light.z],
         table_z,
         table_rect: [
             table.centre_xy[0] - table.size_m[0] / 2.0,
@@ -110,7 +146,7 @@ pub fn render(
             table.centre_xy[0] + table.size_m[0] / 2.0,
             table.centre_xy[1] + table.size_m[1] / 2.0,
         ],
-        table_colour: srgb_to_linear(table.colour),
+        table_colour: table.colour.map(f64::from),
     };
     rgb.par_chunks_mut(w * 3)
         .zip(depth.par_chunks_mut(w))
@@ -129,9 +165,9 @@ pub fn render(
                     (t, start, step)
                 })
                 .collect();
+            let base_start = base_from_camera_rot * Vector3::new(x0, y, 1.0);
+            let base_step = base_from_camera_rot.column(0) / intrinsics.fx;
             for u in 0..w {
-                let x = x0 + u as f64 / intrinsics.fx;
-                let dir_camera = Vector3::new(x, y, 1.0);
                 let mut best: Option<(&Target, f64, Face, Vector3)> = None;
                 for (target, start, step) in &row {
                     if (u as i64) < target.screen[0] || (u as i64) > target.screen[1] {
@@ -154,7 +190,7 @@ pub fn render(
                     };
                     (target, hit)
                 });
-                let dir_base = base_from_camera_rot * dir_camera;
+                let dir_base = base_start + base_step * u as f64;
                 let pixel = v * w + u;
                 let noise = pixel_noise(options.seed, pixel as u64);
                 let (colour, t, id, grazing) = match best {
@@ -162,15 +198,16 @@ pub fn render(
                         let normal = target.base_from_part * hit.normal;
                         let point = camera + dir_base * hit.t;
                         let base_colour = surface_colour(target, &hit);
-                        let lit = scene.shade(&point, &normal, Some(target.id));
+                        let lit = scene.shade(&point, &normal, Some(target.index));
                         let grazing = normal.dot(&dir_base).abs() / dir_base.norm() < 0.08;
                         (base_colour * lit, hit.t, target.id, grazing)
                     }
                     None => scene.background(&camera, &dir_base),
                 };
                 let out = &mut rgb_row[u * 3..u * 3 + 3];
+                // `as` saturates: no clamp needed.
                 for c in 0..3 {
-                    out[c] = linear_to_srgb(colour[c], &gamma);
+                    out[c] = colour[c] as u8;
                 }
                 id_row[u] = id;
                 let missing = noise.0 < options.missing_fraction || grazing || !t.is_finite();
@@ -230,9 +267,11 @@ pub fn look_at(position: [f64; 3], look_at: [f64; 3]) -> Isometry3 {
 }
 
 struct Scene<'a> {
-    targets: &'a [Target],
+    casters: &'a [Caster],
     grid: &'a ShadowGrid,
     light: Vector3,
+    /// Horizontal shift per metre of height of a shadow on the table plane (−light.xy / light.z).
+    shadow_slope: [f64; 2],
     table_z: f64,
     table_rect: [f64; 4],
     table_colour: [f64; 3],
@@ -240,7 +279,8 @@ struct Scene<'a> {
 
 impl Scene<'_> {
     /// Light reaching a point with the given normal: ambient plus direct light when unshadowed.
-    fn shade(&self, point: &Vector3, normal: &Vector3, own: Option<u16>) -> f64 {
+    /// `own` is the index of the part the point lies on.
+    fn shade(&self, point: &Vector3, normal: &Vector3, own: Option<usize>) -> f64 {
         let lambert = normal.dot(&self.light).max(0.0);
         if lambert <= 0.0 {
             return 0.35;
@@ -249,21 +289,31 @@ impl Scene<'_> {
         0.35 + if shadowed { 0.0 } else { 0.65 * lambert }
     }
 
-    fn in_shadow(&self, point: &Vector3, own: Option<u16>) -> bool {
-        let sx = point.x - self.light.x / self.light.z * (point.z - self.table_z);
-        let sy = point.y - self.light.y / self.light.z * (point.z - self.table_z);
+    /// Whether the light is blocked on its way to `point`. `own` is the part the point lies on:
+    /// a convex part does not shadow itself where it faces the light.
+    fn in_shadow(&self, point: &Vector3, own: Option<usize>) -> bool {
+        let height = point.z - self.table_z;
+        let sx = point.x + self.shadow_slope[0] * height;
+        let sy = point.y + self.shadow_slope[1] * height;
         let origin = point + self.light * 1e-4;
         self.grid.candidates(sx, sy).iter().any(|&k| {
-            let t = &self.targets[k];
-            if own == Some(t.id) && matches!(t.solid, Solid::Sphere(_) | Solid::Cylinder { .. }) {
+            let k = usize::from(k);
+            let c = &self.casters[k];
+            if own == Some(k) && c.convex {
                 return false;
             }
-            let r = &t.shadow_rect;
+            let r = &c.rect;
             if sx < r[0] || sx > r[2] || sy < r[1] || sy > r[3] {
                 return false;
             }
-            let o = t.part_from_base_rot * origin + t.base_origin_in_part;
-            intersect(&t.solid, &o, &t.light_in_part, 1e-4).is_some()
+            // Bounding-sphere test before the exact one: is the part's centre near the ray?
+            let to_centre = c.centre - origin;
+            let along = to_centre.dot(&self.light);
+            if along < -c.radius || to_centre.norm_squared() - along * along > c.radius * c.radius {
+                return false;
+            }
+            let o = c.part_from_base_rot * origin + c.base_origin_in_part;
+            intersect(&c.solid, &o, &c.light_in_part, 1e-4).is_some()
         })
     }
 
@@ -282,10 +332,10 @@ impl Scene<'_> {
             }
             let t_floor = (self.table_z - FLOOR_DROP_M - camera.z) / dir.z;
             if t_floor > 0.0 {
-                return ([0.05, 0.05, 0.06], t_floor, 0, false);
+                return ([14.0, 14.0, 16.0], t_floor, 0, false);
             }
         }
-        ([0.2, 0.22, 0.25], f64::INFINITY, 0, false)
+        ([60.0, 64.0, 70.0], f64::INFINITY, 0, false)
     }
 }
 
@@ -304,15 +354,16 @@ fn surface_colour(target: &Target, hit: &Hit) -> Colour {
         let col = (((hit.local.x + tag.half_m) / cell) as usize).min(tag36h11::TOTAL_WIDTH - 1);
         let row = (((tag.half_m - hit.local.y) / cell) as usize).min(tag36h11::TOTAL_WIDTH - 1);
         return Colour(if tag.cells[row][col] {
-            [0.85; 3]
+            [235.0; 3]
         } else {
-            [0.01; 3]
+            [20.0; 3]
         });
     }
     Colour(target.colour)
 }
 
-/// A linear RGB colour.
+/// An sRGB colour, 0–255 per channel. Shading scales it directly (no gamma round trip: a
+/// `powf` per channel and pixel would cost more than the ray casting).
 #[derive(Clone, Copy)]
 struct Colour([f64; 3]);
 
@@ -323,42 +374,21 @@ impl std::ops::Mul<f64> for Colour {
     }
 }
 
-fn srgb_to_linear(c: [u8; 3]) -> [f64; 3] {
-    c.map(|v| (f64::from(v) / 255.0).powf(2.2))
-}
-
-/// Entries of the table mapping linear intensity to sRGB bytes.
-const GAMMA_STEPS: usize = 4096;
-
-fn linear_to_srgb(v: f64, table: &[u8; GAMMA_STEPS]) -> u8 {
-    table[((v.clamp(0.0, 1.0) * (GAMMA_STEPS - 1) as f64) as usize).min(GAMMA_STEPS - 1)]
-}
-
-/// A lookup table for [`linear_to_srgb`]: a `powf` per channel and pixel would cost more than
-/// the ray casting.
-fn gamma_table() -> [u8; GAMMA_STEPS] {
-    let mut table = [0u8; GAMMA_STEPS];
-    for (k, entry) in table.iter_mut().enumerate() {
-        let v = k as f64 / (GAMMA_STEPS - 1) as f64;
-        *entry = (v.powf(1.0 / 2.2) * 255.0 + 0.5) as u8;
-    }
-    table
-}
-
-/// Two per-pixel random numbers from a hash: a uniform one in [0, 1) and an approximately
-/// standard-normal one (sum of four uniforms, scaled). A hash rather than a generator keeps the
-/// rows independent for the parallel loop and the image the same for the same seed.
+/// Two per-pixel random numbers from a hash: a uniform one in [0, 1) and one of zero mean and
+/// unit variance (the sum of two uniforms, a triangular distribution: close enough to sensor
+/// noise, and cheaper than a Gaussian sampler per pixel). A hash rather than a generator keeps
+/// the rows independent for the parallel loop and the image the same for the same seed.
 fn pixel_noise(seed: u64, pixel: u64) -> (f64, f64) {
     let mut z = seed ^ pixel.wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^= z >> 31;
-    let uniform = (z >> 40) as f64 / (1u64 << 24) as f64;
-    let sum: f64 = (0..4)
-        .map(|k| ((z >> (k * 10)) & 0x3FF) as f64 / 1024.0)
-        .sum();
-    // Sum of four U(0,1) has mean 2 and variance 1/3.
-    (uniform, (sum - 2.0) * 3f64.sqrt())
+    const UNIT: f64 = 1.0 / (1u64 << 21) as f64;
+    let a = (z >> 43) as f64 * UNIT;
+    let b = ((z >> 22) & 0x1F_FFFF) as f64 * UNIT;
+    let c = (z & 0x1F_FFFF) as f64 * UNIT;
+    // b + c − 1 has variance 1/6.
+    (a, (b + c - 1.0) * 6f64.sqrt())
 }
 
 fn targets(
@@ -393,8 +423,9 @@ fn targets(
                     Point3::new(s(0) * half.x, s(1) * half.y, s(2) * half.z)
                 })
                 .collect();
-            let screen = screen_rect(&camera_from_part, &corners, intrinsics);
-            let Some(screen) = screen else { continue };
+            // Parts off screen still cast shadows into view: they keep an empty rectangle.
+            let screen =
+                screen_rect(&camera_from_part, &corners, intrinsics).unwrap_or([1, 0, 1, 0]);
             let shadow_rect = shadow_rect(&base_from_part, &corners, light, table_z);
             let tag = match (body.apriltag, top_part == Some(k)) {
                 (Some(tag), true) => tag36h11::pattern(tag.id).map(|cells| Tag {
@@ -405,6 +436,9 @@ fn targets(
             };
             out.push(Target {
                 id: (i + 1) as u16,
+                index: out.len(),
+                centre_in_base: base_from_part.translation.vector,
+                radius: half.norm(),
                 solid: part.solid,
                 part_from_camera: part_from_camera.rotation.to_rotation_matrix().into_inner(),
                 origin_in_part: part_from_camera.translation.vector,
@@ -412,7 +446,7 @@ fn targets(
                 part_from_base_rot: part_from_base.rotation.to_rotation_matrix().into_inner(),
                 base_origin_in_part: part_from_base.translation.vector,
                 light_in_part: part_from_base.rotation * light,
-                colour: srgb_to_linear(body.colour),
+                colour: body.colour.map(f64::from),
                 tag,
                 screen,
                 shadow_rect,
@@ -479,9 +513,13 @@ fn shadow_rect(
 /// A uniform grid over the table plane listing the parts whose shadow may cover each cell.
 struct ShadowGrid {
     origin: [f64; 2],
-    cell_m: f64,
+    /// Cells per metre.
+    per_cell: f64,
     size: [usize; 2],
-    cells: Vec<Vec<usize>>,
+    /// Cell `c` lists `items[starts[c]..starts[c + 1]]` (one flat array: fewer cache misses
+    /// than a vector per cell).
+    starts: Vec<u32>,
+    items: Vec<u16>,
 }
 
 impl ShadowGrid {
@@ -497,9 +535,10 @@ impl ShadowGrid {
         if targets.is_empty() {
             return Self {
                 origin: [0.0; 2],
-                cell_m: Self::CELL_M,
+                per_cell: 1.0 / Self::CELL_M,
                 size: [0, 0],
-                cells: Vec::new(),
+                starts: vec![0],
+                items: Vec::new(),
             };
         }
         let nx = (((hi[0] - lo[0]) / Self::CELL_M).ceil() as usize + 1).min(512);
@@ -515,21 +554,29 @@ impl ShadowGrid {
             let cy1 = (((t.shadow_rect[3] - lo[1]) / cell_m) as usize).min(ny - 1);
             for cy in cy0..=cy1 {
                 for cx in cx0..=cx1 {
-                    cells[cy * nx + cx].push(k);
+                    cells[cy * nx + cx].push(k as u16);
                 }
             }
         }
+        let mut starts = Vec::with_capacity(cells.len() + 1);
+        let mut items = Vec::new();
+        for cell in cells {
+            starts.push(items.len() as u32);
+            items.extend(cell);
+        }
+        starts.push(items.len() as u32);
         Self {
             origin: lo,
-            cell_m,
+            per_cell: 1.0 / cell_m,
             size: [nx, ny],
-            cells,
+            starts,
+            items,
         }
     }
 
-    fn candidates(&self, x: f64, y: f64) -> &[usize] {
-        let fx = (x - self.origin[0]) / self.cell_m;
-        let fy = (y - self.origin[1]) / self.cell_m;
+    fn candidates(&self, x: f64, y: f64) -> &[u16] {
+        let fx = (x - self.origin[0]) * self.per_cell;
+        let fy = (y - self.origin[1]) * self.per_cell;
         if fx < 0.0 || fy < 0.0 {
             return &[];
         }
@@ -537,7 +584,8 @@ impl ShadowGrid {
         if cx >= self.size[0] || cy >= self.size[1] {
             return &[];
         }
-        &self.cells[cy * self.size[0] + cx]
+        let c = cy * self.size[0] + cx;
+        &self.items[self.starts[c] as usize..self.starts[c + 1] as usize]
     }
 }
 
@@ -558,11 +606,11 @@ enum Face {
 fn face_normal(face: Face, p: &Vector3) -> Vector3 {
     match face {
         Face::Sphere => p.normalize(),
-        Face::Box(axis, sign) => {
-            let mut n = Vector3::zeros();
-            n[axis] = sign;
-            n
-        }
+        Face::Box(axis, sign) => match axis {
+            0 => Vector3::new(sign, 0.0, 0.0),
+            1 => Vector3::new(0.0, sign, 0.0),
+            _ => Vector3::new(0.0, 0.0, sign),
+        },
         Face::Lateral(outside) => {
             let radial = Vector3::new(p.x, p.y, 0.0).normalize();
             if outside { radial } else { -radial }
