@@ -4,7 +4,7 @@
 //!
 //! The planner never sees the scenario's goal: a plan is checked only for what the tools need
 //! (names, pickability, the hand, the camera rule, fresh coordinates, lids, stacks), so the repair
-//! loop cannot leak the answer. The benchmark judges the goal separately with [`crate::verify`].
+//! loop cannot leak the answer. The benchmark judges the goal separately with [`crate::verify()`].
 
 use graspgraph_providers::{ChatModel, ChatRequest, Message, ProviderError, ResponseFormat};
 

@@ -5,7 +5,7 @@
 //! gripper, where every body physically rests, which nodes have up-to-date coordinates, which
 //! objects were put at which point, and the result of every step so far (for `{{step_N}}`
 //! placeholders). [`SymbolicState::apply`] checks one tool call's preconditions and, when they
-//! hold, applies its effects; [`crate::verify`] runs a whole plan.
+//! hold, applies its effects; [`crate::verify()`] runs a whole plan.
 //!
 //! # Conventions
 //! - **Bodies and knowledge.** Where each body physically rests is kept apart from the scene
