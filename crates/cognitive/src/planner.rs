@@ -144,9 +144,24 @@ impl<M: ChatModel> Planner<M> {
             rendering: self.config.rendering,
         };
         let mut messages = prompt.messages();
+        let mut situation = Vec::new();
         if let Some(context) = request.context {
+            situation.push(format!("What happened so far:\n{}", context.trim()));
+        }
+        if let Some(held) = request.state.holding() {
+            situation.push(format!("The gripper holds `{held}` now."));
+        }
+        let stale = request.state.stale_nodes();
+        if !stale.is_empty() {
+            situation.push(format!(
+                "These objects were moved and their coordinates are out of date: {}.",
+                stale.join(", ")
+            ));
+        }
+        if !situation.is_empty() {
             messages.push(Message::user(format!(
-                "What happened so far (plan from the current state):\n{context}"
+                "{}\nPlan from the current state.",
+                situation.join("\n")
             )));
         }
         let response_format: Option<ResponseFormat> = self

@@ -256,6 +256,14 @@ impl SymbolicState {
         self.localisation.get(name).copied()
     }
 
+    /// The nodes whose coordinates are out of date, in document order.
+    pub fn stale_nodes(&self) -> Vec<&str> {
+        self.graph
+            .names()
+            .filter(|name| matches!(self.localisation(name), Some(Localisation::Stale { .. })))
+            .collect()
+    }
+
     /// What the body physically rests on or in; `None` for the held object, the root and
     /// unknown names.
     pub fn resting_on(&self, name: &str) -> Option<&str> {

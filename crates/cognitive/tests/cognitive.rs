@@ -229,7 +229,10 @@ fn a_replan_shows_what_happened_and_starts_from_the_real_state() {
         outcome.report.feedback()
     );
     let messages = &planner.model().requests[0].messages;
-    assert!(messages[2].text_content().contains(context));
+    let situation = messages[2].text_content();
+    assert!(situation.contains(context));
+    assert!(situation.contains("The gripper holds `orange` now."));
+    assert!(situation.contains("coordinates are out of date: small_box."));
     // Placing onto the moved box would have needed it localised again.
     let stale = verify(
         &Plan::from_tool_calls(&[ToolCall::new(
