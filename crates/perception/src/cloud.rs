@@ -200,6 +200,7 @@ type KeyMap<V> = HashMap<u64, V, BuildHasherDefault<KeyHasher>>;
 
 const KEY_BIAS: i64 = 1 << 20;
 const KEY_MASK: u64 = (1 << 21) - 1;
+const BIAS_F: f64 = KEY_BIAS as f64;
 
 /// Packs integer voxel coordinates (±2^20 voxels per axis) into one key.
 fn pack(ix: i64, iy: i64, iz: i64) -> u64 {
@@ -391,8 +392,15 @@ fn voxelize_rows(
     let normal = Vector3::from(plane.normal);
     let n_c = (camera_from_base.rotation * normal).cast::<f32>();
     let d_c = (normal.dot(&frame.base_from_camera.translation.vector) + plane.offset) as f32;
-    let base_from_camera = frame.base_from_camera.cast::<f32>();
-    let inv_voxel = (1.0 / config.voxel_m) as f32;
+    // The rotation as a matrix: 9 multiply-adds per point instead of a quaternion product.
+    let rotation = frame
+        .base_from_camera
+        .rotation
+        .to_rotation_matrix()
+        .into_inner()
+        .cast::<f32>();
+    let translation = frame.base_from_camera.translation.vector.cast::<f32>();
+    let inv_voxel = 1.0 / config.voxel_m;
     let (low, high) = (config.plane_threshold_m as f32, config.max_height_m as f32);
     let jump = config.max_depth_jump_m;
     let valid = |d: f32| d.is_finite() && d > 0.0;
@@ -437,12 +445,11 @@ fn voxelize_rows(
                 continue;
             }
             let (x, y) = rays.at(u, v, w);
-            let p = base_from_camera * nalgebra::Point3::new(x * d, y * d, d);
-            let key = pack(
-                (p.x * inv_voxel).floor() as i64,
-                (p.y * inv_voxel).floor() as i64,
-                (p.z * inv_voxel).floor() as i64,
-            );
+            let p = rotation * Vector3::new(x * d, y * d, d) + translation;
+            // Biased to positive before the cast, so truncation is floor (`floor` itself is a
+            // libm call on baseline x86-64).
+            let cell = |c: f32| (f64::from(c) * inv_voxel + BIAS_F) as u64 & KEY_MASK;
+            let key = (cell(p.x) << 42) | (cell(p.y) << 21) | cell(p.z);
             if key != last_key {
                 last_slot = sums.slot(key);
                 last_key = key;
@@ -518,24 +525,35 @@ pub fn fuse_views(frames: &[Frame], config: &CloudConfig) -> Result<FusedCloud, 
     timings.merge_ms = ms(clock);
 
     let clock = Instant::now();
+    // The occupied 26-neighbourhood of every voxel, found once (one hash lookup per neighbour)
+    // and used by both outlier removal and clustering.
+    let mut offsets = Vec::with_capacity(merged.keys.len() + 1);
+    let mut adjacency: Vec<u32> = Vec::with_capacity(merged.keys.len() * 8);
+    offsets.push(0);
+    for &key in &merged.keys {
+        let (x, y, z) = unpack(key);
+        for dx in -1..=1i64 {
+            for dy in -1..=1i64 {
+                for dz in -1..=1i64 {
+                    if (dx, dy, dz) != (0, 0, 0)
+                        && let Some(&n) = merged.index.get(&pack(x + dx, y + dy, z + dz))
+                    {
+                        adjacency.push(n);
+                    }
+                }
+            }
+        }
+        offsets.push(adjacency.len());
+    }
     let neighbours = |slot: usize| {
-        let (x, y, z) = unpack(merged.keys[slot]);
-        let index = &merged.index;
-        (-1..=1i64)
-            .flat_map(move |dx| {
-                (-1..=1i64).flat_map(move |dy| (-1..=1i64).map(move |dz| (dx, dy, dz)))
-            })
-            .filter(|&d| d != (0, 0, 0))
-            .filter_map(move |(dx, dy, dz)| {
-                index
-                    .get(&pack(x + dx, y + dy, z + dz))
-                    .map(|s| *s as usize)
-            })
+        adjacency[offsets[slot]..offsets[slot + 1]]
+            .iter()
+            .map(|&n| n as usize)
     };
     let keep: Vec<bool> = (0..merged.keys.len())
         .map(|slot| {
             merged.counts[slot] >= config.min_points_per_voxel
-                && neighbours(slot).count() >= config.min_neighbour_voxels
+                && offsets[slot + 1] - offsets[slot] >= config.min_neighbour_voxels
         })
         .collect();
     // Renumber the kept voxels densely.
