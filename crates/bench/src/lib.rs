@@ -7,3 +7,4 @@
 
 pub mod episode;
 pub mod motion;
+pub mod perception;

@@ -3,7 +3,7 @@
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
-use graspgraph_bench::motion;
+use graspgraph_bench::{motion, perception};
 
 /// Arguments of `graspgraph bench`.
 #[derive(Debug, Args)]
@@ -22,6 +22,17 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Perception: the scan pipeline on a seeded Exp. III-A scene at Zivid 2 resolution (time
+    /// per view and per stage, centroid error against ground truth).
+    Perception {
+        /// Print one JSON object: points_per_view, views, ms_per_view {median}, stages_ms,
+        /// centroid_error_mm {mean, max}.
+        #[arg(long)]
+        json: bool,
+        /// Also write each view's cloud and the fused cloud as PLY files into this folder.
+        #[arg(long, value_name = "DIR")]
+        export_ply: Option<std::path::PathBuf>,
+    },
 }
 
 /// Runs the chosen benchmark and prints its figures.
@@ -33,6 +44,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 println!("{}", serde_json::to_string(&motion::measure(&problems))?);
             } else {
                 for line in motion::summary(&problems) {
+                    println!("{line}");
+                }
+            }
+        }
+        BenchCommand::Perception { json, export_ply } => {
+            let figures = perception::measure(perception::REPEATS, export_ply.as_deref())?;
+            if json {
+                println!("{}", serde_json::to_string(&figures)?);
+            } else {
+                for line in perception::summary(&figures) {
                     println!("{line}");
                 }
             }
