@@ -155,7 +155,7 @@ pub struct ScanReport {
     pub unlocated: Vec<String>,
     /// What went wrong on the way without failing the scan (unreadable VLM answers).
     pub notes: Vec<String>,
-    /// Names of the vantage points visited.
+    /// Names of the vantage points a frame was captured at.
     pub views: Vec<String>,
     /// Cloud pipeline timings.
     pub timings: StageTimings,
@@ -284,17 +284,30 @@ pub fn scan(
         return Err(PerceptionError::NoVantagePoints);
     }
     let mut annotator = options.annotator()?;
-    let mut report = ScanReport {
-        views: views.iter().map(|v| v.name.clone()).collect(),
-        ..ScanReport::default()
-    };
+    let mut report = ScanReport::default();
     let mut frames = Vec::with_capacity(views.len());
     let mut boxes: Vec<ViewBoxes> = Vec::with_capacity(views.len());
     let mut presence_seen = vec![false; targets.len()];
+    let mut visited = Vec::with_capacity(views.len());
     for view in &views {
         let clock = Instant::now();
-        let frame = capture(viewpoints, view)?;
+        // A vantage point the arm cannot reach is skipped (the others still see the scene);
+        // a failing camera fails the scan.
+        let frame = match viewpoints.capture_at(view) {
+            Ok(frame) => frame,
+            Err(e @ CaptureError::Unreachable { .. }) => {
+                report.notes.push(format!("{e}; scanned without that view"));
+                continue;
+            }
+            Err(source) => {
+                return Err(PerceptionError::Capture {
+                    view: view.name.clone(),
+                    source,
+                });
+            }
+        };
         report.capture_ms += ms(clock);
+        visited.push(view);
         let (w, h) = (frame.depth.width, frame.depth.height);
         let clock = Instant::now();
         let mut present = Vec::new();
@@ -340,6 +353,7 @@ pub fn scan(
         boxes.push(view_boxes);
     }
 
+    report.views = visited.iter().map(|v| v.name.clone()).collect();
     let fused = fuse_views(&frames, &options.cloud)?;
     report.timings = fused.timings;
     let clock = Instant::now();
@@ -356,7 +370,11 @@ pub fn scan(
             Some(found) => report.located.push(LocatedObject {
                 name: target.clone(),
                 position: found.position,
-                seen_from: found.views.iter().map(|&i| views[i].name.clone()).collect(),
+                seen_from: found
+                    .views
+                    .iter()
+                    .map(|&i| visited[i].name.clone())
+                    .collect(),
                 voxels: found.voxels,
             }),
             None if presence_seen[t] => report.unlocated.push(target.clone()),
@@ -499,6 +517,12 @@ mod tests {
             self.views.clone()
         }
         fn capture_at(&mut self, view: &VantagePoint) -> Result<Frame, CaptureError> {
+            if view.camera_position[2] > 10.0 {
+                return Err(CaptureError::Unreachable {
+                    view: view.name.clone(),
+                    reason: "out of reach".into(),
+                });
+            }
             self.captures += 1;
             Ok(self.scene.render(
                 view.camera_position,
@@ -550,6 +574,24 @@ mod tests {
         assert!(report.summary().contains("not seen (hidden or absent"));
         // 5 views × (3 presence + 1 boxes) annotated images.
         assert_eq!(std::fs::read_dir(dir.path()).expect("dir").count(), 20);
+    }
+
+    #[test]
+    fn an_unreachable_vantage_point_is_skipped_with_a_note() {
+        let mut rig = rig();
+        rig.views[2].camera_position[2] = 20.0;
+        let mut vlm = SimulatorVlm::new(HashMap::new());
+        let report = scan(
+            &mut rig,
+            &mut vlm,
+            &["orange".into()],
+            &PerceptionOptions::default(),
+        )
+        .expect("scan with four views");
+        assert_eq!(report.views.len(), 4);
+        assert!(report.notes[0].contains("could not be moved to vantage point 'side_2'"));
+        assert_eq!(report.located.len(), 1);
+        assert!(!report.located[0].seen_from.contains(&"side_2".to_string()));
     }
 
     #[test]
