@@ -364,14 +364,36 @@ mod tests {
         }
     }
 
+    /// A fresh folder under the system's temporary folder, removed when dropped.
+    struct TempFolder(std::path::PathBuf);
+
+    impl TempFolder {
+        fn new(name: &str) -> Self {
+            let path = std::env::temp_dir().join(format!(
+                "graspgraph-providers-{name}-{}",
+                std::process::id()
+            ));
+            // A leftover from an earlier run of this process id would hold stale lines.
+            let _ = std::fs::remove_dir_all(&path);
+            std::fs::create_dir_all(&path).expect("the temporary folder is writable");
+            Self(path)
+        }
+    }
+
+    impl Drop for TempFolder {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
     fn ask(text: &str) -> ChatRequest {
         ChatRequest::new(vec![Message::user(text)])
     }
 
     #[test]
     fn recorded_exchanges_replay_in_order_per_layer() {
-        let folder = tempfile::tempdir().expect("temp dir");
-        let path = folder.path().join("transcript.jsonl");
+        let folder = TempFolder::new("replay");
+        let path = folder.0.join("transcript.jsonl");
         let writer = TranscriptWriter::append(&path).expect("creates");
         let usage = UsageTotals::new();
         let mut planner = Recorded::new(Echo, "planner", Some(writer.clone()), usage.clone());
@@ -400,8 +422,8 @@ mod tests {
 
     #[test]
     fn transcript_lines_are_whole_json_objects() {
-        let folder = tempfile::tempdir().expect("temp dir");
-        let path = folder.path().join("transcript.jsonl");
+        let folder = TempFolder::new("lines");
+        let path = folder.0.join("transcript.jsonl");
         let writer = TranscriptWriter::append(&path).expect("creates");
         let mut model = Recorded::new(Echo, "vlm", Some(writer), UsageTotals::new());
         model.complete(&ask("one")).expect("echo answers");

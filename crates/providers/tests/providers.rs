@@ -278,8 +278,11 @@ fn recorded_http_exchanges_keep_the_key_out_and_replay_identically() {
         Reply::tool_call("pick_object", r#"{"object_name":"cup"}"#),
         Reply::status(401, format!("bad key {SECRET}")),
     ]);
-    let folder = tempfile::tempdir().expect("temp dir");
-    let path = folder.path().join("transcript.jsonl");
+    let folder =
+        std::env::temp_dir().join(format!("graspgraph-providers-http-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&folder);
+    std::fs::create_dir_all(&folder).expect("the temporary folder is writable");
+    let path = folder.join("transcript.jsonl");
     let usage = UsageTotals::new();
     let writer = TranscriptWriter::append(&path).expect("creates");
     let mut model = Recorded::new(
@@ -307,42 +310,238 @@ fn recorded_http_exchanges_keep_the_key_out_and_replay_identically() {
         .complete(&pick_request())
         .expect_err("the recorded error");
     assert!(error.to_string().contains("HTTP 401"), "{error}");
+    let _ = std::fs::remove_dir_all(&folder);
+}
+
+/// A tracing subscriber that writes every event's fields into a shared string (hand-written:
+/// tracing-subscriber as a dev-dependency would rebuild llama.cpp, see Cargo.toml).
+struct CaptureLogs(std::sync::Arc<std::sync::Mutex<String>>);
+
+struct AppendFields<'a>(&'a mut String);
+
+impl tracing::field::Visit for AppendFields<'_> {
+    fn record_debug(&mut self, field: &tracing::field::Field, value: &dyn std::fmt::Debug) {
+        self.0.push_str(&format!("{}={value:?} ", field.name()));
+    }
+}
+
+impl tracing::Subscriber for CaptureLogs {
+    fn enabled(&self, _: &tracing::Metadata<'_>) -> bool {
+        true
+    }
+    fn new_span(&self, span: &tracing::span::Attributes<'_>) -> tracing::span::Id {
+        span.record(&mut AppendFields(&mut self.0.lock().expect("not poisoned")));
+        tracing::span::Id::from_u64(1)
+    }
+    fn record(&self, _: &tracing::span::Id, values: &tracing::span::Record<'_>) {
+        values.record(&mut AppendFields(&mut self.0.lock().expect("not poisoned")));
+    }
+    fn record_follows_from(&self, _: &tracing::span::Id, _: &tracing::span::Id) {}
+    fn event(&self, event: &tracing::Event<'_>) {
+        let mut logs = self.0.lock().expect("not poisoned");
+        event.record(&mut AppendFields(&mut logs));
+        logs.push('\n');
+    }
+    fn enter(&self, _: &tracing::span::Id) {}
+    fn exit(&self, _: &tracing::span::Id) {}
 }
 
 #[test]
 fn logs_at_trace_level_never_contain_the_key() {
-    use std::sync::{Arc, Mutex};
-
-    #[derive(Clone, Default)]
-    struct Capture(Arc<Mutex<Vec<u8>>>);
-    impl std::io::Write for Capture {
-        fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
-            self.0
-                .lock()
-                .expect("not poisoned")
-                .extend_from_slice(bytes);
-            Ok(bytes.len())
-        }
-        fn flush(&mut self) -> std::io::Result<()> {
-            Ok(())
-        }
-    }
-
-    let capture = Capture::default();
-    let writer = capture.clone();
-    let subscriber = tracing_subscriber::fmt()
-        .with_max_level(tracing::Level::TRACE)
-        .with_writer(move || writer.clone())
-        .finish();
+    let logs = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
     let server = TestServer::scripted([Reply::status(500, "boom"), Reply::text("ok")]);
-    tracing::subscriber::with_default(subscriber, || {
+    tracing::subscriber::with_default(CaptureLogs(logs.clone()), || {
         let mut client = client_with_key(server.endpoint("m"));
         client
             .complete(&ChatRequest::new(vec![Message::user("hi")]))
             .expect("answers after a retry");
     });
-    let logged =
-        String::from_utf8(capture.0.lock().expect("not poisoned").clone()).expect("utf-8 logs");
+    let logged = logs.lock().expect("not poisoned").clone();
     assert!(logged.contains("retrying"), "the retry is logged: {logged}");
     assert!(!logged.contains(SECRET), "{logged}");
+}
+
+/// The embedded model, run for real (feature `local`).
+#[cfg(feature = "local")]
+mod local {
+    use std::sync::OnceLock;
+
+    use graspgraph_providers::{
+        ChatModel, ChatRequest, LocalModel, LocalModelConfig, Message, ProviderError,
+        ResponseFormat, ToolCallRequest, ToolChoice, ToolSpec, default_model_path,
+    };
+    use serde_json::{Value, json};
+
+    const OBJECTS: [&str; 4] = ["orange", "apple", "yarn", "blue_box"];
+
+    /// The model, loaded once for all tests; None (with a message) when the file is absent.
+    fn model() -> Option<LocalModel> {
+        static MODEL: OnceLock<Option<LocalModel>> = OnceLock::new();
+        MODEL
+            .get_or_init(|| {
+                let path = default_model_path();
+                if !path.is_file() {
+                    eprintln!(
+                        "SKIPPED: no local model at {}: run scripts/setup-local-model.sh (./dev test does)",
+                        path.display()
+                    );
+                    return None;
+                }
+                let config = LocalModelConfig {
+                    context_tokens: 2048,
+                    ..LocalModelConfig::new(path)
+                };
+                Some(LocalModel::load(config).expect("the model file loads"))
+            })
+            .clone()
+    }
+
+    fn tools() -> Vec<ToolSpec> {
+        vec![
+            ToolSpec {
+                name: "pick_object".into(),
+                description: "Pick up the named object with the gripper.".into(),
+                parameters: json!({"type": "object",
+                    "properties": {"object_name": {"type": "string", "enum": OBJECTS}},
+                    "required": ["object_name"]}),
+            },
+            ToolSpec {
+                name: "place_object".into(),
+                description: "Place the held object at the named place.".into(),
+                parameters: json!({"type": "object",
+                    "properties": {"place_position_name": {"type": "string", "enum": ["table", "blue_box"]}},
+                    "required": ["place_position_name"]}),
+            },
+        ]
+    }
+
+    fn call(id: &str, name: &str, arguments: Value) -> Message {
+        Message::assistant_tool_calls(vec![ToolCallRequest {
+            id: id.into(),
+            name: name.into(),
+            arguments: arguments.to_string(),
+        }])
+    }
+
+    fn few_shot_request() -> ChatRequest {
+        ChatRequest {
+            tools: tools(),
+            tool_choice: ToolChoice::Required,
+            max_tokens: Some(48),
+            ..ChatRequest::new(vec![
+                Message::system("You control a robot arm over a table. Call one tool per turn."),
+                Message::user("Pick up the apple."),
+                call("call_1", "pick_object", json!({"object_name": "apple"})),
+                Message::tool_result("call_1", "picked apple"),
+                Message::user("Put it in the blue box."),
+                call(
+                    "call_2",
+                    "place_object",
+                    json!({"place_position_name": "blue_box"}),
+                ),
+                Message::tool_result("call_2", "placed apple in blue_box"),
+                Message::user("Pick up the yarn."),
+            ])
+        }
+    }
+
+    #[test]
+    fn the_embedded_model_makes_a_schema_valid_tool_call_naming_a_scene_node() {
+        let Some(mut model) = model() else { return };
+        let response = model.complete(&few_shot_request()).expect("generates");
+        let [call] = response.message.tool_calls.as_slice() else {
+            panic!("one tool call expected, got {:?}", response.message);
+        };
+        let arguments = call
+            .parse_arguments()
+            .expect("constrained output is valid JSON");
+        match call.name.as_str() {
+            "pick_object" => assert!(
+                OBJECTS.contains(&arguments["object_name"].as_str().unwrap_or_default()),
+                "{arguments}"
+            ),
+            "place_object" => assert!(
+                ["table", "blue_box"].contains(
+                    &arguments["place_position_name"]
+                        .as_str()
+                        .unwrap_or_default()
+                ),
+                "{arguments}"
+            ),
+            other => panic!("the schema allows no tool named {other:?}"),
+        }
+        assert!(response.usage.prompt_tokens > 50);
+        assert!(response.usage.completion_tokens > 0);
+        eprintln!(
+            "local tool call {} {} in {:.2} s ({} prompt, {} completion tokens)",
+            call.name,
+            call.arguments,
+            response.latency_s,
+            response.usage.prompt_tokens,
+            response.usage.completion_tokens
+        );
+
+        let again = model.complete(&few_shot_request()).expect("generates");
+        assert_eq!(
+            again.message.tool_calls[0].name, call.name,
+            "greedy decoding is deterministic"
+        );
+        assert_eq!(again.message.tool_calls[0].arguments, call.arguments);
+    }
+
+    #[test]
+    fn the_embedded_model_follows_a_json_response_format() {
+        let Some(mut model) = model() else { return };
+        let schema = json!({"type": "object",
+            "properties": {"objects": {"type": "array", "items": {"enum": OBJECTS}, "minItems": 1, "maxItems": 3}},
+            "required": ["objects"]});
+        let request = ChatRequest {
+            response_format: Some(ResponseFormat {
+                name: "objects".into(),
+                schema,
+                strict: true,
+            }),
+            max_tokens: Some(40),
+            ..ChatRequest::new(vec![Message::user(
+                "List the fruits on the table: an orange, an apple, a ball of yarn.",
+            )])
+        };
+        let response = model.complete(&request).expect("generates");
+        let text = response.message.text_content();
+        let answer: Value = serde_json::from_str(&text)
+            .unwrap_or_else(|error| panic!("constrained output is not JSON ({error}): {text}"));
+        let objects = answer["objects"].as_array().expect("an array of objects");
+        assert!((1..=3).contains(&objects.len()), "{text}");
+        assert!(
+            objects
+                .iter()
+                .all(|o| OBJECTS.contains(&o.as_str().unwrap_or_default())),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn images_are_refused_with_a_pointer_to_a_vision_model() {
+        let Some(mut model) = model() else { return };
+        let error = model
+            .complete(&ChatRequest::new(vec![Message::user_with_image(
+                "What is this?",
+                vec![1, 2],
+            )]))
+            .expect_err("text only");
+        assert!(
+            matches!(error, ProviderError::Unsupported { .. }),
+            "{error:?}"
+        );
+    }
+
+    #[test]
+    fn a_missing_model_file_names_the_setup_script() {
+        let error = LocalModel::load(LocalModelConfig::new("/nonexistent/model.gguf"))
+            .expect_err("no such file");
+        assert!(
+            error.to_string().contains("setup-local-model.sh"),
+            "{error}"
+        );
+    }
 }
