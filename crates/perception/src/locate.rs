@@ -17,6 +17,7 @@
 use crate::cloud::FusedCloud;
 use crate::geometry::project;
 use graspgraph_types::{Frame, Point3};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Boxes of one view: which target each box is for, and the box in original-image pixels.
@@ -48,41 +49,52 @@ pub fn locate(
     voxel_m: f64,
 ) -> Vec<Option<Located>> {
     let n = fused.voxels.len();
-    let mut score = vec![vec![0i32; n]; targets];
     let mut voted_views = vec![Vec::new(); targets];
-    let tolerance_m = 1.5 * voxel_m;
-    for (view, (frame, view_boxes)) in frames.iter().zip(boxes).enumerate() {
-        if view_boxes.is_empty() {
-            continue;
-        }
+    for (view, view_boxes) in boxes.iter().enumerate() {
         for (target, _) in view_boxes {
             if *target < targets && !voted_views[*target].contains(&view) {
                 voted_views[*target].push(view);
             }
         }
-        let camera_from_base = frame.base_from_camera.inverse();
-        for (j, voxel) in fused.voxels.iter().enumerate() {
-            let p_c = camera_from_base * Point3::from(voxel.centroid);
-            let Some((u, v)) = project(&frame.intrinsics, &p_c) else {
-                continue;
-            };
-            if u < 0.0 || v < 0.0 {
-                continue;
-            }
-            // Non-negative and finite: the casts round down to the pixel.
-            let (pu, pv) = (u as u32, v as u32);
-            let Some(seen_m) = frame.depth.get(pu, pv) else {
-                continue;
-            };
-            if f64::from(seen_m) < p_c.z - tolerance_m {
-                continue; // occluded in this view
-            }
-            for (target, bbox) in view_boxes {
-                if *target >= targets {
+    }
+    let tolerance_m = 1.5 * voxel_m;
+    // The views vote independently (in parallel); their votes are summed.
+    let votes: Vec<Vec<Vec<i32>>> = frames
+        .par_iter()
+        .zip(boxes)
+        .filter(|(_, view_boxes)| !view_boxes.is_empty())
+        .map(|(frame, view_boxes)| {
+            let mut score = vec![vec![0i32; n]; targets];
+            let camera_from_base = frame.base_from_camera.inverse();
+            for (j, voxel) in fused.voxels.iter().enumerate() {
+                let p_c = camera_from_base * Point3::from(voxel.centroid);
+                let Some((u, v)) = project(&frame.intrinsics, &p_c) else {
+                    continue;
+                };
+                if u < 0.0 || v < 0.0 {
                     continue;
                 }
-                let inside = u >= bbox[0] && u <= bbox[2] && v >= bbox[1] && v <= bbox[3];
-                score[*target][j] += if inside { 1 } else { -1 };
+                // Non-negative and finite: the casts round down to the pixel.
+                let (pu, pv) = (u as u32, v as u32);
+                let Some(seen_m) = frame.depth.get(pu, pv) else {
+                    continue;
+                };
+                if f64::from(seen_m) < p_c.z - tolerance_m {
+                    continue; // occluded in this view
+                }
+                for (target, bbox) in view_boxes.iter().filter(|(t, _)| *t < targets) {
+                    let inside = u >= bbox[0] && u <= bbox[2] && v >= bbox[1] && v <= bbox[3];
+                    score[*target][j] += if inside { 1 } else { -1 };
+                }
+            }
+            score
+        })
+        .collect();
+    let mut score = vec![vec![0i32; n]; targets];
+    for view_score in &votes {
+        for (total, part) in score.iter_mut().zip(view_score) {
+            for (t, p) in total.iter_mut().zip(part) {
+                *t += p;
             }
         }
     }
