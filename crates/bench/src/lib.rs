@@ -7,4 +7,5 @@
 
 pub mod episode;
 pub mod motion;
+pub mod paper;
 pub mod perception;
