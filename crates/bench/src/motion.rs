@@ -3,8 +3,8 @@
 //! Each problem is a table with 10–20 boxes and cylinders in front of the UR10e, a start
 //! configuration, an object to pick and a place target (a free spot on the table, or the top
 //! of another box). A tenth of the problems pack 2–4 objects within 1.5–3 cm of the one to pick
-//! (narrow gaps); another tenth start with wrist joints within 0.3 rad of their ±360° limits and
-//! the elbow bent towards its ±180° limit (near joint limits).
+//! (narrow gaps); another tenth start near joint limits: wrist 3 within 0.3 rad of ±360°,
+//! wrist 1 a full turn round, the elbow bent to 2.3–2.8 rad (its limit is π).
 //!
 //! Every problem is checked when the set is made: its goals (pre-grasp, grasp, lift, above the
 //! release, release, retreat) must be reachable and collision-free, proven by planning it once
