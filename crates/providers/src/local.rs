@@ -231,7 +231,6 @@ impl LocalModel {
                 .decode(&mut batch)
                 .map_err(|error| self.error(format!("decoding the prompt failed: {error}")))?;
         }
-        let mut position = to_position(prompt_tokens);
 
         let mut samplers = Vec::new();
         if let Some(schema) = constraint {
@@ -248,7 +247,7 @@ impl LocalModel {
 
         let mut bytes = Vec::new();
         let mut completion_tokens = 0_u64;
-        for _ in 0..max_tokens {
+        for position in (to_position(prompt_tokens)..).take(max_tokens) {
             // `sample` also accepts the token into the chain (grammar included): no `accept`.
             let token = sampler.sample(&context, batch.n_tokens() - 1);
             if vocab.is_eog(token) {
@@ -260,7 +259,6 @@ impl LocalModel {
             batch
                 .add(token, position, &[0], true)
                 .map_err(|error| self.error(format!("batch: {error}")))?;
-            position += 1;
             context
                 .decode(&mut batch)
                 .map_err(|error| self.error(format!("decoding failed: {error}")))?;
