@@ -9,3 +9,4 @@ pub mod episode;
 pub mod motion;
 pub mod paper;
 pub mod perception;
+pub mod render;

@@ -3,7 +3,7 @@
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
-use graspgraph_bench::{motion, perception};
+use graspgraph_bench::{motion, perception, render};
 
 /// Arguments of `graspgraph bench`.
 #[derive(Debug, Args)]
@@ -33,6 +33,20 @@ pub enum BenchCommand {
         #[arg(long, value_name = "DIR")]
         export_ply: Option<std::path::PathBuf>,
     },
+    /// Rendering: RGB + depth + segmentation frames at Zivid 2 resolution (1944×1200) of a
+    /// 20-body tabletop scene (ms per frame; the bar is 30 ms in a release build).
+    Render {
+        /// Print one JSON object: bodies, width, height, frames, threads, ms_per_frame
+        /// {median, min, max}.
+        #[arg(long)]
+        json: bool,
+        /// Frames to render.
+        #[arg(long, default_value_t = render::FRAMES)]
+        frames: usize,
+    },
+    /// The paper's Table I: every experiment over seeded trials, scored with PF, TCR and SGH;
+    /// writes results.json, results.csv, table.md and table.png into --out.
+    Paper(Box<PaperArgs>),
 }
 
 /// Runs the chosen benchmark and prints its figures.
@@ -58,6 +72,14 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 }
             }
         }
+        BenchCommand::Render { json, frames } => {
+            let figures = render::measure(frames)?;
+            if json {
+                println!("{}", serde_json::to_string(&figures)?);
+            } else {
+                for line in render::summary(&figures) {
+                    println!("{line}");
+                }
     }
     Ok(ExitCode::SUCCESS)
 }

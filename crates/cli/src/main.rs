@@ -10,6 +10,8 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod graph;
+mod scenario;
+mod sim;
 
 /// graspgraph: language-to-action robotic manipulation through scene graphs.
 #[derive(Debug, Parser)]
@@ -26,6 +28,10 @@ enum Command {
     Graph(graph::GraphArgs),
     /// Benchmarks: motion planning.
     Bench(bench::BenchArgs),
+    /// Scenarios (the paper's ten experiments): list, show, validate.
+    Scenario(scenario::ScenarioArgs),
+    /// The simulator: render a scenario's scene.
+    Sim(sim::SimArgs),
 }
 
 fn main() -> ExitCode {
@@ -33,6 +39,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Graph(args) => graph::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Scenario(args) => scenario::run(args),
+        Command::Sim(args) => sim::run(args),
     };
     result.unwrap_or_else(|error| {
         eprintln!("error: {error:#}");
