@@ -7,7 +7,7 @@ use graspgraph_cognitive::{Plan, Step, ToolName, ToolSet};
 use graspgraph_execution::{Executor, ObstacleMode, RobotModel};
 use graspgraph_interaction::{
     AlwaysConfirm, Budgets, Confirmer, Ending, GoAheadUser, PlanRun, RobotCell, TaskPlanner,
-    ToolCallRecord, Toolbox, ToolboxParts, run_plan, run_session,
+    ToolCallRecord, Toolbox, ToolboxParts, User, run_plan, run_session,
 };
 use graspgraph_perception::Vlm;
 use graspgraph_perception::scan::PerceptionOptions;
@@ -52,6 +52,8 @@ pub struct EpisodeSpec {
     pub vlm: Option<Box<dyn Vlm + Send>>,
     /// Who confirms the plan (`--yes`: [`AlwaysConfirm`]).
     pub confirmer: Box<dyn Confirmer>,
+    /// Who answers the model when it speaks to the user (`run`: [`GoAheadUser`]; `chat`: a person).
+    pub user: Box<dyn User>,
     /// Where to write annotated images and the scene graph with its journal; `None` keeps all in memory.
     pub out_dir: Option<PathBuf>,
     /// Budgets of the run.
@@ -69,6 +71,7 @@ impl EpisodeSpec {
             obstacles: ObstacleMode::AllBodies,
             vlm: None,
             confirmer: Box::new(AlwaysConfirm),
+            user: Box::new(GoAheadUser::default()),
             out_dir: None,
             budgets: Budgets::default(),
         }
@@ -87,7 +90,10 @@ pub struct EpisodeReport {
     /// The request.
     pub request: String,
     /// Whether the scenario's goal holds on the simulator's ground truth at the end.
-    pub completed: bool,
+    pub goal_met: bool,
+    /// [`EpisodeReport::goal_met`] when the request is one of the scenario's variants (the goal
+    /// is the goal of those requests); `None` for a request of the user's own.
+    pub completed: Option<bool>,
     /// Goal conjuncts that do not hold at the end.
     pub unmet: Vec<String>,
     /// Whether the final scene graph agrees with ground truth (containment exactly,
@@ -142,16 +148,10 @@ pub enum EpisodeError {
 
 /// The tools a trial offers, as a [`ToolSet`].
 pub fn offered_tools(trial: &Trial) -> Result<ToolSet, EpisodeError> {
-    let tools = trial
-        .tools
-        .iter()
-        .map(|t| t.parse::<ToolName>())
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| EpisodeError::BadScenario {
-            scenario: trial.scenario.clone(),
-            detail: e.to_string(),
-        })?;
-    Ok(ToolSet::of(tools))
+    ToolSet::from_names(&trial.tools).map_err(|e| EpisodeError::BadScenario {
+        scenario: trial.scenario.clone(),
+        detail: e.to_string(),
+    })
 }
 
 /// The trial's reference plan as a [`Plan`].
@@ -244,13 +244,14 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         perception,
         budgets: spec.budgets,
     });
+    let mut user = spec.user;
     let (ending, final_message, plans) = match interaction {
         Some(mut model) => {
             let note = perception_note(&tools);
             let outcome = run_session(
                 model.as_mut(),
                 &mut toolbox,
-                &mut GoAheadUser::default(),
+                user.as_mut(),
                 &request,
                 note,
             );
@@ -295,12 +296,14 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         final_graph.save(dir.join("scene_graph.json"))?;
     }
     let scene_graph_errors = scene_graph_errors(&final_graph, &world);
+    let completed = trial.requests.contains(&request).then_some(unmet.is_empty());
     Ok(EpisodeReport {
         scenario: trial.scenario.clone(),
         configuration: trial.configuration.clone(),
         seed: spec.seed,
         request,
-        completed: unmet.is_empty(),
+        goal_met: unmet.is_empty(),
+        completed,
         unmet,
         scene_graph_correct: scene_graph_errors.is_empty(),
         scene_graph_errors,
@@ -393,6 +396,7 @@ impl TaskPlanner for FixedPlanner {
         _request: &str,
         _graph: &SceneGraph,
         _tools: &ToolSet,
+        _holding: Option<&str>,
     ) -> Result<graspgraph_interaction::PlannedTask, String> {
         Ok(graspgraph_interaction::PlannedTask {
             plan: self.0.clone(),

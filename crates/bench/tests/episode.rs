@@ -18,9 +18,9 @@ fn reference_plans_complete_with_a_correct_scene_graph() {
     let mut failures = Vec::new();
     for id in COMPLETING {
         let r = reference_run(id, 1);
-        if !r.completed || !r.scene_graph_correct {
+        if r.completed != Some(true) || !r.scene_graph_correct {
             failures.push(format!(
-                "{id}: completed={} ending={} msg={} unmet={:?} sg={:?}",
+                "{id}: completed={:?} ending={} msg={} unmet={:?} sg={:?}",
                 r.completed, r.ending, r.final_message, r.unmet, r.scene_graph_errors
             ));
         }

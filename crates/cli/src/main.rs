@@ -10,6 +10,8 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod graph;
+mod models;
+mod run;
 mod scenario;
 mod sim;
 
@@ -32,6 +34,10 @@ enum Command {
     Scenario(scenario::ScenarioArgs),
     /// The simulator: render a scenario's scene.
     Sim(sim::SimArgs),
+    /// Execute a request on the simulator: plan, confirm, act, report.
+    Run(run::RunArgs),
+    /// A dialogue with the robot on stdin/stdout.
+    Chat(run::ChatArgs),
 }
 
 fn main() -> ExitCode {
@@ -41,6 +47,8 @@ fn main() -> ExitCode {
         Command::Bench(args) => bench::run(args),
         Command::Scenario(args) => scenario::run(args),
         Command::Sim(args) => sim::run(args),
+        Command::Run(args) => run::run(args),
+        Command::Chat(args) => run::chat(args),
     };
     result.unwrap_or_else(|error| {
         eprintln!("error: {error:#}");

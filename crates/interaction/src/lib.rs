@@ -11,6 +11,7 @@
 
 mod cell;
 mod plan_runner;
+mod planner;
 mod prompt;
 mod session;
 mod toolbox;

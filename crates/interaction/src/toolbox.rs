@@ -88,7 +88,8 @@ pub struct PlannedTask {
 
 /// The cognitive layer as the interaction layer calls it (`plan_using_advanced_llm`).
 pub trait TaskPlanner: Send {
-    /// Plans `request` on the current scene graph with the offered tools.
+    /// Plans `request` on the current scene graph with the offered tools, the gripper holding
+    /// `holding` (a re-plan after a failure can start with an object in hand).
     ///
     /// # Errors
     /// A message for the interaction model when no plan could be made.
@@ -97,6 +98,7 @@ pub trait TaskPlanner: Send {
         request: &str,
         graph: &SceneGraph,
         tools: &ToolSet,
+        holding: Option<&str>,
     ) -> Result<PlannedTask, String>;
 }
 
@@ -618,9 +620,13 @@ impl Toolbox {
                 self.plans.len()
             ));
         }
-        let planned = self
-            .planner
-            .plan(&request, self.graph.graph(), &self.tools)?;
+        let holding = self.cell.robot().held_object();
+        let planned = self.planner.plan(
+            &request,
+            self.graph.graph(),
+            &self.tools,
+            holding.as_deref(),
+        )?;
         self.plans.push(planned.plan);
         self.last_plan_text = Some(planned.text.clone());
         Ok(ToolOutcome::ok(planned.text, Value::Null))

@@ -1,0 +1,284 @@
+//! Model flags shared by `run`, `chat` and `bench paper`, and the models they configure.
+//!
+//! With no flag, the interaction and planner layers use the embedded local model and the VLM is
+//! the simulator's stand-in, so everything runs offline. API keys are read from environment
+//! variables only: `--llm-url https://api.openai.com/v1` reads `OPENAI_API_KEY`, a Gemini
+//! endpoint `GEMINI_API_KEY`, OpenRouter `OPENROUTER_API_KEY`; a `--config` file names the
+//! variable itself (`api_key_env`).
+
+use anyhow::{Context, bail};
+use graspgraph_cognitive::{Planner, PlannerConfig};
+use graspgraph_interaction::TaskPlanner;
+use graspgraph_perception::endpoint::EndpointVlm;
+use graspgraph_perception::{ModelProfile, Vlm};
+use graspgraph_providers::{
+    ChatModel, EndpointConfig, LocalModelConfig, ModelConfig, Recorded, TranscriptWriter,
+    UsageTotals,
+};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// Which models serve the layers.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ModelArgs {
+    /// OpenAI-compatible base URL for both the interaction and the planner model.
+    #[arg(long, value_name = "URL")]
+    llm_url: Option<String>,
+    /// Model name at --llm-url (e.g. gpt-4.1).
+    #[arg(long, value_name = "NAME")]
+    llm_model: Option<String>,
+    /// Base URL of the interaction model (overrides --llm-url).
+    #[arg(long, value_name = "URL")]
+    interaction_url: Option<String>,
+    /// Interaction model name (overrides --llm-model).
+    #[arg(long, value_name = "NAME")]
+    interaction_model: Option<String>,
+    /// Base URL of the planner (reasoning) model (overrides --llm-url).
+    #[arg(long, value_name = "URL")]
+    planner_url: Option<String>,
+    /// Planner model name (overrides --llm-model), e.g. gemini-2.5-pro.
+    #[arg(long, value_name = "NAME")]
+    planner_model: Option<String>,
+    /// Base URL of a vision-language model; without it the simulator's stand-in VLM answers.
+    #[arg(long, value_name = "URL")]
+    vlm_url: Option<String>,
+    /// VLM name, e.g. qwen/qwen2.5-vl-72b-instruct.
+    #[arg(long, value_name = "NAME")]
+    vlm_model: Option<String>,
+    /// How the VLM writes coordinates.
+    #[arg(long, value_enum, default_value_t = VlmProfile::Qwen25)]
+    vlm_profile: VlmProfile,
+    /// Use the in-process local model for interaction and planner (optionally a GGUF path).
+    #[arg(long, value_name = "GGUF", num_args = 0..=1)]
+    local: Option<Option<PathBuf>>,
+    /// A TOML file with `[interaction]`, `[planner]` and `[vlm]` tables (flags override it).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+}
+
+/// Coordinate conventions of VLM families.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Deserialize)]
+pub enum VlmProfile {
+    /// Qwen2.5-VL: absolute pixels of the resized image.
+    #[default]
+    #[value(name = "qwen2.5-vl")]
+    #[serde(rename = "qwen2.5-vl")]
+    Qwen25,
+    /// Qwen2-VL: 0–1000 normalised.
+    #[value(name = "qwen2-vl")]
+    #[serde(rename = "qwen2-vl")]
+    Qwen2,
+    /// Qwen3-VL: 0–1000 normalised.
+    #[value(name = "qwen3-vl")]
+    #[serde(rename = "qwen3-vl")]
+    Qwen3,
+}
+
+impl VlmProfile {
+    fn profile(self) -> ModelProfile {
+        match self {
+            VlmProfile::Qwen25 => ModelProfile::qwen2_5_vl(),
+            VlmProfile::Qwen2 => ModelProfile::qwen2_vl(),
+            VlmProfile::Qwen3 => ModelProfile::qwen3_vl(),
+        }
+    }
+}
+
+/// The `--config` file.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ConfigFile {
+    interaction: Option<ModelConfig>,
+    planner: Option<ModelConfig>,
+    vlm: Option<VlmConfig>,
+}
+
+/// The `[vlm]` table: `profile` and a `[vlm.model]` table.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct VlmConfig {
+    #[serde(default)]
+    profile: VlmProfile,
+    model: ModelConfig,
+}
+
+/// The resolved model configuration of a run.
+#[derive(Debug, Clone)]
+pub struct ModelSetup {
+    /// The interaction layer's model.
+    pub interaction: ModelConfig,
+    /// The cognitive layer's model.
+    pub planner: ModelConfig,
+    /// The VLM with its coordinate profile; `None`: the simulator VLM.
+    pub vlm: Option<(ModelConfig, ModelProfile)>,
+}
+
+impl ModelArgs {
+    /// Resolves flags over the config file over the defaults.
+    ///
+    /// # Errors
+    /// An unreadable config file, or a URL given without a model name.
+    pub fn resolve(&self) -> anyhow::Result<ModelSetup> {
+        let file = match &self.config {
+            Some(path) => read_config(path)?,
+            None => ConfigFile::default(),
+        };
+        let local = match &self.local {
+            Some(Some(path)) => Some(ModelConfig::Local(LocalModelConfig::new(path))),
+            Some(None) => Some(ModelConfig::default()),
+            None => None,
+        };
+        let layer = |url: &Option<String>,
+                     model: &Option<String>,
+                     from_file: Option<ModelConfig>,
+                     flag: &str| {
+            let url = url.as_ref().or(self.llm_url.as_ref());
+            let model = model.as_ref().or(self.llm_model.as_ref());
+            endpoint(url, model, flag)
+                .map(|e| e.or(local.clone()).or(from_file).unwrap_or_default())
+        };
+        let interaction = layer(
+            &self.interaction_url,
+            &self.interaction_model,
+            file.interaction,
+            "interaction",
+        )?;
+        let planner = layer(
+            &self.planner_url,
+            &self.planner_model,
+            file.planner,
+            "planner",
+        )?;
+        let vlm = match endpoint(self.vlm_url.as_ref(), self.vlm_model.as_ref(), "vlm")? {
+            Some(e) => Some((e, self.vlm_profile.profile())),
+            None => file.vlm.map(|v| (v.model, v.profile.profile())),
+        };
+        Ok(ModelSetup {
+            interaction,
+            planner,
+            vlm,
+        })
+    }
+}
+
+fn read_config(path: &Path) -> anyhow::Result<ConfigFile> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read config file {}", path.display()))?;
+    toml::from_str(&text).with_context(|| format!("config file {}", path.display()))
+}
+
+/// An endpoint from a URL and model flag pair; the key variable inferred from the host.
+fn endpoint(
+    url: Option<&String>,
+    model: Option<&String>,
+    flag: &str,
+) -> anyhow::Result<Option<ModelConfig>> {
+    match (url, model) {
+        (None, None) => Ok(None),
+        (Some(_), None) => bail!(
+            "--{flag}-url (or --llm-url) needs a model name: add --{flag}-model NAME (or --llm-model)"
+        ),
+        (None, Some(_)) => bail!(
+            "--{flag}-model (or --llm-model) needs an endpoint: add --{flag}-url URL (or --llm-url)"
+        ),
+        (Some(url), Some(model)) => {
+            let mut config = EndpointConfig::new(url.clone(), model.clone());
+            if let Some(var) = key_variable(url) {
+                config = config.with_api_key_env(var);
+            }
+            Ok(Some(ModelConfig::Endpoint(config)))
+        }
+    }
+}
+
+/// The conventional API-key variable of well-known hosts.
+fn key_variable(url: &str) -> Option<&'static str> {
+    [
+        ("openai.com", "OPENAI_API_KEY"),
+        ("googleapis.com", "GEMINI_API_KEY"),
+        ("openrouter.ai", "OPENROUTER_API_KEY"),
+    ]
+    .into_iter()
+    .find(|(host, _)| url.contains(host))
+    .map(|(_, var)| var)
+}
+
+/// Where a run's model exchanges go.
+#[derive(Clone)]
+pub struct Recording {
+    /// The transcript file, when the run has an out folder.
+    pub transcript: Option<TranscriptWriter>,
+    /// Usage totals per layer.
+    pub usage: UsageTotals,
+}
+
+impl Recording {
+    /// Records into `out/transcript.jsonl` when `out` is given.
+    ///
+    /// # Errors
+    /// When the transcript file cannot be opened.
+    pub fn new(out: Option<&Path>) -> anyhow::Result<Self> {
+        let transcript = out
+            .map(|dir| {
+                std::fs::create_dir_all(dir)?;
+                TranscriptWriter::append(dir.join("transcript.jsonl")).map_err(anyhow::Error::from)
+            })
+            .transpose()
+            .context("cannot open the transcript")?;
+        Ok(Self {
+            transcript,
+            usage: UsageTotals::new(),
+        })
+    }
+
+    fn connect(
+        &self,
+        config: &ModelConfig,
+        layer: &str,
+    ) -> anyhow::Result<Recorded<Box<dyn ChatModel>>> {
+        let model = config
+            .connect()
+            .with_context(|| format!("cannot start the {layer} model"))?;
+        Ok(Recorded::new(
+            model,
+            layer,
+            self.transcript.clone(),
+            self.usage.clone(),
+        ))
+    }
+}
+
+impl ModelSetup {
+    /// The interaction model, recorded.
+    ///
+    /// # Errors
+    /// When it cannot be started (missing key variable, missing model file).
+    pub fn interaction(&self, recording: &Recording) -> anyhow::Result<Box<dyn ChatModel>> {
+        Ok(Box::new(
+            recording.connect(&self.interaction, "interaction")?,
+        ))
+    }
+
+    /// The cognitive layer over the planner model, recorded.
+    ///
+    /// # Errors
+    /// As [`ModelSetup::interaction`].
+    pub fn planner(&self, recording: &Recording) -> anyhow::Result<Box<dyn TaskPlanner>> {
+        let model = recording.connect(&self.planner, "planner")?;
+        Ok(Box::new(Planner::new(model, PlannerConfig::default())))
+    }
+
+    /// The VLM, recorded; `None` means the simulator's stand-in.
+    ///
+    /// # Errors
+    /// As [`ModelSetup::interaction`].
+    pub fn vlm(&self, recording: &Recording) -> anyhow::Result<Option<Box<dyn Vlm + Send>>> {
+        self.vlm
+            .as_ref()
+            .map(|(config, profile)| {
+                let model = recording.connect(config, "vlm")?;
+                Ok(Box::new(EndpointVlm::new(model, profile.clone())) as Box<dyn Vlm + Send>)
+            })
+            .transpose()
+    }
+}

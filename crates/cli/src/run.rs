@@ -1,0 +1,212 @@
+//! `graspgraph run` and `graspgraph chat`: a request executed on the simulator by the
+//! interaction layer, with the report, scene graph, journal, transcript and annotated images
+//! written to the out folder.
+
+use crate::models::{ModelArgs, Recording};
+use anyhow::Context;
+use graspgraph_bench::episode::{Driver, EpisodeReport, EpisodeSpec, run_episode};
+use graspgraph_execution::ObstacleMode;
+use graspgraph_interaction::{AlwaysConfirm, Confirmer, User};
+use graspgraph_sim::scenario::Scenario;
+use serde_json::json;
+use std::io::{BufRead, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Which bodies the motion planner avoids.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Obstacles {
+    /// The table, container walls and every manipulable body but the one grasped.
+    Dynamic,
+    /// Fixed bodies only, as the paper's planner did.
+    Static,
+}
+
+impl From<Obstacles> for ObstacleMode {
+    fn from(o: Obstacles) -> Self {
+        match o {
+            Obstacles::Dynamic => ObstacleMode::AllBodies,
+            Obstacles::Static => ObstacleMode::StaticOnly,
+        }
+    }
+}
+
+/// Settings shared by `run` and `chat`.
+#[derive(Debug, clap::Args)]
+pub struct EpisodeArgs {
+    /// Scenario id (see `graspgraph scenario list`) or path to a scenario file.
+    #[arg(long)]
+    scenario: String,
+    /// Seed of the layout, the sensor noise and the planner.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Index of the scenario's start/end configuration.
+    #[arg(long, default_value_t = 0)]
+    configuration: usize,
+    /// Output folder.
+    #[arg(long, default_value = "out/run")]
+    out: PathBuf,
+    /// Which bodies the motion planner avoids.
+    #[arg(long, value_enum, default_value_t = Obstacles::Dynamic)]
+    obstacles: Obstacles,
+    #[command(flatten)]
+    models: ModelArgs,
+}
+
+/// `graspgraph run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// The request, e.g. "Organize the table".
+    request: String,
+    /// Confirm the plan without asking.
+    #[arg(long)]
+    yes: bool,
+    #[command(flatten)]
+    episode: EpisodeArgs,
+}
+
+/// `graspgraph chat`.
+#[derive(Debug, clap::Args)]
+pub struct ChatArgs {
+    #[command(flatten)]
+    episode: EpisodeArgs,
+}
+
+/// Runs one request; exit code 0 when the scenario's goal holds at the end.
+///
+/// # Errors
+/// Bad flags, an unknown scenario, a model that cannot be started, an unwritable out folder.
+pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
+    let confirmer: Box<dyn Confirmer> = if args.yes {
+        Box::new(AlwaysConfirm)
+    } else {
+        Box::new(TerminalConfirmer)
+    };
+    let report = episode(
+        &args.episode,
+        Some(args.request),
+        confirmer,
+        Box::new(graspgraph_interaction::GoAheadUser::default()),
+    )?;
+    print_summary(&report);
+    Ok(if report.goal_met {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+/// A dialogue on stdin/stdout: the first line is the request.
+///
+/// # Errors
+/// As [`run`].
+pub fn chat(args: ChatArgs) -> anyhow::Result<ExitCode> {
+    println!("robot: Hello! What would you like me to do on the table?");
+    let Some(request) = read_line("you: ")? else {
+        return Ok(ExitCode::SUCCESS);
+    };
+    let report = episode(
+        &args.episode,
+        Some(request),
+        Box::new(TerminalConfirmer),
+        Box::new(TerminalUser),
+    )?;
+    print_summary(&report);
+    Ok(if report.goal_met {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+fn episode(
+    args: &EpisodeArgs,
+    request: Option<String>,
+    confirmer: Box<dyn Confirmer>,
+    user: Box<dyn User>,
+) -> anyhow::Result<EpisodeReport> {
+    let scenario = Scenario::resolve(&args.scenario)?;
+    let setup = args.models.resolve()?;
+    let recording = Recording::new(Some(&args.out))?;
+    let driver = Driver::Model {
+        interaction: setup.interaction(&recording)?,
+        planner: setup.planner(&recording)?,
+    };
+    let mut spec = EpisodeSpec::new(scenario, args.seed);
+    spec.configuration = args.configuration;
+    spec.request = request;
+    spec.obstacles = args.obstacles.into();
+    spec.vlm = setup.vlm(&recording)?;
+    spec.confirmer = confirmer;
+    spec.user = user;
+    spec.out_dir = Some(args.out.clone());
+    let report = run_episode(spec, driver)?;
+    let usage = recording.usage.snapshot();
+    let json = json!({
+        "scenario": report.scenario,
+        "configuration": report.configuration,
+        "seed": report.seed,
+        "request": report.request,
+        "completed": report.completed,
+        "goal_met": report.goal_met,
+        "unmet": report.unmet,
+        "scene_graph_correct": report.scene_graph_correct,
+        "scene_graph_errors": report.scene_graph_errors,
+        "ending": report.ending,
+        "final_message": report.final_message,
+        "tool_calls": report.tool_calls,
+        "usage": usage,
+        "wall_s": report.wall_s,
+    });
+    let path = args.out.join("report.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&json)? + "\n")
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    eprintln!("wrote {}", path.display());
+    Ok(report)
+}
+
+fn print_summary(report: &EpisodeReport) {
+    println!("robot: {}", report.final_message);
+    let ok = report.tool_calls.iter().filter(|c| c.ok).count();
+    println!(
+        "{} tool calls ({ok} ok); ending: {}; goal {}; scene graph {}",
+        report.tool_calls.len(),
+        report.ending,
+        if report.goal_met { "met" } else { "not met" },
+        if report.scene_graph_correct {
+            "correct"
+        } else {
+            "wrong"
+        },
+    );
+}
+
+fn read_line(prompt: &str) -> anyhow::Result<Option<String>> {
+    print!("{prompt}");
+    std::io::stdout().flush()?;
+    let mut line = String::new();
+    let n = std::io::stdin().lock().read_line(&mut line)?;
+    Ok((n > 0)
+        .then(|| line.trim().to_string())
+        .filter(|l| !l.is_empty()))
+}
+
+/// Shows the plan and asks y/N on the terminal; no answer (end of input) declines.
+struct TerminalConfirmer;
+
+impl Confirmer for TerminalConfirmer {
+    fn confirm(&mut self, plan: &str) -> bool {
+        println!("robot: this is the plan:\n{plan}");
+        matches!(read_line("execute it? [y/N] "), Ok(Some(a)) if a.eq_ignore_ascii_case("y") || a.eq_ignore_ascii_case("yes"))
+    }
+}
+
+/// A person at the terminal.
+struct TerminalUser;
+
+impl User for TerminalUser {
+    fn reply(&mut self, assistant_text: &str) -> Option<String> {
+        println!("robot: {assistant_text}");
+        read_line("you: ").ok().flatten()
+    }
+}
