@@ -724,7 +724,7 @@ fn draw_panels(
             .margin(8)
             .x_label_area_size(28)
             .y_label_area_size(44)
-            .build_cartesian_2d(-0.5..n as f64 - 0.5, 0.0..125.0)?;
+            .build_cartesian_2d(-0.5..n as f64 - 0.5, 0.0..140.0)?;
         chart
             .configure_mesh()
             .disable_x_mesh()
@@ -738,7 +738,8 @@ fn draw_panels(
                     _ => String::new(),
                 }
             })
-            .y_labels(6)
+            .y_labels(8)
+            .y_label_formatter(&|y| format!("{y:.0}"))
             .label_style(("sans-serif", 15))
             .draw()?;
         let ours = RGBColor(31, 119, 180);

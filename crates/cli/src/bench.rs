@@ -3,6 +3,7 @@
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
+use graspgraph_bench::paper::{self, Planning, SuiteSettings, TrialModels};
 use graspgraph_bench::{motion, perception, render};
 
 /// Arguments of `graspgraph bench`.
@@ -80,6 +81,100 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 for line in render::summary(&figures) {
                     println!("{line}");
                 }
+            }
+        }
+        BenchCommand::Paper(args) => run_paper(&args)?,
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Who plans in `graspgraph bench paper`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlannerChoice {
+    /// The interaction and planner models (see the model flags; default: the embedded model).
+    Llm,
+    /// The scenario's reference plan through the same toolbox and rules: measures the execution
+    /// and perception layers alone.
+    Oracle,
+}
+
+/// Arguments of `graspgraph bench paper`.
+#[derive(Debug, clap::Args)]
+pub struct PaperArgs {
+    /// Experiments, comma-separated (default: all ten), e.g. exp1a,exp3b.
+    #[arg(long, value_delimiter = ',')]
+    experiments: Vec<String>,
+    /// Trials per experiment (default: the paper's: 10 for exp1a, 20 for exp3b, 5 for the rest).
+    #[arg(long)]
+    trials: Option<usize>,
+    /// Seed of the suite; trial i of experiment e is seeded from (seed, e, i).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Trials run at once (default: the number of CPUs); results do not depend on it.
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Who plans.
+    #[arg(long, value_enum, default_value_t = PlannerChoice::Llm)]
+    planner: PlannerChoice,
+    /// Which bodies the motion planner avoids (static: as the paper's planner did).
+    #[arg(long, value_enum, default_value_t = crate::run::Obstacles::Dynamic)]
+    obstacles: crate::run::Obstacles,
+    /// Print one JSON object: {"experiments": {id: {trials, pf, tcr, sgh}}, "wall_s"}.
+    #[arg(long)]
+    json: bool,
+    /// Output folder (per-trial transcripts go to DIR/trials/).
+    #[arg(long, value_name = "DIR")]
+    out: std::path::PathBuf,
+    #[command(flatten)]
+    models: crate::models::ModelArgs,
+}
+
+fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
+    use std::io::IsTerminal;
+    let settings = SuiteSettings {
+        experiments: if args.experiments.is_empty() {
+            SuiteSettings::paper().experiments
+        } else {
+            args.experiments.clone()
+        },
+        trials: args.trials,
+        seed: args.seed,
+        jobs: args
+            .jobs
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        obstacles: args.obstacles.into(),
+        progress: std::io::stderr().is_terminal(),
+    };
+    let setup = args.models.resolve()?;
+    let make = |key: &paper::TrialKey| -> Result<TrialModels, String> {
+        let dir = args
+            .out
+            .join("trials")
+            .join(format!("{}-{:02}", key.experiment, key.index));
+        let models = || -> anyhow::Result<TrialModels> {
+            let recording = crate::models::Recording::new(Some(&dir))?;
+            Ok(TrialModels {
+                driver: graspgraph_bench::episode::Driver::Model {
+                    interaction: setup.interaction(&recording)?,
+                    planner: setup.planner(&recording)?,
+                },
+                vlm: setup.vlm(&recording)?,
+                usage: Some(recording.usage.clone()),
+            })
+        };
+        models().map_err(|e| format!("{e:#}"))
+    };
+    let planning = match args.planner {
+        PlannerChoice::Oracle => Planning::Oracle,
+        PlannerChoice::Llm => Planning::Models(&make),
+    };
+    let results = paper::run_suite(&settings, &planning)?;
+    paper::write_outputs(&results, &args.out)?;
+    if args.json {
+        println!("{}", paper::summary_json(&results));
+    } else {
+        print!("{}", paper::table_markdown(&results));
+    }
+    eprintln!("wrote {}", args.out.display());
+    Ok(())
 }
