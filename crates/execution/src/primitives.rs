@@ -442,32 +442,48 @@ impl Executor {
         let start_yaw = yaw_of(&self.model.base_from_tool(start).rotation);
         let what = format!("the place pose of '{}'", held.name);
         let mut last = None;
-        for dyaw in [0.0, FRAC_PI_2, -FRAC_PI_2, PI] {
-            let rotation = top_down(start_yaw + dyaw);
-            let (release, drop_m) = match self.release_pose(scene, held, &rotation, target) {
-                Some(r) => r,
-                None => {
-                    return Err(MotionError::NoSupport {
+        // The target point first, then free spots around it (inside a container's opening, or
+        // within a few centimetres of a point on the table) when it is blocked.
+        for (i, point) in place_candidates(scene, held, target)
+            .into_iter()
+            .enumerate()
+        {
+            let target = &PlaceTarget {
+                point,
+                onto: target.onto.clone(),
+            };
+            for dyaw in [0.0, FRAC_PI_2, -FRAC_PI_2, PI] {
+                let rotation = top_down(start_yaw + dyaw);
+                let Some((release, drop_m)) = self.release_pose(scene, held, &rotation, target)
+                else {
+                    let no_support = MotionError::NoSupport {
                         point: [target.point.x, target.point.y, target.point.z],
                         onto: target.onto.clone(),
-                    });
+                    };
+                    if i == 0 && target.onto.is_none() {
+                        return Err(no_support);
+                    }
+                    last.get_or_insert(no_support);
+                    continue;
+                };
+                // Above the walls or neighbours around the target with the held object's bottom,
+                // and with the finger tips on the way out.
+                let xy = target.point.coords.xy();
+                let around = surround_top(scene, &xy, SURROUND_M, None);
+                let clear = self.config.collision.margin_m + 0.01;
+                let tip = self.model.gripper.finger_tip_below_tcp_m;
+                let z = release.translation.z;
+                let above_m = self
+                    .config
+                    .approach_m
+                    .max(around + clear + drop_m - z)
+                    .max(around + clear + tip - z);
+                match self.plan_place_at(&world, &after, start, &release, above_m, &what) {
+                    Ok(plan) => return Ok(plan),
+                    // Report the failure at the requested point, not an alternative's.
+                    Err(e) if last.is_none() || i == 0 => last = Some(prefer(last, e)),
+                    Err(_) => {}
                 }
-            };
-            // Above the walls or neighbours around the target with the held object's bottom, and
-            // with the finger tips on the way out.
-            let xy = target.point.coords.xy();
-            let around = surround_top(scene, &xy, SURROUND_M, None);
-            let clear = self.config.collision.margin_m + 0.01;
-            let tip = self.model.gripper.finger_tip_below_tcp_m;
-            let z = release.translation.z;
-            let above_m = self
-                .config
-                .approach_m
-                .max(around + clear + drop_m - z)
-                .max(around + clear + tip - z);
-            match self.plan_place_at(&world, &after, start, &release, above_m, &what) {
-                Ok(plan) => return Ok(plan),
-                Err(e) => last = Some(prefer(last, e)),
             }
         }
         Err(last.unwrap_or(MotionError::NoIk { what }))
@@ -762,6 +778,74 @@ fn look_rotation(forward: &Vector3, roll: f64) -> UnitQuaternion {
         nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
     UnitQuaternion::from_rotation_matrix(&base)
         * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll)
+}
+
+/// How far from a requested point on the table (no `onto` body) a place may move to find room.
+const POINT_TOLERANCE_M: f64 = 0.025;
+/// Spacing of the rings of alternative release points.
+const CANDIDATE_STEP_M: f64 = 0.025;
+
+/// Release points to try for `target`: the point itself, then rings around it. Inside a
+/// container the rings stay within its opening (the nearest wall less the held object's
+/// radius); on a solid body only its centre is tried; a point on the table may move by
+/// [`POINT_TOLERANCE_M`].
+fn place_candidates(
+    scene: &PlanningScene,
+    held: &NamedObstacle,
+    target: &PlaceTarget,
+) -> Vec<Point3> {
+    let xy = target.point.coords.xy();
+    // The held object's shapes are in the tool frame, centred under the TCP.
+    let held_radius = held
+        .shapes
+        .iter()
+        .map(|s| s.pose.translation.vector.xy().norm() + horizontal_radius(&s.shape))
+        .fold(0.0, f64::max);
+    let body = target
+        .onto
+        .as_ref()
+        .and_then(|n| scene.obstacles.iter().find(|o| &o.name == n));
+    let limit = match body {
+        None => POINT_TOLERANCE_M,
+        Some(body) => body
+            .shapes
+            .iter()
+            .filter_map(|s| {
+                let d = (s.pose.translation.vector.xy() - xy).norm();
+                // Shapes centred on the point are the floor or the body itself, not walls.
+                (d > 0.01).then(|| d - narrow_half_width(&s.shape))
+            })
+            .reduce(f64::min)
+            .map_or(0.0, |inner| inner - held_radius - 0.01),
+    };
+    let mut radii = Vec::new();
+    let mut r = CANDIDATE_STEP_M;
+    while r < limit - 1e-9 {
+        radii.push(r);
+        r += CANDIDATE_STEP_M;
+    }
+    if limit > 1e-9 {
+        radii.push(limit);
+    }
+    let ring = |r: f64| {
+        (0..8).map(move |k| {
+            let a = f64::from(k) * FRAC_PI_4;
+            Point3::new(xy.x + r * a.cos(), xy.y + r * a.sin(), target.point.z)
+        })
+    };
+    std::iter::once(target.point)
+        .chain(radii.iter().flat_map(|&r| ring(r)))
+        .collect()
+}
+
+/// Half of the shape's narrowest horizontal width (a wall's half thickness).
+fn narrow_half_width(shape: &Shape) -> f64 {
+    match *shape {
+        Shape::Box { half_extents } => half_extents.x.min(half_extents.y),
+        Shape::Cylinder { radius, .. }
+        | Shape::Sphere { radius }
+        | Shape::Capsule { radius, .. } => radius,
+    }
 }
 
 /// Radius around a grasp or release point within which walls and neighbours set the height of
