@@ -248,13 +248,7 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
     let (ending, final_message, plans) = match interaction {
         Some(mut model) => {
             let note = perception_note(&tools);
-            let outcome = run_session(
-                model.as_mut(),
-                &mut toolbox,
-                user.as_mut(),
-                &request,
-                note,
-            );
+            let outcome = run_session(model.as_mut(), &mut toolbox, user.as_mut(), &request, note);
             (
                 ending_name(&outcome.ending).to_string(),
                 outcome.final_message,
@@ -296,7 +290,10 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         final_graph.save(dir.join("scene_graph.json"))?;
     }
     let scene_graph_errors = scene_graph_errors(&final_graph, &world);
-    let completed = trial.requests.contains(&request).then_some(unmet.is_empty());
+    let completed = trial
+        .requests
+        .contains(&request)
+        .then_some(unmet.is_empty());
     Ok(EpisodeReport {
         scenario: trial.scenario.clone(),
         configuration: trial.configuration.clone(),

@@ -87,69 +87,12 @@ mod tests {
     use crate::geometry::lift_pixel;
     use crate::synth::SynthScene;
 
-    /// tag36h11 codes of ids 0, 1 and 5 (AprilTag 3's code table).
-    const CODES: [(usize, u64); 3] = [
-        (0, 0x000d_7e00_984b),
-        (1, 0x000d_da66_4ca7),
-        (5, 0x000f_429c_dd73),
-    ];
-    /// Cell (x, y) of each of the 36 data bits, most significant bit first, inside the black
-    /// border (AprilTag 3's tag36h11 layout).
-    const BIT_CELLS: [(u32, u32); 36] = [
-        (1, 1),
-        (2, 1),
-        (3, 1),
-        (4, 1),
-        (5, 1),
-        (2, 2),
-        (3, 2),
-        (4, 2),
-        (3, 3),
-        (6, 1),
-        (6, 2),
-        (6, 3),
-        (6, 4),
-        (6, 5),
-        (5, 2),
-        (5, 3),
-        (5, 4),
-        (4, 3),
-        (6, 6),
-        (5, 6),
-        (4, 6),
-        (3, 6),
-        (2, 6),
-        (5, 5),
-        (4, 5),
-        (3, 5),
-        (4, 4),
-        (1, 6),
-        (1, 5),
-        (1, 4),
-        (1, 3),
-        (1, 2),
-        (2, 5),
-        (2, 4),
-        (2, 3),
-        (3, 4),
-    ];
-
-    /// Paints tag `code` with its top-left corner at pixel (u0, v0), `cell` pixels per cell:
-    /// a white quiet zone, a black border, then the 6×6 data cells.
-    fn paint_tag(image: &mut image::RgbImage, code: u64, u0: u32, v0: u32, cell: u32) {
-        for cy in 0..10u32 {
-            for cx in 0..10u32 {
-                let white = if cx == 0 || cy == 0 || cx == 9 || cy == 9 {
-                    true
-                } else if cx == 1 || cy == 1 || cx == 8 || cy == 8 {
-                    false
-                } else {
-                    let bit = BIT_CELLS
-                        .iter()
-                        .position(|&(bx, by)| (bx + 1, by + 1) == (cx, cy))
-                        .expect("the 36 bits cover the 6x6 data cells");
-                    code & (1 << (35 - bit)) != 0
-                };
+    /// Paints tag `id` (the simulator's tag36h11 table) with its top-left corner at pixel
+    /// (u0, v0), `cell` pixels per cell.
+    fn paint_tag(image: &mut image::RgbImage, id: u16, u0: u32, v0: u32, cell: u32) {
+        let cells = graspgraph_sim::tag36h11::pattern(id).expect("a tag36h11 id");
+        for (cy, row) in (0u32..).zip(cells) {
+            for (cx, white) in (0u32..).zip(row) {
                 let colour = if white { [255, 255, 255] } else { [0, 0, 0] };
                 for dy in 0..cell {
                     for dx in 0..cell {
@@ -170,8 +113,8 @@ mod tests {
             .frames(0.0003, 1)
             .remove(0);
         let places = [(60u32, 60u32), (250, 120), (380, 200)];
-        for (&(_, code), &(u, v)) in CODES.iter().zip(&places) {
-            paint_tag(&mut frame.rgb, code, u, v, 6);
+        for (&id, &(u, v)) in [0u16, 1, 5].iter().zip(&places) {
+            paint_tag(&mut frame.rgb, id, u, v, 6);
         }
         let sightings = detect_apriltags(&frame).expect("detector");
         assert_eq!(
