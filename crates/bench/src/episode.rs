@@ -103,7 +103,7 @@ pub struct EpisodeReport {
     pub scene_graph_errors: Vec<String>,
     /// Every tool call.
     pub tool_calls: Vec<ToolCallRecord>,
-    /// How the run ended (`finished`, `declined`, `budget_spent`, `model_failed`, or `plan_failed`
+    /// How the run ended (`finished`, `declined`, `budget_spent`, `model_failed`, `stuck`, or `plan_failed`
     /// / `plan_done` for a reference plan).
     pub ending: String,
     /// The model's last words, or the failed step's message.
@@ -372,6 +372,7 @@ fn ending_name(ending: &Ending) -> &'static str {
         Ending::Declined => "declined",
         Ending::BudgetSpent => "budget_spent",
         Ending::ModelFailed => "model_failed",
+        Ending::Stuck => "stuck",
     }
 }
 

@@ -27,3 +27,69 @@ fn reference_plans_complete_with_a_correct_scene_graph() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// A model that always asks for the same tool call.
+struct Repeating;
+
+impl graspgraph_providers::ChatModel for Repeating {
+    fn complete(
+        &mut self,
+        _request: &graspgraph_providers::ChatRequest,
+    ) -> Result<graspgraph_providers::ChatResponse, graspgraph_providers::ProviderError> {
+        let call = graspgraph_providers::ToolCallRequest {
+            id: "call_1".into(),
+            name: "pick_object".into(),
+            arguments: r#"{"object_name": "orange"}"#.into(),
+        };
+        Ok(graspgraph_providers::ChatResponse {
+            message: graspgraph_providers::Message::assistant_tool_calls(vec![call]),
+            usage: graspgraph_providers::Usage::default(),
+            latency_s: 0.0,
+            model: "repeating".into(),
+        })
+    }
+
+    fn name(&self) -> String {
+        "repeating".into()
+    }
+}
+
+/// A planner that is never asked.
+struct NoPlanner;
+
+impl graspgraph_interaction::TaskPlanner for NoPlanner {
+    fn plan(
+        &mut self,
+        _request: &str,
+        _graph: &graspgraph_scene_graph::SceneGraph,
+        _tools: &graspgraph_cognitive::ToolSet,
+        _holding: Option<&str>,
+    ) -> Result<graspgraph_interaction::PlannedTask, String> {
+        Err("no planner in this test".into())
+    }
+}
+
+#[test]
+fn a_model_repeating_a_refused_call_is_stopped_and_nothing_moves() {
+    let scenario = Scenario::embedded("exp1a").expect("embedded scenario");
+    let driver = Driver::Model {
+        interaction: Box::new(Repeating),
+        planner: Box::new(NoPlanner),
+    };
+    let r = run_episode(EpisodeSpec::new(scenario, 1), driver).expect("episode runs");
+    assert_eq!(r.ending, "stuck", "{}", r.final_message);
+    assert_eq!(
+        r.tool_calls.len(),
+        graspgraph_interaction::REPEATED_FAILURES
+    );
+    // The orange has no coordinates in exp1a's initial graph: every pick was refused.
+    assert!(
+        r.tool_calls
+            .iter()
+            .all(|c| !c.ok && c.result.contains("no coordinates")),
+        "{:?}",
+        r.tool_calls
+    );
+    assert!(!r.goal_met);
+    assert!(r.scene_graph_correct, "{:?}", r.scene_graph_errors);
+}

@@ -19,7 +19,7 @@ mod toolbox;
 pub use cell::{RobotBackend, RobotCell};
 pub use plan_runner::{PlanRun, run_plan};
 pub use prompt::system_prompt;
-pub use session::{Ending, GoAheadUser, SessionOutcome, User, run_session};
+pub use session::{Ending, GoAheadUser, REPEATED_FAILURES, SessionOutcome, User, run_session};
 pub use toolbox::{
     AlwaysConfirm, Budgets, Confirmer, PlannedTask, TaskPlanner, ToolCallRecord, ToolOutcome,
     Toolbox, ToolboxParts,

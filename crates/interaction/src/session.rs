@@ -19,7 +19,12 @@ pub enum Ending {
     BudgetSpent,
     /// The model could not be reached, after the provider's retries.
     ModelFailed,
+    /// The model repeated the same failing call [`REPEATED_FAILURES`] times in a row.
+    Stuck,
 }
+
+/// Identical failing calls in a row that end a run: the model is not acting on the answers.
+pub const REPEATED_FAILURES: usize = 3;
 
 /// The end of a run of the interaction loop.
 #[derive(Debug, Clone, Serialize)]
@@ -73,6 +78,8 @@ pub fn run_session(
         Message::user(request),
     ];
     let mut turns = 0;
+    // The last failing call (name and raw arguments) and how often it came in a row.
+    let mut repeated: (Option<(String, String)>, usize) = (None, 0);
     let end = |ending, final_message: String, turns| SessionOutcome {
         ending,
         final_message,
@@ -129,6 +136,24 @@ pub fn run_session(
         }
         for call in &message.tool_calls {
             let outcome = toolbox.call(&call.name, &call.arguments);
+            let key = Some((call.name.clone(), call.arguments.clone()));
+            if outcome.ok {
+                repeated = (None, 0);
+            } else if repeated.0 == key {
+                repeated.1 += 1;
+            } else {
+                repeated = (key, 1);
+            }
+            if repeated.1 >= REPEATED_FAILURES {
+                return end(
+                    Ending::Stuck,
+                    format!(
+                        "stopped: the model called {} with the same arguments {REPEATED_FAILURES} times and it failed each time: {}",
+                        call.name, outcome.text
+                    ),
+                    turns,
+                );
+            }
             let text = if outcome.ok {
                 outcome.text
             } else {
