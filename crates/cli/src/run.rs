@@ -88,12 +88,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         confirmer,
         Box::new(graspgraph_interaction::GoAheadUser::default()),
     )?;
-    print_summary(&report);
-    Ok(if report.goal_met {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
+    Ok(summarise(&report))
 }
 
 /// A dialogue on stdin/stdout: the first line is the request.
@@ -111,12 +106,7 @@ pub fn chat(args: ChatArgs) -> anyhow::Result<ExitCode> {
         Box::new(TerminalConfirmer),
         Box::new(TerminalUser),
     )?;
-    print_summary(&report);
-    Ok(if report.goal_met {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
+    Ok(summarise(&report))
 }
 
 fn episode(
@@ -165,7 +155,8 @@ fn episode(
     Ok(report)
 }
 
-fn print_summary(report: &EpisodeReport) {
+/// Prints the outcome; the exit code says whether the goal holds at the end.
+fn summarise(report: &EpisodeReport) -> ExitCode {
     println!("robot: {}", report.final_message);
     let ok = report.tool_calls.iter().filter(|c| c.ok).count();
     println!(
@@ -179,6 +170,11 @@ fn print_summary(report: &EpisodeReport) {
             "wrong"
         },
     );
+    if report.goal_met {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    }
 }
 
 fn read_line(prompt: &str) -> anyhow::Result<Option<String>> {
