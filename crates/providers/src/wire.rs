@@ -9,10 +9,10 @@ use base64::Engine as _;
 use base64::engine::general_purpose::STANDARD;
 use serde_json::{Value, json};
 
-use crate::chat::{
-    ChatRequest, ContentPart, Message, ResponseFormat, Role, ToolCallRequest, ToolChoice, ToolSpec,
-    Usage,
-};
+use crate::chat::{ChatRequest, ContentPart, Message, Role, ToolCallRequest, ToolChoice, Usage};
+// Only the loopback test server reads requests back.
+#[cfg(any(test, feature = "testing"))]
+use crate::chat::{ResponseFormat, ToolSpec};
 
 const PNG_DATA_URL_PREFIX: &str = "data:image/png;base64,";
 
@@ -237,6 +237,7 @@ fn tool_call_from_wire(index: usize, call: &Value) -> Result<ToolCallRequest, St
 }
 
 /// Parses a request body back into the model name and a [`ChatRequest`] (for test servers).
+#[cfg(any(test, feature = "testing"))]
 pub(crate) fn parse_request(body: &Value) -> Result<(String, ChatRequest), String> {
     let model = body
         .get("model")
@@ -308,6 +309,7 @@ pub(crate) fn parse_request(body: &Value) -> Result<(String, ChatRequest), Strin
     ))
 }
 
+#[cfg(any(test, feature = "testing"))]
 fn text_at(value: &Value, pointer: &str) -> String {
     value
         .pointer(pointer)
