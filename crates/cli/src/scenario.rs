@@ -51,12 +51,7 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<ExitCode> {
             configuration,
             seed,
         } => {
-            let scenario = Scenario::resolve(&scenario)?;
-            let index = configuration_index(&scenario, configuration.as_deref())?;
-            let trial = match seed {
-                Some(seed) => scenario.trial(index, seed)?,
-                None => scenario.nominal(index)?,
-            };
+            let (scenario, trial) = load_trial(&scenario, configuration.as_deref(), seed)?;
             println!("{}: {}", scenario.id, scenario.title);
             if !scenario.description.is_empty() {
                 println!("{}", scenario.description);
@@ -126,8 +121,24 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The scenario named by an id or a path, laid out in its configuration `configuration` (the
+/// first when `None`) with `seed`, or at its nominal positions without one.
+pub fn load_trial(
+    id_or_path: &str,
+    configuration: Option<&str>,
+    seed: Option<u64>,
+) -> anyhow::Result<(Scenario, graspgraph_sim::scenario::Trial)> {
+    let scenario = Scenario::resolve(id_or_path)?;
+    let index = configuration_index(&scenario, configuration)?;
+    let trial = match seed {
+        Some(seed) => scenario.trial(index, seed)?,
+        None => scenario.nominal(index)?,
+    };
+    Ok((scenario, trial))
+}
+
 /// Index of the configuration named `name`, or 0 when none is named.
-pub fn configuration_index(scenario: &Scenario, name: Option<&str>) -> anyhow::Result<usize> {
+fn configuration_index(scenario: &Scenario, name: Option<&str>) -> anyhow::Result<usize> {
     let Some(name) = name else { return Ok(0) };
     scenario
         .configurations

@@ -10,10 +10,9 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use graspgraph_sim::render::{RenderOptions, look_at, render};
-use graspgraph_sim::scenario::Scenario;
 use graspgraph_types::{DepthImage, Intrinsics};
 
-use crate::scenario::configuration_index;
+use crate::scenario::load_trial;
 
 /// Arguments of `graspgraph sim`.
 #[derive(Debug, Args)]
@@ -59,12 +58,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
             configuration,
             seed,
         } => {
-            let scenario = Scenario::resolve(&scenario)?;
-            let index = configuration_index(&scenario, configuration.as_deref())?;
-            let trial = match seed {
-                Some(seed) => scenario.trial(index, seed)?,
-                None => scenario.nominal(index)?,
-            };
+            let (scenario, trial) = load_trial(&scenario, configuration.as_deref(), seed)?;
             let vantage = trial
                 .vantage_points
                 .iter()
