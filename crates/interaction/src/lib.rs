@@ -10,6 +10,7 @@
 //! execution layer's `Robot` plus a `WristCamera`), the VLM as a perception-layer `Vlm`.
 
 mod cell;
+pub mod generate;
 mod plan_runner;
 mod planner;
 mod prompt;
@@ -17,6 +18,7 @@ mod session;
 mod toolbox;
 
 pub use cell::{RobotBackend, RobotCell};
+pub use generate::{GenerateError, GenerateOptions, GeneratedGraph, generate_scene_graph};
 pub use plan_runner::{PlanRun, run_plan};
 pub use prompt::system_prompt;
 pub use session::{Ending, GoAheadUser, REPEATED_FAILURES, SessionOutcome, User, run_session};

@@ -1,0 +1,957 @@
+//! Scene-graph generation: the models write the initial scene graph, as in the paper's Exps. I-A,
+//! I-B and II-A.
+//!
+//! 1. From the overview (top) vantage point the VLM is asked to list the objects it sees. A
+//!    vocabulary of known object names can be checked as well, one name at a time with the
+//!    paper's presence question ("do you see X? 1 or 0"): the simulator's stand-in VLM cannot
+//!    list a scene on its own, and a real VLM may overlook a small object.
+//! 2. The LLM writes the graph in the paper's JSON format (`workspace` → `table` → objects, with
+//!    `affordance`, `contains`, `position_in_cartesian_space`, `things_to_know`, `coordinates`),
+//!    under a JSON-schema response format whose keys are the names seen, in snake_case.
+//! 3. The answer is validated by the scene-graph crate plus the format's own rules (snake_case
+//!    names, everything under the table); an invalid answer goes back to the model with its
+//!    problems, a bounded number of times.
+//! 4. Every object node is localised by the same scan as `scan_and_update_coordinates_in_scene_graph`
+//!    and its coordinates are written through the scene graph's edit API. A node the scan cannot
+//!    find keeps `[]` and is reported: coordinates are never invented, nor taken from the LLM.
+
+use graspgraph_perception::parse::parse_presence;
+use graspgraph_perception::scan::{self, CaptureError, LocatedObject, PerceptionOptions};
+use graspgraph_perception::{PerceptionError, ScanReport, Viewpoints, Vlm, VlmError, VlmQuery};
+use graspgraph_providers::{ChatModel, ChatRequest, Message, ProviderError, ResponseFormat};
+use graspgraph_scene_graph::{ROOT, SceneGraph, SceneGraphError, ValidationError};
+use serde_json::{Value, json};
+
+/// Name of the table node, the container of everything standing on the table.
+const TABLE: &str = "table";
+
+/// The question that asks the VLM for an inventory of the top view.
+pub const LIST_QUESTION: &str = "List every separate object you can see on the table, one per line, \
+     as `name: where it is` (on the table, inside another object, or on top of another object). \
+     Use short common names such as `apple` or `small box`. Do not list the table itself.";
+
+/// How a scene graph is generated.
+#[derive(Debug, Clone)]
+pub struct GenerateOptions {
+    /// Settings of the scan that localises the objects (annotated images folder).
+    pub perception: PerceptionOptions,
+    /// Object names the VLM is asked about one by one, besides what it lists on its own.
+    pub vocabulary: Vec<String>,
+    /// How many times an invalid graph is sent back to the model with its problems.
+    pub max_repairs: usize,
+    /// Sampling temperature for the model (`None`: the provider's default).
+    pub temperature: Option<f32>,
+}
+
+impl Default for GenerateOptions {
+    /// No vocabulary, one repair, the provider's temperature.
+    fn default() -> Self {
+        Self {
+            perception: PerceptionOptions::default(),
+            vocabulary: Vec::new(),
+            max_repairs: 1,
+            temperature: None,
+        }
+    }
+}
+
+/// A generated scene graph and how it came about.
+#[derive(Debug, Clone)]
+pub struct GeneratedGraph {
+    /// The graph, valid, with the coordinates the scan measured.
+    pub graph: SceneGraph,
+    /// Node names of the objects the camera saw, in the order found.
+    pub seen: Vec<String>,
+    /// The VLM's answer to [`LIST_QUESTION`].
+    pub vlm_answer: String,
+    /// Object nodes the scan localised, with their centroids (base frame, metres).
+    pub localised: Vec<LocatedObject>,
+    /// Object nodes the scan did not find (absent, hidden, or not separable in 3D); their
+    /// coordinates are `[]`.
+    pub not_localised: Vec<String>,
+    /// Objects the camera saw that the model wrote no node for.
+    pub left_out: Vec<String>,
+    /// Answers the model gave (1 when the first was valid).
+    pub attempts: usize,
+    /// The scan's full report (views, notes, timings).
+    pub scan: ScanReport,
+}
+
+/// One problem of a model's scene graph, written for the model that has to fix it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Defect {
+    /// The answer holds no JSON object.
+    #[error(
+        "the answer holds no JSON object: write the whole scene graph as one JSON object whose keys are node names"
+    )]
+    NoJson,
+    /// The JSON text is malformed.
+    #[error("the JSON is malformed at line {line}, column {column}: {message}; write valid JSON")]
+    Json {
+        /// Line of the error (1-based).
+        line: usize,
+        /// Column of the error (1-based).
+        column: usize,
+        /// The parser's message.
+        message: String,
+    },
+    /// The scene-graph crate refused the text for another reason.
+    #[error("the scene graph was refused: {message}")]
+    Rejected {
+        /// The scene-graph crate's message.
+        message: String,
+    },
+    /// The scene-graph crate rejected the graph (names the node and the field).
+    #[error("{0}")]
+    Invalid(ValidationError),
+    /// A node name is not snake_case.
+    #[error(
+        "{node}: node names are snake_case (lower-case words joined by `_`); call it `{suggestion}`"
+    )]
+    NotSnakeCase {
+        /// The node.
+        node: String,
+        /// The same name in snake_case.
+        suggestion: String,
+    },
+    /// There is no `table` node.
+    #[error(
+        "table: the graph has no `table` node; `workspace` contains `table`, and the table contains the objects on it"
+    )]
+    MissingTable,
+    /// A node other than the table sits directly in the workspace.
+    #[error(
+        "{node}: is listed in `workspace`'s contains; the workspace contains only `table`, so list `{node}` in the contains of the table (or of the object it is in or on)"
+    )]
+    OutsideTable {
+        /// The node.
+        node: String,
+    },
+}
+
+/// Why no scene graph could be generated.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum GenerateError {
+    /// The gripper holds an object that blocks the camera.
+    #[error(
+        "the camera is blocked: the gripper is holding '{held}'; place it before generating a scene graph"
+    )]
+    CameraBlocked {
+        /// The held object.
+        held: String,
+    },
+    /// The robot offers no vantage point.
+    #[error("no vantage points are configured for the camera")]
+    NoVantagePoints,
+    /// The overview frame could not be captured.
+    #[error("capture at the overview vantage point '{view}' failed: {source}")]
+    Capture {
+        /// The vantage point.
+        view: String,
+        /// The cause.
+        #[source]
+        source: CaptureError,
+    },
+    /// The VLM failed.
+    #[error(transparent)]
+    Vlm(#[from] VlmError),
+    /// The VLM listed nothing and no vocabulary name was seen.
+    #[error(
+        "the VLM listed no object in the overview (it answered {answer:?}) and no name of the vocabulary was seen; there is nothing to write a scene graph about"
+    )]
+    NothingSeen {
+        /// The VLM's answer to the listing question.
+        answer: String,
+    },
+    /// The scene-graph model failed.
+    #[error("the scene-graph model failed: {0}")]
+    Model(#[from] ProviderError),
+    /// The model's graph was still invalid after every repair.
+    #[error("the model's scene graph is still invalid after {attempts} answer(s): {}", defect_list(.defects))]
+    Invalid {
+        /// Answers the model gave.
+        attempts: usize,
+        /// The problems of the last answer.
+        defects: Vec<Defect>,
+        /// The last answer.
+        answer: String,
+    },
+    /// The scan failed.
+    #[error("the scan failed: {0}")]
+    Scan(#[from] PerceptionError),
+    /// Writing the measured coordinates failed.
+    #[error("writing coordinates into the scene graph failed: {0}")]
+    SceneGraph(#[from] SceneGraphError),
+}
+
+fn defect_list(defects: &[Defect]) -> String {
+    defects
+        .iter()
+        .map(Defect::to_string)
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+/// Generates the initial scene graph of the workspace the camera sees: the VLM lists the
+/// objects, `model` writes the graph, a scan measures the coordinates (see the module doc).
+///
+/// # Errors
+/// [`GenerateError`]: camera blocked or not movable, VLM or model failure, nothing seen, a graph
+/// still invalid after `options.max_repairs` repairs, a failed scan.
+pub fn generate_scene_graph(
+    cell: &mut (impl Viewpoints + ?Sized),
+    vlm: &mut (impl Vlm + ?Sized),
+    model: &mut (impl ChatModel + ?Sized),
+    options: &GenerateOptions,
+) -> Result<GeneratedGraph, GenerateError> {
+    let (seen, vlm_answer) = see_objects(cell, vlm, &options.vocabulary)?;
+    let (mut graph, attempts) = write_graph(model, &seen, &vlm_answer, options)?;
+    let left_out: Vec<String> = seen
+        .iter()
+        .filter(|name| !graph.contains_node(name))
+        .cloned()
+        .collect();
+    let objects: Vec<String> = graph
+        .names()
+        .filter(|name| *name != ROOT && *name != TABLE)
+        .map(str::to_string)
+        .collect();
+    // Coordinates come from the scan only: whatever the model wrote is dropped.
+    for name in &objects {
+        graph.set_coordinates(name, None)?;
+    }
+    let report = scan::scan(cell, vlm, &objects, &options.perception)?;
+    for located in &report.located {
+        graph.set_coordinates(&located.name, Some(located.position))?;
+    }
+    let not_localised = report
+        .not_seen
+        .iter()
+        .chain(&report.unlocated)
+        .cloned()
+        .collect();
+    Ok(GeneratedGraph {
+        graph,
+        seen,
+        vlm_answer,
+        localised: report.located.clone(),
+        not_localised,
+        left_out,
+        attempts,
+        scan: report,
+    })
+}
+
+/// Captures the overview, asks the VLM for its inventory and checks the vocabulary; returns
+/// the snake_case names seen and the VLM's listing answer.
+fn see_objects(
+    cell: &mut (impl Viewpoints + ?Sized),
+    vlm: &mut (impl Vlm + ?Sized),
+    vocabulary: &[String],
+) -> Result<(Vec<String>, String), GenerateError> {
+    if let Some(held) = cell.held_object() {
+        return Err(GenerateError::CameraBlocked { held });
+    }
+    let views = cell.vantage_points();
+    let view = views
+        .iter()
+        .find(|v| v.name == "top")
+        .or(views.first())
+        .cloned()
+        .ok_or(GenerateError::NoVantagePoints)?;
+    let frame = cell
+        .capture_at(&view)
+        .map_err(|source| GenerateError::Capture {
+            view: view.name.clone(),
+            source,
+        })?;
+    let answer = vlm.ask(
+        &VlmQuery::Vqa {
+            question: LIST_QUESTION.to_string(),
+        },
+        &frame,
+    )?;
+    let mut seen: Vec<String> = Vec::new();
+    for name in parse_object_list(&answer) {
+        let name = snake_case(&name);
+        if !seen.contains(&name) {
+            seen.push(name);
+        }
+    }
+    for word in vocabulary {
+        let name = snake_case(word);
+        if name.is_empty() || seen.contains(&name) {
+            continue;
+        }
+        let reply = vlm.ask(
+            &VlmQuery::Presence {
+                object: name.clone(),
+            },
+            &frame,
+        )?;
+        // An unreadable presence answer counts as not seen: nothing is added on a guess.
+        if parse_presence(&reply) == Ok(true) {
+            seen.push(name);
+        }
+    }
+    if seen.is_empty() {
+        return Err(GenerateError::NothingSeen { answer });
+    }
+    Ok((seen, answer))
+}
+
+/// Asks the model for the graph and validates it, repairing within the budget; returns the
+/// graph and the number of answers read.
+fn write_graph(
+    model: &mut (impl ChatModel + ?Sized),
+    seen: &[String],
+    vlm_answer: &str,
+    options: &GenerateOptions,
+) -> Result<(SceneGraph, usize), GenerateError> {
+    let mut messages = vec![
+        Message::system(SYSTEM_PROMPT),
+        Message::user(request_text(
+            &EXAMPLE_OBJECTS.map(String::from),
+            Some(EXAMPLE_LISTING),
+        )),
+        Message::assistant(EXAMPLE_GRAPH),
+        Message::user(request_text(seen, listing_for_model(vlm_answer))),
+    ];
+    let format = response_format(seen);
+    // About 100 tokens per node of JSON, plus room; a token budget keeps a looping model short.
+    let max_tokens = u32::try_from(120 * (seen.len() + 2) + 100).unwrap_or(u32::MAX);
+    let mut attempts = 0;
+    loop {
+        let request = ChatRequest {
+            messages: messages.clone(),
+            response_format: Some(format.clone()),
+            temperature: options.temperature,
+            max_tokens: Some(max_tokens.min(4096)),
+            ..ChatRequest::default()
+        };
+        let answer = model.complete(&request)?.message.text_content();
+        attempts += 1;
+        match check_graph(&answer) {
+            Ok(graph) => return Ok((graph, attempts)),
+            Err(defects) if attempts > options.max_repairs => {
+                return Err(GenerateError::Invalid {
+                    attempts,
+                    defects,
+                    answer,
+                });
+            }
+            Err(defects) => {
+                let lines: Vec<String> = defects.iter().map(|d| format!("- {d}")).collect();
+                messages.push(Message::assistant(answer));
+                messages.push(Message::user(format!(
+                    "This scene graph is not valid:\n{}\nSend the whole scene graph again as one JSON object, with these problems fixed.",
+                    lines.join("\n")
+                )));
+            }
+        }
+    }
+}
+
+/// The VLM's answer as the model is shown it, when it said something usable.
+fn listing_for_model(answer: &str) -> Option<&str> {
+    let answer = answer.trim();
+    (!parse_object_list(answer).is_empty()).then_some(answer)
+}
+
+/// Reads a model's answer as a scene graph in the paper's format and checks the format's rules.
+///
+/// # Errors
+/// Every problem found, each naming the node (and field) at fault.
+pub fn check_graph(answer: &str) -> Result<SceneGraph, Vec<Defect>> {
+    let text = match (answer.find('{'), answer.rfind('}')) {
+        (Some(start), Some(end)) if start < end => &answer[start..=end],
+        _ => return Err(vec![Defect::NoJson]),
+    };
+    let mut defects = Vec::new();
+    let graph = match SceneGraph::from_json_str(text) {
+        Ok(graph) => {
+            if !graph.contains_node(TABLE) {
+                defects.push(Defect::MissingTable);
+            }
+            for child in graph.children(ROOT) {
+                if child != TABLE {
+                    defects.push(Defect::OutsideTable {
+                        node: child.to_string(),
+                    });
+                }
+            }
+            Some(graph)
+        }
+        Err(SceneGraphError::Json {
+            line,
+            column,
+            message,
+        }) => {
+            defects.push(Defect::Json {
+                line,
+                column,
+                message,
+            });
+            None
+        }
+        Err(SceneGraphError::Invalid(errors)) => {
+            defects.extend(errors.0.into_iter().map(Defect::Invalid));
+            None
+        }
+        Err(other) => {
+            defects.push(Defect::Rejected {
+                message: other.to_string(),
+            });
+            None
+        }
+    };
+    // Names are checked on the plain JSON, so that they are reported with the other problems.
+    if let Ok(Value::Object(nodes)) = serde_json::from_str::<Value>(text) {
+        for name in nodes.keys() {
+            let suggestion = snake_case(name);
+            if suggestion != *name {
+                defects.push(Defect::NotSnakeCase {
+                    node: name.clone(),
+                    suggestion,
+                });
+            }
+        }
+    }
+    match graph {
+        Some(graph) if defects.is_empty() => Ok(graph),
+        _ => Err(defects),
+    }
+}
+
+/// Reads the object names out of a VLM's inventory answer: a JSON list of names (or of objects
+/// with a `name` or `label`), or lines / comma-separated items such as `- an apple: on the table`.
+/// Descriptions after the name, articles, bullets and numbering are dropped; a refusal ("I cannot
+/// tell.") gives no names.
+pub fn parse_object_list(answer: &str) -> Vec<String> {
+    let items = json_list(answer).unwrap_or_else(|| {
+        let lines: Vec<&str> = answer
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty() && !l.starts_with("```"))
+            .collect();
+        match lines.as_slice() {
+            [single] => single
+                .split([',', ';'])
+                .flat_map(|part| part.split(" and "))
+                .map(str::to_string)
+                .collect(),
+            _ => lines.into_iter().map(str::to_string).collect(),
+        }
+    });
+    let mut names = Vec::new();
+    for item in items {
+        if let Some(name) = clean_item(&item)
+            && !names.contains(&name)
+        {
+            names.push(name);
+        }
+    }
+    names
+}
+
+/// The answer's JSON list of names, if it holds one.
+fn json_list(answer: &str) -> Option<Vec<String>> {
+    let start = answer.find('[')?;
+    let end = answer.rfind(']')?;
+    let Ok(Value::Array(items)) = serde_json::from_str::<Value>(answer.get(start..=end)?) else {
+        return None;
+    };
+    Some(
+        items
+            .iter()
+            .filter_map(|item| match item {
+                Value::String(s) => Some(s.clone()),
+                Value::Object(o) => ["name", "label", "object"]
+                    .iter()
+                    .find_map(|k| o.get(*k).and_then(Value::as_str))
+                    .map(str::to_string),
+                _ => None,
+            })
+            .collect(),
+    )
+}
+
+/// One inventory item reduced to the object's name, or `None` when it names no object.
+fn clean_item(item: &str) -> Option<String> {
+    // Bullets and numbering ("- ", "2. ", "3) ") go first, so that `.` can end the name.
+    let lower = item
+        .trim_start_matches(|c: char| {
+            c.is_ascii_digit() || c.is_whitespace() || matches!(c, '-' | '*' | '•' | '.' | ')')
+        })
+        .to_lowercase();
+    // The name ends where its description starts.
+    let mut name = lower
+        .split([':', '(', '.', '—'])
+        .next()
+        .unwrap_or_default()
+        .to_string();
+    for cut in [
+        " - ",
+        " on ",
+        " inside ",
+        " in ",
+        " next to ",
+        " near ",
+        " at ",
+    ] {
+        if let Some(i) = name.find(cut) {
+            name.truncate(i);
+        }
+    }
+    let mut words: Vec<&str> = name
+        .split(|c: char| !(c.is_alphanumeric() || c == '_' || c == '-'))
+        .filter(|w| !w.is_empty())
+        .collect();
+    // Numbering ("1"), lead-ins ("i see", "there is") and articles.
+    while let Some(first) = words.first() {
+        let lead = first.chars().all(|c| c.is_ascii_digit())
+            || matches!(
+                *first,
+                "a" | "an" | "the" | "one" | "some" | "i" | "see" | "can" | "there" | "is" | "are"
+            );
+        if !lead {
+            break;
+        }
+        words.remove(0);
+    }
+    let refusal = words.iter().any(|w| {
+        matches!(
+            *w,
+            "cannot" | "can't" | "not" | "no" | "nothing" | "sorry" | "unable" | "none" | "yes"
+        )
+    });
+    let name = words.join(" ");
+    let is_table = matches!(name.as_str(), "table" | "tabletop" | "workspace");
+    (!name.is_empty() && words.len() <= 4 && !refusal && !is_table).then_some(name)
+}
+
+/// `"Red Onion"` → `"red_onion"`: lower case, every run of other characters one `_`.
+pub fn snake_case(name: &str) -> String {
+    name.to_lowercase()
+        .split(|c: char| !c.is_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .collect::<Vec<_>>()
+        .join("_")
+}
+
+const SYSTEM_PROMPT: &str = "You write the initial scene graph of a robot arm's tabletop workspace. \
+The scene graph is one JSON object. Each key is a node name; each value has exactly these fields:
+- \"affordance\": a list of what the robot can do with it: \"pickable\" for things the two-finger gripper can lift, \"edible\" for food, \"container\" for boxes and bowls things can be put into, \"fixed in space\" for the table; [\"None\"] for the workspace.
+- \"contains\": the names of the nodes directly inside it or standing on it.
+- \"position_in_cartesian_space\": \"irrelevant\" for the workspace and the table, \"centroid_can_be_obtained\" for every object.
+- \"things_to_know\": one short sentence on what it is (colour, shape, size, use), or \"None\".
+- \"coordinates\": always [] (the camera measures them afterwards).
+Rules:
+1. The root node is \"workspace\" and it contains only \"table\". The table contains every object standing on it.
+2. An object inside or on top of another object is in that object's \"contains\", not in the table's. Every node except the workspace is in exactly one \"contains\" list.
+3. Name the objects exactly as given (snake_case). Add no object that was not seen.
+4. Answer with the JSON object only.";
+
+/// The few-shot example's objects, what the VLM said about them and a good answer.
+const EXAMPLE_OBJECTS: [&str; 3] = ["banana", "blue_bowl", "mug"];
+const EXAMPLE_LISTING: &str =
+    "banana: inside the blue bowl\nblue bowl: on the table\nmug: on the table";
+const EXAMPLE_GRAPH: &str = r#"{"workspace": {"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "table": {"affordance": ["fixed in space"], "contains": ["blue_bowl", "mug"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "blue_bowl": {"affordance": ["pickable", "container"], "contains": ["banana"], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A wide blue plastic bowl.", "coordinates": []}, "banana": {"affordance": ["pickable", "edible"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A curved yellow fruit, lying in the blue bowl.", "coordinates": []}, "mug": {"affordance": ["pickable", "container"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A white ceramic mug with a handle.", "coordinates": []}}"#;
+
+/// The user turn asking for a graph of `objects`, with the VLM's own words when it gave some.
+fn request_text(objects: &[String], listing: Option<&str>) -> String {
+    let names = objects.join(", ");
+    let mut text = format!("The camera looked at the table from above and saw: {names}.");
+    if let Some(listing) = listing {
+        text.push_str(&format!(
+            "\nThe vision model described the view like this:\n{listing}"
+        ));
+    }
+    text.push_str(&format!(
+        "\nWrite the scene graph with the nodes workspace, table, {names}."
+    ));
+    text
+}
+
+/// The response format: one key per node (the workspace, the table and the objects seen), each
+/// node with the paper's five fields; `contains` may name only those nodes.
+fn response_format(seen: &[String]) -> ResponseFormat {
+    let names: Vec<String> = std::iter::once(TABLE.to_string())
+        .chain(seen.iter().cloned())
+        .collect();
+    let node = json!({
+        "type": "object",
+        "properties": {
+            "affordance": {"type": "array", "items": {"type": "string", "maxLength": 32}, "minItems": 1, "maxItems": 4},
+            "contains": {"type": "array", "items": {"enum": names}, "maxItems": names.len()},
+            "position_in_cartesian_space": {"type": "string", "maxLength": 80},
+            "things_to_know": {"type": "string", "maxLength": 160},
+            "coordinates": {"type": "array", "items": {"type": "number"}, "maxItems": 0}
+        },
+        "required": ["affordance", "contains", "position_in_cartesian_space", "things_to_know", "coordinates"],
+        "additionalProperties": false
+    });
+    let keys: Vec<String> = std::iter::once(ROOT.to_string()).chain(names).collect();
+    let properties: serde_json::Map<String, Value> = keys
+        .iter()
+        .map(|k| (k.clone(), json!({"$ref": "#/$defs/node"})))
+        .collect();
+    ResponseFormat {
+        name: "scene_graph".to_string(),
+        schema: json!({
+            "$defs": {"node": node},
+            "type": "object",
+            "properties": properties,
+            "required": keys,
+            "additionalProperties": false
+        }),
+        // Lengths and item limits go beyond what strict servers accept: a hint for them, a
+        // hard constraint for the local model's constrained decoding.
+        strict: false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::RobotCell;
+    use graspgraph_execution::{Executor, RobotModel};
+    use graspgraph_perception::SimulatorVlm;
+    use graspgraph_providers::{ChatResponse, Usage};
+    use graspgraph_sim::scenario::{Scenario, Trial};
+    use std::collections::{HashMap, VecDeque};
+
+    /// A model that answers with scripted texts, in order, and keeps the requests.
+    struct Scripted {
+        answers: VecDeque<String>,
+        requests: Vec<ChatRequest>,
+    }
+
+    impl Scripted {
+        fn new(answers: &[String]) -> Self {
+            Self {
+                answers: answers.iter().cloned().collect(),
+                requests: Vec::new(),
+            }
+        }
+    }
+
+    impl ChatModel for Scripted {
+        fn complete(&mut self, request: &ChatRequest) -> Result<ChatResponse, ProviderError> {
+            self.requests.push(request.clone());
+            let text = self.answers.pop_front().ok_or(ProviderError::Unsupported {
+                provider: self.name(),
+                message: "the script has no more answers".into(),
+            })?;
+            Ok(ChatResponse {
+                message: Message::assistant(text),
+                usage: Usage::default(),
+                latency_s: 0.0,
+                model: self.name(),
+            })
+        }
+
+        fn name(&self) -> String {
+            "scripted".into()
+        }
+    }
+
+    /// A scenario's trial with the robot cell (small camera) and the simulator VLM over it.
+    fn trial(id: &str) -> (Trial, RobotCell, SimulatorVlm) {
+        let trial = Scenario::embedded(id)
+            .expect("embedded scenario")
+            .trial(0, 3)
+            .expect("the scenario lays out");
+        let aliases: HashMap<String, Vec<String>> = trial
+            .world
+            .bodies()
+            .iter()
+            .map(|b| (b.name.clone(), b.aliases.clone()))
+            .collect();
+        let cell = RobotCell::new(
+            Box::new(trial.robot(3)),
+            Executor::new(RobotModel::ur10e()),
+            trial.vantage_points.clone(),
+        );
+        (trial, cell, SimulatorVlm::new(aliases))
+    }
+
+    fn object(affordance: &[&str], contains: &[&str], things_to_know: &str) -> Value {
+        json!({
+            "affordance": affordance,
+            "contains": contains,
+            "position_in_cartesian_space": "centroid_can_be_obtained",
+            "things_to_know": things_to_know,
+            "coordinates": []
+        })
+    }
+
+    /// A model's answer: the workspace and the table holding `on_table`, then `objects`.
+    fn answer(on_table: &[&str], objects: &[(&str, Value)]) -> String {
+        let mut graph = serde_json::Map::new();
+        graph.insert(
+            "workspace".into(),
+            json!({"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}),
+        );
+        graph.insert(
+            "table".into(),
+            json!({"affordance": ["fixed in space"], "contains": on_table, "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}),
+        );
+        for (name, node) in objects {
+            graph.insert((*name).to_string(), node.clone());
+        }
+        format!(
+            "```json\n{}\n```",
+            serde_json::to_string_pretty(&Value::Object(graph)).expect("serialises")
+        )
+    }
+
+    fn words(list: &[&str]) -> Vec<String> {
+        list.iter().map(|s| (*s).to_string()).collect()
+    }
+
+    fn exp1a_objects() -> Vec<(&'static str, Value)> {
+        vec![
+            (
+                "apple",
+                object(&["pickable", "edible"], &[], "A round red apple."),
+            ),
+            ("yarn", object(&["pickable"], &[], "A purple ball of yarn.")),
+            (
+                "orange",
+                object(&["pickable", "edible"], &[], "A round orange fruit."),
+            ),
+        ]
+    }
+
+    #[test]
+    fn generates_a_valid_graph_with_measured_coordinates_and_invents_nothing() {
+        let (trial, mut cell, mut vlm) = trial("exp1a");
+        let mut objects = exp1a_objects();
+        // The model adds a mug nobody saw, with coordinates of its own.
+        let mut mug = object(&["pickable"], &[], "A mug.");
+        mug["coordinates"] = json!([0.1, -0.6, 0.8]);
+        objects.push(("coffee_mug", mug));
+        let script = [answer(&["apple", "yarn", "orange", "coffee_mug"], &objects)];
+        let mut model = Scripted::new(&script);
+        let options = GenerateOptions {
+            vocabulary: words(&["apple", "banana", "orange", "yarn", "lemon"]),
+            ..GenerateOptions::default()
+        };
+        let generated =
+            generate_scene_graph(&mut cell, &mut vlm, &mut model, &options).expect("generated");
+
+        // The simulator VLM cannot list a scene; the vocabulary's present names were confirmed.
+        assert_eq!(
+            parse_object_list(&generated.vlm_answer),
+            Vec::<String>::new()
+        );
+        assert_eq!(generated.seen, words(&["apple", "orange", "yarn"]));
+        assert_eq!(generated.attempts, 1);
+        assert!(generated.left_out.is_empty());
+        let request = &model.requests[0];
+        let asked = request.messages.last().expect("a request").text_content();
+        assert!(asked.contains("saw: apple, orange, yarn."), "{asked}");
+        let format = request.response_format.as_ref().expect("JSON schema");
+        assert_eq!(
+            format.schema["required"],
+            json!(["workspace", "table", "apple", "orange", "yarn"])
+        );
+
+        let graph = &generated.graph;
+        SceneGraph::from_json_str(&graph.to_json_pretty()).expect("the output validates");
+        for body in ["apple", "yarn", "orange"] {
+            assert_eq!(graph.parent(body), Some("table"));
+            let measured = graph.node(body).and_then(|n| n.coordinates).expect(body);
+            let truth = trial.world.centroid(body).expect("a body");
+            let error = (graspgraph_types::Point3::from(measured) - truth).norm();
+            assert!(error < 0.01, "{body}: {:.1} mm off", error * 1e3);
+        }
+        assert_eq!(generated.not_localised, words(&["coffee_mug"]));
+        let mug = graph.node("coffee_mug").expect("the model's node is kept");
+        assert_eq!(mug.coordinates, None, "never the model's own coordinates");
+        assert_eq!(generated.localised.len(), 3);
+    }
+
+    #[test]
+    fn an_invalid_graph_is_sent_back_once_with_its_problems() {
+        let (trial, mut cell, mut vlm) = trial("exp3b");
+        let lemon = (
+            "lemon",
+            object(&["pickable", "edible"], &[], "A yellow lemon."),
+        );
+        let boxes = |toolbox: &[&str]| {
+            vec![
+                (
+                    "toolbox",
+                    object(&["container"], toolbox, "A grey box for tools."),
+                ),
+                (
+                    "food_items_box",
+                    object(&["container"], &[], "A blue box for food."),
+                ),
+            ]
+        };
+        // First answer: the lemon is in no container and the orange's name has a space.
+        let mut first = boxes(&[]);
+        first.push(lemon.clone());
+        first.push(("Orange Fruit", object(&["pickable"], &[], "An orange.")));
+        let on_table = ["toolbox", "food_items_box", "Orange Fruit"];
+        let mut second = boxes(&["lemon"]);
+        second.push(lemon);
+        second.push(("orange", object(&["pickable"], &[], "An orange.")));
+        let script = [
+            answer(&on_table, &first),
+            answer(&["toolbox", "food_items_box", "orange"], &second),
+        ];
+        let mut model = Scripted::new(&script);
+        let options = GenerateOptions {
+            vocabulary: words(&["toolbox", "food_items_box", "lemon", "orange"]),
+            ..GenerateOptions::default()
+        };
+        let generated =
+            generate_scene_graph(&mut cell, &mut vlm, &mut model, &options).expect("repaired");
+        assert_eq!(generated.attempts, 2);
+        let feedback = model.requests[1]
+            .messages
+            .last()
+            .expect("feedback")
+            .text_content();
+        assert!(
+            feedback.contains("lemon: is inside no container"),
+            "{feedback}"
+        );
+        assert!(feedback.contains("call it `orange_fruit`"), "{feedback}");
+
+        // The lemon sits in the toolbox, as in the world, and is measured there.
+        let graph = &generated.graph;
+        assert_eq!(graph.parent("lemon"), Some("toolbox"));
+        assert!(matches!(
+            trial.world.support("lemon"),
+            Some(graspgraph_types::Support::Container(c)) if c == "toolbox"
+        ));
+        let measured = graph
+            .node("lemon")
+            .and_then(|n| n.coordinates)
+            .expect("lemon");
+        let truth = trial.world.centroid("lemon").expect("a body");
+        let error = (graspgraph_types::Point3::from(measured) - truth).norm();
+        assert!(error < 0.01, "lemon: {:.1} mm off", error * 1e3);
+    }
+
+    #[test]
+    fn a_graph_still_invalid_after_the_repair_is_an_error_naming_the_node() {
+        let (_, mut cell, mut vlm) = trial("exp1a");
+        let bad = answer(&["apple", "yarn"], &exp1a_objects());
+        let mut model = Scripted::new(&[bad.clone(), bad]);
+        let options = GenerateOptions {
+            vocabulary: words(&["apple", "yarn", "orange"]),
+            ..GenerateOptions::default()
+        };
+        let error = generate_scene_graph(&mut cell, &mut vlm, &mut model, &options)
+            .expect_err("still invalid");
+        let GenerateError::Invalid {
+            attempts, defects, ..
+        } = &error
+        else {
+            panic!("{error}");
+        };
+        assert_eq!(*attempts, 2);
+        assert_eq!(model.requests.len(), 2, "one repair, no more");
+        assert!(defects.iter().any(|d| matches!(
+            d,
+            Defect::Invalid(ValidationError::Uncontained { node }) if node == "orange"
+        )));
+        assert!(error.to_string().contains("orange: is inside no container"));
+    }
+
+    #[test]
+    fn nothing_seen_is_an_error_not_an_empty_graph() {
+        let (_, mut cell, mut vlm) = trial("exp1a");
+        let mut model = Scripted::new(&[]);
+        let options = GenerateOptions {
+            vocabulary: words(&["banana"]),
+            ..GenerateOptions::default()
+        };
+        let error = generate_scene_graph(&mut cell, &mut vlm, &mut model, &options)
+            .expect_err("nothing seen");
+        assert!(
+            matches!(error, GenerateError::NothingSeen { .. }),
+            "{error}"
+        );
+        assert!(model.requests.is_empty(), "the model is not asked");
+    }
+
+    #[test]
+    fn inventory_answers_are_read_robustly() {
+        let cases: [(&str, &[&str]); 7] = [
+            (
+                "```json\n[\"apple\", \"ball of yarn\", \"Orange\"]\n```",
+                &["apple", "ball of yarn", "orange"],
+            ),
+            (
+                "1. An apple: on the table\n2. A ball of yarn (purple)\n3) orange - on the table",
+                &["apple", "ball of yarn", "orange"],
+            ),
+            (
+                "I can see an apple, a lemon and a red onion.",
+                &["apple", "lemon", "red onion"],
+            ),
+            (
+                "- lemon: inside the grey box\n- grey box: on the table",
+                &["lemon", "grey box"],
+            ),
+            (
+                r#"[{"bbox_2d": [1, 2, 3, 4], "label": "red onion"}, {"name": "garlic"}]"#,
+                &["red onion", "garlic"],
+            ),
+            ("I cannot tell.", &[]),
+            ("The table.\nNothing else.", &[]),
+        ];
+        for (answer, expected) in cases {
+            assert_eq!(parse_object_list(answer), words(expected), "{answer}");
+        }
+        assert_eq!(snake_case("Red Onion"), "red_onion");
+        assert_eq!(snake_case("ball-of yarn!"), "ball_of_yarn");
+    }
+
+    #[test]
+    fn the_format_rules_are_checked_with_the_node_named() {
+        assert_eq!(
+            check_graph("no graph here").err(),
+            Some(vec![Defect::NoJson])
+        );
+        assert!(matches!(
+            check_graph("{\"workspace\": {").err().as_deref(),
+            Some([Defect::NoJson | Defect::Json { .. }])
+        ));
+        let outside =
+            r#"{"workspace": {"contains": ["table", "Apple"]}, "table": {}, "Apple": {}}"#;
+        let defects = check_graph(outside).expect_err("two rule breaks");
+        assert_eq!(
+            defects,
+            vec![
+                Defect::OutsideTable {
+                    node: "Apple".into()
+                },
+                Defect::NotSnakeCase {
+                    node: "Apple".into(),
+                    suggestion: "apple".into()
+                },
+            ]
+        );
+        assert!(
+            defects[0]
+                .to_string()
+                .contains("list `Apple` in the contains of the table")
+        );
+        let no_table = r#"{"workspace": {"contains": ["lemon"]}, "lemon": {}}"#;
+        assert!(
+            check_graph(no_table)
+                .expect_err("no table")
+                .contains(&Defect::MissingTable)
+        );
+    }
+}
