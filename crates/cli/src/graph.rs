@@ -1,15 +1,25 @@
-//! `graspgraph graph ...`: scene-graph files in the paper's JSON format.
+//! `graspgraph graph ...`: scene-graph files in the paper's JSON format, and `generate`, where
+//! the models write a scenario's initial scene graph.
 //!
 //! Exit status: 0 on success, 1 when `validate` finds the graph invalid (one error per line on
-//! stderr, each starting with the node it is about), 2 when a file cannot be read or is not a
-//! valid graph for the other commands.
+//! stderr, each starting with the node it is about) or `generate` gets no valid graph from the
+//! model, 2 when a file cannot be read or is not a valid graph for the other commands.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::time::Instant;
 
 use anyhow::Context as _;
 use clap::{Args, Subcommand};
-use graspgraph_scene_graph::{EdgesKey, SceneGraph, SceneGraphError, diff};
+use graspgraph_bench::episode::simulator_vlm;
+use graspgraph_execution::{Executor, RobotModel};
+use graspgraph_interaction::{
+    GenerateError, GenerateOptions, GeneratedGraph, RobotCell, generate_scene_graph,
+};
+use graspgraph_scene_graph::{Change, EdgesKey, SceneGraph, SceneGraphError, diff};
+use graspgraph_sim::scenario::{Scenario, Trial};
+
+use crate::models::{ModelArgs, Recording};
 
 /// Arguments of `graspgraph graph`.
 #[derive(Debug, Args)]
@@ -48,6 +58,9 @@ enum GraphCommand {
         /// Scene graph in the paper's JSON format.
         file: PathBuf,
     },
+    /// Let the models write a scenario's initial scene graph: the VLM lists what the camera sees
+    /// from the top view, the LLM writes the nodes, a scan measures the coordinates.
+    Generate(Box<GenerateArgs>),
     /// Print NetworkX node-link JSON (`networkx.node_link_graph(json.load(f))`).
     Networkx {
         /// Scene graph in the paper's JSON format.
@@ -56,6 +69,23 @@ enum GraphCommand {
         #[arg(long)]
         links: bool,
     },
+}
+
+/// Arguments of `graspgraph graph generate`.
+#[derive(Debug, Args)]
+struct GenerateArgs {
+    /// Scenario id (see `graspgraph scenario list`) or path to a scenario file.
+    #[arg(long)]
+    scenario: String,
+    /// Seed of the layout and the sensor noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Where to write the generated graph (the paper's JSON format).
+    #[arg(long)]
+    out: PathBuf,
+    /// The models: the interaction model writes the graph, the VLM looks.
+    #[command(flatten)]
+    models: ModelArgs,
 }
 
 /// Runs `graspgraph graph ...`.
@@ -81,6 +111,7 @@ pub fn run(args: GraphArgs) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        GraphCommand::Generate(args) => generate(&args),
         GraphCommand::Dot { file } => {
             print!("{}", load(&file)?.to_dot());
             Ok(ExitCode::SUCCESS)
@@ -118,6 +149,170 @@ fn validate(file: &Path) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::from(1))
         }
     }
+}
+
+/// Coordinate differences up to this distance are not reported by the comparison with the given
+/// graph (which mostly has no coordinates).
+const COMPARE_TOLERANCE_M: f64 = 0.01;
+
+fn generate(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    let scenario = Scenario::resolve(&args.scenario)?;
+    let trial = scenario.trial(0, args.seed)?;
+    let setup = args.models.resolve()?;
+    let recording = Recording::new(None)?;
+    let mut model = setup.interaction(&recording)?;
+    let endpoint_vlm = setup.vlm(&recording)?;
+    // The simulator's stand-in VLM cannot list a scene on its own: it is asked about the object
+    // names of every embedded scenario instead, one by one (a real VLM lists what it sees).
+    let vocabulary = match endpoint_vlm {
+        Some(_) => Vec::new(),
+        None => catalogue()?,
+    };
+    let mut vlm = endpoint_vlm.unwrap_or_else(|| Box::new(simulator_vlm(&trial.world)));
+    let mut executor = Executor::new(RobotModel::ur10e());
+    executor.config.planner.seed = args.seed;
+    let mut cell = RobotCell::new(
+        Box::new(trial.robot(args.seed)),
+        executor,
+        trial.vantage_points.clone(),
+    );
+    let options = GenerateOptions {
+        vocabulary,
+        ..GenerateOptions::default()
+    };
+    let generated = match generate_scene_graph(&mut cell, &mut vlm, &mut model, &options) {
+        Ok(generated) => generated,
+        Err(GenerateError::Invalid {
+            attempts,
+            defects,
+            answer,
+        }) => {
+            eprintln!(
+                "the model ({}) gave no valid scene graph in {attempts} answer(s); its last answer:\n{answer}\nits problems:",
+                model.name()
+            );
+            for defect in &defects {
+                eprintln!("  {defect}");
+            }
+            eprintln!("{:.1} s", started.elapsed().as_secs_f64());
+            return Ok(ExitCode::from(1));
+        }
+        Err(other) => return Err(other.into()),
+    };
+    generated
+        .graph
+        .save(&args.out)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    print_generated(&trial, &generated, &model.name());
+    println!(
+        "wrote {} ({} nodes) in {:.1} s",
+        args.out.display(),
+        generated.graph.node_count(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The object names of every embedded scenario, sorted, each once.
+fn catalogue() -> anyhow::Result<Vec<String>> {
+    let mut names: Vec<String> = Scenario::all_embedded()?
+        .iter()
+        .flat_map(|s| &s.configurations)
+        .flat_map(|c| &c.bodies)
+        .map(|b| b.name.clone())
+        .collect();
+    names.sort();
+    names.dedup();
+    Ok(names)
+}
+
+/// What was seen, localised (with the error against the simulator's ground truth), and how the
+/// graph compares with the scenario's given graph.
+fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) {
+    println!(
+        "{} (seed {}): the camera saw {} object(s): {}",
+        trial.scenario,
+        trial.seed,
+        generated.seen.len(),
+        generated.seen.join(", ")
+    );
+    println!(
+        "scene graph written by {model} in {} answer(s)",
+        generated.attempts
+    );
+    if !generated.put_on_table.is_empty() {
+        println!(
+            "left in no container by the model, put on the table: {}",
+            generated.put_on_table.join(", ")
+        );
+    }
+    if !generated.left_out.is_empty() {
+        println!(
+            "seen but left out by the model: {}",
+            generated.left_out.join(", ")
+        );
+    }
+    println!("localised (base frame, metres; distance to the simulator's ground truth):");
+    for located in &generated.localised {
+        let [x, y, z] = located.position;
+        let truth = trial
+            .world
+            .centroid(&located.name)
+            .map(|c| {
+                let error = (graspgraph_types::Point3::from(located.position) - c).norm();
+                format!("{:.1} mm", error * 1e3)
+            })
+            .unwrap_or_else(|| "no such body".into());
+        println!("  {:<20} [{x:.3}, {y:.3}, {z:.3}]  {truth}", located.name);
+    }
+    if !generated.not_localised.is_empty() {
+        println!(
+            "not localised (coordinates left []): {}",
+            generated.not_localised.join(", ")
+        );
+    }
+    let changes = diff(&trial.scene_graph, &generated.graph, COMPARE_TOLERANCE_M);
+    let names = |pick: fn(&Change) -> bool| -> Vec<&str> {
+        changes
+            .iter()
+            .filter(|c| pick(c))
+            .map(Change::node)
+            .collect()
+    };
+    let missing = names(|c| matches!(c, Change::Removed { .. }));
+    let extra = names(|c| matches!(c, Change::Added { .. }));
+    println!("compared with the scenario's given graph:");
+    println!(
+        "  missing nodes: {}",
+        if missing.is_empty() {
+            "none".to_string()
+        } else {
+            missing.join(", ")
+        }
+    );
+    println!(
+        "  extra nodes: {}",
+        if extra.is_empty() {
+            "none".to_string()
+        } else {
+            extra.join(", ")
+        }
+    );
+    for change in &changes {
+        match change {
+            Change::Moved { .. } => println!("  containment differs: {change}"),
+            Change::AttributeChanged { attribute, .. } if attribute == "affordance" => {
+                println!("  affordance differs: {change}");
+            }
+            _ => {}
+        }
+    }
+    let wording = changes
+        .iter()
+        .filter(|c| matches!(c, Change::AttributeChanged { attribute, .. } if attribute != "affordance"))
+        .count();
+    println!("  {wording} free-text attribute(s) worded differently (things_to_know, position)");
 }
 
 fn load(file: &Path) -> anyhow::Result<SceneGraph> {

@@ -10,7 +10,9 @@
 //!    under a JSON-schema response format whose keys are the names seen, in snake_case.
 //! 3. The answer is validated by the scene-graph crate plus the format's own rules (snake_case
 //!    names, everything under the table); an invalid answer goes back to the model with its
-//!    problems, a bounded number of times.
+//!    problems, a bounded number of times. When the repairs are spent and the only problem left
+//!    is objects in no container, those are put on the table, the scene graph's default
+//!    container, and reported.
 //! 4. Every object node is localised by the same scan as `scan_and_update_coordinates_in_scene_graph`
 //!    and its coordinates are written through the scene graph's edit API. A node the scan cannot
 //!    find keeps `[]` and is reported: coordinates are never invented, nor taken from the LLM.
@@ -73,6 +75,9 @@ pub struct GeneratedGraph {
     pub left_out: Vec<String>,
     /// Answers the model gave (1 when the first was valid).
     pub attempts: usize,
+    /// Nodes the model's last answer put in no container, which were placed on the table (the
+    /// scene graph's default container) once the repairs were spent.
+    pub put_on_table: Vec<String>,
     /// The scan's full report (views, notes, timings).
     pub scan: ScanReport,
 }
@@ -207,7 +212,7 @@ pub fn generate_scene_graph(
     options: &GenerateOptions,
 ) -> Result<GeneratedGraph, GenerateError> {
     let (seen, vlm_answer) = see_objects(cell, vlm, &options.vocabulary)?;
-    let (mut graph, attempts) = write_graph(model, &seen, &vlm_answer, options)?;
+    let (mut graph, attempts, put_on_table) = write_graph(model, &seen, &vlm_answer, options)?;
     let left_out: Vec<String> = seen
         .iter()
         .filter(|name| !graph.contains_node(name))
@@ -240,6 +245,7 @@ pub fn generate_scene_graph(
         not_localised,
         left_out,
         attempts,
+        put_on_table,
         scan: report,
     })
 }
@@ -303,22 +309,23 @@ fn see_objects(
 }
 
 /// Asks the model for the graph and validates it, repairing within the budget; returns the
-/// graph and the number of answers read.
+/// graph, the number of answers read and the nodes put on the table by default.
 fn write_graph(
     model: &mut (impl ChatModel + ?Sized),
     seen: &[String],
     vlm_answer: &str,
     options: &GenerateOptions,
-) -> Result<(SceneGraph, usize), GenerateError> {
-    let mut messages = vec![
-        Message::system(SYSTEM_PROMPT),
-        Message::user(request_text(
-            &EXAMPLE_OBJECTS.map(String::from),
-            Some(EXAMPLE_LISTING),
-        )),
-        Message::assistant(EXAMPLE_GRAPH),
-        Message::user(request_text(seen, listing_for_model(vlm_answer))),
-    ];
+) -> Result<(SceneGraph, usize, Vec<String>), GenerateError> {
+    let mut messages = vec![Message::system(SYSTEM_PROMPT)];
+    for (objects, listing, graph) in EXAMPLES {
+        let objects: Vec<String> = objects.iter().map(|o| (*o).to_string()).collect();
+        messages.push(Message::user(request_text(&objects, listing)));
+        messages.push(Message::assistant(graph));
+    }
+    messages.push(Message::user(request_text(
+        seen,
+        listing_for_model(vlm_answer),
+    )));
     let format = response_format(seen);
     // About 100 tokens per node of JSON, plus room; a token budget keeps a looping model short.
     let max_tokens = u32::try_from(120 * (seen.len() + 2) + 100).unwrap_or(u32::MAX);
@@ -334,13 +341,16 @@ fn write_graph(
         let answer = model.complete(&request)?.message.text_content();
         attempts += 1;
         match check_graph(&answer) {
-            Ok(graph) => return Ok((graph, attempts)),
+            Ok(graph) => return Ok((graph, attempts, Vec::new())),
             Err(defects) if attempts > options.max_repairs => {
-                return Err(GenerateError::Invalid {
-                    attempts,
-                    defects,
-                    answer,
-                });
+                return match put_uncontained_on_table(&answer, &defects) {
+                    Some((graph, placed)) => Ok((graph, attempts, placed)),
+                    None => Err(GenerateError::Invalid {
+                        attempts,
+                        defects,
+                        answer,
+                    }),
+                };
             }
             Err(defects) => {
                 let lines: Vec<String> = defects.iter().map(|d| format!("- {d}")).collect();
@@ -352,6 +362,26 @@ fn write_graph(
             }
         }
     }
+}
+
+/// When the only problems of the last answer are nodes in no container, puts those on the table,
+/// the scene graph's default container (as `add_object_to_scenegraph` does for an object given
+/// none); returns the graph and the nodes placed, or `None` when other problems remain.
+fn put_uncontained_on_table(answer: &str, defects: &[Defect]) -> Option<(SceneGraph, Vec<String>)> {
+    let placed: Vec<String> = defects
+        .iter()
+        .map(|d| match d {
+            Defect::Invalid(ValidationError::Uncontained { node }) => Some(node.clone()),
+            _ => None,
+        })
+        .collect::<Option<_>>()?;
+    let start = answer.find('{')?;
+    let end = answer.rfind('}')?;
+    let mut value: Value = serde_json::from_str(answer.get(start..=end)?).ok()?;
+    let contains = value.get_mut(TABLE)?.get_mut("contains")?.as_array_mut()?;
+    contains.extend(placed.iter().cloned().map(Value::String));
+    let graph = check_graph(&value.to_string()).ok()?;
+    Some((graph, placed))
 }
 
 /// The VLM's answer as the model is shown it, when it said something usable.
@@ -554,11 +584,19 @@ Rules:
 3. Name the objects exactly as given (snake_case). Add no object that was not seen.
 4. Answer with the JSON object only.";
 
-/// The few-shot example's objects, what the VLM said about them and a good answer.
-const EXAMPLE_OBJECTS: [&str; 3] = ["banana", "blue_bowl", "mug"];
-const EXAMPLE_LISTING: &str =
-    "banana: inside the blue bowl\nblue bowl: on the table\nmug: on the table";
-const EXAMPLE_GRAPH: &str = r#"{"workspace": {"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "table": {"affordance": ["fixed in space"], "contains": ["blue_bowl", "mug"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "blue_bowl": {"affordance": ["pickable", "container"], "contains": ["banana"], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A wide blue plastic bowl.", "coordinates": []}, "banana": {"affordance": ["pickable", "edible"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A curved yellow fruit, lying in the blue bowl.", "coordinates": []}, "mug": {"affordance": ["pickable", "container"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A white ceramic mug with a handle.", "coordinates": []}}"#;
+/// Few-shot examples: the objects seen, what the VLM said of them (if anything), a good answer.
+const EXAMPLES: [(&[&str], Option<&str>, &str); 2] = [
+    (
+        &["banana", "blue_bowl", "mug"],
+        Some("banana: inside the blue bowl\nblue bowl: on the table\nmug: on the table"),
+        r#"{"workspace": {"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "table": {"affordance": ["fixed in space"], "contains": ["blue_bowl", "mug"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "blue_bowl": {"affordance": ["pickable", "container"], "contains": ["banana"], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A wide blue plastic bowl.", "coordinates": []}, "banana": {"affordance": ["pickable", "edible"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A curved yellow fruit, lying in the blue bowl.", "coordinates": []}, "mug": {"affordance": ["pickable", "container"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A white ceramic mug with a handle.", "coordinates": []}}"#,
+    ),
+    (
+        &["red_cup", "spoon", "tennis_ball"],
+        None,
+        r#"{"workspace": {"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "table": {"affordance": ["fixed in space"], "contains": ["red_cup", "spoon", "tennis_ball"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "red_cup": {"affordance": ["pickable", "container"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A small red plastic cup.", "coordinates": []}, "spoon": {"affordance": ["pickable"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A thin metal spoon.", "coordinates": []}, "tennis_ball": {"affordance": ["pickable"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A fuzzy yellow-green ball.", "coordinates": []}}"#,
+    ),
+];
 
 /// The user turn asking for a graph of `objects`, with the VLM's own words when it gave some.
 fn request_text(objects: &[String], listing: Option<&str>) -> String {
@@ -844,7 +882,10 @@ mod tests {
     #[test]
     fn a_graph_still_invalid_after_the_repair_is_an_error_naming_the_node() {
         let (_, mut cell, mut vlm) = trial("exp1a");
-        let bad = answer(&["apple", "yarn"], &exp1a_objects());
+        // The orange is both on the table and inside the apple.
+        let mut objects = exp1a_objects();
+        objects[0].1["contains"] = json!(["orange"]);
+        let bad = answer(&["apple", "yarn", "orange"], &objects);
         let mut model = Scripted::new(&[bad.clone(), bad]);
         let options = GenerateOptions {
             vocabulary: words(&["apple", "yarn", "orange"]),
@@ -862,9 +903,33 @@ mod tests {
         assert_eq!(model.requests.len(), 2, "one repair, no more");
         assert!(defects.iter().any(|d| matches!(
             d,
-            Defect::Invalid(ValidationError::Uncontained { node }) if node == "orange"
+            Defect::Invalid(ValidationError::MultipleContainers { node, .. }) if node == "orange"
         )));
-        assert!(error.to_string().contains("orange: is inside no container"));
+        assert!(
+            error
+                .to_string()
+                .contains("orange: is inside more than one container")
+        );
+    }
+
+    #[test]
+    fn objects_left_in_no_container_go_on_the_table_once_the_repair_is_spent() {
+        let (trial, mut cell, mut vlm) = trial("exp1a");
+        let bad = answer(&["apple", "yarn"], &exp1a_objects());
+        let mut model = Scripted::new(&[bad.clone(), bad]);
+        let options = GenerateOptions {
+            vocabulary: words(&["apple", "yarn", "orange"]),
+            ..GenerateOptions::default()
+        };
+        let generated =
+            generate_scene_graph(&mut cell, &mut vlm, &mut model, &options).expect("salvaged");
+        assert_eq!(generated.attempts, 2);
+        assert_eq!(generated.put_on_table, words(&["orange"]));
+        assert_eq!(generated.graph.parent("orange"), Some("table"));
+        let measured = generated.graph.node("orange").and_then(|n| n.coordinates);
+        let truth = trial.world.centroid("orange").expect("a body");
+        let error = (graspgraph_types::Point3::from(measured.expect("orange")) - truth).norm();
+        assert!(error < 0.01, "orange: {:.1} mm off", error * 1e3);
     }
 
     #[test]
