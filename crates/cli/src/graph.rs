@@ -205,6 +205,12 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
         .save(&args.out)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     print_generated(&trial, &generated, &model.name());
+    for (layer, usage) in recording.usage.snapshot() {
+        println!(
+            "{layer} model: {} call(s), {} prompt + {} completion tokens, {:.1} s",
+            usage.calls, usage.prompt_tokens, usage.completion_tokens, usage.seconds
+        );
+    }
     println!(
         "wrote {} ({} nodes) in {:.1} s",
         args.out.display(),
@@ -318,4 +324,18 @@ fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) {
 fn load(file: &Path) -> anyhow::Result<SceneGraph> {
     SceneGraph::load(file)
         .with_context(|| format!("{} is not a usable scene graph", file.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_vocabulary_holds_every_scenario_object_once() {
+        let names = catalogue().expect("embedded scenarios load");
+        for name in ["apple", "yarn", "orange", "toolbox", "disc_1", "red_onion"] {
+            assert!(names.iter().any(|n| n == name), "{name} missing");
+        }
+        assert!(names.windows(2).all(|w| w[0] < w[1]), "sorted, no repeats");
+    }
 }

@@ -37,7 +37,9 @@ pub const LIST_QUESTION: &str = "List every separate object you can see on the t
 pub struct GenerateOptions {
     /// Settings of the scan that localises the objects (annotated images folder).
     pub perception: PerceptionOptions,
-    /// Object names the VLM is asked about one by one, besides what it lists on its own.
+    /// Object names the VLM is asked about one by one, besides what it lists on its own. A name
+    /// is skipped when the VLM's list already has it (after snake_case), but not when the list
+    /// calls the same object otherwise ("yarn ball" and "yarn" would make two nodes).
     pub vocabulary: Vec<String>,
     /// How many times an invalid graph is sent back to the model with its problems.
     pub max_repairs: usize,
@@ -375,9 +377,7 @@ fn put_uncontained_on_table(answer: &str, defects: &[Defect]) -> Option<(SceneGr
             _ => None,
         })
         .collect::<Option<_>>()?;
-    let start = answer.find('{')?;
-    let end = answer.rfind('}')?;
-    let mut value: Value = serde_json::from_str(answer.get(start..=end)?).ok()?;
+    let mut value: Value = serde_json::from_str(json_object_text(answer)?).ok()?;
     let contains = value.get_mut(TABLE)?.get_mut("contains")?.as_array_mut()?;
     contains.extend(placed.iter().cloned().map(Value::String));
     let graph = check_graph(&value.to_string()).ok()?;
@@ -395,9 +395,8 @@ fn listing_for_model(answer: &str) -> Option<&str> {
 /// # Errors
 /// Every problem found, each naming the node (and field) at fault.
 pub fn check_graph(answer: &str) -> Result<SceneGraph, Vec<Defect>> {
-    let text = match (answer.find('{'), answer.rfind('}')) {
-        (Some(start), Some(end)) if start < end => &answer[start..=end],
-        _ => return Err(vec![Defect::NoJson]),
+    let Some(text) = json_object_text(answer) else {
+        return Err(vec![Defect::NoJson]);
     };
     let mut defects = Vec::new();
     let graph = match SceneGraph::from_json_str(text) {
@@ -453,6 +452,13 @@ pub fn check_graph(answer: &str) -> Result<SceneGraph, Vec<Defect>> {
         Some(graph) if defects.is_empty() => Ok(graph),
         _ => Err(defects),
     }
+}
+
+/// The answer from its first `{` to its last `}` (models wrap JSON in fences and prose).
+fn json_object_text(answer: &str) -> Option<&str> {
+    let start = answer.find('{')?;
+    let end = answer.rfind('}')?;
+    answer.get(start..=end)
 }
 
 /// Reads the object names out of a VLM's inventory answer: a JSON list of names (or of objects
