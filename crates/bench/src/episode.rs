@@ -146,12 +146,15 @@ pub enum EpisodeError {
     },
 }
 
-/// The tools a trial offers, as a [`ToolSet`].
+/// The tools a trial offers, as a [`ToolSet`]: the scenario's, and always the planner, the
+/// interaction layer's way to the cognitive layer (the planner's own prompt leaves it out).
 pub fn offered_tools(trial: &Trial) -> Result<ToolSet, EpisodeError> {
-    ToolSet::from_names(&trial.tools).map_err(|e| EpisodeError::BadScenario {
-        scenario: trial.scenario.clone(),
-        detail: e.to_string(),
-    })
+    ToolSet::from_names(&trial.tools)
+        .map(|tools| tools.with(ToolName::PlanUsingAdvancedLlm))
+        .map_err(|e| EpisodeError::BadScenario {
+            scenario: trial.scenario.clone(),
+            detail: e.to_string(),
+        })
 }
 
 /// The trial's reference plan as a [`Plan`].

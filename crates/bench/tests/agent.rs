@@ -38,18 +38,9 @@ struct Task {
     request: String,
 }
 
-/// The embedded scenario `id`, offering `plan_using_advanced_llm` besides its own tools.
-///
-/// The embedded scenarios list only the tools a plan may use, and `bench::episode` offers the
-/// interaction model exactly those, so a model-driven episode of an embedded scenario cannot
-/// reach the planner (see `an_embedded_scenario_offers_the_planner_to_the_model`). The tests
-/// add the tool to the scenario until that is fixed.
+/// The embedded scenario `id` as it ships (the episode offers the planner besides its tools).
 fn task(id: &str) -> Task {
-    let mut scenario = Scenario::embedded(id).expect("embedded scenario");
-    if !scenario.tools.iter().any(|t| t == PLAN_TOOL) {
-        scenario.tools.push(PLAN_TOOL.to_owned());
-    }
-    task_of(scenario)
+    task_of(Scenario::embedded(id).expect("embedded scenario"))
 }
 
 fn task_of(scenario: Scenario) -> Task {
@@ -478,15 +469,6 @@ fn a_competent_model_completes_exp1a_over_http() {
         let offered: Vec<&str> = chat.tools.iter().map(|t| t.name.as_str()).collect();
         assert!(offered.contains(&"pick_object") && offered.contains(&PLAN_TOOL));
     }
-}
-
-#[test]
-#[ignore = "bug: embedded scenarios do not list plan_using_advanced_llm and bench::episode offers the interaction model only the scenario's tools"]
-fn an_embedded_scenario_offers_the_planner_to_the_model() {
-    let task = task_of(Scenario::embedded("exp1a").expect("embedded scenario"));
-    let model = Competent::new(&task);
-    let (report, _server) = run_competent(task, model);
-    assert_completed(&report);
 }
 
 #[test]

@@ -11,7 +11,9 @@ fn reference_run(id: &str, seed: u64) -> graspgraph_bench::episode::EpisodeRepor
 
 /// Scenarios whose reference plans run to completion today. The others fail in a layer (see the
 /// run's messages) and are added here as each is fixed.
-const COMPLETING: [&str; 3] = ["exp1a", "exp1c", "exp2a"];
+const COMPLETING: [&str; 7] = [
+    "exp1a", "exp1b1", "exp1b2", "exp1c", "exp1d", "exp2a", "exp3a",
+];
 
 #[test]
 fn reference_plans_complete_with_a_correct_scene_graph() {

@@ -435,6 +435,21 @@ fn aabb_half_extents(shape: &PlacedShape) -> Vector3 {
     abs * local
 }
 
+/// Half the width of `shapes` across `axis` (unit) through the origin of their frame: the
+/// largest distance of any of their points from the plane normal to `axis`, metres.
+pub(crate) fn half_width_across(shapes: &[PlacedShape], axis: &Vector3) -> f64 {
+    shapes
+        .iter()
+        .map(|s| {
+            let (core, swept) = core_of(s, &Isometry3::identity());
+            core.support(axis)
+                .dot(axis)
+                .max(-core.support(&-axis).dot(axis))
+                + swept
+        })
+        .fold(0.0, f64::max)
+}
+
 /// The GJK core of a placed shape moved by `frame`, and its sphere-swept radius.
 fn core_of(shape: &PlacedShape, frame: &Isometry3) -> (Core, f64) {
     let pose = frame * shape.pose;

@@ -35,7 +35,7 @@ pub(crate) enum Core {
 
 impl Core {
     /// The point of the shape farthest along `d`.
-    fn support(&self, d: &Vector3) -> Vector3 {
+    pub(crate) fn support(&self, d: &Vector3) -> Vector3 {
         match self {
             Core::Point(p) => *p,
             Core::Segment(a, b) => {

@@ -56,7 +56,7 @@ mod urdf;
 pub use collision::{Collision, CollisionOptions, CollisionWorld, ObstacleMode, Workspace};
 pub use graspgraph_types::{Isometry3, Point3, Vector3};
 pub use model::{
-    Capsule, CapsuleGeometry, ChainPoses, DOF, Gripper, Joint, JointVector, Link,
+    Capsule, CapsuleGeometry, ChainPoses, DOF, FINGERS_LINK, Gripper, Joint, JointVector, Link,
     RG6_TCP_FROM_FLANGE_M, RobotModel, UrDh,
 };
 pub use planner::{MotionPlanner, PathError, PlannerConfig};

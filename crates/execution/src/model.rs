@@ -161,6 +161,19 @@ pub struct RobotModel {
 /// about 0.232 m. We use 0.23 m and let the finger tips reach 0.015 m beyond it.
 pub const RG6_TCP_FROM_FLANGE_M: f64 = 0.23;
 
+/// How far the RG6's finger tips reach beyond the TCP along the tool axis, metres.
+const RG6_TIP_BELOW_TCP_M: f64 = 0.015;
+
+/// The RG6's stroke: the widest gap between its finger pads, metres (datasheet: 160 mm).
+const RG6_MAX_OPENING_M: f64 = 0.16;
+
+/// Radius of the capsule bounding each RG6 finger, metres.
+const FINGER_RADIUS_M: f64 = 0.012;
+
+/// Name of the link that carries the gripper's fingers, whose spread follows the opening
+/// (see [`RobotModel::with_finger_opening`]).
+pub const FINGERS_LINK: &str = "fingers";
+
 impl RobotModel {
     /// The UR10e with an OnRobot RG6, velocity and acceleration at half their nominal values.
     ///
@@ -209,8 +222,8 @@ impl RobotModel {
             links,
             self_collision_pairs: Vec::new(),
             gripper: Gripper {
-                max_opening_m: 0.16,
-                finger_tip_below_tcp_m: 0.015,
+                max_opening_m: RG6_MAX_OPENING_M,
+                finger_tip_below_tcp_m: RG6_TIP_BELOW_TCP_M,
             },
         };
         model.self_collision_pairs = ur10e_self_pairs();
@@ -286,6 +299,18 @@ impl RobotModel {
                 });
             }
         }
+    }
+
+    /// This model with the fingers' pads `opening_m` apart (clamped to the gripper's stroke),
+    /// as they are while the fingers close on, hold or let go of an object of that width. A
+    /// model without a [`FINGERS_LINK`] (one loaded from URDF) is returned unchanged.
+    pub fn with_finger_opening(&self, opening_m: f64) -> RobotModel {
+        let mut model = self.clone();
+        let opening_m = opening_m.clamp(0.0, self.gripper.max_opening_m);
+        if let Some(i) = model.link_index(FINGERS_LINK) {
+            model.links[i].capsules = finger_capsules(opening_m);
+        }
+        model
     }
 
     /// Index into [`RobotModel::links`] of the link named `name`.
@@ -364,26 +389,48 @@ fn ur10e_links(dh: &UrDh) -> Vec<Link> {
             }
         })
         .collect();
-    // The RG6 on the flange (frame 7): body along the tool axis, and the two fingers at the
-    // full opening (0.16 m between the pads) across the flange's y axis, ending at the finger tips.
-    let tips = RG6_TCP_FROM_FLANGE_M + 0.015;
+    // The RG6 on the flange (frame 7): body along the tool axis, and the finger linkage with
+    // the two fingers (their own link, so that the opening can change) across the flange's y axis.
     links.push(Link {
         name: "gripper".to_string(),
         frame: DOF + 1,
-        capsules: vec![
-            cap(p(0.0, 0.0, 0.03), p(0.0, 0.0, 0.13), 0.05),
-            cap(p(0.0, -0.07, 0.15), p(0.0, 0.07, 0.15), 0.03),
-            cap(p(0.0, -0.092, 0.16), p(0.0, -0.092, tips - 0.012), 0.012),
-            cap(p(0.0, 0.092, 0.16), p(0.0, 0.092, tips - 0.012), 0.012),
-        ],
+        capsules: vec![cap(p(0.0, 0.0, 0.03), p(0.0, 0.0, 0.13), 0.05)],
+    });
+    links.push(Link {
+        name: FINGERS_LINK.to_string(),
+        frame: DOF + 1,
+        capsules: finger_capsules(RG6_MAX_OPENING_M),
     });
     links
+}
+
+/// The RG6's finger linkage and two fingers with their pads `opening_m` apart. The linkage
+/// arms swing in with the fingers, so the linkage is as wide as the fingers (at most 0.14 m
+/// between its ends, fully open) and each finger runs from the linkage down to its tip.
+fn finger_capsules(opening_m: f64) -> Vec<CapsuleGeometry> {
+    let tips = RG6_TCP_FROM_FLANGE_M + RG6_TIP_BELOW_TCP_M;
+    let y = opening_m / 2.0 + FINGER_RADIUS_M;
+    let arm = y.min(0.07);
+    let linkage = cap(
+        Point3::new(0.0, -arm, 0.15),
+        Point3::new(0.0, arm, 0.15),
+        0.03,
+    );
+    let finger = |y: f64| {
+        cap(
+            Point3::new(0.0, y, 0.16),
+            Point3::new(0.0, y, tips - FINGER_RADIUS_M),
+            FINGER_RADIUS_M,
+        )
+    };
+    vec![linkage, finger(-y), finger(y)]
 }
 
 /// Self-collision pairs of the UR10e: non-adjacent links that cannot touch at every pose.
 /// Wrist 1 / wrist 2 / gripper sit within each other's housings by design and are skipped.
 fn ur10e_self_pairs() -> Vec<(usize, usize)> {
-    // indices: 0 base, 1 shoulder, 2 upper_arm, 3 forearm, 4 wrist_1, 5 wrist_2, 6 gripper
+    // indices: 0 base, 1 shoulder, 2 upper_arm, 3 forearm, 4 wrist_1, 5 wrist_2, 6 gripper,
+    // 7 fingers
     vec![
         (0, 3),
         (0, 4),
@@ -397,6 +444,10 @@ fn ur10e_self_pairs() -> Vec<(usize, usize)> {
         (2, 5),
         (2, 6),
         (3, 6),
+        (0, 7),
+        (1, 7),
+        (2, 7),
+        (3, 7),
     ]
 }
 
@@ -447,5 +498,26 @@ mod tests {
             .expect("gripper has capsules");
         assert!((body.a - flange * Point3::new(0.0, 0.0, 0.03)).norm() < 1e-12);
         assert_eq!(caps.len(), 12);
+    }
+
+    #[test]
+    fn finger_pads_sit_at_the_commanded_opening_within_the_stroke() {
+        let q = [0.3, -1.2, 1.0, -1.4, -1.57, 0.2];
+        let pad_gap = |m: &RobotModel| {
+            let fingers = m.link_index(FINGERS_LINK).expect("the preset has fingers");
+            let tool = m.base_from_tool(&q);
+            let ys: Vec<f64> = m
+                .link_capsules(&q)
+                .iter()
+                .filter(|c| c.link == fingers && (c.radius - FINGER_RADIUS_M).abs() < 1e-12)
+                .map(|c| (tool.inverse() * c.a).y)
+                .collect();
+            (ys[0] - ys[1]).abs() - 2.0 * FINGER_RADIUS_M
+        };
+        let m = RobotModel::ur10e();
+        assert!((pad_gap(&m) - 0.16).abs() < 1e-9, "fully open by default");
+        assert!((pad_gap(&m.with_finger_opening(0.07)) - 0.07).abs() < 1e-9);
+        assert!((pad_gap(&m.with_finger_opening(0.5)) - 0.16).abs() < 1e-9);
+        assert!(pad_gap(&m.with_finger_opening(-1.0)).abs() < 1e-9);
     }
 }

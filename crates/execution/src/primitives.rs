@@ -9,7 +9,7 @@
 //! in a straight line, closes, and lifts straight up; a place goes above the release pose,
 //! descends straight, opens and retreats straight up.
 
-use crate::collision::{Collision, CollisionOptions, CollisionWorld};
+use crate::collision::{Collision, CollisionOptions, CollisionWorld, half_width_across};
 use crate::model::{DOF, JointVector, RobotModel};
 use crate::planner::{MotionPlanner, PathError, PlannerConfig};
 use crate::timing::time_parameterize;
@@ -166,6 +166,8 @@ pub struct PickPlan {
     pub base_from_tool_lifted: Isometry3,
     /// Joint positions at the end of the lift.
     pub lifted: JointVector,
+    /// Gap between the finger pads for the approach and descent, metres.
+    pub finger_opening_m: f64,
 }
 
 /// The planned motions of a place.
@@ -181,6 +183,8 @@ pub struct PlacePlan {
     pub base_from_tool_release: Isometry3,
     /// Joint positions at the end of the retreat.
     pub retreated: JointVector,
+    /// Gap between the finger pads once opened to let go, metres.
+    pub finger_opening_m: f64,
 }
 
 /// Drives a [`Robot`] through the primitives with one robot model and configuration.
@@ -292,15 +296,24 @@ impl Executor {
             .ok_or_else(|| MotionError::UnknownObject {
                 name: object.to_string(),
             })?;
-        // The part the fingers close on: the highest shape of the body over the centroid (a
-        // lid's knob), or the shape nearest to it when none is.
-        let xy = centroid.coords.xy();
-        let horizontal = |s: &PlacedShape| (s.pose.translation.vector.xy() - xy).norm();
-        let part = body
+        // The part the fingers close on: of the body's shapes within reach of the centroid
+        // estimate, the highest that fits between the fingers (a lid's knob, which a centroid
+        // estimate of the whole lid misses by its offset), else the highest, else the nearest.
+        let estimate = centroid.coords.xy();
+        let max_opening_m = self.model.gripper.max_opening_m;
+        let horizontal = |s: &PlacedShape| (s.pose.translation.vector.xy() - estimate).norm();
+        let highest = |a: &&PlacedShape, b: &&PlacedShape| a.top_z().total_cmp(&b.top_z());
+        let near: Vec<&PlacedShape> = body
             .shapes
             .iter()
-            .filter(|s| footprint_overlaps(s, &xy, 1e-9))
-            .max_by(|a, b| a.top_z().total_cmp(&b.top_z()))
+            .filter(|s| footprint_overlaps(s, &estimate, PART_REACH_M))
+            .collect();
+        let part = near
+            .iter()
+            .copied()
+            .filter(|s| s.shape.grasp_width() <= max_opening_m)
+            .max_by(highest)
+            .or_else(|| near.iter().copied().max_by(highest))
             .or_else(|| {
                 body.shapes
                     .iter()
@@ -309,14 +322,24 @@ impl Executor {
             .ok_or_else(|| MotionError::InvalidInput {
                 what: format!("object '{object}' has no shape in the robot's world"),
             })?;
+        // Close where the estimate lies; on a compound body's part beside it (the knob of a lid
+        // located by its plate), on the part's own axis.
+        let xy = if body.shapes.len() > 1 && !footprint_overlaps(part, &estimate, 1e-9) {
+            part.pose.translation.vector.xy()
+        } else {
+            estimate
+        };
         let width = part.shape.grasp_width();
-        if width > self.model.gripper.max_opening_m {
+        if width > max_opening_m {
             return Err(MotionError::GraspFailed(GraspFailure::TooWide {
                 object: object.to_string(),
                 width_m: width,
-                max_m: self.model.gripper.max_opening_m,
+                max_m: max_opening_m,
             }));
         }
+        // The fingers open a little wider than the part for the descent, no wider, so that they
+        // pass between the part and its neighbours (container walls, objects beside it).
+        let opening_m = (width + 2.0 * FINGER_CLEARANCE_M).min(max_opening_m);
         let top = part.top_z();
         let part_bottom = part.pose.translation.z - part.shape.half_height();
         let bottom = body
@@ -354,12 +377,16 @@ impl Executor {
         let others = self.world(scene, Some(object));
         let what = format!("the grasp of '{object}'");
         let mut last = None;
-        for yaw in grasp_yaws(part, self.model.gripper.max_opening_m) {
-            let grasp = Isometry3::from_parts(
-                Vector3::new(centroid.x, centroid.y, z).into(),
-                top_down(yaw),
-            );
-            match self.plan_pick_at(&all, &others, start, &grasp, [pre_m, lift_m], &what) {
+        for yaw in grasp_yaws(part, max_opening_m) {
+            let grasp = Isometry3::from_parts(Vector3::new(xy.x, xy.y, z).into(), top_down(yaw));
+            match self.plan_pick_at(
+                opening_m,
+                [&all, &others],
+                start,
+                &grasp,
+                [pre_m, lift_m],
+                &what,
+            ) {
                 Ok(plan) => return Ok(plan),
                 Err(e) => last = Some(prefer(last, e)),
             }
@@ -367,10 +394,12 @@ impl Executor {
         Err(last.unwrap_or(MotionError::NoIk { what }))
     }
 
+    /// Plans a pick at one grasp pose with the fingers `opening_m` apart; `all` holds every
+    /// body, `others` every body but the one grasped.
     fn plan_pick_at(
         &self,
-        all: &CollisionWorld,
-        others: &CollisionWorld,
+        opening_m: f64,
+        [all, others]: [&CollisionWorld; 2],
         start: &JointVector,
         grasp: &Isometry3,
         [pre_m, lift_m]: [f64; 2],
@@ -382,15 +411,17 @@ impl Executor {
                 grasp.rotation,
             )
         };
+        let model = &self.model.with_finger_opening(opening_m);
         let pre = up(pre_m);
         let lifted = up(lift_m);
         let q_pre = self.free_ik(
+            model,
             all,
             &pre,
             start,
             &format!("the pre-grasp pose above {what}"),
         )?;
-        let near = MotionPlanner::new(&self.model, others, self.config.planner.clone());
+        let near = MotionPlanner::new(model, others, self.config.planner.clone());
         let down = near
             .cartesian(&q_pre, grasp)
             .map_err(|e| self.segment_error(e, what))?;
@@ -400,7 +431,7 @@ impl Executor {
         let lift = near
             .cartesian(&q_grasp, &lifted)
             .map_err(|e| self.segment_error(e, &format!("the lift after {what}")))?;
-        let mut planner = MotionPlanner::new(&self.model, all, self.config.planner.clone());
+        let mut planner = MotionPlanner::new(model, all, self.config.planner.clone());
         let approach = planner
             .plan(start, &q_pre)
             .map_err(|reason| MotionError::NoPath {
@@ -408,12 +439,13 @@ impl Executor {
                 reason,
             })?;
         Ok(PickPlan {
-            approach: time_parameterize(&self.model, &approach),
-            descend: time_parameterize(&self.model, &down),
+            approach: time_parameterize(model, &approach),
+            descend: time_parameterize(model, &down),
             lifted: *lift.last().unwrap_or(&q_grasp),
-            lift: time_parameterize(&self.model, &lift),
+            lift: time_parameterize(model, &lift),
             base_from_tool_grasp: *grasp,
             base_from_tool_lifted: lifted,
+            finger_opening_m: opening_m,
         })
     }
 
@@ -439,22 +471,29 @@ impl Executor {
             attached: None,
         };
         let after = self.world(&empty, Some(&held.name));
+        // The fingers let go opening a little wider than the object, no wider, so that they rise
+        // between it and its neighbours (planned that wide all along, which is conservative).
+        let opening_m = (2.0 * half_width_across(&held.shapes, &Vector3::y())
+            + 2.0 * FINGER_CLEARANCE_M)
+            .min(self.model.gripper.max_opening_m);
         let start_yaw = yaw_of(&self.model.base_from_tool(start).rotation);
         let what = format!("the place pose of '{}'", held.name);
         let mut last = None;
         // The target point first, then free spots around it (inside a container's opening, or
         // within a few centimetres of a point on the table) when it is blocked.
-        for (i, point) in place_candidates(scene, held, target)
-            .into_iter()
-            .enumerate()
-        {
+        let (points, drops) = place_candidates(scene, held, target);
+        let tries = drops
+            .iter()
+            .flat_map(|&drop| points.iter().enumerate().map(move |(i, &p)| (i, p, drop)));
+        for (i, point, drop) in tries {
             let target = &PlaceTarget {
                 point,
                 onto: target.onto.clone(),
             };
-            for dyaw in [0.0, FRAC_PI_2, -FRAC_PI_2, PI] {
+            for dyaw in PLACE_YAWS_RAD {
                 let rotation = top_down(start_yaw + dyaw);
-                let Some((release, drop_m)) = self.release_pose(scene, held, &rotation, target)
+                let Some((release, drop_m)) =
+                    self.release_pose(scene, held, &rotation, target, drop)
                 else {
                     let no_support = MotionError::NoSupport {
                         point: [target.point.x, target.point.y, target.point.z],
@@ -478,7 +517,14 @@ impl Executor {
                     .approach_m
                     .max(around + clear + drop_m - z)
                     .max(around + clear + tip - z);
-                match self.plan_place_at(&world, &after, start, &release, above_m, &what) {
+                match self.plan_place_at(
+                    opening_m,
+                    [&world, &after],
+                    start,
+                    &release,
+                    above_m,
+                    &what,
+                ) {
                     Ok(plan) => return Ok(plan),
                     // Report the failure at the requested point, not an alternative's.
                     Err(e) if last.is_none() || i == 0 => last = Some(prefer(last, e)),
@@ -489,11 +535,12 @@ impl Executor {
         Err(last.unwrap_or(MotionError::NoIk { what }))
     }
 
-    /// Plans a place at one release pose; `after` is the world once the object is let go.
+    /// Plans a place at one release pose with the fingers `opening_m` apart; `after` is the
+    /// world once the object is let go.
     fn plan_place_at(
         &self,
-        world: &CollisionWorld,
-        after: &CollisionWorld,
+        opening_m: f64,
+        [world, after]: [&CollisionWorld; 2],
         start: &JointVector,
         release: &Isometry3,
         above_m: f64,
@@ -502,14 +549,21 @@ impl Executor {
         let up = |p: &Isometry3, h: f64| {
             Isometry3::from_parts((p.translation.vector + Vector3::z() * h).into(), p.rotation)
         };
+        let model = &self.model.with_finger_opening(opening_m);
         let above = up(release, above_m);
-        let q_above = self.free_ik(world, &above, start, &format!("the pose above {what}"))?;
-        let planner = MotionPlanner::new(&self.model, world, self.config.planner.clone());
+        let q_above = self.free_ik(
+            model,
+            world,
+            &above,
+            start,
+            &format!("the pose above {what}"),
+        )?;
+        let planner = MotionPlanner::new(model, world, self.config.planner.clone());
         let down = planner
             .cartesian(&q_above, release)
             .map_err(|e| self.segment_error(e, what))?;
         let q_release = *down.last().unwrap_or(&q_above);
-        let retreat_planner = MotionPlanner::new(&self.model, after, self.config.planner.clone());
+        let retreat_planner = MotionPlanner::new(model, after, self.config.planner.clone());
         let retreat = retreat_planner
             .cartesian(&q_release, &above)
             .map_err(|e| self.segment_error(e, &format!("the retreat after {what}")))?;
@@ -521,23 +575,25 @@ impl Executor {
                 reason,
             })?;
         Ok(PlacePlan {
-            approach: time_parameterize(&self.model, &approach),
-            descend: time_parameterize(&self.model, &down),
+            approach: time_parameterize(model, &approach),
+            descend: time_parameterize(model, &down),
             retreated: *retreat.last().unwrap_or(&q_release),
-            retreat: time_parameterize(&self.model, &retreat),
+            retreat: time_parameterize(model, &retreat),
             base_from_tool_release: *release,
+            finger_opening_m: opening_m,
         })
     }
 
     /// The TCP pose that releases `held` with the given tool rotation so that its centroid is
-    /// over the target and its bottom a small gap above the support under it, and the height of
-    /// the TCP above the held object's bottom.
+    /// over the target and its bottom a small gap (plus `drop_m`) above the support under it, and
+    /// the height of the TCP above the held object's bottom.
     fn release_pose(
         &self,
         scene: &PlanningScene,
         held: &NamedObstacle,
         rotation: &UnitQuaternion,
         target: &PlaceTarget,
+        drop_m: f64,
     ) -> Option<(Isometry3, f64)> {
         let oriented = Isometry3::from_parts(Vector3::zeros().into(), *rotation);
         let shapes: Vec<PlacedShape> = held
@@ -572,19 +628,21 @@ impl Executor {
             .fold(None, |acc: Option<f64>, z| {
                 Some(acc.map_or(z, |a| a.max(z)))
             })?;
-        let tcp_z = support + self.config.collision.margin_m + self.config.release_gap_m - bottom;
+        let tcp_z =
+            support + self.config.collision.margin_m + self.config.release_gap_m + drop_m - bottom;
         let tcp = Vector3::new(xy.x - centre.x, xy.y - centre.y, tcp_z);
         Some((Isometry3::from_parts(tcp.into(), *rotation), -bottom))
     }
 
     fn free_ik(
         &self,
+        model: &RobotModel,
         world: &CollisionWorld,
         pose: &Isometry3,
         seed: &JointVector,
         what: &str,
     ) -> Result<JointVector, MotionError> {
-        let solutions = self.model.ik_solutions(pose, seed);
+        let solutions = model.ik_solutions(pose, seed);
         if solutions.is_empty() {
             return Err(MotionError::NoIk {
                 what: what.to_string(),
@@ -592,7 +650,7 @@ impl Executor {
         }
         let mut first_collision = None;
         for q in &solutions {
-            match world.check(&self.model, q) {
+            match world.check(model, q) {
                 None => return Ok(*q),
                 Some(c) => {
                     first_collision.get_or_insert(c);
@@ -632,6 +690,9 @@ impl Executor {
         let start = current_joints(robot)?;
         let scene = robot.planning_scene();
         let plan = self.plan_pick(&scene, &start, object, &centroid)?;
+        robot
+            .open_gripper(plan.finger_opening_m)
+            .map_err(MotionError::Robot)?;
         execute(robot, &plan.approach)?;
         execute(robot, &plan.descend)?;
         let report = match robot.close_gripper() {
@@ -652,11 +713,12 @@ impl Executor {
             ..robot.planning_scene()
         };
         let world = self.world(&empty, Some(&report.object));
-        let planner = MotionPlanner::new(&self.model, &world, self.config.planner.clone());
+        let model = self.model.with_finger_opening(report.width_m);
+        let planner = MotionPlanner::new(&model, &world, self.config.planner.clone());
         let lift = planner
             .cartesian(&here, &lifted)
             .map_err(|e| self.segment_error(e, &format!("the lift of '{}'", report.object)))?;
-        execute(robot, &time_parameterize(&self.model, &lift))?;
+        execute(robot, &time_parameterize(&model, &lift))?;
         Ok(report)
     }
 
@@ -675,7 +737,10 @@ impl Executor {
         let plan = self.plan_place(&scene, &start, target)?;
         execute(robot, &plan.approach)?;
         execute(robot, &plan.descend)?;
-        let report = robot.open_gripper().map_err(MotionError::Robot)?;
+        let report = robot
+            .open_gripper(plan.finger_opening_m)
+            .map_err(MotionError::Robot)?
+            .ok_or(MotionError::NotHolding)?;
         execute(robot, &plan.retreat)?;
         Ok(report)
     }
@@ -736,7 +801,7 @@ impl Executor {
             let base_from_camera =
                 Isometry3::from_parts(eye.coords.into(), look_rotation(&forward, roll));
             let tool = base_from_camera * camera_from_flange * flange_from_tool;
-            let q = match self.free_ik(&world, &tool, start, &what) {
+            let q = match self.free_ik(&self.model, &world, &tool, start, &what) {
                 Ok(q) => q,
                 Err(e) => {
                     last = Some(prefer(last, e));
@@ -782,19 +847,46 @@ fn look_rotation(forward: &Vector3, roll: f64) -> UnitQuaternion {
 
 /// How far from a requested point on the table (no `onto` body) a place may move to find room.
 const POINT_TOLERANCE_M: f64 = 0.025;
-/// Spacing of the rings of alternative release points.
-const CANDIDATE_STEP_M: f64 = 0.025;
 
-/// Release points to try for `target`: the point itself, then rings around it. Inside a
-/// container the rings stay within its opening (the nearest wall less the held object's
-/// radius); on a solid body only its centre is tried; a point on the table may move by
-/// [`POINT_TOLERANCE_M`].
+/// Gap left on each side between an object and the finger pads as they open around it, metres.
+const FINGER_CLEARANCE_M: f64 = 0.01;
+
+/// How far from the centroid estimate a part of a compound body may lie to be grasped, metres.
+const PART_REACH_M: f64 = 0.03;
+
+/// Spacing of alternative release points, metres.
+const CANDIDATE_STEP_M: f64 = 0.02;
+
+/// Heights above the gentlest release from which an object may be dropped into a container,
+/// metres.
+const CONTAINER_DROPS_M: [f64; 3] = [0.0, 0.03, 0.06];
+
+/// Tool yaws tried at each release point, relative to the yaw the object is carried at: the
+/// fingers and the held object turn to fit between walls and what a container holds already.
+const PLACE_YAWS_RAD: [f64; 8] = [
+    0.0,
+    FRAC_PI_2,
+    -FRAC_PI_2,
+    PI,
+    FRAC_PI_4,
+    -FRAC_PI_4,
+    3.0 * FRAC_PI_4,
+    -3.0 * FRAC_PI_4,
+];
+
+/// Release points to try for `target`, and the heights of the drop to try at them (in that
+/// order: every point at the lowest drop first). Inside a container: a grid over its floor where
+/// the held object clears the walls, the spots nearest the walls first, so that what is put in
+/// later still finds room in the middle, let go just above the floor or, where the fingers do
+/// not fit between the walls and the contents, dropped from a few centimetres. On a solid body:
+/// its centre only. On the table: the point, then rings around it within [`POINT_TOLERANCE_M`].
 fn place_candidates(
     scene: &PlanningScene,
     held: &NamedObstacle,
     target: &PlaceTarget,
-) -> Vec<Point3> {
+) -> (Vec<Point3>, &'static [f64]) {
     let xy = target.point.coords.xy();
+    let at = |x: f64, y: f64| Point3::new(x, y, target.point.z);
     // The held object's shapes are in the tool frame, centred under the TCP.
     let held_radius = held
         .shapes
@@ -805,47 +897,57 @@ fn place_candidates(
         .onto
         .as_ref()
         .and_then(|n| scene.obstacles.iter().find(|o| &o.name == n));
-    let limit = match body {
-        None => POINT_TOLERANCE_M,
-        Some(body) => body
-            .shapes
-            .iter()
-            .filter_map(|s| {
-                let d = (s.pose.translation.vector.xy() - xy).norm();
-                // Shapes centred on the point are the floor or the body itself, not walls.
-                (d > 0.01).then(|| d - narrow_half_width(&s.shape))
-            })
-            .reduce(f64::min)
-            .map_or(0.0, |inner| inner - held_radius - 0.01),
+    let Some(body) = body else {
+        let mut out = vec![target.point];
+        let mut r = CANDIDATE_STEP_M.min(POINT_TOLERANCE_M);
+        while r <= POINT_TOLERANCE_M + 1e-9 {
+            out.extend((0..8).map(|k| {
+                let a = f64::from(k) * FRAC_PI_4;
+                at(xy.x + r * a.cos(), xy.y + r * a.sin())
+            }));
+            r += CANDIDATE_STEP_M;
+        }
+        return (out, &[0.0]);
     };
-    let mut radii = Vec::new();
-    let mut r = CANDIDATE_STEP_M;
-    while r < limit - 1e-9 {
-        radii.push(r);
-        r += CANDIDATE_STEP_M;
+    // Shapes centred on the point are the floor or the body itself; the others are walls.
+    let centre = |s: &PlacedShape| s.pose.translation.vector.xy();
+    let (floor, walls): (Vec<&PlacedShape>, Vec<&PlacedShape>) = body
+        .shapes
+        .iter()
+        .partition(|s| (centre(s) - xy).norm() <= 0.01);
+    if walls.is_empty() {
+        return (vec![target.point], &[0.0]);
     }
-    if limit > 1e-9 {
-        radii.push(limit);
-    }
-    let ring = |r: f64| {
-        (0..8).map(move |k| {
-            let a = f64::from(k) * FRAC_PI_4;
-            Point3::new(xy.x + r * a.cos(), xy.y + r * a.sin(), target.point.z)
+    let reach = walls
+        .iter()
+        .map(|s| (centre(s) - xy).norm() + horizontal_radius(&s.shape))
+        .fold(0.0, f64::max);
+    let steps = (reach / CANDIDATE_STEP_M).ceil() as i32;
+    let mut out: Vec<Point3> = (-steps..=steps)
+        .flat_map(|i| (-steps..=steps).map(move |j| (i, j)))
+        .map(|(i, j)| {
+            nalgebra::Vector2::new(
+                xy.x + f64::from(i) * CANDIDATE_STEP_M,
+                xy.y + f64::from(j) * CANDIDATE_STEP_M,
+            )
         })
-    };
-    std::iter::once(target.point)
-        .chain(radii.iter().flat_map(|&r| ring(r)))
-        .collect()
-}
-
-/// Half of the shape's narrowest horizontal width (a wall's half thickness).
-fn narrow_half_width(shape: &Shape) -> f64 {
-    match *shape {
-        Shape::Box { half_extents } => half_extents.x.min(half_extents.y),
-        Shape::Cylinder { radius, .. }
-        | Shape::Sphere { radius }
-        | Shape::Capsule { radius, .. } => radius,
+        .filter(|p| {
+            floor.iter().any(|s| footprint_overlaps(s, p, 1e-9))
+                && !walls
+                    .iter()
+                    .any(|s| footprint_overlaps(s, p, held_radius + 0.005))
+        })
+        .map(|p| at(p.x, p.y))
+        .collect();
+    if out.is_empty() {
+        // Nothing fits: try the point itself so that the caller hears why.
+        return (vec![target.point], &[0.0]);
     }
+    out.sort_by(|a, b| {
+        let d = |p: &Point3| (p.coords.xy() - xy).norm();
+        d(b).total_cmp(&d(a))
+    });
+    (out, &CONTAINER_DROPS_M)
 }
 
 /// Radius around a grasp or release point within which walls and neighbours set the height of

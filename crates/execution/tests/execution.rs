@@ -243,6 +243,8 @@ fn check_trajectory(
 /// A kinematic double of the robot.
 struct FakeRobot {
     model: RobotModel,
+    /// Gap between the finger pads now, metres.
+    opening_m: f64,
     q: JointVector,
     scene: PlanningScene,
     /// Body being manipulated (excluded from the independent check while near the fingers).
@@ -253,8 +255,10 @@ struct FakeRobot {
 
 impl FakeRobot {
     fn new(obstacles: Vec<NamedObstacle>) -> Self {
+        let model = RobotModel::ur10e();
         Self {
-            model: RobotModel::ur10e(),
+            opening_m: model.gripper.max_opening_m,
+            model,
             q: READY,
             scene: PlanningScene {
                 obstacles,
@@ -290,7 +294,7 @@ impl Robot for FakeRobot {
             });
         }
         check_trajectory(
-            &self.model,
+            &self.model.with_finger_opening(self.opening_m),
             &self.scene,
             trajectory,
             self.manipulated.as_deref(),
@@ -319,6 +323,7 @@ impl Robot for FakeRobot {
             })
             .ok_or(RobotError::Grasp(GraspFailure::NothingThere))?;
         let body = self.scene.obstacles.remove(index);
+        let width_m = body.shapes[0].shape.grasp_width();
         let tool_from_base = tcp.inverse();
         let tool_from_object = tool_from_base * body.shapes[0].pose;
         self.scene.attached = Some(NamedObstacle {
@@ -335,14 +340,19 @@ impl Robot for FakeRobot {
             .as_ref()
             .map(|a| a.name.clone())
             .unwrap_or_default();
+        self.opening_m = width_m;
         Ok(GraspReport {
             object: name,
             tool_from_object,
+            width_m,
         })
     }
 
-    fn open_gripper(&mut self) -> Result<ReleaseReport, RobotError> {
-        let held = self.scene.attached.take().ok_or(RobotError::NotHolding)?;
+    fn open_gripper(&mut self, width_m: f64) -> Result<Option<ReleaseReport>, RobotError> {
+        self.opening_m = width_m.min(self.model.gripper.max_opening_m);
+        let Some(held) = self.scene.attached.take() else {
+            return Ok(None);
+        };
         let tcp = self.tcp();
         let mut shapes: Vec<PlacedShape> = held
             .shapes
@@ -371,7 +381,7 @@ impl Robot for FakeRobot {
         let position = shapes[0].pose.translation.vector;
         let name = held.name.clone();
         self.scene.obstacles.push(NamedObstacle { shapes, ..held });
-        Ok(ReleaseReport {
+        Ok(Some(ReleaseReport {
             object: name,
             support: if support == "table" {
                 Support::Table
@@ -381,7 +391,7 @@ impl Robot for FakeRobot {
             inside: None,
             toppled: false,
             position: position.into(),
-        })
+        }))
     }
 
     fn held_object(&self) -> Option<String> {
@@ -503,7 +513,15 @@ fn pick_out_of_one_bin_and_place_into_another() {
         "{:?}",
         report.position
     );
-    assert!((report.position[0] - 0.6).abs() < 1e-6 && (report.position[1] - 0.3).abs() < 1e-6);
+    // Inside the walls (inner faces 0.14 m from the centre), and towards a wall rather than in
+    // the middle, leaving room for what comes next.
+    let (dx, dy) = (report.position[0] - 0.6, report.position[1] - 0.3);
+    assert!(
+        dx.abs() + 0.025 < 0.14 && dy.abs() + 0.025 < 0.14,
+        "{:?}",
+        report.position
+    );
+    assert!(dx.hypot(dy) > 0.05, "{:?}", report.position);
 }
 
 #[test]

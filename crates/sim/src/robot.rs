@@ -35,6 +35,8 @@ pub fn default_flange_from_camera() -> Isometry3 {
 pub struct SimRobot {
     world: World,
     model: RobotModel,
+    /// `model` with the fingers as they are now (what sweeps through the world).
+    fingers: RobotModel,
     joints: JointVector,
     mount: CameraMount,
     gripper: Gripper,
@@ -62,6 +64,7 @@ impl SimRobot {
             .unwrap_or(seed_joints);
         Self {
             world,
+            fingers: model.clone(),
             model,
             joints,
             mount: CameraMount {
@@ -214,15 +217,15 @@ impl SimRobot {
         self.joints = q;
         let tool = self.base_from_tool();
         self.world.carry(&tool);
-        let gripper_link = self.model.link_index("gripper");
         let (mut arm, mut gripper) = (Vec::new(), Vec::new());
-        for c in self.model.link_capsules(&q) {
+        for c in self.fingers.link_capsules(&q) {
             let capsule = Capsule {
                 a: c.a,
                 b: c.b,
                 radius: c.radius,
             };
-            if Some(c.link) == gripper_link {
+            // What the flange carries (the gripper and its fingers).
+            if self.fingers.links[c.link].frame == DOF + 1 {
                 gripper.push(capsule);
             } else {
                 arm.push(capsule);
@@ -266,7 +269,12 @@ impl Robot for SimRobot {
             return Err(RobotError::AlreadyHolding(held.to_string()));
         }
         let tool = self.base_from_tool();
-        let report = self.world.grasp(&tool, &self.gripper)?;
+        let report = self.world.grasp(&tool, &self.gripper);
+        // The fingers close on the body, or all the way when there is nothing between them.
+        self.fingers = self
+            .model
+            .with_finger_opening(report.as_ref().map_or(0.0, |r| r.width_m));
+        let report = report?;
         if self.slip_probability > 0.0 && self.rng.random::<f64>() < self.slip_probability {
             self.world
                 .release(&tool)
@@ -278,10 +286,20 @@ impl Robot for SimRobot {
         Ok(report)
     }
 
-    fn open_gripper(&mut self) -> Result<ReleaseReport, RobotError> {
+    fn open_gripper(&mut self, width_m: f64) -> Result<Option<ReleaseReport>, RobotError> {
+        if !width_m.is_finite() {
+            return Err(RobotError::Malformed(format!(
+                "the finger opening {width_m} m is not a finite number"
+            )));
+        }
+        self.fingers = self.model.with_finger_opening(width_m);
+        if self.world.held().is_none() {
+            return Ok(None);
+        }
         let tool = self.base_from_tool();
         self.world
             .release(&tool)
+            .map(Some)
             .map_err(|_| RobotError::NotHolding)
     }
 

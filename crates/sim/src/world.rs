@@ -826,6 +826,7 @@ impl World {
         Ok(GraspReport {
             object: name,
             tool_from_object: tool_from_body,
+            width_m: width,
         })
     }
 

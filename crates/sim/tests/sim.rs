@@ -482,6 +482,10 @@ fn the_robot_picks_carries_and_places_and_the_camera_sees_the_held_body() {
     let mut robot = SimRobot::new(world, 3).with_joints(grasp_q);
     let report = robot.close_gripper().expect("orange between the fingers");
     assert_eq!(report.object, "orange");
+    assert!(
+        (report.width_m - 0.074).abs() < 1e-9,
+        "the fingers close on the orange's diameter"
+    );
     assert_eq!(robot.held_object().as_deref(), Some("orange"));
     let scene = robot.planning_scene();
     assert!(scene.obstacles.iter().all(|o| o.name != "orange"));
@@ -504,10 +508,50 @@ fn the_robot_picks_carries_and_places_and_the_camera_sees_the_held_body() {
     robot
         .execute(&trajectory(&start, &place_q, 4.0))
         .expect("place");
-    let release = robot.open_gripper().expect("holding");
+    let release = robot
+        .open_gripper(0.11)
+        .expect("holding")
+        .expect("the orange is let go");
     assert_eq!(release.support, Support::Table);
     assert!((release.position[0] + 0.2).abs() < 0.01 && (release.position[1] + 0.7).abs() < 0.01);
-    assert!(matches!(robot.open_gripper(), Err(RobotError::NotHolding)));
+    assert_eq!(robot.open_gripper(0.16), Ok(None), "only the fingers move");
+    assert!(matches!(
+        robot.open_gripper(f64::NAN),
+        Err(RobotError::Malformed(_))
+    ));
+}
+
+#[test]
+fn fingers_sweep_at_their_opening() {
+    // A cube with a neighbour 6 cm beside it across the fingers: fully open, the descending
+    // fingers shove the neighbour; opened to the cube's width plus 2 cm a side, they pass.
+    let descend_beside = |opening_m: f64| {
+        let mut world = World::new(table());
+        world
+            .add_body(cube("a", 0.05), on_table([0.1, -0.6]))
+            .expect("fits");
+        world
+            .add_body(cube("b", 0.05), on_table([0.1, -0.49]))
+            .expect("fits");
+        let model = graspgraph_execution::RobotModel::ur10e();
+        let seed = [0.0, -1.2, 1.6, -1.97, -1.57, 0.0];
+        let ik = |p: [f64; 3]| {
+            model
+                .ik_solutions(&tool_at(p), &seed)
+                .into_iter()
+                .next()
+                .expect("reachable")
+        };
+        let mut robot = SimRobot::new(world, 3).with_joints(ik([0.1, -0.6, 0.3]));
+        assert_eq!(robot.open_gripper(opening_m), Ok(None));
+        let start = robot.joint_positions();
+        robot
+            .execute(&trajectory(&start, &ik([0.1, -0.6, 0.03]), 3.0))
+            .expect("within limits");
+        robot.world().pose("b").expect("b").translation.y
+    };
+    assert!((descend_beside(0.09) + 0.49).abs() < 1e-9, "b stays put");
+    assert!(descend_beside(0.16) > -0.48, "b is pushed away");
 }
 
 #[test]

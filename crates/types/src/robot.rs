@@ -100,6 +100,8 @@ pub struct GraspReport {
     pub object: String,
     /// Pose of the body in the tool (TCP) frame, as held.
     pub tool_from_object: Isometry3,
+    /// Gap between the finger pads once closed on it, metres.
+    pub width_m: f64,
 }
 
 /// What supports a released body where it came to rest.
@@ -174,8 +176,10 @@ pub trait Robot {
     fn execute(&mut self, trajectory: &Trajectory) -> Result<(), RobotError>;
     /// Closes the gripper and reports what it holds.
     fn close_gripper(&mut self) -> Result<GraspReport, RobotError>;
-    /// Opens the gripper and reports where the released body came to rest.
-    fn open_gripper(&mut self) -> Result<ReleaseReport, RobotError>;
+    /// Opens the fingers `width_m` apart (at most the stroke). With a body held this lets it go
+    /// and reports where it came to rest; with nothing held it only pre-shapes the fingers for
+    /// the next grasp (`None`).
+    fn open_gripper(&mut self, width_m: f64) -> Result<Option<ReleaseReport>, RobotError>;
     /// Name of the held body, if any.
     fn held_object(&self) -> Option<String>;
     /// The bodies the planner must avoid, as the robot's world model knows them now.
