@@ -628,10 +628,10 @@ fn response_format(seen: &[String]) -> ResponseFormat {
     let node = json!({
         "type": "object",
         "properties": {
-            "affordance": {"type": "array", "items": {"type": "string", "maxLength": 32}, "minItems": 1, "maxItems": 4},
+            "affordance": {"type": "array", "items": {"type": "string"}, "minItems": 1, "maxItems": 4},
             "contains": {"type": "array", "items": {"enum": names}, "maxItems": names.len()},
-            "position_in_cartesian_space": {"type": "string", "maxLength": 80},
-            "things_to_know": {"type": "string", "maxLength": 160},
+            "position_in_cartesian_space": {"type": "string"},
+            "things_to_know": {"type": "string"},
             "coordinates": {"type": "array", "items": {"type": "number"}, "maxItems": 0}
         },
         "required": ["affordance", "contains", "position_in_cartesian_space", "things_to_know", "coordinates"],
@@ -651,8 +651,10 @@ fn response_format(seen: &[String]) -> ResponseFormat {
             "required": keys,
             "additionalProperties": false
         }),
-        // Lengths and item limits go beyond what strict servers accept: a hint for them, a
-        // hard constraint for the local model's constrained decoding.
+        // Item limits and `$defs` go beyond what some servers accept in strict mode: a hint for
+        // them, a hard constraint for the local model's constrained decoding. Strings carry no
+        // `maxLength`: it slowed the local model's decoding by about 40 % (155 s against 108 s
+        // for exp1a under load); the token budget bounds the answer instead.
         strict: false,
     }
 }
