@@ -260,7 +260,7 @@ fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) {
         );
     }
     println!("localised (base frame, metres; distance to the simulator's ground truth):");
-    for located in &generated.localised {
+    for located in &generated.scan.located {
         let [x, y, z] = located.position;
         let truth = trial
             .world
@@ -272,10 +272,11 @@ fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) {
             .unwrap_or_else(|| "no such body".into());
         println!("  {:<20} [{x:.3}, {y:.3}, {z:.3}]  {truth}", located.name);
     }
-    if !generated.not_localised.is_empty() {
+    let not_localised = generated.not_localised();
+    if !not_localised.is_empty() {
         println!(
             "not localised (coordinates left []): {}",
-            generated.not_localised.join(", ")
+            not_localised.join(", ")
         );
     }
     let changes = diff(&trial.scene_graph, &generated.graph, COMPARE_TOLERANCE_M);

@@ -18,7 +18,7 @@
 //!    find keeps `[]` and is reported: coordinates are never invented, nor taken from the LLM.
 
 use graspgraph_perception::parse::parse_presence;
-use graspgraph_perception::scan::{self, CaptureError, LocatedObject, PerceptionOptions};
+use graspgraph_perception::scan::{self, CaptureError, PerceptionOptions};
 use graspgraph_perception::{PerceptionError, ScanReport, Viewpoints, Vlm, VlmError, VlmQuery};
 use graspgraph_providers::{ChatModel, ChatRequest, Message, ProviderError, ResponseFormat};
 use graspgraph_scene_graph::{ROOT, SceneGraph, SceneGraphError, ValidationError};
@@ -68,11 +68,6 @@ pub struct GeneratedGraph {
     pub seen: Vec<String>,
     /// The VLM's answer to [`LIST_QUESTION`].
     pub vlm_answer: String,
-    /// Object nodes the scan localised, with their centroids (base frame, metres).
-    pub localised: Vec<LocatedObject>,
-    /// Object nodes the scan did not find (absent, hidden, or not separable in 3D); their
-    /// coordinates are `[]`.
-    pub not_localised: Vec<String>,
     /// Objects the camera saw that the model wrote no node for.
     pub left_out: Vec<String>,
     /// Answers the model gave (1 when the first was valid).
@@ -80,8 +75,22 @@ pub struct GeneratedGraph {
     /// Nodes the model's last answer put in no container, which were placed on the table (the
     /// scene graph's default container) once the repairs were spent.
     pub put_on_table: Vec<String>,
-    /// The scan's full report (views, notes, timings).
+    /// The scan of every object node: `located` with centroids (base frame, metres), the nodes
+    /// it did not find, views, notes and timings.
     pub scan: ScanReport,
+}
+
+impl GeneratedGraph {
+    /// Object nodes the scan did not find (absent, hidden, or not separable in 3D); their
+    /// coordinates are `[]`.
+    pub fn not_localised(&self) -> Vec<&str> {
+        self.scan
+            .not_seen
+            .iter()
+            .chain(&self.scan.unlocated)
+            .map(String::as_str)
+            .collect()
+    }
 }
 
 /// One problem of a model's scene graph, written for the model that has to fix it.
@@ -233,18 +242,10 @@ pub fn generate_scene_graph(
     for located in &report.located {
         graph.set_coordinates(&located.name, Some(located.position))?;
     }
-    let not_localised = report
-        .not_seen
-        .iter()
-        .chain(&report.unlocated)
-        .cloned()
-        .collect();
     Ok(GeneratedGraph {
         graph,
         seen,
         vlm_answer,
-        localised: report.located.clone(),
-        not_localised,
         left_out,
         attempts,
         put_on_table,
@@ -815,10 +816,10 @@ mod tests {
             let error = (graspgraph_types::Point3::from(measured) - truth).norm();
             assert!(error < 0.01, "{body}: {:.1} mm off", error * 1e3);
         }
-        assert_eq!(generated.not_localised, words(&["coffee_mug"]));
+        assert_eq!(generated.not_localised(), ["coffee_mug"]);
         let mug = graph.node("coffee_mug").expect("the model's node is kept");
         assert_eq!(mug.coordinates, None, "never the model's own coordinates");
-        assert_eq!(generated.localised.len(), 3);
+        assert_eq!(generated.scan.located.len(), 3);
     }
 
     #[test]
