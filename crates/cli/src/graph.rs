@@ -243,6 +243,9 @@ fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) {
         generated.seen.len(),
         generated.seen.join(", ")
     );
+    for (object, other) in &generated.within {
+        println!("  seen from above within the outline of {other}: {object}");
+    }
     println!(
         "scene graph written by {model} in {} answer(s)",
         generated.attempts

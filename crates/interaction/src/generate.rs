@@ -4,7 +4,9 @@
 //! 1. From the overview (top) vantage point the VLM is asked to list the objects it sees. A
 //!    vocabulary of known object names can be checked as well, one name at a time with the
 //!    paper's presence question ("do you see X? 1 or 0"): the simulator's stand-in VLM cannot
-//!    list a scene on its own, and a real VLM may overlook a small object.
+//!    list a scene on its own, and a real VLM may overlook a small object. The VLM then outlines
+//!    the objects seen (the scan's box query); an outline lying within a much larger one is
+//!    passed on as a hint that the object is inside or on top of the other.
 //! 2. The LLM writes the graph in the paper's JSON format (`workspace` → `table` → objects, with
 //!    `affordance`, `contains`, `position_in_cartesian_space`, `things_to_know`, `coordinates`),
 //!    under a JSON-schema response format whose keys are the names seen, in snake_case.
@@ -17,7 +19,7 @@
 //!    and its coordinates are written through the scene graph's edit API. A node the scan cannot
 //!    find keeps `[]` and is reported: coordinates are never invented, nor taken from the LLM.
 
-use graspgraph_perception::parse::parse_presence;
+use graspgraph_perception::parse::{BoxDetection, parse_boxes, parse_presence};
 use graspgraph_perception::scan::{self, CaptureError, PerceptionOptions};
 use graspgraph_perception::{PerceptionError, ScanReport, Viewpoints, Vlm, VlmError, VlmQuery};
 use graspgraph_providers::{ChatModel, ChatRequest, Message, ProviderError, ResponseFormat};
@@ -68,6 +70,9 @@ pub struct GeneratedGraph {
     pub seen: Vec<String>,
     /// The VLM's answer to [`LIST_QUESTION`].
     pub vlm_answer: String,
+    /// `(object, other)`: in the top view the object's outline lies within the other's (inside
+    /// it or on top of it), as the model was told.
+    pub within: Vec<(String, String)>,
     /// Objects the camera saw that the model wrote no node for.
     pub left_out: Vec<String>,
     /// Answers the model gave (1 when the first was valid).
@@ -222,8 +227,10 @@ pub fn generate_scene_graph(
     model: &mut (impl ChatModel + ?Sized),
     options: &GenerateOptions,
 ) -> Result<GeneratedGraph, GenerateError> {
-    let (seen, vlm_answer) = see_objects(cell, vlm, &options.vocabulary)?;
-    let (mut graph, attempts, put_on_table) = write_graph(model, &seen, &vlm_answer, options)?;
+    let view = see_objects(cell, vlm, &options.vocabulary)?;
+    let (seen, vlm_answer, within) = (view.seen, view.answer, view.within);
+    let (mut graph, attempts, put_on_table) =
+        write_graph(model, &seen, &vlm_answer, &within, options)?;
     let left_out: Vec<String> = seen
         .iter()
         .filter(|name| !graph.contains_node(name))
@@ -246,6 +253,7 @@ pub fn generate_scene_graph(
         graph,
         seen,
         vlm_answer,
+        within,
         left_out,
         attempts,
         put_on_table,
@@ -253,13 +261,23 @@ pub fn generate_scene_graph(
     })
 }
 
-/// Captures the overview, asks the VLM for its inventory and checks the vocabulary; returns
-/// the snake_case names seen and the VLM's listing answer.
+/// What the overview showed.
+struct Overview {
+    /// Snake_case names of the objects seen.
+    seen: Vec<String>,
+    /// The VLM's answer to the listing question.
+    answer: String,
+    /// `(object, other)` pairs whose outlines nest.
+    within: Vec<(String, String)>,
+}
+
+/// Captures the overview, asks the VLM for its inventory, checks the vocabulary and outlines
+/// the objects seen.
 fn see_objects(
     cell: &mut (impl Viewpoints + ?Sized),
     vlm: &mut (impl Vlm + ?Sized),
     vocabulary: &[String],
-) -> Result<(Vec<String>, String), GenerateError> {
+) -> Result<Overview, GenerateError> {
     if let Some(held) = cell.held_object() {
         return Err(GenerateError::CameraBlocked { held });
     }
@@ -308,7 +326,60 @@ fn see_objects(
     if seen.is_empty() {
         return Err(GenerateError::NothingSeen { answer });
     }
-    Ok((seen, answer))
+    let outlines = vlm.ask(
+        &VlmQuery::Boxes {
+            objects: seen.clone(),
+        },
+        &frame,
+    )?;
+    // Unreadable outlines only cost the hints; the scan asks for boxes again in every view.
+    let boxes = parse_boxes(
+        &outlines,
+        vlm.profile(),
+        frame.depth.width,
+        frame.depth.height,
+    )
+    .unwrap_or_default();
+    let within = nested_outlines(&boxes, &seen);
+    Ok(Overview {
+        seen,
+        answer,
+        within,
+    })
+}
+
+/// `(object, other)` for each object whose outline lies within a larger object's: at least 90 %
+/// of its box inside the other box, which is at least twice its area. The smallest such other.
+fn nested_outlines(boxes: &[BoxDetection], seen: &[String]) -> Vec<(String, String)> {
+    let area = |b: &[f64; 4]| (b[2] - b[0]).max(0.0) * (b[3] - b[1]).max(0.0);
+    let named: Vec<(&String, [f64; 4])> = seen
+        .iter()
+        .filter_map(|name| {
+            boxes
+                .iter()
+                .find(|b| snake_case(&b.label) == *name)
+                .map(|b| (name, b.bbox_px))
+        })
+        .collect();
+    let mut within = Vec::new();
+    for (inner, a) in &named {
+        let holder = named
+            .iter()
+            .filter(|(other, b)| {
+                let overlap = [
+                    a[0].max(b[0]),
+                    a[1].max(b[1]),
+                    a[2].min(b[2]),
+                    a[3].min(b[3]),
+                ];
+                other != inner && area(b) >= 2.0 * area(a) && area(&overlap) >= 0.9 * area(a)
+            })
+            .min_by(|(_, b), (_, c)| area(b).total_cmp(&area(c)));
+        if let Some((other, _)) = holder {
+            within.push(((*inner).clone(), (*other).clone()));
+        }
+    }
+    within
 }
 
 /// Asks the model for the graph and validates it, repairing within the budget; returns the
@@ -317,17 +388,28 @@ fn write_graph(
     model: &mut (impl ChatModel + ?Sized),
     seen: &[String],
     vlm_answer: &str,
+    within: &[(String, String)],
     options: &GenerateOptions,
 ) -> Result<(SceneGraph, usize, Vec<String>), GenerateError> {
     let mut messages = vec![Message::system(SYSTEM_PROMPT)];
-    for (objects, listing, graph) in EXAMPLES {
-        let objects: Vec<String> = objects.iter().map(|o| (*o).to_string()).collect();
-        messages.push(Message::user(request_text(&objects, listing)));
-        messages.push(Message::assistant(graph));
+    for example in EXAMPLES {
+        let objects: Vec<String> = example.objects.iter().map(|o| (*o).to_string()).collect();
+        let within: Vec<(String, String)> = example
+            .within
+            .iter()
+            .map(|(a, b)| ((*a).to_string(), (*b).to_string()))
+            .collect();
+        messages.push(Message::user(request_text(
+            &objects,
+            example.listing,
+            &within,
+        )));
+        messages.push(Message::assistant(example.graph));
     }
     messages.push(Message::user(request_text(
         seen,
         listing_for_model(vlm_answer),
+        within,
     )));
     let format = response_format(seen);
     // About 100 tokens per node of JSON, plus room; a token budget keeps a looping model short.
@@ -591,27 +673,43 @@ Rules:
 3. Name the objects exactly as given (snake_case). Add no object that was not seen.
 4. Answer with the JSON object only.";
 
-/// Few-shot examples: the objects seen, what the VLM said of them (if anything), a good answer.
-const EXAMPLES: [(&[&str], Option<&str>, &str); 2] = [
-    (
-        &["banana", "blue_bowl", "mug"],
-        Some("banana: inside the blue bowl\nblue bowl: on the table\nmug: on the table"),
-        r#"{"workspace": {"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "table": {"affordance": ["fixed in space"], "contains": ["blue_bowl", "mug"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "blue_bowl": {"affordance": ["pickable", "container"], "contains": ["banana"], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A wide blue plastic bowl.", "coordinates": []}, "banana": {"affordance": ["pickable", "edible"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A curved yellow fruit, lying in the blue bowl.", "coordinates": []}, "mug": {"affordance": ["pickable", "container"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A white ceramic mug with a handle.", "coordinates": []}}"#,
-    ),
-    (
-        &["red_cup", "spoon", "tennis_ball"],
-        None,
-        r#"{"workspace": {"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "table": {"affordance": ["fixed in space"], "contains": ["red_cup", "spoon", "tennis_ball"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "red_cup": {"affordance": ["pickable", "container"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A small red plastic cup.", "coordinates": []}, "spoon": {"affordance": ["pickable"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A thin metal spoon.", "coordinates": []}, "tennis_ball": {"affordance": ["pickable"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A fuzzy yellow-green ball.", "coordinates": []}}"#,
-    ),
+/// A few-shot example: what the model is told, and a good answer.
+struct Example {
+    objects: &'static [&'static str],
+    listing: Option<&'static str>,
+    within: &'static [(&'static str, &'static str)],
+    graph: &'static str,
+}
+
+/// One example with an outline hint and no VLM description, one the other way round.
+const EXAMPLES: [Example; 2] = [
+    Example {
+        objects: &["banana", "blue_bowl", "mug"],
+        listing: None,
+        within: &[("banana", "blue_bowl")],
+        graph: r#"{"workspace": {"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "table": {"affordance": ["fixed in space"], "contains": ["blue_bowl", "mug"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "blue_bowl": {"affordance": ["pickable", "container"], "contains": ["banana"], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A wide blue plastic bowl.", "coordinates": []}, "banana": {"affordance": ["pickable", "edible"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A curved yellow fruit, lying in the blue bowl.", "coordinates": []}, "mug": {"affordance": ["pickable", "container"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A white ceramic mug with a handle.", "coordinates": []}}"#,
+    },
+    Example {
+        objects: &["red_cup", "spoon", "tennis_ball"],
+        listing: Some("red cup: on the table\nspoon: on the table\ntennis ball: on the table"),
+        within: &[],
+        graph: r#"{"workspace": {"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "table": {"affordance": ["fixed in space"], "contains": ["red_cup", "spoon", "tennis_ball"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "red_cup": {"affordance": ["pickable", "container"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A small red plastic cup.", "coordinates": []}, "spoon": {"affordance": ["pickable"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A thin metal spoon.", "coordinates": []}, "tennis_ball": {"affordance": ["pickable"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A fuzzy yellow-green ball.", "coordinates": []}}"#,
+    },
 ];
 
-/// The user turn asking for a graph of `objects`, with the VLM's own words when it gave some.
-fn request_text(objects: &[String], listing: Option<&str>) -> String {
+/// The user turn asking for a graph of `objects`, with the VLM's own words when it gave some
+/// and the outlines that nest.
+fn request_text(objects: &[String], listing: Option<&str>, within: &[(String, String)]) -> String {
     let names = objects.join(", ");
     let mut text = format!("The camera looked at the table from above and saw: {names}.");
     if let Some(listing) = listing {
         text.push_str(&format!(
             "\nThe vision model described the view like this:\n{listing}"
+        ));
+    }
+    for (object, other) in within {
+        text.push_str(&format!(
+            "\nSeen from above, {object} lies within the outline of {other} (inside it or on top of it)."
         ));
     }
     text.push_str(&format!(
@@ -798,6 +896,7 @@ mod tests {
         assert_eq!(generated.seen, words(&["apple", "orange", "yarn"]));
         assert_eq!(generated.attempts, 1);
         assert!(generated.left_out.is_empty());
+        assert!(generated.within.is_empty(), "apart on the table");
         let request = &model.requests[0];
         let asked = request.messages.last().expect("a request").text_content();
         assert!(asked.contains("saw: apple, orange, yarn."), "{asked}");
@@ -871,6 +970,15 @@ mod tests {
             "{feedback}"
         );
         assert!(feedback.contains("call it `orange_fruit`"), "{feedback}");
+        let asked = model.requests[0].messages[5].text_content();
+        assert!(
+            asked.contains("lemon lies within the outline of toolbox"),
+            "{asked}"
+        );
+        assert_eq!(
+            generated.within,
+            vec![("lemon".to_string(), "toolbox".to_string())]
+        );
 
         // The lemon sits in the toolbox, as in the world, and is measured there.
         let graph = &generated.graph;
@@ -989,6 +1097,28 @@ mod tests {
         }
         assert_eq!(snake_case("Red Onion"), "red_onion");
         assert_eq!(snake_case("ball-of yarn!"), "ball_of_yarn");
+    }
+
+    #[test]
+    fn only_an_outline_well_within_a_much_larger_one_nests() {
+        let b = |label: &str, bbox_px: [f64; 4]| BoxDetection {
+            label: label.into(),
+            bbox_px,
+        };
+        let boxes = [
+            b("toolbox", [100.0, 100.0, 200.0, 180.0]),
+            b("lemon", [150.0, 120.0, 170.0, 140.0]),
+            // Overlaps the toolbox's edge by half: beside it, not in it.
+            b("apple", [190.0, 120.0, 210.0, 140.0]),
+            // As large as the block under it: no hint either way.
+            b("red_block", [300.0, 300.0, 330.0, 330.0]),
+            b("blue_block", [302.0, 301.0, 331.0, 329.0]),
+        ];
+        let seen = words(&["toolbox", "lemon", "apple", "red_block", "blue_block"]);
+        assert_eq!(
+            nested_outlines(&boxes, &seen),
+            vec![("lemon".to_string(), "toolbox".to_string())]
+        );
     }
 
     #[test]
