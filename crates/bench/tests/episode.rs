@@ -1,5 +1,5 @@
-//! Episodes on the simulator: the scenarios' reference plans run through the interaction
-//! layer's toolbox complete their goals and leave a correct scene graph.
+//! Episodes on the simulator: every scenario's reference plan, run through the interaction
+//! layer's toolbox, completes its goal and leaves a correct scene graph.
 
 use graspgraph_bench::episode::{Driver, EpisodeSpec, run_episode};
 use graspgraph_sim::scenario::Scenario;
@@ -9,16 +9,10 @@ fn reference_run(id: &str, seed: u64) -> graspgraph_bench::episode::EpisodeRepor
     run_episode(EpisodeSpec::new(scenario, seed), Driver::ReferencePlan).expect("episode runs")
 }
 
-/// Scenarios whose reference plans run to completion today. The others fail in a layer (see the
-/// run's messages) and are added here as each is fixed.
-const COMPLETING: [&str; 7] = [
-    "exp1a", "exp1b1", "exp1b2", "exp1c", "exp1d", "exp2a", "exp3a",
-];
-
 #[test]
 fn reference_plans_complete_with_a_correct_scene_graph() {
     let mut failures = Vec::new();
-    for id in COMPLETING {
+    for id in graspgraph_sim::scenario::EMBEDDED_IDS {
         let r = reference_run(id, 1);
         if r.completed != Some(true) || !r.scene_graph_correct {
             failures.push(format!(

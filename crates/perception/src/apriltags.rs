@@ -23,6 +23,9 @@ pub struct TagSighting {
 /// Detections with more corrected bits than this are rejected (false positives on texture).
 const MAX_HAMMING: usize = 1;
 
+/// Frames at least this wide are decimated by 2 before quad detection (for speed).
+const DECIMATE_FROM_WIDTH_PX: usize = 1000;
+
 /// Why the AprilTag library could not run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("the AprilTag detector could not be set up: {0}")]
@@ -51,6 +54,13 @@ pub fn detect_apriltags(frame: &Frame) -> Result<Vec<TagSighting>, AprilTagError
         image[(x as usize, y as usize)] = luma as u8;
     }
     let mut detector = detector()?;
+    // The detector halves the image before finding quads by default, which loses tags of a few
+    // pixels per cell (a 4.5 cm disc tag on the small camera preset); only big frames need it.
+    detector.set_decimation(if w >= DECIMATE_FROM_WIDTH_PX {
+        2.0
+    } else {
+        1.0
+    });
     let mut sightings: Vec<TagSighting> = detector
         .detect(&image)
         .into_iter()

@@ -16,6 +16,7 @@
 //!     farthest from anything else;
 //!   - "free spot on the table" (or any request with free/empty/clear/space and no object): the
 //!     table pixel farthest from every object and from the table's edge;
+//!   - "the knob (or handle) on/of A": the visible pixel of A's highest point;
 //!   - "on top of A" / "on A": the centre of A's visible pixels;
 //!
 //!   where a free table spot leaves `clearance_m` to every object (a search over a 4× downsampled
@@ -25,7 +26,7 @@
 
 use crate::geometry::pixel_to_ray;
 use crate::vlm::{ModelProfile, Vlm, VlmError, VlmQuery};
-use graspgraph_types::{Frame, GroundTruthSegmentation, Point3};
+use graspgraph_types::{Frame, GroundTruthSegmentation, Point3, Vector3};
 use regex::Regex;
 use std::collections::HashMap;
 use std::sync::LazyLock;
@@ -48,6 +49,9 @@ struct BodyView {
     bbox: [u32; 4],
     sum_uv: [f64; 2],
     sum_rgb: [f64; 3],
+    /// The pixel showing the body's highest point (a lid's knob) and that height in the base
+    /// frame, metres.
+    highest: ([f64; 2], f64),
 }
 
 impl BodyView {
@@ -97,6 +101,9 @@ static NEAR: LazyLock<Regex> = LazyLock::new(|| {
 });
 static INSIDE: LazyLock<Regex> =
     LazyLock::new(|| Regex::new(r"(?i)\b(?:in|inside|into)\s+(.+)").expect("constant regex"));
+static KNOB: LazyLock<Regex> = LazyLock::new(|| {
+    Regex::new(r"(?i)\b(?:knob|handle)\b.*?\b(?:on|of)\s+(.+)").expect("constant regex")
+});
 static ON: LazyLock<Regex> =
     LazyLock::new(|| Regex::new(r"(?i)\b(?:on top of|on)\s+(.+)").expect("constant regex"));
 static FREE: LazyLock<Regex> = LazyLock::new(|| {
@@ -186,9 +193,13 @@ impl SimulatorVlm {
                 bbox: [u32::MAX, u32::MAX, 0, 0],
                 sum_uv: [0.0; 2],
                 sum_rgb: [0.0; 3],
+                highest: ([0.0; 2], f64::NEG_INFINITY),
             });
         }
         let rgb = frame.rgb.as_raw();
+        // Height in the base frame of a camera-frame point: the base z axis seen from the camera.
+        let up = frame.base_from_camera.rotation.inverse() * Vector3::z();
+        let lift = frame.base_from_camera.translation.z;
         for (i, &id) in gt.ids.iter().enumerate() {
             let Some(Some(view)) = views.get_mut(usize::from(id)) else {
                 continue;
@@ -204,6 +215,17 @@ impl SimulatorVlm {
             ];
             view.sum_uv[0] += f64::from(u);
             view.sum_uv[1] += f64::from(v);
+            if let Some(&d) = frame.depth.data.get(i)
+                && d.is_finite()
+                && d > 0.0
+            {
+                let (x, y) = pixel_to_ray(&frame.intrinsics, f64::from(u), f64::from(v));
+                let d = f64::from(d);
+                let z = up.dot(&Vector3::new(x * d, y * d, d)) + lift;
+                if z > view.highest.1 {
+                    view.highest = ([f64::from(u), f64::from(v)], z);
+                }
+            }
             if let Some(px) = rgb.get(3 * i..3 * i + 3) {
                 for (s, c) in view.sum_rgb.iter_mut().zip(px) {
                     *s += f64::from(*c);
@@ -300,6 +322,12 @@ impl SimulatorVlm {
             .and_then(|c| self.mentioned(views, &c[1]))
         {
             grid.deepest_inside(&container.body)
+        } else if let Some(target) = KNOB
+            .captures(&lower)
+            .and_then(|c| self.mentioned(views, &c[1]))
+            .filter(|t| t.highest.1.is_finite())
+        {
+            Some(target.highest.0)
         } else if let Some(target) = ON
             .captures(&lower)
             .and_then(|c| self.mentioned(views, &c[1]))
@@ -673,6 +701,12 @@ mod tests {
         assert!(
             (on.x - 0.55).hypot(on.y - 0.15) < 0.02 && on.z > 0.06,
             "{on}"
+        );
+        // The orange's highest visible point: near its top.
+        let knob = point("the handle on the orange");
+        assert!(
+            (knob.x - 0.55).hypot(knob.y - 0.15) < 0.03 && knob.z > 0.06,
+            "{knob}"
         );
         let free = point("free spot on the table");
         for o in &scene().objects {

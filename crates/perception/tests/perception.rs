@@ -195,10 +195,9 @@ fn vqa_counts_the_fruits_of_exp3a() {
     assert_eq!(answer, fruits.to_string());
 }
 
-#[test]
-fn exp2b_tags_are_found_with_ids_and_positions_and_covered_ones_are_not() {
-    let mut views = SimViews::new("exp2b");
-    let sightings = visible_apriltags(&mut views).expect("tags");
+/// Checks that exactly the uncovered tags of the world are reported, each over its body.
+fn assert_uncovered_tags_seen(views: &mut SimViews, state: &str) {
+    let sightings = visible_apriltags(views).expect("tags");
     let world = &views.world;
     let tagged: Vec<_> = world
         .bodies()
@@ -218,7 +217,7 @@ fn exp2b_tags_are_found_with_ids_and_positions_and_covered_ones_are_not() {
         .collect();
     expected.sort_unstable();
     let seen: Vec<u16> = sightings.iter().map(|s| s.id as u16).collect();
-    assert_eq!(seen, expected);
+    assert_eq!(seen, expected, "{state}");
     for s in &sightings {
         let (name, _) = tagged
             .iter()
@@ -228,8 +227,42 @@ fn exp2b_tags_are_found_with_ids_and_positions_and_covered_ones_are_not() {
         // The tag lies on the top face, centred over the centroid.
         assert!(
             (c.x - s.position[0]).hypot(c.y - s.position[1]) < 0.005,
-            "{name}: {s:?}"
+            "{state}: {name}: {s:?}"
         );
-        assert!(s.position[2] > c.z, "{name}: {s:?}");
+        assert!(s.position[2] > c.z, "{state}: {name}: {s:?}");
     }
+}
+
+/// Takes `name` out of the world top-down and drops it over `xy`, as a pick and place would.
+fn move_body(world: &mut World, name: &str, xy: [f64; 2]) {
+    let c = world.centroid(name).expect("placed");
+    let down = graspgraph_types::UnitQuaternion::from_axis_angle(
+        &graspgraph_types::Vector3::x_axis(),
+        std::f64::consts::PI,
+    );
+    let tool = |x: f64, y: f64, z: f64| {
+        graspgraph_types::Isometry3::from_parts(
+            graspgraph_types::Vector3::new(x, y, z).into(),
+            down,
+        )
+    };
+    world
+        .grasp(
+            &tool(c.x, c.y, c.z),
+            &graspgraph_sim::world::Gripper::default(),
+        )
+        .expect("graspable");
+    world.release(&tool(xy[0], xy[1], c.z + 0.1)).expect("held");
+}
+
+#[test]
+fn exp2b_tags_are_found_with_ids_and_positions_and_covered_ones_are_not() {
+    let mut views = SimViews::new("exp2b");
+    assert_uncovered_tags_seen(&mut views, "the tower on base_1");
+    // Midway through the puzzle: discs spread over the bases, then the small disc on the middle one.
+    move_body(&mut views.world, "disc_1", [0.25, -0.65]);
+    move_body(&mut views.world, "disc_2", [0.0, -0.65]);
+    assert_uncovered_tags_seen(&mut views, "one disc per base");
+    move_body(&mut views.world, "disc_1", [0.0, -0.65]);
+    assert_uncovered_tags_seen(&mut views, "disc_1 on disc_2 on base_2");
 }
