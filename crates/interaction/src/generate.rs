@@ -9,7 +9,8 @@
 //!    passed on as a hint that the object is inside or on top of the other.
 //! 2. The LLM writes the graph in the paper's JSON format (`workspace` → `table` → objects, with
 //!    `affordance`, `contains`, `position_in_cartesian_space`, `things_to_know`, `coordinates`),
-//!    under a JSON-schema response format whose keys are the names seen, in snake_case.
+//!    under a JSON-schema response format whose keys are the names seen, in snake_case, and in
+//!    which an object's `contains` may name only objects at least half within its outline.
 //! 3. The answer is validated by the scene-graph crate plus the format's own rules (snake_case
 //!    names, everything under the table); an invalid answer goes back to the model with its
 //!    problems, a bounded number of times. When the repairs are spent and the only problem left
@@ -228,9 +229,10 @@ pub fn generate_scene_graph(
     options: &GenerateOptions,
 ) -> Result<GeneratedGraph, GenerateError> {
     let view = see_objects(cell, vlm, &options.vocabulary)?;
-    let (seen, vlm_answer, within) = (view.seen, view.answer, view.within);
+    let within = nested_outlines(&view.outlines);
+    let (seen, vlm_answer) = (view.seen, view.answer);
     let (mut graph, attempts, put_on_table) =
-        write_graph(model, &seen, &vlm_answer, &within, options)?;
+        write_graph(model, &seen, &vlm_answer, &view.outlines, &within, options)?;
     let left_out: Vec<String> = seen
         .iter()
         .filter(|name| !graph.contains_node(name))
@@ -267,9 +269,12 @@ struct Overview {
     seen: Vec<String>,
     /// The VLM's answer to the listing question.
     answer: String,
-    /// `(object, other)` pairs whose outlines nest.
-    within: Vec<(String, String)>,
+    /// The top-view outline (pixel box) of each object seen that the VLM outlined.
+    outlines: Outlines,
 }
+
+/// Object names with their top-view boxes, `[x_min, y_min, x_max, y_max]` in pixels.
+type Outlines = Vec<(String, [f64; 4])>;
 
 /// Captures the overview, asks the VLM for its inventory, checks the vocabulary and outlines
 /// the objects seen.
@@ -340,43 +345,60 @@ fn see_objects(
         frame.depth.height,
     )
     .unwrap_or_default();
-    let within = nested_outlines(&boxes, &seen);
-    Ok(Overview {
-        seen,
-        answer,
-        within,
-    })
-}
-
-/// `(object, other)` for each object whose outline lies within a larger object's: at least 90 %
-/// of its box inside the other box, which is at least twice its area. The smallest such other.
-fn nested_outlines(boxes: &[BoxDetection], seen: &[String]) -> Vec<(String, String)> {
-    let area = |b: &[f64; 4]| (b[2] - b[0]).max(0.0) * (b[3] - b[1]).max(0.0);
-    let named: Vec<(&String, [f64; 4])> = seen
+    let outlines = seen
         .iter()
         .filter_map(|name| {
             boxes
                 .iter()
                 .find(|b| snake_case(&b.label) == *name)
-                .map(|b| (name, b.bbox_px))
+                .map(|b| (name.clone(), b.bbox_px))
         })
         .collect();
+    Ok(Overview {
+        seen,
+        answer,
+        outlines,
+    })
+}
+
+fn area(b: &[f64; 4]) -> f64 {
+    (b[2] - b[0]).max(0.0) * (b[3] - b[1]).max(0.0)
+}
+
+/// The fraction of box `a`'s area that lies inside box `b`.
+fn share_inside(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    let overlap = [
+        a[0].max(b[0]),
+        a[1].max(b[1]),
+        a[2].min(b[2]),
+        a[3].min(b[3]),
+    ];
+    area(&overlap) / area(a).max(f64::MIN_POSITIVE)
+}
+
+/// Whether the top view allows `outer` to hold `inner` (inside or on top): at least half of
+/// `inner`'s outline lies within `outer`'s. Without an outline of either, nothing is ruled out.
+fn may_hold(outlines: &Outlines, outer: &str, inner: &str) -> bool {
+    let find = |name: &str| outlines.iter().find(|(n, _)| n == name).map(|(_, b)| b);
+    match (find(outer), find(inner)) {
+        (Some(b), Some(a)) => outer != inner && share_inside(a, b) >= 0.5,
+        _ => outer != inner,
+    }
+}
+
+/// `(object, other)` for each object whose outline lies within a larger object's: at least 90 %
+/// of its box inside the other box, which is at least twice its area. The smallest such other.
+fn nested_outlines(outlines: &Outlines) -> Vec<(String, String)> {
     let mut within = Vec::new();
-    for (inner, a) in &named {
-        let holder = named
+    for (inner, a) in outlines {
+        let holder = outlines
             .iter()
             .filter(|(other, b)| {
-                let overlap = [
-                    a[0].max(b[0]),
-                    a[1].max(b[1]),
-                    a[2].min(b[2]),
-                    a[3].min(b[3]),
-                ];
-                other != inner && area(b) >= 2.0 * area(a) && area(&overlap) >= 0.9 * area(a)
+                other != inner && area(b) >= 2.0 * area(a) && share_inside(a, b) >= 0.9
             })
             .min_by(|(_, b), (_, c)| area(b).total_cmp(&area(c)));
         if let Some((other, _)) = holder {
-            within.push(((*inner).clone(), (*other).clone()));
+            within.push((inner.clone(), other.clone()));
         }
     }
     within
@@ -388,6 +410,7 @@ fn write_graph(
     model: &mut (impl ChatModel + ?Sized),
     seen: &[String],
     vlm_answer: &str,
+    outlines: &Outlines,
     within: &[(String, String)],
     options: &GenerateOptions,
 ) -> Result<(SceneGraph, usize, Vec<String>), GenerateError> {
@@ -411,7 +434,7 @@ fn write_graph(
         listing_for_model(vlm_answer),
         within,
     )));
-    let format = response_format(seen);
+    let format = response_format(seen, outlines);
     // About 100 tokens per node of JSON, plus room; a token budget keeps a looping model short.
     let max_tokens = u32::try_from(120 * (seen.len() + 2) + 100).unwrap_or(u32::MAX);
     let mut attempts = 0;
@@ -719,38 +742,50 @@ fn request_text(objects: &[String], listing: Option<&str>, within: &[(String, St
 }
 
 /// The response format: one key per node (the workspace, the table and the objects seen), each
-/// node with the paper's five fields; `contains` may name only those nodes.
-fn response_format(seen: &[String]) -> ResponseFormat {
-    let names: Vec<String> = std::iter::once(TABLE.to_string())
-        .chain(seen.iter().cloned())
-        .collect();
-    let node = json!({
-        "type": "object",
-        "properties": {
-            "affordance": {"type": "array", "items": {"type": "string"}, "minItems": 1, "maxItems": 4},
-            "contains": {"type": "array", "items": {"enum": names}, "maxItems": names.len()},
-            "position_in_cartesian_space": {"type": "string"},
-            "things_to_know": {"type": "string"},
-            "coordinates": {"type": "array", "items": {"type": "number"}, "maxItems": 0}
-        },
-        "required": ["affordance", "contains", "position_in_cartesian_space", "things_to_know", "coordinates"],
-        "additionalProperties": false
-    });
-    let keys: Vec<String> = std::iter::once(ROOT.to_string()).chain(names).collect();
-    let properties: serde_json::Map<String, Value> = keys
-        .iter()
-        .map(|k| (k.clone(), json!({"$ref": "#/$defs/node"})))
-        .collect();
+/// node with the paper's five fields. `contains` may name only nodes of the graph: the
+/// workspace holds the table, the table any object, and an object only what the top view
+/// allows it to hold ([`may_hold`]).
+fn response_format(seen: &[String], outlines: &Outlines) -> ResponseFormat {
+    let node = |holds: Vec<String>| {
+        let contains = if holds.is_empty() {
+            json!({"type": "array", "maxItems": 0})
+        } else {
+            json!({"type": "array", "items": {"enum": holds}, "maxItems": holds.len()})
+        };
+        json!({
+            "type": "object",
+            "properties": {
+                "affordance": {"type": "array", "items": {"type": "string"}, "minItems": 1, "maxItems": 4},
+                "contains": contains,
+                "position_in_cartesian_space": {"type": "string"},
+                "things_to_know": {"type": "string"},
+                "coordinates": {"type": "array", "items": {"type": "number"}, "maxItems": 0}
+            },
+            "required": ["affordance", "contains", "position_in_cartesian_space", "things_to_know", "coordinates"],
+            "additionalProperties": false
+        })
+    };
+    let mut properties = serde_json::Map::new();
+    properties.insert(ROOT.to_string(), node(vec![TABLE.to_string()]));
+    properties.insert(TABLE.to_string(), node(seen.to_vec()));
+    for outer in seen {
+        let holds = seen
+            .iter()
+            .filter(|inner| may_hold(outlines, outer, inner))
+            .cloned()
+            .collect();
+        properties.insert(outer.clone(), node(holds));
+    }
+    let keys: Vec<String> = properties.keys().cloned().collect();
     ResponseFormat {
         name: "scene_graph".to_string(),
         schema: json!({
-            "$defs": {"node": node},
             "type": "object",
             "properties": properties,
             "required": keys,
             "additionalProperties": false
         }),
-        // Item limits and `$defs` go beyond what some servers accept in strict mode: a hint for
+        // Item limits go beyond what some servers accept in strict mode: a hint for
         // them, a hard constraint for the local model's constrained decoding. Strings carry no
         // `maxLength`: it slowed the local model's decoding by about 40 % (155 s against 108 s
         // for exp1a under load); the token budget bounds the answer instead.
@@ -905,6 +940,16 @@ mod tests {
             format.schema["required"],
             json!(["workspace", "table", "apple", "orange", "yarn"])
         );
+        let contains = |node: &str| &format.schema["properties"][node]["properties"]["contains"];
+        assert_eq!(
+            contains("table")["items"]["enum"],
+            json!(["apple", "orange", "yarn"])
+        );
+        assert_eq!(
+            contains("apple")["maxItems"],
+            0,
+            "apart on the table: holds nothing"
+        );
 
         let graph = &generated.graph;
         SceneGraph::from_json_str(&graph.to_json_pretty()).expect("the output validates");
@@ -979,6 +1024,10 @@ mod tests {
             generated.within,
             vec![("lemon".to_string(), "toolbox".to_string())]
         );
+        let format = model.requests[0].response_format.as_ref().expect("schema");
+        let contains = |node: &str| &format.schema["properties"][node]["properties"]["contains"];
+        assert_eq!(contains("toolbox")["items"]["enum"], json!(["lemon"]));
+        assert_eq!(contains("lemon")["maxItems"], 0);
 
         // The lemon sits in the toolbox, as in the world, and is measured there.
         let graph = &generated.graph;
@@ -1114,11 +1163,18 @@ mod tests {
             b("red_block", [300.0, 300.0, 330.0, 330.0]),
             b("blue_block", [302.0, 301.0, 331.0, 329.0]),
         ];
-        let seen = words(&["toolbox", "lemon", "apple", "red_block", "blue_block"]);
+        let outlines: Outlines = boxes.iter().map(|b| (b.label.clone(), b.bbox_px)).collect();
         assert_eq!(
-            nested_outlines(&boxes, &seen),
+            nested_outlines(&outlines),
             vec![("lemon".to_string(), "toolbox".to_string())]
         );
+        // The looser rule of the schema: half inside is enough, both ways for equal blocks.
+        assert!(may_hold(&outlines, "toolbox", "apple"));
+        assert!(may_hold(&outlines, "red_block", "blue_block"));
+        assert!(may_hold(&outlines, "blue_block", "red_block"));
+        assert!(!may_hold(&outlines, "lemon", "toolbox"));
+        assert!(!may_hold(&outlines, "toolbox", "toolbox"));
+        assert!(may_hold(&outlines, "toolbox", "unoutlined_thing"));
     }
 
     #[test]
