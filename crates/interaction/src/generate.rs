@@ -20,7 +20,7 @@
 //!    and its coordinates are written through the scene graph's edit API. A node the scan cannot
 //!    find keeps `[]` and is reported: coordinates are never invented, nor taken from the LLM.
 
-use graspgraph_perception::parse::{BoxDetection, parse_boxes, parse_presence};
+use graspgraph_perception::parse::{parse_boxes, parse_presence};
 use graspgraph_perception::scan::{self, CaptureError, PerceptionOptions};
 use graspgraph_perception::{PerceptionError, ScanReport, Viewpoints, Vlm, VlmError, VlmQuery};
 use graspgraph_providers::{ChatModel, ChatRequest, Message, ProviderError, ResponseFormat};
@@ -799,6 +799,7 @@ mod tests {
     use crate::RobotCell;
     use graspgraph_execution::{Executor, RobotModel};
     use graspgraph_perception::SimulatorVlm;
+    use graspgraph_perception::parse::BoxDetection;
     use graspgraph_providers::{ChatResponse, Usage};
     use graspgraph_sim::scenario::{Scenario, Trial};
     use std::collections::{HashMap, VecDeque};
