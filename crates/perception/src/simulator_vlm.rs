@@ -11,7 +11,9 @@
 //! - boxes: the bounding box of each requested, visible body's pixels;
 //! - points, for these requests (case-insensitive; objects named by node name or alias):
 //!   - "between A and B": the free table spot nearest the midpoint of A and B in the image;
-//!   - "near A" / "next to A" / "beside A" / "close to A": the free table spot nearest A;
+//!   - "near A" / "next to A" / "beside A" / "close to A": the free table spot nearest A; with
+//!     several objects named ("next to the apple, the orange and the peach"), nearest the
+//!     middle of the group;
 //!   - "free spot in C" / "empty space inside C" (C a container): the point of C's visible pixels
 //!     farthest from anything else;
 //!   - "free spot on the table" (or any request with free/empty/clear/space and no object): the
@@ -315,8 +317,21 @@ impl SimulatorVlm {
                 )
             })
         } else if let Some(c) = NEAR.captures(&lower) {
-            self.mentioned(views, &c[1])
-                .and_then(|a| grid.free_nearest(a.centre(), self.clearance_m))
+            let group: Vec<[f64; 2]> = views
+                .iter()
+                .filter(|v| v.pixels >= self.min_visible_pixels && v.body != TABLE)
+                .filter(|v| self.mention_length(&c[1], &v.body).is_some())
+                .map(BodyView::centre)
+                .collect();
+            let n = group.len() as f64;
+            (n > 0.0)
+                .then(|| {
+                    let sum = group
+                        .iter()
+                        .fold([0.0, 0.0], |a, c| [a[0] + c[0], a[1] + c[1]]);
+                    [sum[0] / n, sum[1] / n]
+                })
+                .and_then(|centre| grid.free_nearest(centre, self.clearance_m))
         } else if let Some(container) = INSIDE
             .captures(&lower)
             .and_then(|c| self.mentioned(views, &c[1]))
@@ -692,6 +707,11 @@ mod tests {
         let apple = Point3::new(0.45, -0.15, 0.04);
         let gap = (near.x - apple.x).hypot(near.y - apple.y);
         assert!((0.04..0.15).contains(&gap), "{near}: {gap}");
+        let group = point("a spot next to the group of the apple and the orange");
+        assert!(
+            (group.x - 0.5).hypot(group.y) < 0.05,
+            "near the middle of the group: {group}"
+        );
         let inside = point("a free spot in the big box");
         assert!(
             (inside.x - 0.7).hypot(inside.y) < 0.03 && inside.z > 0.09,

@@ -206,14 +206,19 @@ fn run_reference_plan(trial: &Trial) -> World {
                 release_over(&mut world, xy, z);
             }
             "add_object_to_scenegraph" => {
-                let coords = arg("coordinates");
-                let step: usize = coords
-                    .trim_start_matches("{{step_")
-                    .trim_end_matches("}}")
-                    .parse()
-                    .expect("a step placeholder");
-                let answer = &trial.reference_answers[&step];
-                let p: [f64; 3] = serde_json::from_value(answer.clone()).expect("a point");
+                // Literal coordinates, or a placeholder for a VLM answer.
+                let answer = match call.arguments["coordinates"].as_str() {
+                    Some(coords) => {
+                        let step: usize = coords
+                            .trim_start_matches("{{step_")
+                            .trim_end_matches("}}")
+                            .parse()
+                            .expect("a step placeholder");
+                        trial.reference_answers[&step].clone()
+                    }
+                    None => call.arguments["coordinates"].clone(),
+                };
+                let p: [f64; 3] = serde_json::from_value(answer).expect("a point");
                 points.insert(arg("object_name"), p);
             }
             _ => {}
