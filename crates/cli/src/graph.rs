@@ -250,11 +250,8 @@ fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) {
         "scene graph written by {model} in {} answer(s)",
         generated.attempts
     );
-    if !generated.put_on_table.is_empty() {
-        println!(
-            "left in no container by the model, put on the table: {}",
-            generated.put_on_table.join(", ")
-        );
+    for (node, container) in &generated.placed_by_default {
+        println!("left in no container by the model, placed in {container}: {node}");
     }
     if !generated.left_out.is_empty() {
         println!(

@@ -14,8 +14,8 @@
 //! 3. The answer is validated by the scene-graph crate plus the format's own rules (snake_case
 //!    names, everything under the table); an invalid answer goes back to the model with its
 //!    problems, a bounded number of times. When the repairs are spent and the only problem left
-//!    is objects in no container, those are put on the table, the scene graph's default
-//!    container, and reported.
+//!    is objects in no container, those are placed where the top view shows them, or else on
+//!    the table (the scene graph's default container), and reported.
 //! 4. Every object node is localised by the same scan as `scan_and_update_coordinates_in_scene_graph`
 //!    and its coordinates are written through the scene graph's edit API. A node the scan cannot
 //!    find keeps `[]` and is reported: coordinates are never invented, nor taken from the LLM.
@@ -78,9 +78,10 @@ pub struct GeneratedGraph {
     pub left_out: Vec<String>,
     /// Answers the model gave (1 when the first was valid).
     pub attempts: usize,
-    /// Nodes the model's last answer put in no container, which were placed on the table (the
-    /// scene graph's default container) once the repairs were spent.
-    pub put_on_table: Vec<String>,
+    /// `(node, container)` for the nodes the model's last answer put in no container, placed
+    /// once the repairs were spent: where the top view shows them ([`GeneratedGraph::within`])
+    /// or else on the table, the scene graph's default container.
+    pub placed_by_default: Vec<(String, String)>,
     /// The scan of every object node: `located` with centroids (base frame, metres), the nodes
     /// it did not find, views, notes and timings.
     pub scan: ScanReport,
@@ -231,8 +232,11 @@ pub fn generate_scene_graph(
     let view = see_objects(cell, vlm, &options.vocabulary)?;
     let within = nested_outlines(&view.outlines);
     let (seen, vlm_answer) = (view.seen, view.answer);
-    let (mut graph, attempts, put_on_table) =
-        write_graph(model, &seen, &vlm_answer, &view.outlines, &within, options)?;
+    let Written {
+        mut graph,
+        attempts,
+        placed_by_default,
+    } = write_graph(model, &seen, &vlm_answer, &view.outlines, &within, options)?;
     let left_out: Vec<String> = seen
         .iter()
         .filter(|name| !graph.contains_node(name))
@@ -258,7 +262,7 @@ pub fn generate_scene_graph(
         within,
         left_out,
         attempts,
-        put_on_table,
+        placed_by_default,
         scan: report,
     })
 }
@@ -404,8 +408,16 @@ fn nested_outlines(outlines: &Outlines) -> Vec<(String, String)> {
     within
 }
 
-/// Asks the model for the graph and validates it, repairing within the budget; returns the
-/// graph, the number of answers read and the nodes put on the table by default.
+/// A valid graph from the model.
+struct Written {
+    graph: SceneGraph,
+    /// Answers read.
+    attempts: usize,
+    /// `(node, container)` placed by [`place_uncontained`].
+    placed_by_default: Vec<(String, String)>,
+}
+
+/// Asks the model for the graph and validates it, repairing within the budget.
 fn write_graph(
     model: &mut (impl ChatModel + ?Sized),
     seen: &[String],
@@ -413,7 +425,7 @@ fn write_graph(
     outlines: &Outlines,
     within: &[(String, String)],
     options: &GenerateOptions,
-) -> Result<(SceneGraph, usize, Vec<String>), GenerateError> {
+) -> Result<Written, GenerateError> {
     let mut messages = vec![Message::system(SYSTEM_PROMPT)];
     for example in EXAMPLES {
         let objects: Vec<String> = example.objects.iter().map(|o| (*o).to_string()).collect();
@@ -449,10 +461,20 @@ fn write_graph(
         let answer = model.complete(&request)?.message.text_content();
         attempts += 1;
         match check_graph(&answer) {
-            Ok(graph) => return Ok((graph, attempts, Vec::new())),
+            Ok(graph) => {
+                return Ok(Written {
+                    graph,
+                    attempts,
+                    placed_by_default: Vec::new(),
+                });
+            }
             Err(defects) if attempts > options.max_repairs => {
-                return match put_uncontained_on_table(&answer, &defects) {
-                    Some((graph, placed)) => Ok((graph, attempts, placed)),
+                return match place_uncontained(&answer, &defects, within) {
+                    Some((graph, placed_by_default)) => Ok(Written {
+                        graph,
+                        attempts,
+                        placed_by_default,
+                    }),
                     None => Err(GenerateError::Invalid {
                         attempts,
                         defects,
@@ -472,11 +494,17 @@ fn write_graph(
     }
 }
 
-/// When the only problems of the last answer are nodes in no container, puts those on the table,
-/// the scene graph's default container (as `add_object_to_scenegraph` does for an object given
-/// none); returns the graph and the nodes placed, or `None` when other problems remain.
-fn put_uncontained_on_table(answer: &str, defects: &[Defect]) -> Option<(SceneGraph, Vec<String>)> {
-    let placed: Vec<String> = defects
+/// When the only problems of the last answer are nodes in no container, places each where the
+/// top view shows it (within another object's outline, see [`nested_outlines`]) or else on the
+/// table, the scene graph's default container (as `add_object_to_scenegraph` does for an object
+/// given none). Returns the graph and `(node, container)` for each node placed, or `None` when
+/// other problems remain.
+fn place_uncontained(
+    answer: &str,
+    defects: &[Defect],
+    within: &[(String, String)],
+) -> Option<(SceneGraph, Vec<(String, String)>)> {
+    let nodes: Vec<String> = defects
         .iter()
         .map(|d| match d {
             Defect::Invalid(ValidationError::Uncontained { node }) => Some(node.clone()),
@@ -484,8 +512,21 @@ fn put_uncontained_on_table(answer: &str, defects: &[Defect]) -> Option<(SceneGr
         })
         .collect::<Option<_>>()?;
     let mut value: Value = serde_json::from_str(json_object_text(answer)?).ok()?;
-    let contains = value.get_mut(TABLE)?.get_mut("contains")?.as_array_mut()?;
-    contains.extend(placed.iter().cloned().map(Value::String));
+    let mut placed = Vec::new();
+    for node in nodes {
+        let container = within
+            .iter()
+            .find(|(inner, _)| *inner == node)
+            .map(|(_, outer)| outer.as_str())
+            .filter(|outer| value.get(*outer).is_some())
+            .unwrap_or(TABLE);
+        value
+            .get_mut(container)?
+            .get_mut("contains")?
+            .as_array_mut()?
+            .push(Value::String(node.clone()));
+        placed.push((node, container.to_string()));
+    }
     let graph = check_graph(&value.to_string()).ok()?;
     Some((graph, placed))
 }
@@ -1091,7 +1132,10 @@ mod tests {
         let generated =
             generate_scene_graph(&mut cell, &mut vlm, &mut model, &options).expect("salvaged");
         assert_eq!(generated.attempts, 2);
-        assert_eq!(generated.put_on_table, words(&["orange"]));
+        assert_eq!(
+            generated.placed_by_default,
+            vec![("orange".to_string(), "table".to_string())]
+        );
         assert_eq!(generated.graph.parent("orange"), Some("table"));
         let measured = generated.graph.node("orange").and_then(|n| n.coordinates);
         let truth = trial.world.centroid("orange").expect("a body");
@@ -1147,6 +1191,34 @@ mod tests {
         }
         assert_eq!(snake_case("Red Onion"), "red_onion");
         assert_eq!(snake_case("ball-of yarn!"), "ball_of_yarn");
+    }
+
+    #[test]
+    fn an_object_left_in_no_container_goes_where_the_top_view_shows_it() {
+        let (_, mut cell, mut vlm) = trial("exp3b");
+        let objects = [
+            (
+                "toolbox",
+                object(&["container"], &[], "A grey box for tools."),
+            ),
+            (
+                "lemon",
+                object(&["pickable", "edible"], &[], "A yellow lemon."),
+            ),
+        ];
+        let bad = answer(&["toolbox"], &objects);
+        let mut model = Scripted::new(&[bad.clone(), bad]);
+        let options = GenerateOptions {
+            vocabulary: words(&["toolbox", "lemon"]),
+            ..GenerateOptions::default()
+        };
+        let generated =
+            generate_scene_graph(&mut cell, &mut vlm, &mut model, &options).expect("placed");
+        assert_eq!(
+            generated.placed_by_default,
+            vec![("lemon".to_string(), "toolbox".to_string())]
+        );
+        assert_eq!(generated.graph.parent("lemon"), Some("toolbox"));
     }
 
     #[test]
