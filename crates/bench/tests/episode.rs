@@ -74,17 +74,17 @@ fn a_model_repeating_a_refused_call_is_stopped_and_nothing_moves() {
     };
     let r = run_episode(EpisodeSpec::new(scenario, 1), driver).expect("episode runs");
     assert_eq!(r.ending, "stuck", "{}", r.final_message);
-    assert_eq!(
-        r.tool_calls.len(),
-        graspgraph_interaction::REPEATED_FAILURES
-    );
+    // The loop's own planner call opens the run (this planner refuses), then the model's picks.
+    let (plan, picks) = r.tool_calls.split_first().expect("calls were made");
+    assert_eq!(plan.name, "plan_using_advanced_llm");
+    assert!(!plan.ok && plan.result.contains("no planner"), "{plan:?}");
+    assert_eq!(picks.len(), graspgraph_interaction::REPEATED_FAILURES);
     // The orange has no coordinates in exp1a's initial graph: every pick was refused.
     assert!(
-        r.tool_calls
+        picks
             .iter()
-            .all(|c| !c.ok && c.result.contains("no coordinates")),
-        "{:?}",
-        r.tool_calls
+            .all(|c| c.name == "pick_object" && !c.ok && c.result.contains("no coordinates")),
+        "{picks:?}"
     );
     assert!(!r.goal_met);
     assert!(r.scene_graph_correct, "{:?}", r.scene_graph_errors);

@@ -2,8 +2,9 @@
 //! with a report to the user, within the run's budgets.
 
 use crate::prompt::system_prompt;
-use crate::toolbox::Toolbox;
-use graspgraph_providers::{ChatModel, ChatRequest, Message, ToolChoice};
+use crate::toolbox::{ToolOutcome, Toolbox};
+use graspgraph_cognitive::ToolName;
+use graspgraph_providers::{ChatModel, ChatRequest, Message, ToolCallRequest, ToolChoice};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -77,6 +78,19 @@ pub fn run_session(
         Message::system(system_prompt(perception_note)),
         Message::user(request),
     ];
+    // The loop's first act: the cognitive layer plans the request, and the plan opens the
+    // conversation as the result of the model's own planner call would (it may call again).
+    if toolbox.tools().contains(ToolName::PlanUsingAdvancedLlm) {
+        let call = ToolCallRequest {
+            id: "call_plan_0".to_string(),
+            name: ToolName::PlanUsingAdvancedLlm.as_str().to_string(),
+            arguments: serde_json::json!({ "request_from_user": request }).to_string(),
+        };
+        toolbox.begin_turn();
+        let outcome = toolbox.call(&call.name, &call.arguments);
+        messages.push(Message::assistant_tool_calls(vec![call.clone()]));
+        messages.push(Message::tool_result(call.id, result_text(outcome)));
+    }
     let mut turns = 0;
     // The last failing call (name and raw arguments) and how often it came in a row.
     let mut repeated: (Option<(String, String)>, usize) = (None, 0);
@@ -154,12 +168,16 @@ pub fn run_session(
                     turns,
                 );
             }
-            let text = if outcome.ok {
-                outcome.text
-            } else {
-                format!("FAILED: {}", outcome.text)
-            };
-            messages.push(Message::tool_result(call.id.clone(), text));
+            messages.push(Message::tool_result(call.id.clone(), result_text(outcome)));
         }
+    }
+}
+
+/// What the model reads of a tool's outcome.
+fn result_text(outcome: ToolOutcome) -> String {
+    if outcome.ok {
+        outcome.text
+    } else {
+        format!("FAILED: {}", outcome.text)
     }
 }
