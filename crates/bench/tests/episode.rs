@@ -25,7 +25,10 @@ fn reference_plans_complete_with_a_correct_scene_graph() {
 }
 
 /// A model that always asks for the same tool call.
-struct Repeating;
+struct Repeating {
+    name: &'static str,
+    arguments: &'static str,
+}
 
 impl graspgraph_providers::ChatModel for Repeating {
     fn complete(
@@ -34,8 +37,8 @@ impl graspgraph_providers::ChatModel for Repeating {
     ) -> Result<graspgraph_providers::ChatResponse, graspgraph_providers::ProviderError> {
         let call = graspgraph_providers::ToolCallRequest {
             id: "call_1".into(),
-            name: "pick_object".into(),
-            arguments: r#"{"object_name": "orange"}"#.into(),
+            name: self.name.into(),
+            arguments: self.arguments.into(),
         };
         Ok(graspgraph_providers::ChatResponse {
             message: graspgraph_providers::Message::assistant_tool_calls(vec![call]),
@@ -50,7 +53,7 @@ impl graspgraph_providers::ChatModel for Repeating {
     }
 }
 
-/// A planner that is never asked.
+/// A planner that refuses every request.
 struct NoPlanner;
 
 impl graspgraph_interaction::TaskPlanner for NoPlanner {
@@ -69,7 +72,10 @@ impl graspgraph_interaction::TaskPlanner for NoPlanner {
 fn a_model_repeating_a_refused_call_is_stopped_and_nothing_moves() {
     let scenario = Scenario::embedded("exp1a").expect("embedded scenario");
     let driver = Driver::Model {
-        interaction: Box::new(Repeating),
+        interaction: Box::new(Repeating {
+            name: "pick_object",
+            arguments: r#"{"object_name": "orange"}"#,
+        }),
         planner: Box::new(NoPlanner),
     };
     let r = run_episode(EpisodeSpec::new(scenario, 1), driver).expect("episode runs");
@@ -88,4 +94,59 @@ fn a_model_repeating_a_refused_call_is_stopped_and_nothing_moves() {
     );
     assert!(!r.goal_met);
     assert!(r.scene_graph_correct, "{:?}", r.scene_graph_errors);
+}
+
+/// A planner that answers every request with the scenario's reference plan and counts calls.
+struct CountingPlanner {
+    plan: graspgraph_cognitive::Plan,
+    calls: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+}
+
+impl graspgraph_interaction::TaskPlanner for CountingPlanner {
+    fn plan(
+        &mut self,
+        _request: &str,
+        _graph: &graspgraph_scene_graph::SceneGraph,
+        _tools: &graspgraph_cognitive::ToolSet,
+        _holding: Option<&str>,
+    ) -> Result<graspgraph_interaction::PlannedTask, String> {
+        self.calls.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        Ok(graspgraph_interaction::PlannedTask {
+            plan: self.plan.clone(),
+            text: self.plan.to_lines(),
+        })
+    }
+}
+
+#[test]
+fn asking_the_planner_again_with_nothing_changed_is_refused_and_the_planner_is_asked_once() {
+    let scenario = Scenario::embedded("exp1a").expect("embedded scenario");
+    let trial = scenario.trial(0, 1).expect("lays out");
+    let request = trial.requests[1 % trial.requests.len()].clone();
+    let calls = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let planner = CountingPlanner {
+        plan: graspgraph_bench::episode::reference_plan(&trial).expect("a reference plan"),
+        calls: calls.clone(),
+    };
+    let arguments = serde_json::json!({ "request_from_user": request }).to_string();
+    let driver = Driver::Model {
+        interaction: Box::new(Repeating {
+            name: "plan_using_advanced_llm",
+            arguments: Box::leak(arguments.into_boxed_str()),
+        }),
+        planner: Box::new(planner),
+    };
+    let mut spec = EpisodeSpec::new(scenario, 1);
+    spec.request = Some(request);
+    let r = run_episode(spec, driver).expect("episode runs");
+    assert_eq!(r.ending, "stuck", "{}", r.final_message);
+    assert_eq!(calls.load(std::sync::atomic::Ordering::SeqCst), 1);
+    let (opening, again) = r.tool_calls.split_first().expect("calls were made");
+    assert!(opening.ok, "{opening:?}");
+    assert!(
+        again
+            .iter()
+            .all(|c| !c.ok && c.result.contains("nothing changed")),
+        "{again:?}"
+    );
 }

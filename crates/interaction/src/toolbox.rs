@@ -614,6 +614,23 @@ impl Toolbox {
 
     fn plan(&mut self, args: &Value) -> Result<ToolOutcome, String> {
         let request = string_arg(args, "request_from_user")?;
+        // Nothing happened since the planner answered the same request (refused planner calls
+        // change nothing): it would plan the same.
+        let planner = ToolName::PlanUsingAdvancedLlm.as_str();
+        if let Some(last) = self
+            .records
+            .iter()
+            .rev()
+            .find(|r| r.ok || r.name != planner)
+            && last.ok
+            && last.name == planner
+            && last.arguments == *args
+        {
+            return Err(
+                "the planner has just answered this request and nothing changed since: carry out its plan from the first step (or re-plan with the failure after a step fails)"
+                    .to_string(),
+            );
+        }
         if self.plans.len() >= self.budgets.max_plans {
             return Err(format!(
                 "the planner was already called {} times, the most this run allows. Stop, tell the user what failed, and suggest skipping the object or repositioning it",
