@@ -5,10 +5,13 @@
 //! view of a Zivid 2 holds 2.3 million points, most of them on the table, so:
 //! - the table plane is fitted by RANSAC on a sparse grid sample of all views (the organised pixel
 //!   grid gives a spatially even sample for free);
-//! - each view is then streamed pixel by pixel: the plane distance is evaluated in the camera
+//! - each view is then streamed on its pixel grid: the plane distance is evaluated in the camera
 //!   frame (two multiply-adds per pixel), table points and flying pixels (depth jumps to a pixel
 //!   grid neighbour) are dropped, and only the remaining points are transformed into the base frame
-//!   and summed into 5 mm voxels;
+//!   and summed into 5 mm voxels. A 5 mm voxel spans 8–10 Zivid pixels at working distance, so the
+//!   grid is walked with a pixel stride that still puts a few samples along every voxel edge (the
+//!   organised cloud's voxel downsampling: a quarter of the pixels at stride 2, with the same
+//!   voxels);
 //! - outliers (sparse voxels, voxels with too few occupied neighbours) and clusters (connected
 //!   components) come from the voxel grid's 26-neighbourhood, a hash lookup per neighbour instead
 //!   of a k-d tree over the raw cloud (FACTS.md: 22 s for 21-NN on 2.3 M points).
@@ -27,6 +30,11 @@ use std::time::Instant;
 pub struct CloudConfig {
     /// Voxel edge, metres.
     pub voxel_m: f64,
+    /// Samples along a voxel edge the pixel stride must keep, at the depth where the view's
+    /// optical axis meets the table: the views are walked every `stride` pixels, the largest
+    /// stride that keeps this many (1, every pixel, where even that leaves fewer; 0 or less
+    /// walks every pixel too).
+    pub samples_per_voxel_edge: f64,
     /// Points closer than this to the table plane belong to the table, metres.
     pub plane_threshold_m: f64,
     /// The table plane's normal may lean this far from the base z axis, radians.
@@ -52,6 +60,7 @@ impl Default for CloudConfig {
     fn default() -> Self {
         Self {
             voxel_m: 0.005,
+            samples_per_voxel_edge: 3.5,
             plane_threshold_m: 0.005,
             plane_max_tilt_rad: 0.35,
             ransac_iterations: 200,
@@ -375,15 +384,39 @@ impl VoxelSums {
 
 /// Rows per parallel work item when streaming a view.
 const ROWS_PER_CHUNK: usize = 100;
+/// Largest pixel stride, whatever the voxel size.
+const MAX_PIXEL_STRIDE: usize = 8;
 
-/// Streams rows `rows` of one view: drops table points, points too high and flying pixels,
-/// transforms the rest to the base frame and sums them into voxels.
+/// The pixel stride for one view: the largest that keeps `samples_per_voxel_edge` samples along
+/// a voxel edge on a surface at the depth where the optical axis meets the table plane. The
+/// spacing of samples on a surface facing the camera is `stride · depth / f`.
+fn pixel_stride(frame: &Frame, plane: &Plane, config: &CloudConfig) -> usize {
+    let normal = Vector3::from(plane.normal);
+    let axis = frame.base_from_camera.rotation * Vector3::z();
+    let origin = frame.base_from_camera.translation.vector;
+    // origin + t · axis on the plane: normal · (origin + t · axis) + offset = 0.
+    let along = normal.dot(&axis);
+    let depth_m = -(normal.dot(&origin) + plane.offset) / along;
+    let focal_px = frame.intrinsics.fx.min(frame.intrinsics.fy);
+    let stride = config.voxel_m * focal_px / (config.samples_per_voxel_edge * depth_m);
+    if stride.is_finite() && depth_m > 0.0 {
+        // Finite and positive: the cast truncates to the whole stride below.
+        (stride as usize).clamp(1, MAX_PIXEL_STRIDE)
+    } else {
+        1
+    }
+}
+
+/// Streams every `stride`-th pixel of every `stride`-th row among rows `rows` of one view: drops
+/// table points, points too high and flying pixels, transforms the rest to the base frame and sums
+/// them into voxels.
 fn voxelize_rows(
     frame: &Frame,
     rays: &Rays,
     plane: &Plane,
     config: &CloudConfig,
     rows: std::ops::Range<usize>,
+    stride: usize,
 ) -> VoxelSums {
     let (w, h) = (frame.depth.width as usize, frame.depth.height as usize);
     let depth = &frame.depth.data;
@@ -411,7 +444,7 @@ fn voxelize_rows(
     // pixels are table and are rejected on this number alone. A missing depth (0 or NaN) gives
     // `d_c` or NaN here and is caught by the validity test of the second pass.
     let mut heights = vec![0.0f32; w];
-    for v in rows.filter(|&v| v > 0 && v + 1 < h) {
+    for v in rows.filter(|&v| v > 0 && v + 1 < h && v % stride == 0) {
         let row = &depth[v * w..(v + 1) * w];
         match rays {
             Rays::Pinhole { xs, ys } => {
@@ -427,7 +460,7 @@ fn voxelize_rows(
                 }
             }
         }
-        for u in 1..w.saturating_sub(1) {
+        for u in (stride..w.saturating_sub(1)).step_by(stride) {
             let height = heights[u];
             if !(height > low && height < high) {
                 continue;
@@ -492,6 +525,10 @@ pub fn fuse_views(frames: &[Frame], config: &CloudConfig) -> Result<FusedCloud, 
 
     let clock = Instant::now();
     let rays: Vec<Rays> = frames.iter().map(|f| Rays::new(&f.intrinsics)).collect();
+    let strides: Vec<usize> = frames
+        .iter()
+        .map(|f| pixel_stride(f, &plane, config))
+        .collect();
     let work: Vec<(usize, usize)> = frames
         .iter()
         .enumerate()
@@ -505,7 +542,7 @@ pub fn fuse_views(frames: &[Frame], config: &CloudConfig) -> Result<FusedCloud, 
         .par_iter()
         .map(|&(i, start)| {
             let end = (start + ROWS_PER_CHUNK).min(frames[i].depth.height as usize);
-            voxelize_rows(&frames[i], &rays[i], &plane, config, start..end)
+            voxelize_rows(&frames[i], &rays[i], &plane, config, start..end, strides[i])
         })
         .collect();
     timings.voxelize_ms = ms(clock);
@@ -653,6 +690,29 @@ mod tests {
         let plane = fit_table_plane(&frames, &CloudConfig::default()).expect("table in view");
         assert!(plane.normal[2] > 0.999);
         assert!((plane.z_at(0.5, 0.1) - 0.02).abs() < 0.0015, "{plane:?}");
+    }
+
+    #[test]
+    fn the_pixel_stride_keeps_samples_on_every_voxel_edge() {
+        let scene = SynthScene::table_with(0.0, vec![]);
+        // The top view, 0.75 m above the table.
+        let mut frame = scene.frames(0.0, 1).remove(0);
+        let plane = fit_table_plane(std::slice::from_ref(&frame), &CloudConfig::default())
+            .expect("table in view");
+        let config = CloudConfig::default();
+        // 486 px wide: a 5 mm voxel spans 2.3 px at 0.75 m, fewer than 3.5 samples.
+        assert_eq!(pixel_stride(&frame, &plane, &config), 1);
+        // 1944 px wide: 9.3 px per voxel edge, stride 2 keeps 4.6 samples.
+        frame.intrinsics = graspgraph_types::Intrinsics::zivid2();
+        assert_eq!(pixel_stride(&frame, &plane, &config), 2);
+        let coarse = CloudConfig {
+            samples_per_voxel_edge: 1.0,
+            ..CloudConfig::default()
+        };
+        assert_eq!(pixel_stride(&frame, &plane, &coarse), MAX_PIXEL_STRIDE);
+        // A camera looking away from the table walks every pixel.
+        frame.base_from_camera = graspgraph_types::Isometry3::translation(0.0, 0.0, 0.75);
+        assert_eq!(pixel_stride(&frame, &plane, &config), 1);
     }
 
     #[test]

@@ -318,17 +318,28 @@ mod tests {
         ];
         let scene = SynthScene::table_with(0.01, objects);
         let frames = scene.frames(0.0003, 5);
-        let config = CloudConfig::default();
-        let fused = fuse_views(&frames, &config).expect("fused");
         let names: Vec<&str> = scene.objects.iter().map(|o| o.name.as_str()).collect();
         let boxes = gt_boxes(&frames, &names);
-        let located = locate(&fused, &frames, &boxes, names.len(), config.voxel_m);
-        for (object, found) in scene.objects.iter().zip(&located) {
-            let found = found
-                .as_ref()
-                .unwrap_or_else(|| panic!("{} not located", object.name));
-            let error = (Point3::from(found.position) - object.centre(scene.table_z)).norm();
-            assert!(error < 0.005, "{}: {:.1} mm off", object.name, error * 1e3);
+        // Every pixel, and every second pixel of every second row (1.2 samples per voxel edge).
+        for samples_per_voxel_edge in [3.5, 1.0] {
+            let config = CloudConfig {
+                samples_per_voxel_edge,
+                ..CloudConfig::default()
+            };
+            let fused = fuse_views(&frames, &config).expect("fused");
+            let located = locate(&fused, &frames, &boxes, names.len(), config.voxel_m);
+            for (object, found) in scene.objects.iter().zip(&located) {
+                let found = found
+                    .as_ref()
+                    .unwrap_or_else(|| panic!("{} not located", object.name));
+                let error = (Point3::from(found.position) - object.centre(scene.table_z)).norm();
+                assert!(
+                    error < 0.005,
+                    "{}: {:.1} mm off at {samples_per_voxel_edge} samples per voxel edge",
+                    object.name,
+                    error * 1e3
+                );
+            }
         }
     }
 
