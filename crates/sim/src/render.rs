@@ -48,11 +48,6 @@ impl Default for RenderOptions {
 struct Target {
     /// Instance id (body index + 1).
     id: u16,
-    /// Index of this target in the list.
-    index: usize,
-    /// Centre of the part in the base frame, and the radius of a sphere around it holding it.
-    centre_in_base: Vector3,
-    radius: f64,
     solid: Solid,
     /// Rotation from the camera frame into the part frame.
     part_from_camera: Matrix3<f64>,
@@ -60,18 +55,12 @@ struct Target {
     origin_in_part: Vector3,
     /// Rotation from the part frame into the base frame (normals for shading).
     base_from_part: Matrix3<f64>,
-    /// Rotation from the base frame into the part frame, for shadow rays.
-    part_from_base_rot: Matrix3<f64>,
-    /// The base frame's origin in the part frame.
-    base_origin_in_part: Vector3,
-    /// Direction towards the light in the part frame.
-    light_in_part: Vector3,
     colour: [f64; 3],
     tag: Option<Tag>,
     /// Projected screen rectangle, inclusive.
     screen: [i64; 4],
-    /// Rectangle of its shadow on the table plane: min x, min y, max x, max y.
-    shadow_rect: [f64; 4],
+    /// Corners of the part's bounding box in the camera frame (for each row's pixel interval).
+    corners_in_camera: [Vector3; 8],
 }
 
 /// What a shadow ray needs of a part, packed apart from [`Target`] so the shadow loop touches
@@ -80,7 +69,7 @@ struct Caster {
     solid: Solid,
     /// Whether the part is convex (a convex part does not shadow itself where it faces the light).
     convex: bool,
-    /// Rectangle of its shadow on the table plane: min x, min y, max x, max y.
+    /// Bounding rectangle of its shadow on the table plane: min x, min y, max x, max y.
     rect: [f64; 4],
     /// Centre in the base frame and the radius of a sphere holding the part.
     centre: Vector3,
@@ -90,6 +79,43 @@ struct Caster {
     base_origin_in_part: Vector3,
     /// Direction towards the light in the part frame.
     light_in_part: Vector3,
+    /// Convex hull, counter-clockwise, of the shadow of the part's bounding box on the table
+    /// plane: it holds the part's shadow.
+    hull: Vec<[f64; 2]>,
+}
+
+impl Caster {
+    /// Whether the ray from `origin` towards the light (`light`, base frame) meets the part.
+    fn blocks(&self, origin: &Vector3, light: &Vector3) -> bool {
+        // Bounding-sphere test before the exact one: is the part's centre near the ray?
+        let to_centre = self.centre - origin;
+        let along = to_centre.dot(light);
+        if along < -self.radius
+            || to_centre.norm_squared() - along * along > self.radius * self.radius
+        {
+            return false;
+        }
+        let o = self.part_from_base_rot * origin + self.base_origin_in_part;
+        intersect(&self.solid, &o, &self.light_in_part, 1e-4).is_some()
+    }
+
+    /// Whether the hull may overlap the axis-aligned rectangle `r` (min x, min y, max x, max y):
+    /// false only when a hull edge or a rectangle side separates them.
+    fn hull_touches(&self, r: &[f64; 4]) -> bool {
+        let c = &self.rect;
+        if r[2] < c[0] || r[0] > c[2] || r[3] < c[1] || r[1] > c[3] {
+            return false;
+        }
+        let n = self.hull.len();
+        (0..n).all(|i| {
+            let (a, b) = (self.hull[i], self.hull[(i + 1) % n]);
+            // Outward normal of a counter-clockwise edge; the rectangle corner furthest inside.
+            let (nx, ny) = (b[1] - a[1], a[0] - b[0]);
+            let x = if nx > 0.0 { r[0] } else { r[2] };
+            let y = if ny > 0.0 { r[1] } else { r[3] };
+            nx * (x - a[0]) + ny * (y - a[1]) <= 0.0
+        })
+    }
 }
 
 struct Tag {
@@ -98,12 +124,30 @@ struct Tag {
 }
 
 struct Hit {
-    t: f64,
     normal: Vector3,
     local: Vector3,
 }
 
+/// The nearest surface seen so far at a pixel of the row being rendered.
+#[derive(Clone, Copy)]
+struct Nearest {
+    t: f64,
+    /// Index of the target, `u32::MAX` for none.
+    target: u32,
+    face: Face,
+}
+
+const NOTHING: Nearest = Nearest {
+    t: f64::INFINITY,
+    target: u32::MAX,
+    face: Face::Sphere,
+};
+
 /// Renders the world as the camera at `base_from_camera` sees it.
+///
+/// Each row is cast part by part: every part visits only the pixels of the row where the plane
+/// through the row's rays cuts its bounding box, keeping the nearest hit per pixel; the pixels
+/// are then shaded. The table's shadows come from a [`ShadowMap`].
 pub fn render(
     world: &World,
     base_from_camera: &Isometry3,
@@ -111,32 +155,19 @@ pub fn render(
     options: &RenderOptions,
 ) -> Frame {
     let light = Vector3::from(LIGHT_DIRECTION).normalize();
-    let table_z = world.table().height_m;
-    let targets = targets(world, base_from_camera, intrinsics, &light, table_z);
-    let grid = ShadowGrid::new(&targets);
+    let table = world.table();
+    let table_z = table.height_m;
+    let (targets, casters) = targets(world, base_from_camera, intrinsics, &light, table_z);
+    let shadows = ShadowMap::new(&casters, &light, table_z);
     let (w, h) = (intrinsics.width as usize, intrinsics.height as usize);
     let mut rgb = vec![0u8; w * h * 3];
     let mut depth = vec![0f32; w * h];
     let mut ids = vec![0u16; w * h];
     let camera = base_from_camera.translation.vector;
     let base_from_camera_rot = base_from_camera.rotation.to_rotation_matrix().into_inner();
-    let table = world.table();
-    let casters: Vec<Caster> = targets
-        .iter()
-        .map(|t| Caster {
-            solid: t.solid,
-            convex: !matches!(t.solid, Solid::Tube { .. }),
-            rect: t.shadow_rect,
-            centre: t.centre_in_base,
-            radius: t.radius,
-            part_from_base_rot: t.part_from_base_rot,
-            base_origin_in_part: t.base_origin_in_part,
-            light_in_part: t.light_in_part,
-        })
-        .collect();
     let scene = Scene {
         casters: &casters,
-        grid: &grid,
+        shadows: &shadows,
         light,
         shadow_slope: [-light.x / light.z, -light.y / light.z],
         table_z,
@@ -146,78 +177,90 @@ pub fn render(
             table.centre_xy[0] + table.size_m[0] / 2.0,
             table.centre_xy[1] + table.size_m[1] / 2.0,
         ],
-        table_colour: table.colour.map(f64::from),
+        table_lit: scale(
+            table.colour.map(f64::from),
+            AMBIENT + (1.0 - AMBIENT) * light.z,
+        ),
+        table_shadowed: scale(table.colour.map(f64::from), AMBIENT),
     };
+    let x0 = (0.5 - intrinsics.cx) / intrinsics.fx;
     rgb.par_chunks_mut(w * 3)
         .zip(depth.par_chunks_mut(w))
         .zip(ids.par_chunks_mut(w))
         .enumerate()
-        .for_each(|(v, ((rgb_row, depth_row), id_row))| {
-            let y = (v as f64 + 0.5 - intrinsics.cy) / intrinsics.fy;
-            let x0 = (0.5 - intrinsics.cx) / intrinsics.fx;
-            // The ray direction of pixel u in each part's frame is `start + u * step`.
-            let row: Vec<(&Target, Vector3, Vector3)> = targets
-                .iter()
-                .filter(|t| t.screen[2] <= v as i64 && v as i64 <= t.screen[3])
-                .map(|t| {
-                    let start = t.part_from_camera * Vector3::new(x0, y, 1.0);
-                    let step = t.part_from_camera.column(0) / intrinsics.fx;
-                    (t, start, step)
-                })
-                .collect();
-            let base_start = base_from_camera_rot * Vector3::new(x0, y, 1.0);
-            let base_step = base_from_camera_rot.column(0) / intrinsics.fx;
-            for u in 0..w {
-                let mut best: Option<(&Target, f64, Face, Vector3)> = None;
-                for (target, start, step) in &row {
-                    if (u as i64) < target.screen[0] || (u as i64) > target.screen[1] {
+        .for_each_init(
+            || vec![NOTHING; w],
+            |nearest, (v, ((rgb_row, depth_row), id_row))| {
+                let y = (v as f64 + 0.5 - intrinsics.cy) / intrinsics.fy;
+                nearest.fill(NOTHING);
+                for (k, target) in targets.iter().enumerate() {
+                    let Some((u0, u1)) = row_interval(target, v as i64, y, intrinsics) else {
                         continue;
-                    }
-                    let d = start + step * u as f64;
-                    if let Some((t, face)) =
-                        intersect(&target.solid, &target.origin_in_part, &d, NEAR_M)
-                        && best.as_ref().is_none_or(|b| t < b.1)
-                    {
-                        best = Some((target, t, face, d));
-                    }
-                }
-                let best = best.map(|(target, t, face, d)| {
-                    let local = target.origin_in_part + d * t;
-                    let hit = Hit {
-                        t,
-                        normal: face_normal(face, &local),
-                        local,
                     };
-                    (target, hit)
-                });
-                let dir_base = base_start + base_step * u as f64;
-                let pixel = v * w + u;
-                let noise = pixel_noise(options.seed, pixel as u64);
-                let (colour, t, id, grazing) = match best {
-                    Some((target, hit)) => {
-                        let normal = target.base_from_part * hit.normal;
-                        let point = camera + dir_base * hit.t;
-                        let base_colour = surface_colour(target, &hit);
-                        let lit = scene.shade(&point, &normal, Some(target.index));
-                        let grazing = normal.dot(&dir_base).abs() / dir_base.norm() < 0.08;
-                        (base_colour * lit, hit.t, target.id, grazing)
+                    // The ray direction of pixel u in the part's frame is `start + u * step`.
+                    let start = target.part_from_camera * Vector3::new(x0, y, 1.0);
+                    let step = target.part_from_camera.column(0) / intrinsics.fx;
+                    for (u, best) in nearest.iter_mut().enumerate().take(u1 + 1).skip(u0) {
+                        let d = start + step * u as f64;
+                        if let Some((t, face)) =
+                            intersect(&target.solid, &target.origin_in_part, &d, NEAR_M)
+                            && t < best.t
+                        {
+                            *best = Nearest {
+                                t,
+                                target: k as u32,
+                                face,
+                            };
+                        }
                     }
-                    None => scene.background(&camera, &dir_base),
-                };
-                let out = &mut rgb_row[u * 3..u * 3 + 3];
-                // `as` saturates: no clamp needed.
-                for c in 0..3 {
-                    out[c] = colour[c] as u8;
                 }
-                id_row[u] = id;
-                let missing = noise.0 < options.missing_fraction || grazing || !t.is_finite();
-                depth_row[u] = if missing {
-                    0.0
-                } else {
-                    (t + noise.1 * options.depth_noise_std_m) as f32
-                };
-            }
-        });
+                let base_start = base_from_camera_rot * Vector3::new(x0, y, 1.0);
+                let base_step = base_from_camera_rot.column(0) / intrinsics.fx;
+                let row_start = v * w;
+                let pixels = nearest
+                    .iter()
+                    .zip(rgb_row.chunks_exact_mut(3))
+                    .zip(id_row.iter_mut())
+                    .zip(depth_row.iter_mut())
+                    .enumerate();
+                for (u, (((best, rgb_out), id_out), depth_out)) in pixels {
+                    let dir_base = base_start + base_step * u as f64;
+                    let (colour, t, id, grazing) = match targets.get(best.target as usize) {
+                        Some(target) => {
+                            let d = target.part_from_camera
+                                * Vector3::new(x0 + u as f64 / intrinsics.fx, y, 1.0);
+                            let local = target.origin_in_part + d * best.t;
+                            let hit = Hit {
+                                normal: face_normal(best.face, &local),
+                                local,
+                            };
+                            let normal = target.base_from_part * hit.normal;
+                            let point = camera + dir_base * best.t;
+                            let base_colour = surface_colour(target, &hit);
+                            let lit = scene.shade(&point, &normal, best.target as usize);
+                            let grazing = normal.dot(&dir_base).abs() / dir_base.norm() < 0.08;
+                            (base_colour * lit, best.t, target.id, grazing)
+                        }
+                        None => {
+                            let (colour, t) = scene.background(&camera, &dir_base);
+                            (colour, t, 0, false)
+                        }
+                    };
+                    // `as` saturates: no clamp needed.
+                    for (out, c) in rgb_out.iter_mut().zip(colour) {
+                        *out = c as u8;
+                    }
+                    *id_out = id;
+                    let noise = pixel_noise(options.seed, (row_start + u) as u64);
+                    let missing = noise.0 < options.missing_fraction || grazing || !t.is_finite();
+                    *depth_out = if missing {
+                        0.0
+                    } else {
+                        (t + noise.1 * options.depth_noise_std_m) as f32
+                    };
+                }
+            },
+        );
     let labels = world
         .bodies()
         .iter()
@@ -240,6 +283,51 @@ pub fn render(
         base_from_camera: *base_from_camera,
         ground_truth: Some(GroundTruthSegmentation { ids, labels }),
     }
+}
+
+/// The pixels `u0..=u1` of the row whose rays have camera-frame directions `(x, y, 1)` where the
+/// rays may meet the target: where the plane through those rays cuts the target's bounding box
+/// (a convex polygon; its rays' `x` range lies between those of its vertices), widened by a
+/// pixel and kept within the target's screen rectangle. `None` when the plane misses the box.
+fn row_interval(
+    target: &Target,
+    v: i64,
+    y: f64,
+    intrinsics: &Intrinsics,
+) -> Option<(usize, usize)> {
+    let s = &target.screen;
+    if v < s[2] || v > s[3] {
+        return None;
+    }
+    let c = &target.corners_in_camera;
+    // Signed distance (up to scale) of each corner from the row's plane Y = y Z.
+    let side = c.map(|p| p.y - y * p.z);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut cut = false;
+    for a in 0..8 {
+        for bit in [1, 2, 4] {
+            let b = a | bit;
+            // Edges from corner a to the corner across one axis; the plane crosses the edge when
+            // its ends lie on different sides (then the difference of sides is not zero).
+            if b == a || (side[a] > 0.0) == (side[b] > 0.0) {
+                continue;
+            }
+            let p = c[a] + (c[b] - c[a]) * (side[a] / (side[a] - side[b]));
+            if p.z < NEAR_M {
+                // The box reaches behind the camera: the whole screen rectangle.
+                return Some((s[0] as usize, s[1] as usize));
+            }
+            cut = true;
+            lo = lo.min(p.x / p.z);
+            hi = hi.max(p.x / p.z);
+        }
+    }
+    if !cut {
+        return None;
+    }
+    let u0 = ((lo * intrinsics.fx + intrinsics.cx - 0.5).floor() as i64 - 1).max(s[0]);
+    let u1 = ((hi * intrinsics.fx + intrinsics.cx - 0.5).ceil() as i64 + 1).min(s[1]);
+    (u0 <= u1).then_some((u0 as usize, u1 as usize))
 }
 
 /// Camera pose at `position` looking at `look_at`. The image's up direction is world up, or,
@@ -268,35 +356,58 @@ pub fn look_at(position: [f64; 3], look_at: [f64; 3]) -> Isometry3 {
 
 struct Scene<'a> {
     casters: &'a [Caster],
-    grid: &'a ShadowGrid,
+    shadows: &'a ShadowMap,
     light: Vector3,
     /// Horizontal shift per metre of height of a shadow on the table plane (−light.xy / light.z).
     shadow_slope: [f64; 2],
     table_z: f64,
     table_rect: [f64; 4],
-    table_colour: [f64; 3],
+    /// The table's colour where it is lit and where it is in shadow.
+    table_lit: [f64; 3],
+    table_shadowed: [f64; 3],
 }
 
+/// Share of the light that reaches shadowed surfaces (and those facing away from the light).
+const AMBIENT: f64 = 0.35;
+
 impl Scene<'_> {
-    /// Light reaching a point with the given normal: ambient plus direct light when unshadowed.
-    /// `own` is the index of the part the point lies on.
-    fn shade(&self, point: &Vector3, normal: &Vector3, own: Option<usize>) -> f64 {
+    /// Light reaching a point on part `own` with the given normal: ambient, plus direct light
+    /// when unshadowed.
+    fn shade(&self, point: &Vector3, normal: &Vector3, own: usize) -> f64 {
         let lambert = normal.dot(&self.light).max(0.0);
         if lambert <= 0.0 {
-            return 0.35;
+            return AMBIENT;
         }
-        let shadowed = self.in_shadow(point, own);
-        0.35 + if shadowed { 0.0 } else { 0.65 * lambert }
-    }
-
-    /// Whether the light is blocked on its way to `point`. `own` is the part the point lies on:
-    /// a convex part does not shadow itself where it faces the light.
-    fn in_shadow(&self, point: &Vector3, own: Option<usize>) -> bool {
         let height = point.z - self.table_z;
         let sx = point.x + self.shadow_slope[0] * height;
         let sy = point.y + self.shadow_slope[1] * height;
+        let shadowed = self
+            .shadows
+            .block(sx, sy)
+            .is_some_and(|block| self.blocked(block, point, [sx, sy], Some(own)));
+        AMBIENT
+            + if shadowed {
+                0.0
+            } else {
+                (1.0 - AMBIENT) * lambert
+            }
+    }
+
+    /// Whether the light is blocked on its way to `point`, whose shadow on the table plane is
+    /// `shadow_xy`, in `block`, by one of the block's candidates. `own` is the part the point
+    /// lies on (`None` for the table): a convex part does not shadow itself where it faces the
+    /// light.
+    #[inline(never)]
+    fn blocked(
+        &self,
+        block: usize,
+        point: &Vector3,
+        shadow_xy: [f64; 2],
+        own: Option<usize>,
+    ) -> bool {
+        let [sx, sy] = shadow_xy;
         let origin = point + self.light * 1e-4;
-        self.grid.candidates(sx, sy).iter().any(|&k| {
+        self.shadows.candidates(block).iter().any(|&k| {
             let k = usize::from(k);
             let c = &self.casters[k];
             if own == Some(k) && c.convex {
@@ -306,36 +417,38 @@ impl Scene<'_> {
             if sx < r[0] || sx > r[2] || sy < r[1] || sy > r[3] {
                 return false;
             }
-            // Bounding-sphere test before the exact one: is the part's centre near the ray?
-            let to_centre = c.centre - origin;
-            let along = to_centre.dot(&self.light);
-            if along < -c.radius || to_centre.norm_squared() - along * along > c.radius * c.radius {
-                return false;
-            }
-            let o = c.part_from_base_rot * origin + c.base_origin_in_part;
-            intersect(&c.solid, &o, &c.light_in_part, 1e-4).is_some()
+            c.blocks(&origin, &self.light)
         })
     }
 
     /// Colour and depth of a ray that meets no body: the table top, the floor or the far wall.
     /// Depth equals the ray parameter because camera-frame directions have z = 1.
-    fn background(&self, camera: &Vector3, dir: &Vector3) -> ([f64; 3], f64, u16, bool) {
+    #[inline]
+    fn background(&self, camera: &Vector3, dir: &Vector3) -> ([f64; 3], f64) {
         if dir.z < -1e-9 {
             let t_table = (self.table_z - camera.z) / dir.z;
-            let p = camera + dir * t_table;
+            let (x, y) = (camera.x + dir.x * t_table, camera.y + dir.y * t_table);
             let r = &self.table_rect;
-            let on_table = p.x >= r[0] && p.x <= r[2] && p.y >= r[1] && p.y <= r[3];
+            let on_table = x >= r[0] && x <= r[2] && y >= r[1] && y <= r[3];
             if on_table && t_table > 0.0 {
-                let lit = self.shade(&p, &Vector3::z(), None);
-                let depth = t_table;
-                return (scale(self.table_colour, lit), depth, 0, false);
+                // The table faces up: its shadow point is itself.
+                let shadowed = self.shadows.block(x, y).is_some_and(|block| {
+                    self.shadows.full[block]
+                        || self.blocked(block, &Vector3::new(x, y, self.table_z), [x, y], None)
+                });
+                let colour = if shadowed {
+                    self.table_shadowed
+                } else {
+                    self.table_lit
+                };
+                return (colour, t_table);
             }
             let t_floor = (self.table_z - FLOOR_DROP_M - camera.z) / dir.z;
             if t_floor > 0.0 {
-                return ([14.0, 14.0, 16.0], t_floor, 0, false);
+                return ([14.0, 14.0, 16.0], t_floor);
             }
         }
-        ([60.0, 64.0, 70.0], f64::INFINITY, 0, false)
+        ([60.0, 64.0, 70.0], f64::INFINITY)
     }
 }
 
@@ -391,15 +504,17 @@ fn pixel_noise(seed: u64, pixel: u64) -> (f64, f64) {
     (a, (b + c - 1.0) * 6f64.sqrt())
 }
 
+/// The parts to cast primary rays at, and the same parts as shadow casters (index for index).
 fn targets(
     world: &World,
     base_from_camera: &Isometry3,
     intrinsics: &Intrinsics,
     light: &Vector3,
     table_z: f64,
-) -> Vec<Target> {
+) -> (Vec<Target>, Vec<Caster>) {
     let camera_from_base = base_from_camera.inverse();
-    let mut out = Vec::new();
+    let mut targets = Vec::new();
+    let mut casters = Vec::new();
     for (i, (body, pose)) in world.placed_bodies().enumerate() {
         let parts = body.shape.parts();
         let top_part = parts
@@ -417,16 +532,13 @@ fn targets(
             let part_from_base = base_from_part.inverse();
             let part_from_camera = camera_from_part.inverse();
             let half = part.solid_half_extents();
-            let corners: Vec<Point3> = (0..8)
-                .map(|c| {
-                    let s = |bit: usize| if c >> bit & 1 == 1 { 1.0 } else { -1.0 };
-                    Point3::new(s(0) * half.x, s(1) * half.y, s(2) * half.z)
-                })
-                .collect();
+            let corners: [Point3; 8] = std::array::from_fn(|c| {
+                let s = |bit: usize| if c >> bit & 1 == 1 { 1.0 } else { -1.0 };
+                Point3::new(s(0) * half.x, s(1) * half.y, s(2) * half.z)
+            });
             // Parts off screen still cast shadows into view: they keep an empty rectangle.
             let screen =
                 screen_rect(&camera_from_part, &corners, intrinsics).unwrap_or([1, 0, 1, 0]);
-            let shadow_rect = shadow_rect(&base_from_part, &corners, light, table_z);
             let tag = match (body.apriltag, top_part == Some(k)) {
                 (Some(tag), true) => tag36h11::pattern(tag.id).map(|cells| Tag {
                     cells,
@@ -434,26 +546,32 @@ fn targets(
                 }),
                 _ => None,
             };
-            out.push(Target {
+            targets.push(Target {
                 id: (i + 1) as u16,
-                index: out.len(),
-                centre_in_base: base_from_part.translation.vector,
-                radius: half.norm(),
                 solid: part.solid,
                 part_from_camera: part_from_camera.rotation.to_rotation_matrix().into_inner(),
                 origin_in_part: part_from_camera.translation.vector,
                 base_from_part: base_from_part.rotation.to_rotation_matrix().into_inner(),
-                part_from_base_rot: part_from_base.rotation.to_rotation_matrix().into_inner(),
-                base_origin_in_part: part_from_base.translation.vector,
-                light_in_part: part_from_base.rotation * light,
                 colour: body.colour.map(f64::from),
                 tag,
                 screen,
-                shadow_rect,
+                corners_in_camera: corners.map(|c| (camera_from_part * c).coords),
+            });
+            let hull = shadow_hull(&corners.map(|c| base_from_part * c), light, table_z);
+            casters.push(Caster {
+                solid: part.solid,
+                convex: !matches!(part.solid, Solid::Tube { .. }),
+                rect: bounds(&hull),
+                centre: base_from_part.translation.vector,
+                radius: half.norm(),
+                part_from_base_rot: part_from_base.rotation.to_rotation_matrix().into_inner(),
+                base_origin_in_part: part_from_base.translation.vector,
+                light_in_part: part_from_base.rotation * light,
+                hull,
             });
         }
     }
-    out
+    (targets, casters)
 }
 
 /// The screen rectangle covering a part, `None` when it is wholly behind the camera or off
@@ -483,109 +601,185 @@ fn screen_rect(
     (r[0] <= r[1] && r[2] <= r[3]).then_some(r)
 }
 
-fn shadow_rect(
-    base_from_part: &Isometry3,
-    corners: &[Point3],
-    light: &Vector3,
-    table_z: f64,
-) -> [f64; 4] {
-    let mut r = [
-        f64::INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::NEG_INFINITY,
-    ];
-    for c in corners {
-        let p = base_from_part * c;
-        let x = p.x - light.x / light.z * (p.z - table_z);
-        let y = p.y - light.y / light.z * (p.z - table_z);
-        // The part itself also covers its footprint (points below it on the plane).
-        for (px, py) in [(x, y), (p.x, p.y)] {
-            r[0] = r[0].min(px);
-            r[1] = r[1].min(py);
-            r[2] = r[2].max(px);
-            r[3] = r[3].max(py);
+/// Convex hull, counter-clockwise, of the shadows on the table plane of points in the base frame
+/// (Andrew's monotone chain: eight points do not call for a geometry library).
+fn shadow_hull(points: &[Point3; 8], light: &Vector3, table_z: f64) -> Vec<[f64; 2]> {
+    let mut p: Vec<[f64; 2]> = points
+        .iter()
+        .map(|p| {
+            let drop = (p.z - table_z) / light.z;
+            [p.x - light.x * drop, p.y - light.y * drop]
+        })
+        .collect();
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    p.dedup();
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
+    // Lower chain left to right, then upper chain right to left.
+    for chain in [p.clone(), p.iter().rev().copied().collect()] {
+        let floor = hull.len();
+        for q in chain {
+            while hull.len() >= floor + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(q);
         }
+        hull.pop();
     }
-    r
+    if hull.len() < 3 {
+        // Degenerate (a part seen edge-on by the light): the points' bounding box holds them.
+        let r = bounds(&p);
+        return vec![[r[0], r[1]], [r[2], r[1]], [r[2], r[3]], [r[0], r[3]]];
+    }
+    hull
 }
 
-/// A uniform grid over the table plane listing the parts whose shadow may cover each cell.
-struct ShadowGrid {
+/// Bounding rectangle of points: min x, min y, max x, max y.
+fn bounds(points: &[[f64; 2]]) -> [f64; 4] {
+    points.iter().fold(
+        [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ],
+        |r, p| {
+            [
+                r[0].min(p[0]),
+                r[1].min(p[1]),
+                r[2].max(p[0]),
+                r[3].max(p[1]),
+            ]
+        },
+    )
+}
+
+/// Square blocks over the table plane, each listing the parts whose shadow may touch it (their
+/// shadow hull overlaps the block) and saying whether one of them shadows all of the block's
+/// table surface: then a table point there needs no ray test. A part shadows a block wholly
+/// when it is convex and the rays from the block's four corners meet it (the table points whose
+/// rays meet a convex part form a convex region: its shadow).
+struct ShadowMap {
     origin: [f64; 2],
-    /// Cells per metre.
-    per_cell: f64,
+    /// Blocks per metre.
+    per_block: f64,
     size: [usize; 2],
-    /// Cell `c` lists `items[starts[c]..starts[c + 1]]` (one flat array: fewer cache misses
-    /// than a vector per cell).
+    /// Block `b` lists `items[starts[b]..starts[b + 1]]` (one flat array: fewer cache misses
+    /// than a vector per block).
     starts: Vec<u32>,
     items: Vec<u16>,
+    /// Whether a table point in block `b` is in shadow for sure.
+    full: Vec<bool>,
 }
 
-impl ShadowGrid {
-    const CELL_M: f64 = 0.02;
+impl ShadowMap {
+    /// Side of a block, metres: small enough that few blocks straddle a shadow's edge, large
+    /// enough that classifying them costs little next to the pixels.
+    const BLOCK_M: f64 = 0.008;
+    /// Most blocks along a side (far-flung shadows make the blocks larger instead).
+    const MAX_BLOCKS: usize = 1024;
 
-    fn new(targets: &[Target]) -> Self {
-        let mut lo = [f64::INFINITY; 2];
-        let mut hi = [f64::NEG_INFINITY; 2];
-        for t in targets {
-            lo = [lo[0].min(t.shadow_rect[0]), lo[1].min(t.shadow_rect[1])];
-            hi = [hi[0].max(t.shadow_rect[2]), hi[1].max(t.shadow_rect[3])];
-        }
-        if targets.is_empty() {
+    fn new(casters: &[Caster], light: &Vector3, table_z: f64) -> Self {
+        let all = casters.iter().fold(
+            [
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ],
+            |r, c| {
+                [
+                    r[0].min(c.rect[0]),
+                    r[1].min(c.rect[1]),
+                    r[2].max(c.rect[2]),
+                    r[3].max(c.rect[3]),
+                ]
+            },
+        );
+        if !all.iter().all(|x| x.is_finite()) {
+            // No casters.
             return Self {
                 origin: [0.0; 2],
-                per_cell: 1.0 / Self::CELL_M,
+                per_block: 1.0 / Self::BLOCK_M,
                 size: [0, 0],
                 starts: vec![0],
                 items: Vec::new(),
+                full: Vec::new(),
             };
         }
-        let nx = (((hi[0] - lo[0]) / Self::CELL_M).ceil() as usize + 1).min(512);
-        let ny = (((hi[1] - lo[1]) / Self::CELL_M).ceil() as usize + 1).min(512);
-        let cell_m = ((hi[0] - lo[0]) / nx as f64)
-            .max((hi[1] - lo[1]) / ny as f64)
-            .max(Self::CELL_M);
-        let mut cells = vec![Vec::new(); nx * ny];
-        for (k, t) in targets.iter().enumerate() {
-            let cx0 = ((t.shadow_rect[0] - lo[0]) / cell_m) as usize;
-            let cy0 = ((t.shadow_rect[1] - lo[1]) / cell_m) as usize;
-            let cx1 = (((t.shadow_rect[2] - lo[0]) / cell_m) as usize).min(nx - 1);
-            let cy1 = (((t.shadow_rect[3] - lo[1]) / cell_m) as usize).min(ny - 1);
-            for cy in cy0..=cy1 {
-                for cx in cx0..=cx1 {
-                    cells[cy * nx + cx].push(k as u16);
+        let span = [all[2] - all[0], all[3] - all[1]];
+        let block_m = (span[0].max(span[1]) / Self::MAX_BLOCKS as f64).max(Self::BLOCK_M);
+        let nx = (span[0] / block_m) as usize + 1;
+        let ny = (span[1] / block_m) as usize + 1;
+        let origin = [all[0], all[1]];
+        let block_rect = |bx: usize, by: usize| {
+            let x = origin[0] + bx as f64 * block_m;
+            let y = origin[1] + by as f64 * block_m;
+            [x, y, x + block_m, y + block_m]
+        };
+        let mut lists = vec![Vec::new(); nx * ny];
+        for (k, c) in casters.iter().enumerate() {
+            let bx0 = ((c.rect[0] - origin[0]) / block_m) as usize;
+            let by0 = ((c.rect[1] - origin[1]) / block_m) as usize;
+            let bx1 = (((c.rect[2] - origin[0]) / block_m) as usize).min(nx - 1);
+            let by1 = (((c.rect[3] - origin[1]) / block_m) as usize).min(ny - 1);
+            for by in by0..=by1 {
+                for bx in bx0..=bx1 {
+                    if c.hull_touches(&block_rect(bx, by)) {
+                        lists[by * nx + bx].push(k as u16);
+                    }
                 }
             }
         }
-        let mut starts = Vec::with_capacity(cells.len() + 1);
+        let full = lists
+            .par_iter()
+            .enumerate()
+            .map(|(b, list)| {
+                let r = block_rect(b % nx, b / nx);
+                let corners = [[r[0], r[1]], [r[2], r[1]], [r[0], r[3]], [r[2], r[3]]]
+                    .map(|[x, y]| Vector3::new(x, y, table_z) + light * 1e-4);
+                list.iter().any(|&k| {
+                    let c = &casters[usize::from(k)];
+                    c.convex && corners.iter().all(|o| c.blocks(o, light))
+                })
+            })
+            .collect();
+        let mut starts = Vec::with_capacity(lists.len() + 1);
         let mut items = Vec::new();
-        for cell in cells {
+        for list in lists {
             starts.push(items.len() as u32);
-            items.extend(cell);
+            items.extend(list);
         }
         starts.push(items.len() as u32);
         Self {
-            origin: lo,
-            per_cell: 1.0 / cell_m,
+            origin,
+            per_block: 1.0 / block_m,
             size: [nx, ny],
             starts,
             items,
+            full,
         }
     }
 
-    fn candidates(&self, x: f64, y: f64) -> &[u16] {
-        let fx = (x - self.origin[0]) * self.per_cell;
-        let fy = (y - self.origin[1]) * self.per_cell;
-        if fx < 0.0 || fy < 0.0 {
-            return &[];
+    /// The block holding the table-plane point (x, y), `None` where no part's shadow may fall.
+    #[inline]
+    fn block(&self, x: f64, y: f64) -> Option<usize> {
+        let fx = (x - self.origin[0]) * self.per_block;
+        let fy = (y - self.origin[1]) * self.per_block;
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.size[0] as f64 && fy < self.size[1] as f64) {
+            return None;
         }
-        let (cx, cy) = (fx as usize, fy as usize);
-        if cx >= self.size[0] || cy >= self.size[1] {
-            return &[];
-        }
-        let c = cy * self.size[0] + cx;
-        &self.items[self.starts[c] as usize..self.starts[c + 1] as usize]
+        let b = fy as usize * self.size[0] + fx as usize;
+        (self.starts[b] != self.starts[b + 1]).then_some(b)
+    }
+
+    /// The parts whose shadow may touch the block.
+    fn candidates(&self, block: usize) -> &[u16] {
+        &self.items[self.starts[block] as usize..self.starts[block + 1] as usize]
     }
 }
 
