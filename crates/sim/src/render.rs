@@ -86,6 +86,7 @@ struct Caster {
 
 impl Caster {
     /// Whether the ray from `origin` towards the light (`light`, base frame) meets the part.
+    #[inline(never)]
     fn blocks(&self, origin: &Vector3, light: &Vector3) -> bool {
         // Bounding-sphere test before the exact one: is the part's centre near the ray?
         let to_centre = self.centre - origin;
@@ -177,11 +178,11 @@ pub fn render(
             table.centre_xy[0] + table.size_m[0] / 2.0,
             table.centre_xy[1] + table.size_m[1] / 2.0,
         ],
-        table_lit: scale(
+        table_lit: to_rgb(scale(
             table.colour.map(f64::from),
             AMBIENT + (1.0 - AMBIENT) * light.z,
-        ),
-        table_shadowed: scale(table.colour.map(f64::from), AMBIENT),
+        )),
+        table_shadowed: to_rgb(scale(table.colour.map(f64::from), AMBIENT)),
     };
     let x0 = (0.5 - intrinsics.cx) / intrinsics.fx;
     rgb.par_chunks_mut(w * 3)
@@ -200,18 +201,18 @@ pub fn render(
                     // The ray direction of pixel u in the part's frame is `start + u * step`.
                     let start = target.part_from_camera * Vector3::new(x0, y, 1.0);
                     let step = target.part_from_camera.column(0) / intrinsics.fx;
-                    for (u, best) in nearest.iter_mut().enumerate().take(u1 + 1).skip(u0) {
-                        let d = start + step * u as f64;
-                        if let Some((t, face)) =
-                            intersect(&target.solid, &target.origin_in_part, &d, NEAR_M)
-                            && t < best.t
-                        {
-                            *best = Nearest {
-                                t,
-                                target: k as u32,
-                                face,
-                            };
-                        }
+                    let row = Span {
+                        pixels: &mut nearest[u0..=u1],
+                        u0,
+                        start,
+                        step,
+                        target: k as u32,
+                    };
+                    let o = &target.origin_in_part;
+                    // One loop per kind of solid, so that the loop holds no dispatch.
+                    match target.solid {
+                        Solid::Box(h) => row.cast(|d| intersect_box(&h, o, d, NEAR_M)),
+                        solid => row.cast(|d| intersect(&solid, o, d, NEAR_M)),
                     }
                 }
                 let base_start = base_from_camera_rot * Vector3::new(x0, y, 1.0);
@@ -234,22 +235,24 @@ pub fn render(
                                 normal: face_normal(best.face, &local),
                                 local,
                             };
-                            let normal = target.base_from_part * hit.normal;
+                            let normal = match best.face {
+                                // Flat faces: a column of the rotation.
+                                Face::Box(axis, sign) => target.base_from_part.column(axis) * sign,
+                                Face::Cap(sign) => target.base_from_part.column(2) * sign,
+                                _ => target.base_from_part * hit.normal,
+                            };
                             let point = camera + dir_base * best.t;
                             let base_colour = surface_colour(target, &hit);
                             let lit = scene.shade(&point, &normal, best.target as usize);
                             let grazing = normal.dot(&dir_base).abs() / dir_base.norm() < 0.08;
-                            (base_colour * lit, best.t, target.id, grazing)
+                            (to_rgb(base_colour * lit), best.t, target.id, grazing)
                         }
                         None => {
                             let (colour, t) = scene.background(&camera, &dir_base);
                             (colour, t, 0, false)
                         }
                     };
-                    // `as` saturates: no clamp needed.
-                    for (out, c) in rgb_out.iter_mut().zip(colour) {
-                        *out = c as u8;
-                    }
+                    rgb_out.copy_from_slice(&colour);
                     *id_out = id;
                     let noise = pixel_noise(options.seed, (row_start + u) as u64);
                     let missing = noise.0 < options.missing_fraction || grazing || !t.is_finite();
@@ -282,6 +285,37 @@ pub fn render(
         intrinsics: *intrinsics,
         base_from_camera: *base_from_camera,
         ground_truth: Some(GroundTruthSegmentation { ids, labels }),
+    }
+}
+
+/// The pixels of a row that one target may cover, with the target's rays.
+struct Span<'a> {
+    /// The nearest hits so far of pixels `u0..`.
+    pixels: &'a mut [Nearest],
+    u0: usize,
+    /// The ray direction of pixel `u` in the part's frame is `start + u * step`.
+    start: Vector3,
+    step: Vector3,
+    target: u32,
+}
+
+impl Span<'_> {
+    /// Keeps the target's hits (from `hit`, a ray direction's parameter and face) nearer than
+    /// those so far.
+    #[inline]
+    fn cast(self, hit: impl Fn(&Vector3) -> Option<(f64, Face)>) {
+        for (u, best) in (self.u0..).zip(self.pixels.iter_mut()) {
+            let d = self.start + self.step * u as f64;
+            if let Some((t, face)) = hit(&d)
+                && t < best.t
+            {
+                *best = Nearest {
+                    t,
+                    target: self.target,
+                    face,
+                };
+            }
+        }
     }
 }
 
@@ -363,8 +397,8 @@ struct Scene<'a> {
     table_z: f64,
     table_rect: [f64; 4],
     /// The table's colour where it is lit and where it is in shadow.
-    table_lit: [f64; 3],
-    table_shadowed: [f64; 3],
+    table_lit: [u8; 3],
+    table_shadowed: [u8; 3],
 }
 
 /// Share of the light that reaches shadowed surfaces (and those facing away from the light).
@@ -397,10 +431,10 @@ impl Scene<'_> {
     /// `shadow_xy`, in `block`, by one of the block's candidates. `own` is the part the point
     /// lies on (`None` for the table): a convex part does not shadow itself where it faces the
     /// light.
-    #[inline(never)]
+    #[inline]
     fn blocked(
         &self,
-        block: usize,
+        block: Block,
         point: &Vector3,
         shadow_xy: [f64; 2],
         own: Option<usize>,
@@ -424,7 +458,7 @@ impl Scene<'_> {
     /// Colour and depth of a ray that meets no body: the table top, the floor or the far wall.
     /// Depth equals the ray parameter because camera-frame directions have z = 1.
     #[inline]
-    fn background(&self, camera: &Vector3, dir: &Vector3) -> ([f64; 3], f64) {
+    fn background(&self, camera: &Vector3, dir: &Vector3) -> ([u8; 3], f64) {
         if dir.z < -1e-9 {
             let t_table = (self.table_z - camera.z) / dir.z;
             let (x, y) = (camera.x + dir.x * t_table, camera.y + dir.y * t_table);
@@ -433,7 +467,7 @@ impl Scene<'_> {
             if on_table && t_table > 0.0 {
                 // The table faces up: its shadow point is itself.
                 let shadowed = self.shadows.block(x, y).is_some_and(|block| {
-                    self.shadows.full[block]
+                    block.full
                         || self.blocked(block, &Vector3::new(x, y, self.table_z), [x, y], None)
                 });
                 let colour = if shadowed {
@@ -445,11 +479,16 @@ impl Scene<'_> {
             }
             let t_floor = (self.table_z - FLOOR_DROP_M - camera.z) / dir.z;
             if t_floor > 0.0 {
-                return ([14.0, 14.0, 16.0], t_floor);
+                return ([14, 14, 16], t_floor);
             }
         }
-        ([60.0, 64.0, 70.0], f64::INFINITY)
+        ([60, 64, 70], f64::INFINITY)
     }
+}
+
+/// An sRGB colour as bytes; `as` saturates, so no clamp is needed.
+fn to_rgb(c: [f64; 3]) -> [u8; 3] {
+    c.map(|c| c as u8)
 }
 
 fn scale(c: [f64; 3], k: f64) -> [f64; 3] {
@@ -497,9 +536,10 @@ fn pixel_noise(seed: u64, pixel: u64) -> (f64, f64) {
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^= z >> 31;
     const UNIT: f64 = 1.0 / (1u64 << 21) as f64;
-    let a = (z >> 43) as f64 * UNIT;
-    let b = ((z >> 22) & 0x1F_FFFF) as f64 * UNIT;
-    let c = (z & 0x1F_FFFF) as f64 * UNIT;
+    // Through i64: x86 converts signed integers to floats in one instruction, unsigned ones not.
+    let a = (z >> 43) as i64 as f64 * UNIT;
+    let b = ((z >> 22) & 0x1F_FFFF) as i64 as f64 * UNIT;
+    let c = (z & 0x1F_FFFF) as i64 as f64 * UNIT;
     // b + c − 1 has variance 1/6.
     (a, (b + c - 1.0) * 6f64.sqrt())
 }
@@ -667,13 +707,22 @@ struct ShadowMap {
     origin: [f64; 2],
     /// Blocks per metre.
     per_block: f64,
+    /// Blocks along x and y, and the same as floats (for the range test of a lookup).
     size: [usize; 2],
-    /// Block `b` lists `items[starts[b]..starts[b + 1]]` (one flat array: fewer cache misses
-    /// than a vector per block).
-    starts: Vec<u32>,
+    size_f64: [f64; 2],
+    blocks: Vec<Block>,
+    /// The blocks' candidate lists end to end (one flat array: fewer cache misses than a
+    /// vector per block).
     items: Vec<u16>,
-    /// Whether a table point in block `b` is in shadow for sure.
-    full: Vec<bool>,
+}
+
+/// One block of a [`ShadowMap`]: its candidates are `items[start..start + len]`.
+#[derive(Debug, Clone, Copy)]
+struct Block {
+    start: u32,
+    len: u32,
+    /// Whether a table point in the block is in shadow for sure.
+    full: bool,
 }
 
 impl ShadowMap {
@@ -706,9 +755,9 @@ impl ShadowMap {
                 origin: [0.0; 2],
                 per_block: 1.0 / Self::BLOCK_M,
                 size: [0, 0],
-                starts: vec![0],
+                size_f64: [0.0; 2],
+                blocks: Vec::new(),
                 items: Vec::new(),
-                full: Vec::new(),
             };
         }
         let span = [all[2] - all[0], all[3] - all[1]];
@@ -735,7 +784,7 @@ impl ShadowMap {
                 }
             }
         }
-        let full = lists
+        let full: Vec<bool> = lists
             .par_iter()
             .enumerate()
             .map(|(b, list)| {
@@ -748,38 +797,43 @@ impl ShadowMap {
                 })
             })
             .collect();
-        let mut starts = Vec::with_capacity(lists.len() + 1);
+        let mut blocks = Vec::with_capacity(lists.len());
         let mut items = Vec::new();
-        for list in lists {
-            starts.push(items.len() as u32);
+        for (list, full) in lists.into_iter().zip(full) {
+            blocks.push(Block {
+                start: items.len() as u32,
+                len: list.len() as u32,
+                full,
+            });
             items.extend(list);
         }
-        starts.push(items.len() as u32);
         Self {
             origin,
             per_block: 1.0 / block_m,
             size: [nx, ny],
-            starts,
+            size_f64: [nx as f64, ny as f64],
+            blocks,
             items,
-            full,
         }
     }
 
     /// The block holding the table-plane point (x, y), `None` where no part's shadow may fall.
     #[inline]
-    fn block(&self, x: f64, y: f64) -> Option<usize> {
+    fn block(&self, x: f64, y: f64) -> Option<Block> {
         let fx = (x - self.origin[0]) * self.per_block;
         let fy = (y - self.origin[1]) * self.per_block;
-        if !(fx >= 0.0 && fy >= 0.0 && fx < self.size[0] as f64 && fy < self.size[1] as f64) {
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.size_f64[0] && fy < self.size_f64[1]) {
             return None;
         }
-        let b = fy as usize * self.size[0] + fx as usize;
-        (self.starts[b] != self.starts[b + 1]).then_some(b)
+        // In range: the casts truncate without saturating (cheaper than casts to usize).
+        let block = self.blocks[fy as u32 as usize * self.size[0] + fx as u32 as usize];
+        (block.len > 0).then_some(block)
     }
 
     /// The parts whose shadow may touch the block.
-    fn candidates(&self, block: usize) -> &[u16] {
-        &self.items[self.starts[block] as usize..self.starts[block + 1] as usize]
+    fn candidates(&self, block: Block) -> &[u16] {
+        let start = block.start as usize;
+        &self.items[start..start + block.len as usize]
     }
 }
 
@@ -831,36 +885,7 @@ fn intersect(solid: &Solid, o: &Vector3, d: &Vector3, t_min: f64) -> Option<(f64
                 .find(|&t| t > t_min)?;
             Some((t, Face::Sphere))
         }
-        Solid::Box(h) => {
-            let mut t0 = t_min;
-            let mut t1 = f64::INFINITY;
-            let mut axis = 3;
-            for k in 0..3 {
-                if d[k].abs() < 1e-12 {
-                    if o[k].abs() > h[k] {
-                        return None;
-                    }
-                    continue;
-                }
-                let inv = 1.0 / d[k];
-                let (mut a, mut b) = ((-h[k] - o[k]) * inv, (h[k] - o[k]) * inv);
-                if a > b {
-                    std::mem::swap(&mut a, &mut b);
-                }
-                if a > t0 {
-                    t0 = a;
-                    axis = k;
-                }
-                t1 = t1.min(b);
-                if t0 > t1 {
-                    return None;
-                }
-            }
-            if axis == 3 {
-                return None; // the ray starts inside the box
-            }
-            Some((t0, Face::Box(axis, if d[axis] > 0.0 { -1.0 } else { 1.0 })))
-        }
+        Solid::Box(h) => intersect_box(&h, o, d, t_min),
         Solid::Cylinder {
             radius,
             half_height,
@@ -884,6 +909,37 @@ fn intersect(solid: &Solid, o: &Vector3, d: &Vector3, t_min: f64) -> Option<(f64
             best
         }
     }
+}
+
+/// Nearest intersection beyond `t_min` of the ray `o + t d` with the box of half extents `h`
+/// (slabs: the ray is inside the box between the last entry and the first exit).
+#[inline]
+fn intersect_box(h: &Vector3, o: &Vector3, d: &Vector3, t_min: f64) -> Option<(f64, Face)> {
+    let mut t0 = t_min;
+    let mut t1 = f64::INFINITY;
+    let mut axis = 3;
+    for k in 0..3 {
+        if d[k].abs() < 1e-12 {
+            if o[k].abs() > h[k] {
+                return None;
+            }
+            continue;
+        }
+        let inv = 1.0 / d[k];
+        let (a, b) = ((-h[k] - o[k]) * inv, (h[k] - o[k]) * inv);
+        let (entry, exit) = if a > b { (b, a) } else { (a, b) };
+        if entry > t0 {
+            t0 = entry;
+            axis = k;
+        }
+        if exit < t1 {
+            t1 = exit;
+        }
+    }
+    if axis == 3 || t0 > t1 {
+        return None; // the ray misses the box, or starts inside it
+    }
+    Some((t0, Face::Box(axis, if d[axis] > 0.0 { -1.0 } else { 1.0 })))
 }
 
 /// Hit of the lateral surface of a z-cylinder: the entering root for the outside (`outside`),
