@@ -382,6 +382,24 @@ impl VoxelSums {
     }
 }
 
+/// The 13 of a voxel's 26 neighbours that come after it in (x, y, z) order: every neighbouring
+/// pair holds one of these offsets from its first voxel to its second.
+const FORWARD_NEIGHBOURS: [(i64, i64, i64); 13] = [
+    (0, 0, 1),
+    (0, 1, -1),
+    (0, 1, 0),
+    (0, 1, 1),
+    (1, -1, -1),
+    (1, -1, 0),
+    (1, -1, 1),
+    (1, 0, -1),
+    (1, 0, 0),
+    (1, 0, 1),
+    (1, 1, -1),
+    (1, 1, 0),
+    (1, 1, 1),
+];
+
 /// Rows per parallel work item when streaming a view.
 const ROWS_PER_CHUNK: usize = 100;
 /// Largest pixel stride, whatever the voxel size.
@@ -438,8 +456,10 @@ fn voxelize_rows(
     let jump = config.max_depth_jump_m;
     let valid = |d: f32| d.is_finite() && d > 0.0;
     let mut sums = VoxelSums::default();
-    let mut last_key = u64::MAX;
-    let mut last_slot = 0usize;
+    // The two voxels last summed into: a row crosses from one voxel into the next, and depth
+    // noise on a surface near a voxel face flips points between the two, so most points land in
+    // one of them and skip the hash lookup.
+    let mut recent = [(u64::MAX, 0usize); 2];
     // Heights above the plane of one row, computed in a branch-free (vectorisable) pass: most
     // pixels are table and are rejected on this number alone. A missing depth (0 or NaN) gives
     // `d_c` or NaN here and is caught by the validity test of the second pass.
@@ -480,18 +500,23 @@ fn voxelize_rows(
             let (x, y) = rays.at(u, v, w);
             let p = rotation * Vector3::new(x * d, y * d, d) + translation;
             // Biased to positive before the cast, so truncation is floor (`floor` itself is a
-            // libm call on baseline x86-64).
-            let cell = |c: f32| (f64::from(c) * inv_voxel + BIAS_F) as u64 & KEY_MASK;
+            // libm call on baseline x86-64); cast to i64, one instruction, where a cast to u64 is
+            // a compare, two conversions and a select.
+            let cell = |c: f32| (f64::from(c) * inv_voxel + BIAS_F) as i64 as u64 & KEY_MASK;
             let key = (cell(p.x) << 42) | (cell(p.y) << 21) | cell(p.z);
-            if key != last_key {
-                last_slot = sums.slot(key);
-                last_key = key;
+            if key != recent[0].0 {
+                if key == recent[1].0 {
+                    recent.swap(0, 1);
+                } else {
+                    recent = [(key, sums.slot(key)), recent[0]];
+                }
             }
-            let s = &mut sums.sums[last_slot];
+            let slot = recent[0].1;
+            let s = &mut sums.sums[slot];
             s[0] += f64::from(p.x);
             s[1] += f64::from(p.y);
             s[2] += f64::from(p.z);
-            sums.counts[last_slot] += 1;
+            sums.counts[slot] += 1;
         }
     }
     sums
@@ -562,26 +587,38 @@ pub fn fuse_views(frames: &[Frame], config: &CloudConfig) -> Result<FusedCloud, 
     timings.merge_ms = ms(clock);
 
     let clock = Instant::now();
-    // The occupied 26-neighbourhood of every voxel, found once (one hash lookup per neighbour)
-    // and used by both outlier removal and clustering.
-    let mut offsets = Vec::with_capacity(merged.keys.len() + 1);
-    let mut adjacency: Vec<u32> = Vec::with_capacity(merged.keys.len() * 8);
-    offsets.push(0);
-    for &key in &merged.keys {
+    // The occupied 26-neighbourhood of every voxel, found once and used by both outlier removal
+    // and clustering. Adjacency is symmetric, so each pair is looked up once, from the voxel it
+    // lies on the positive side of (13 hash lookups per voxel instead of 26), and the pairs are
+    // then laid out per voxel (compressed rows).
+    let n_voxels = merged.keys.len();
+    let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(n_voxels * 6);
+    for (slot, &key) in merged.keys.iter().enumerate() {
         let (x, y, z) = unpack(key);
-        for dx in -1..=1i64 {
-            for dy in -1..=1i64 {
-                for dz in -1..=1i64 {
-                    if (dx, dy, dz) != (0, 0, 0)
-                        && let Some(&n) = merged.index.get(&pack(x + dx, y + dy, z + dz))
-                    {
-                        adjacency.push(n);
-                    }
-                }
+        for (dx, dy, dz) in FORWARD_NEIGHBOURS {
+            if let Some(&n) = merged.index.get(&pack(x + dx, y + dy, z + dz)) {
+                // Slots are u32 by construction (VoxelSums::slot).
+                pairs.push((slot as u32, n));
             }
         }
-        offsets.push(adjacency.len());
     }
+    let mut offsets = vec![0usize; n_voxels + 1];
+    for &(a, b) in &pairs {
+        offsets[a as usize + 1] += 1;
+        offsets[b as usize + 1] += 1;
+    }
+    for i in 0..n_voxels {
+        offsets[i + 1] += offsets[i];
+    }
+    let mut adjacency = vec![0u32; offsets[n_voxels]];
+    let mut cursor = offsets.clone();
+    for &(a, b) in &pairs {
+        adjacency[cursor[a as usize]] = b;
+        cursor[a as usize] += 1;
+        adjacency[cursor[b as usize]] = a;
+        cursor[b as usize] += 1;
+    }
+    drop(pairs);
     let neighbours = |slot: usize| {
         adjacency[offsets[slot]..offsets[slot + 1]]
             .iter()
@@ -680,6 +717,22 @@ mod tests {
         for (x, y, z) in [(0, 0, 0), (-1, 5, -300), (100_000, -100_000, 7)] {
             assert_eq!(unpack(pack(x, y, z)), (x, y, z));
         }
+    }
+
+    #[test]
+    fn forward_neighbours_and_their_opposites_are_the_26_neighbourhood() {
+        let mut all: Vec<(i64, i64, i64)> = FORWARD_NEIGHBOURS
+            .iter()
+            .flat_map(|&(x, y, z)| [(x, y, z), (-x, -y, -z)])
+            .collect();
+        all.sort_unstable();
+        all.dedup();
+        assert_eq!(all.len(), 26);
+        assert!(!all.contains(&(0, 0, 0)));
+        assert!(
+            all.iter()
+                .all(|&(x, y, z)| x.abs() <= 1 && y.abs() <= 1 && z.abs() <= 1)
+        );
     }
 
     #[test]

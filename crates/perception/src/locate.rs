@@ -66,20 +66,38 @@ pub fn locate(
         .map(|(frame, view_boxes)| {
             let mut score = vec![vec![0i32; n]; targets];
             let camera_from_base = frame.base_from_camera.inverse();
-            for (j, voxel) in fused.voxels.iter().enumerate() {
-                let p_c = camera_from_base * Point3::from(voxel.centroid);
-                let Some((u, v)) = project(&frame.intrinsics, &p_c) else {
+            let (w, h) = (frame.depth.width, frame.depth.height);
+            // Where each voxel projects: the pixel's index, the image point and the voxel's depth.
+            let projected: Vec<Option<(usize, f64, f64, f64)>> = fused
+                .voxels
+                .iter()
+                .map(|voxel| {
+                    let p_c = camera_from_base * Point3::from(voxel.centroid);
+                    let (u, v) = project(&frame.intrinsics, &p_c)?;
+                    // Non-negative and below the size: the casts round down to the pixel.
+                    (u >= 0.0 && v >= 0.0 && u < f64::from(w) && v < f64::from(h))
+                        .then(|| (v as usize * w as usize + u as usize, u, v, p_c.z))
+                })
+                .collect();
+            // The depth seen at those pixels, read in a pass of its own: the pixels are scattered
+            // over the image, and a loop of independent loads lets the processor wait for many
+            // cache misses at once, where the voting loop would wait for each in turn.
+            let seen_m: Vec<f32> = projected
+                .iter()
+                .map(|p| {
+                    p.and_then(|(i, ..)| frame.depth.data.get(i).copied())
+                        .unwrap_or(f32::NAN)
+                })
+                .collect();
+            for (j, (p, &seen_m)) in projected.iter().zip(&seen_m).enumerate() {
+                let Some((_, u, v, z)) = *p else {
                     continue;
                 };
-                if u < 0.0 || v < 0.0 {
+                // A missing depth (0 or not finite) sees nothing: no vote.
+                if !(seen_m.is_finite() && seen_m > 0.0) {
                     continue;
                 }
-                // Non-negative and finite: the casts round down to the pixel.
-                let (pu, pv) = (u as u32, v as u32);
-                let Some(seen_m) = frame.depth.get(pu, pv) else {
-                    continue;
-                };
-                if f64::from(seen_m) < p_c.z - tolerance_m {
+                if f64::from(seen_m) < z - tolerance_m {
                     continue; // occluded in this view
                 }
                 for (target, bbox) in view_boxes.iter().filter(|(t, _)| *t < targets) {
