@@ -8,7 +8,7 @@
 
 use crate::body::Solid;
 use crate::tag36h11;
-use crate::world::World;
+use crate::world::{Table, World};
 use graspgraph_types::{
     DepthImage, Frame, GroundTruthSegmentation, Intrinsics, Isometry3, Point3, SegmentLabel,
     Vector3,
@@ -61,6 +61,21 @@ struct Target {
     screen: [i64; 4],
     /// Corners of the part's bounding box in the camera frame (for each row's pixel interval).
     corners_in_camera: [Vector3; 8],
+    /// Shading of the flat faces −x, +x, −y, +y, −z, +z (a box's faces, a cylinder's caps),
+    /// which is the same all over each face but for shadows.
+    flat: [FlatFace; 6],
+}
+
+/// The shading of a flat face of a part.
+#[derive(Debug, Clone, Copy)]
+struct FlatFace {
+    /// Outward normal, base frame.
+    normal: Vector3,
+    /// Its colour in direct light, and in shadow (or facing away from the light).
+    lit: [u8; 3],
+    dark: [u8; 3],
+    /// Whether it faces the light.
+    faces_light: bool,
 }
 
 /// What a shadow ray needs of a part, packed apart from [`Target`] so the shadow loop touches
@@ -161,29 +176,13 @@ pub fn render(
     let (targets, casters) = targets(world, base_from_camera, intrinsics, &light, table_z);
     let shadows = ShadowMap::new(&casters, &light, table_z);
     let (w, h) = (intrinsics.width as usize, intrinsics.height as usize);
+    keep_freed_frames();
     let mut rgb = vec![0u8; w * h * 3];
     let mut depth = vec![0f32; w * h];
     let mut ids = vec![0u16; w * h];
     let camera = base_from_camera.translation.vector;
     let base_from_camera_rot = base_from_camera.rotation.to_rotation_matrix().into_inner();
-    let scene = Scene {
-        casters: &casters,
-        shadows: &shadows,
-        light,
-        shadow_slope: [-light.x / light.z, -light.y / light.z],
-        table_z,
-        table_rect: [
-            table.centre_xy[0] - table.size_m[0] / 2.0,
-            table.centre_xy[1] - table.size_m[1] / 2.0,
-            table.centre_xy[0] + table.size_m[0] / 2.0,
-            table.centre_xy[1] + table.size_m[1] / 2.0,
-        ],
-        table_lit: to_rgb(scale(
-            table.colour.map(f64::from),
-            AMBIENT + (1.0 - AMBIENT) * light.z,
-        )),
-        table_shadowed: to_rgb(scale(table.colour.map(f64::from), AMBIENT)),
-    };
+    let scene = Scene::new(&casters, &shadows, light, table);
     let x0 = (0.5 - intrinsics.cx) / intrinsics.fx;
     rgb.par_chunks_mut(w * 3)
         .zip(depth.par_chunks_mut(w))
@@ -226,8 +225,23 @@ pub fn render(
                     .enumerate();
                 for (u, (((best, rgb_out), id_out), depth_out)) in pixels {
                     let dir_base = base_start + base_step * u as f64;
-                    let (colour, t, id, grazing) = match targets.get(best.target as usize) {
-                        Some(target) => {
+                    let target = targets.get(best.target as usize);
+                    // A flat face without a tag: its shading is known but for shadows.
+                    let flat = best
+                        .face
+                        .flat()
+                        .filter(|_| target.is_some_and(|t| t.tag.is_none()));
+                    let (colour, t, id, grazing) = match (target, flat) {
+                        (Some(target), Some(flat)) => {
+                            let face = &target.flat[flat];
+                            let lit = face.faces_light
+                                && !scene
+                                    .in_shadow(&(camera + dir_base * best.t), best.target as usize);
+                            let colour = if lit { face.lit } else { face.dark };
+                            let grazing = face.normal.dot(&dir_base).abs() / dir_base.norm() < 0.08;
+                            (colour, best.t, target.id, grazing)
+                        }
+                        (Some(target), None) => {
                             let d = target.part_from_camera
                                 * Vector3::new(x0 + u as f64 / intrinsics.fx, y, 1.0);
                             let local = target.origin_in_part + d * best.t;
@@ -247,7 +261,7 @@ pub fn render(
                             let grazing = normal.dot(&dir_base).abs() / dir_base.norm() < 0.08;
                             (to_rgb(base_colour * lit), best.t, target.id, grazing)
                         }
-                        None => {
+                        (None, _) => {
                             let (colour, t) = scene.background(&camera, &dir_base);
                             (colour, t, 0, false)
                         }
@@ -286,6 +300,22 @@ pub fn render(
         base_from_camera: *base_from_camera,
         ground_truth: Some(GroundTruthSegmentation { ids, labels }),
     }
+}
+
+/// Lets the allocator reuse the memory of dropped frames instead of returning it to the system.
+///
+/// A Zivid 2 frame is 21 MB in three buffers. glibc serves blocks that large from fresh memory
+/// mappings and unmaps them when they are freed, so every frame's pages were faulted in anew:
+/// 5,000 page faults, measured at 11 ms per frame on this machine (a third of the render budget).
+/// Freeing a mapped block raises glibc's mmap threshold to its size (up to 32 MiB) and its trim
+/// threshold to twice that; after one such block, frames come from the heap and their memory
+/// stays there for the next frame. Done once per process; other allocators are not affected.
+fn keep_freed_frames() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // Just under 32 MiB with glibc's chunk header and page rounding.
+        drop(std::hint::black_box(vec![0u8; (32 << 20) - (64 << 10)]));
+    });
 }
 
 /// The pixels of a row that one target may cover, with the target's rays.
@@ -404,7 +434,27 @@ struct Scene<'a> {
 /// Share of the light that reaches shadowed surfaces (and those facing away from the light).
 const AMBIENT: f64 = 0.35;
 
-impl Scene<'_> {
+impl<'a> Scene<'a> {
+    fn new(casters: &'a [Caster], shadows: &'a ShadowMap, light: Vector3, table: &Table) -> Self {
+        let table_colour = table.colour.map(f64::from);
+        Self {
+            casters,
+            shadows,
+            light,
+            shadow_slope: [-light.x / light.z, -light.y / light.z],
+            table_z: table.height_m,
+            table_rect: [
+                table.centre_xy[0] - table.size_m[0] / 2.0,
+                table.centre_xy[1] - table.size_m[1] / 2.0,
+                table.centre_xy[0] + table.size_m[0] / 2.0,
+                table.centre_xy[1] + table.size_m[1] / 2.0,
+            ],
+            // The table faces up: the light meets it at `light.z`.
+            table_lit: to_rgb(scale(table_colour, AMBIENT + (1.0 - AMBIENT) * light.z)),
+            table_shadowed: to_rgb(scale(table_colour, AMBIENT)),
+        }
+    }
+
     /// Light reaching a point on part `own` with the given normal: ambient, plus direct light
     /// when unshadowed.
     fn shade(&self, point: &Vector3, normal: &Vector3, own: usize) -> f64 {
@@ -412,19 +462,24 @@ impl Scene<'_> {
         if lambert <= 0.0 {
             return AMBIENT;
         }
-        let height = point.z - self.table_z;
-        let sx = point.x + self.shadow_slope[0] * height;
-        let sy = point.y + self.shadow_slope[1] * height;
-        let shadowed = self
-            .shadows
-            .block(sx, sy)
-            .is_some_and(|block| self.blocked(block, point, [sx, sy], Some(own)));
+        let shadowed = self.in_shadow(point, own);
         AMBIENT
             + if shadowed {
                 0.0
             } else {
                 (1.0 - AMBIENT) * lambert
             }
+    }
+
+    /// Whether the light is blocked on its way to `point`, on part `own`.
+    #[inline]
+    fn in_shadow(&self, point: &Vector3, own: usize) -> bool {
+        let height = point.z - self.table_z;
+        let sx = point.x + self.shadow_slope[0] * height;
+        let sy = point.y + self.shadow_slope[1] * height;
+        self.shadows
+            .block(sx, sy)
+            .is_some_and(|block| self.blocked(block, point, [sx, sy], Some(own)))
     }
 
     /// Whether the light is blocked on its way to `point`, whose shadow on the table plane is
@@ -455,6 +510,15 @@ impl Scene<'_> {
         })
     }
 
+    /// Whether the table point (x, y) is in shadow.
+    #[inline]
+    fn table_in_shadow(&self, x: f64, y: f64) -> bool {
+        // The table faces up, and its points are their own shadow points.
+        self.shadows.block(x, y).is_some_and(|block| {
+            block.full || self.blocked(block, &Vector3::new(x, y, self.table_z), [x, y], None)
+        })
+    }
+
     /// Colour and depth of a ray that meets no body: the table top, the floor or the far wall.
     /// Depth equals the ray parameter because camera-frame directions have z = 1.
     #[inline]
@@ -465,12 +529,7 @@ impl Scene<'_> {
             let r = &self.table_rect;
             let on_table = x >= r[0] && x <= r[2] && y >= r[1] && y <= r[3];
             if on_table && t_table > 0.0 {
-                // The table faces up: its shadow point is itself.
-                let shadowed = self.shadows.block(x, y).is_some_and(|block| {
-                    block.full
-                        || self.blocked(block, &Vector3::new(x, y, self.table_z), [x, y], None)
-                });
-                let colour = if shadowed {
+                let colour = if self.table_in_shadow(x, y) {
                     self.table_shadowed
                 } else {
                     self.table_lit
@@ -596,6 +655,19 @@ fn targets(
                 tag,
                 screen,
                 corners_in_camera: corners.map(|c| (camera_from_part * c).coords),
+                flat: std::array::from_fn(|f| {
+                    let rotation = base_from_part.rotation.to_rotation_matrix();
+                    let sign = if f % 2 == 1 { 1.0 } else { -1.0 };
+                    let normal = rotation.matrix().column(f / 2) * sign;
+                    let lambert = normal.dot(light).max(0.0);
+                    let colour = body.colour.map(f64::from);
+                    FlatFace {
+                        normal,
+                        lit: to_rgb(scale(colour, AMBIENT + (1.0 - AMBIENT) * lambert)),
+                        dark: to_rgb(scale(colour, AMBIENT)),
+                        faces_light: lambert > 0.0,
+                    }
+                }),
             });
             let hull = shadow_hull(&corners.map(|c| base_from_part * c), light, table_z);
             casters.push(Caster {
@@ -850,6 +922,17 @@ enum Face {
     Cap(f64),
 }
 
+impl Face {
+    /// The index of a flat face in [`Target::flat`]; `None` for a curved one.
+    fn flat(self) -> Option<usize> {
+        match self {
+            Face::Box(axis, sign) => Some(2 * axis + usize::from(sign > 0.0)),
+            Face::Cap(sign) => Some(4 + usize::from(sign > 0.0)),
+            Face::Sphere | Face::Lateral(_) => None,
+        }
+    }
+}
+
 /// Outward normal of a solid at a local point on the given face.
 fn face_normal(face: Face, p: &Vector3) -> Vector3 {
     match face {
@@ -1034,6 +1117,99 @@ mod tests {
         let from_side =
             intersect(&tube, &side, &Vector3::new(-1.0, 0.0, 0.0), 0.0).expect("outer wall");
         assert!((from_side.0 - 0.9).abs() < 1e-12 && from_side.1 == Face::Lateral(true));
+    }
+
+    #[test]
+    fn the_shadow_map_agrees_with_a_ray_test_at_every_table_point() {
+        use crate::body::{Body, BodyShape};
+        use crate::world::Placement;
+        let table = Table {
+            height_m: 0.1,
+            centre_xy: [0.0, -0.6],
+            size_m: [1.0, 0.8],
+            colour: [200, 180, 140],
+        };
+        let mut world = World::new(table);
+        let shapes = [
+            BodyShape::Box {
+                size_m: [0.12, 0.05, 0.08],
+            },
+            BodyShape::Sphere { radius_m: 0.04 },
+            BodyShape::Cylinder {
+                radius_m: 0.03,
+                height_m: 0.15,
+            },
+            BodyShape::Container {
+                size_m: [0.2, 0.16, 0.1],
+                round: true,
+                wall_m: 0.005,
+            },
+        ];
+        for (k, shape) in shapes.into_iter().enumerate() {
+            let body = Body {
+                name: format!("body_{k}"),
+                shape,
+                colour: [90, 90, 200],
+                category: "object".to_string(),
+                mass_kg: 0.1,
+                aliases: Vec::new(),
+                apriltag: None,
+                fixed: false,
+            };
+            let xy = [-0.3 + 0.2 * k as f64, -0.6 + 0.05 * k as f64];
+            world
+                .add_body(
+                    body,
+                    Placement::Table {
+                        xy,
+                        yaw: 0.4 * k as f64,
+                    },
+                )
+                .expect("the bodies stand apart on the table");
+        }
+        let light = Vector3::from(LIGHT_DIRECTION).normalize();
+        // Straight above the box.
+        let camera = look_at([-0.3, -0.6, 0.9], [-0.3, -0.6, table.height_m]);
+        let intrinsics = Intrinsics::small();
+        let (_, casters) = targets(&world, &camera, &intrinsics, &light, table.height_m);
+        let shadows = ShadowMap::new(&casters, &light, table.height_m);
+        let scene = Scene::new(&casters, &shadows, light, &table);
+        let (mut shadowed, mut full) = (0, 0);
+        // Every 2 mm over the bodies and their shadows.
+        for i in 0..400 {
+            for j in 0..150 {
+                let (x, y) = (-0.4 + 0.002 * f64::from(i), -0.75 + 0.002 * f64::from(j));
+                let origin = Vector3::new(x, y, table.height_m) + light * 1e-4;
+                let by_ray = casters.iter().any(|c| c.blocks(&origin, &light));
+                assert_eq!(
+                    scene.table_in_shadow(x, y),
+                    by_ray,
+                    "table point ({x}, {y})"
+                );
+                shadowed += usize::from(by_ray);
+                full += usize::from(shadows.block(x, y).is_some_and(|b| b.full));
+            }
+        }
+        // The bodies' shadows cover thousands of the points, most of them in blocks that need
+        // no ray test.
+        assert!(shadowed > 3000, "{shadowed} points in shadow");
+        assert!(
+            full > shadowed / 2,
+            "{full} of {shadowed} in wholly shadowed blocks"
+        );
+        // And the renderer draws the table darker in the box's shadow than beside it.
+        let frame = render(&world, &camera, &intrinsics, &RenderOptions::default());
+        let colour = |x: f64, y: f64| {
+            let p = camera.inverse() * Point3::new(x, y, table.height_m);
+            let (u, v) = intrinsics.project(&p).expect("in front of the camera");
+            frame.rgb.get_pixel(u as u32, v as u32).0
+        };
+        // The box spans x −0.36..−0.24 and y −0.625..−0.575; its shadow reaches 2.8 cm further
+        // towards −x and 2 cm towards −y.
+        assert_eq!(colour(-0.375, -0.62), scene.table_shadowed);
+        assert_eq!(colour(-0.225, -0.58), scene.table_lit);
+        let sum = |c: [u8; 3]| c.iter().map(|&c| u32::from(c)).sum::<u32>();
+        assert!(sum(scene.table_shadowed) < sum(scene.table_lit) / 2);
     }
 
     #[test]
