@@ -6,11 +6,11 @@
 use graspgraph_cognitive::{Plan, Step, ToolName, ToolSet};
 use graspgraph_execution::{Executor, ObstacleMode, RobotModel};
 use graspgraph_interaction::{
-    AlwaysConfirm, Budgets, Confirmer, Ending, GoAheadUser, PlanRun, RobotCell, TaskPlanner,
-    ToolCallRecord, Toolbox, ToolboxParts, User, run_plan, run_session,
+    AlwaysConfirm, Budgets, Confirmer, Ending, GoAheadUser, Localiser, PerceptionScan, PlanRun,
+    RobotCell, TaskPlanner, ToolCallRecord, Toolbox, ToolboxParts, User, run_plan, run_session,
 };
 use graspgraph_perception::Vlm;
-use graspgraph_perception::scan::PerceptionOptions;
+use graspgraph_perception::scan::{LocatedObject, PerceptionError, PerceptionOptions, ScanReport};
 use graspgraph_perception::simulator_vlm::SimulatorVlm;
 use graspgraph_providers::ChatModel;
 use graspgraph_scene_graph::{JournaledGraph, SceneGraph, SceneGraphError};
@@ -36,6 +36,70 @@ pub enum Driver {
     ReferencePlan,
 }
 
+/// What the scan tool localises with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PerceptionMode {
+    /// The perception layer: the VLM's boxes lifted through depth into fused point clouds.
+    #[default]
+    Vlm,
+    /// Ground-truth centroids from the simulator (what the camera could see: not inside a
+    /// closed container, and never while holding), to measure the other layers alone.
+    Oracle,
+}
+
+/// The scan of [`PerceptionMode::Oracle`]: the simulator's ground truth under the camera's rules.
+struct GroundTruthScan;
+
+impl Localiser for GroundTruthScan {
+    fn localise(
+        &mut self,
+        cell: &mut RobotCell,
+        _vlm: &mut (dyn Vlm + Send),
+        names: &[String],
+        _options: &PerceptionOptions,
+    ) -> Result<ScanReport, PerceptionError> {
+        if let Some(held) = cell.robot().held_object() {
+            return Err(PerceptionError::CameraBlocked { held });
+        }
+        if names.is_empty() {
+            return Err(PerceptionError::NoTargets);
+        }
+        let world = cell
+            .robot()
+            .as_any()
+            .downcast_ref::<SimRobot>()
+            .map(SimRobot::world);
+        let mut report = ScanReport::default();
+        for name in names {
+            let seen = world
+                .filter(|w| !under_a_lid(w, name))
+                .and_then(|w| w.centroid(name));
+            match seen {
+                Some(c) => report.located.push(LocatedObject {
+                    name: name.clone(),
+                    position: [c.x, c.y, c.z],
+                    seen_from: vec!["ground truth".to_string()],
+                    voxels: 0,
+                }),
+                None => report.not_seen.push(name.clone()),
+            }
+        }
+        Ok(report)
+    }
+}
+
+/// Whether `name` lies in a container (at any depth) that a lid closes.
+fn under_a_lid(world: &World, name: &str) -> bool {
+    let mut container = world.inside(name);
+    while let Some(c) = container {
+        if world.lid_on(c).is_some() {
+            return true;
+        }
+        container = world.inside(c);
+    }
+    false
+}
+
 /// How one episode is set up.
 pub struct EpisodeSpec {
     /// The scenario.
@@ -48,6 +112,8 @@ pub struct EpisodeSpec {
     pub request: Option<String>,
     /// Whether manipulable bodies are obstacles for the planner (the paper's planner ignored them).
     pub obstacles: ObstacleMode,
+    /// What the scan tool localises with.
+    pub perception: PerceptionMode,
     /// The VLM; `None` uses the simulator's stand-in VLM.
     pub vlm: Option<Box<dyn Vlm + Send>>,
     /// Who confirms the plan (`--yes`: [`AlwaysConfirm`]).
@@ -69,6 +135,7 @@ impl EpisodeSpec {
             seed,
             request: None,
             obstacles: ObstacleMode::AllBodies,
+            perception: PerceptionMode::Vlm,
             vlm: None,
             confirmer: Box::new(AlwaysConfirm),
             user: Box::new(GoAheadUser::default()),
@@ -241,6 +308,10 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         graph,
         cell,
         vlm,
+        localiser: match spec.perception {
+            PerceptionMode::Vlm => Box::new(PerceptionScan),
+            PerceptionMode::Oracle => Box::new(GroundTruthScan),
+        },
         planner,
         confirmer: spec.confirmer,
         tools: tools.clone(),

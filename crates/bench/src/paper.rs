@@ -14,7 +14,9 @@
 //! [`write_outputs`] writes `results.json`, `results.csv`, `table.md` (laid out like the paper's
 //! Table I, the paper's numbers beside ours) and `table.png` (ours against the paper's).
 
-use crate::episode::{Driver, EpisodeReport, EpisodeSpec, offered_tools, run_episode};
+use crate::episode::{
+    Driver, EpisodeReport, EpisodeSpec, PerceptionMode, offered_tools, run_episode,
+};
 use graspgraph_cognitive::{SymbolicState, verify};
 use graspgraph_execution::ObstacleMode;
 use graspgraph_perception::Vlm;
@@ -89,6 +91,8 @@ pub struct SuiteSettings {
     pub jobs: usize,
     /// Whether manipulable bodies are obstacles for the motion planner.
     pub obstacles: ObstacleMode,
+    /// What the scan tool localises with.
+    pub perception: PerceptionMode,
     /// Show a progress bar per experiment (on stderr).
     pub progress: bool,
 }
@@ -103,6 +107,7 @@ impl SuiteSettings {
             seed: 0,
             jobs: 1,
             obstacles: ObstacleMode::AllBodies,
+            perception: PerceptionMode::Vlm,
             progress: false,
         }
     }
@@ -214,6 +219,8 @@ pub struct SuiteResults {
     pub planner: String,
     /// `dynamic` or `static`.
     pub obstacles: String,
+    /// `vlm` or `oracle`.
+    pub perception: String,
     /// Seed of the suite.
     pub seed: u64,
     /// Jobs used.
@@ -355,6 +362,10 @@ pub fn run_suite(
             ObstacleMode::StaticOnly => "static".to_string(),
             _ => "dynamic".to_string(),
         },
+        perception: match settings.perception {
+            PerceptionMode::Vlm => "vlm".to_string(),
+            PerceptionMode::Oracle => "oracle".to_string(),
+        },
         seed: settings.seed,
         jobs: settings.jobs.max(1),
         experiments,
@@ -453,6 +464,7 @@ fn run_trial(
     spec.configuration = configuration;
     spec.request = Some(request.clone());
     spec.obstacles = settings.obstacles;
+    spec.perception = settings.perception;
     spec.vlm = models.vlm;
     let report = match run_episode(spec, models.driver) {
         Ok(r) => r,
@@ -613,9 +625,10 @@ pub fn table_markdown(results: &SuiteResults) -> String {
         ]
     };
     let mut out = format!(
-        "# Table I: ours (paper)\n\nPlanner {}, obstacles {}, seed {}; PF, TCR, SGH in percent, \
-         each cell ours (paper). Trials: {}.\n\n",
+        "# Table I: ours (paper)\n\nPlanner {}, perception {}, obstacles {}, seed {}; PF, TCR, SGH \
+         in percent, each cell ours (paper). Trials: {}.\n\n",
         results.planner,
+        results.perception,
         results.obstacles,
         results.seed,
         results
@@ -696,8 +709,8 @@ fn draw_panels(
 ) -> ChartResult {
     root.fill(&WHITE)?;
     let title = format!(
-        "Table I: ours (planner {}, obstacles {}) vs. the paper",
-        results.planner, results.obstacles
+        "Table I: ours (planner {}, perception {}, obstacles {}) vs. the paper",
+        results.planner, results.perception, results.obstacles
     );
     let root = root.titled(&title, ("sans-serif", 26))?;
     let labels: Vec<String> = results

@@ -150,3 +150,45 @@ fn asking_the_planner_again_with_nothing_changed_is_refused_and_the_planner_is_a
         "{again:?}"
     );
 }
+
+#[test]
+fn oracle_perception_does_not_see_into_a_closed_box() {
+    let scenario = Scenario::embedded("exp3c").expect("embedded scenario");
+    let driver = Driver::Model {
+        interaction: Box::new(Repeating {
+            name: "scan_and_update_coordinates_in_scene_graph",
+            arguments: r#"{"targets_to_scan": ["lemon", "apple"]}"#,
+        }),
+        planner: Box::new(NoPlanner),
+    };
+    let mut spec = EpisodeSpec::new(scenario, 1);
+    spec.perception = graspgraph_bench::episode::PerceptionMode::Oracle;
+    let r = run_episode(spec, driver).expect("episode runs");
+    let scan = r
+        .tool_calls
+        .iter()
+        .find(|c| c.name == "scan_and_update_coordinates_in_scene_graph")
+        .expect("the model scanned");
+    // The lemon lies in the closed toolbox; the apple on the table, where the world has it.
+    assert!(scan.ok, "{scan:?}");
+    assert!(
+        scan.result
+            .contains("not seen (hidden or absent, coordinates unchanged): lemon"),
+        "{scan:?}"
+    );
+    let apple = r
+        .final_graph
+        .node("apple")
+        .and_then(|n| n.coordinates)
+        .expect("the apple was localised");
+    let truth = Scenario::embedded("exp3c")
+        .and_then(|s| s.trial(0, 1))
+        .expect("lays out")
+        .world
+        .centroid("apple")
+        .expect("an apple");
+    assert!(
+        (truth.coords - graspgraph_types::Point3::from(apple).coords).norm() < 1e-9,
+        "{apple:?} vs {truth}"
+    );
+}

@@ -138,6 +138,7 @@ fn rates_are_fractions_of_trials_and_tables_show_ours_beside_the_paper() {
     let results = SuiteResults {
         planner: "llm".into(),
         obstacles: "static".into(),
+        perception: "vlm".into(),
         seed: 0,
         jobs: 1,
         experiments: vec![e],
@@ -151,6 +152,21 @@ fn rates_are_fractions_of_trials_and_tables_show_ours_beside_the_paper() {
     assert!(table.contains("## Failed trials"));
     let csv = graspgraph_bench::paper::csv(&results);
     assert!(csv.contains(",\"tcr: a \"\"quoted\"\" reason\"\n"), "{csv}");
+}
+
+#[test]
+fn an_oracle_perception_suite_completes() {
+    let settings = SuiteSettings {
+        experiments: vec!["exp1a".into(), "exp3c".into()],
+        trials: Some(1),
+        perception: graspgraph_bench::episode::PerceptionMode::Oracle,
+        ..SuiteSettings::paper()
+    };
+    let results = run_suite(&settings, &Planning::Oracle).expect("suite runs");
+    assert_eq!(results.perception, "oracle");
+    for e in &results.experiments {
+        assert_eq!((e.tcr, e.sgh), (1.0, 1.0), "{:?}", e.results);
+    }
 }
 
 #[test]

@@ -3,6 +3,7 @@
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
+use graspgraph_bench::episode::PerceptionMode;
 use graspgraph_bench::paper::{self, Planning, SuiteSettings, TrialModels};
 use graspgraph_bench::{motion, perception, render};
 
@@ -98,6 +99,16 @@ pub enum PlannerChoice {
     Oracle,
 }
 
+/// What the scan tool localises with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum PerceptionChoice {
+    /// The perception layer: the VLM's boxes lifted through depth into fused point clouds.
+    Vlm,
+    /// Ground-truth centroids from the simulator under the camera's rules: measures the other
+    /// layers alone.
+    Oracle,
+}
+
 /// Arguments of `graspgraph bench paper`.
 #[derive(Debug, clap::Args)]
 pub struct PaperArgs {
@@ -119,6 +130,9 @@ pub struct PaperArgs {
     /// Which bodies the motion planner avoids (static: as the paper's planner did).
     #[arg(long, value_enum, default_value_t = crate::run::Obstacles::Dynamic)]
     obstacles: crate::run::Obstacles,
+    /// What the scan tool localises with.
+    #[arg(long, value_enum, default_value_t = PerceptionChoice::Vlm)]
+    perception: PerceptionChoice,
     /// Print one JSON object: {"experiments": {id: {trials, pf, tcr, sgh}}, "wall_s"}.
     #[arg(long)]
     json: bool,
@@ -143,6 +157,10 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
             .jobs
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
         obstacles: args.obstacles.into(),
+        perception: match args.perception {
+            PerceptionChoice::Vlm => PerceptionMode::Vlm,
+            PerceptionChoice::Oracle => PerceptionMode::Oracle,
+        },
         progress: std::io::stderr().is_terminal(),
     };
     let setup = args.models.resolve()?;

@@ -23,6 +23,6 @@ pub use plan_runner::{PlanRun, run_plan};
 pub use prompt::system_prompt;
 pub use session::{Ending, GoAheadUser, REPEATED_FAILURES, SessionOutcome, User, run_session};
 pub use toolbox::{
-    AlwaysConfirm, Budgets, Confirmer, PlannedTask, TaskPlanner, ToolCallRecord, ToolOutcome,
-    Toolbox, ToolboxParts,
+    AlwaysConfirm, Budgets, Confirmer, Localiser, PerceptionScan, PlannedTask, TaskPlanner,
+    ToolCallRecord, ToolOutcome, Toolbox, ToolboxParts,
 };

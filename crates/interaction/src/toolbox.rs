@@ -8,7 +8,7 @@
 
 use crate::cell::RobotCell;
 use graspgraph_cognitive::{Plan, ToolName, ToolSet};
-use graspgraph_perception::scan::{self, PerceptionOptions};
+use graspgraph_perception::scan::{self, PerceptionError, PerceptionOptions, ScanReport};
 use graspgraph_perception::{Vlm, apriltags};
 use graspgraph_scene_graph::{JournaledGraph, Origin, SceneGraph, SceneGraphError};
 use graspgraph_types::{ReleaseReport, Support};
@@ -102,6 +102,38 @@ pub trait TaskPlanner: Send {
     ) -> Result<PlannedTask, String>;
 }
 
+/// Where the scan tool's positions come from.
+pub trait Localiser: Send {
+    /// Localises the scene-graph nodes `names` from the robot cell.
+    ///
+    /// # Errors
+    /// [`PerceptionError`] when the scan cannot run (the camera is blocked while holding,
+    /// capture or VLM failures).
+    fn localise(
+        &mut self,
+        cell: &mut RobotCell,
+        vlm: &mut (dyn Vlm + Send),
+        names: &[String],
+        options: &PerceptionOptions,
+    ) -> Result<ScanReport, PerceptionError>;
+}
+
+/// The perception layer's scan: the VLM's boxes in every view, lifted into a fused point cloud.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PerceptionScan;
+
+impl Localiser for PerceptionScan {
+    fn localise(
+        &mut self,
+        cell: &mut RobotCell,
+        vlm: &mut (dyn Vlm + Send),
+        names: &[String],
+        options: &PerceptionOptions,
+    ) -> Result<ScanReport, PerceptionError> {
+        scan::scan(cell, vlm, names, options)
+    }
+}
+
 /// Limits that end a run cleanly.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Budgets {
@@ -131,6 +163,7 @@ pub struct Toolbox {
     graph: JournaledGraph,
     cell: RobotCell,
     vlm: Box<dyn Vlm + Send>,
+    localiser: Box<dyn Localiser>,
     planner: Box<dyn TaskPlanner>,
     confirmer: Box<dyn Confirmer>,
     tools: ToolSet,
@@ -155,6 +188,8 @@ pub struct ToolboxParts {
     pub cell: RobotCell,
     /// The VLM (the simulator's stand-in or a real model).
     pub vlm: Box<dyn Vlm + Send>,
+    /// What the scan tool localises with ([`PerceptionScan`], or ground truth in a benchmark).
+    pub localiser: Box<dyn Localiser>,
     /// The cognitive layer.
     pub planner: Box<dyn TaskPlanner>,
     /// Who confirms plans.
@@ -181,6 +216,7 @@ impl Toolbox {
             graph: parts.graph,
             cell: parts.cell,
             vlm: parts.vlm,
+            localiser: parts.localiser,
             planner: parts.planner,
             confirmer: parts.confirmer,
             tools: parts.tools,
@@ -499,7 +535,9 @@ impl Toolbox {
             .iter()
             .map(|n| self.resolve(n))
             .collect::<Result<_, _>>()?;
-        let report = scan::scan(&mut self.cell, &mut self.vlm, &names, &self.perception)
+        let report = self
+            .localiser
+            .localise(&mut self.cell, self.vlm.as_mut(), &names, &self.perception)
             .map_err(|e| format!("scan failed: {e}"))?;
         for located in &report.located {
             self.graph
