@@ -35,6 +35,9 @@ pub struct CloudConfig {
     /// stride that keeps this many (1, every pixel, where even that leaves fewer; 0 or less
     /// walks every pixel too).
     pub samples_per_voxel_edge: f64,
+    /// When only the pixels in a VLM's boxes are lifted, each box is widened on every side by
+    /// this fraction of its larger side (and at least 10 pixels): a model's boxes are loose.
+    pub box_margin: f64,
     /// Points closer than this to the table plane belong to the table, metres.
     pub plane_threshold_m: f64,
     /// The table plane's normal may lean this far from the base z axis, radians.
@@ -61,6 +64,7 @@ impl Default for CloudConfig {
         Self {
             voxel_m: 0.005,
             samples_per_voxel_edge: 3.5,
+            box_margin: 0.2,
             plane_threshold_m: 0.005,
             plane_max_tilt_rad: 0.35,
             ransac_iterations: 200,
@@ -402,6 +406,8 @@ const FORWARD_NEIGHBOURS: [(i64, i64, i64); 13] = [
 
 /// Rows per parallel work item when streaming a view.
 const ROWS_PER_CHUNK: usize = 100;
+/// Smallest widening of a box on each side, pixels.
+const BOX_MARGIN_PX: f64 = 10.0;
 /// Largest pixel stride, whatever the voxel size.
 const MAX_PIXEL_STRIDE: usize = 8;
 
@@ -425,17 +431,52 @@ fn pixel_stride(frame: &Frame, plane: &Plane, config: &CloudConfig) -> usize {
     }
 }
 
-/// Streams every `stride`-th pixel of every `stride`-th row among rows `rows` of one view: drops
-/// table points, points too high and flying pixels, transforms the rest to the base frame and sums
-/// them into voxels.
+/// How one view's pixel grid is walked.
+struct Walk {
+    rays: Rays,
+    /// Every `stride`-th pixel of every `stride`-th row.
+    stride: usize,
+    /// Pixel rectangles `[u0, v0, u1, v1)` whose pixels are lifted, within the image's border.
+    regions: Vec<[usize; 4]>,
+}
+
+impl Walk {
+    fn new(frame: &Frame, boxes: &[[f64; 4]], plane: &Plane, config: &CloudConfig) -> Self {
+        let (w, h) = (f64::from(frame.depth.width), f64::from(frame.depth.height));
+        let regions = boxes
+            .iter()
+            .filter_map(|b| {
+                let margin =
+                    (config.box_margin * (b[2] - b[0]).max(b[3] - b[1])).max(BOX_MARGIN_PX);
+                // Clamped to the image first: the casts keep the (non-negative) pixel.
+                let clamp = |x: f64, hi: f64| x.max(0.0).min(hi) as usize;
+                let r = [
+                    clamp((b[0] - margin).floor(), w),
+                    clamp((b[1] - margin).floor(), h),
+                    clamp((b[2] + margin).ceil(), w),
+                    clamp((b[3] + margin).ceil(), h),
+                ];
+                (r[0] < r[2] && r[1] < r[3]).then_some(r)
+            })
+            .collect();
+        Self {
+            rays: Rays::new(&frame.intrinsics),
+            stride: pixel_stride(frame, plane, config),
+            regions,
+        }
+    }
+}
+
+/// Streams the rows `rows` of one view as `walk` says: drops table points, points too high and
+/// flying pixels, transforms the rest to the base frame and sums them into voxels.
 fn voxelize_rows(
     frame: &Frame,
-    rays: &Rays,
+    walk: &Walk,
     plane: &Plane,
     config: &CloudConfig,
     rows: std::ops::Range<usize>,
-    stride: usize,
 ) -> VoxelSums {
+    let (rays, stride) = (&walk.rays, walk.stride);
     let (w, h) = (frame.depth.width as usize, frame.depth.height as usize);
     let depth = &frame.depth.data;
     let camera_from_base = frame.base_from_camera.inverse();
@@ -464,59 +505,87 @@ fn voxelize_rows(
     // pixels are table and are rejected on this number alone. A missing depth (0 or NaN) gives
     // `d_c` or NaN here and is caught by the validity test of the second pass.
     let mut heights = vec![0.0f32; w];
+    let mut spans: Vec<(usize, usize)> = Vec::with_capacity(walk.regions.len());
     for v in rows.filter(|&v| v > 0 && v + 1 < h && v % stride == 0) {
         let row = &depth[v * w..(v + 1) * w];
-        match rays {
-            Rays::Pinhole { xs, ys } => {
-                let a = n_c.y * ys[v] + n_c.z;
-                for ((height, &d), &x) in heights.iter_mut().zip(row).zip(xs) {
-                    *height = d * (n_c.x * x + a) + d_c;
-                }
-            }
-            Rays::Table(table) => {
-                let table_row = &table[v * w..(v + 1) * w];
-                for ((height, &d), &[x, y]) in heights.iter_mut().zip(row).zip(table_row) {
-                    *height = d * (n_c.x * x + n_c.y * y + n_c.z) + d_c;
-                }
-            }
-        }
-        for u in (stride..w.saturating_sub(1)).step_by(stride) {
-            let height = heights[u];
-            if !(height > low && height < high) {
+        // The row's columns inside the regions, as disjoint spans, each starting on the stride
+        // and within the image's one-pixel border.
+        spans.clear();
+        spans.extend(
+            walk.regions
+                .iter()
+                .filter(|r| r[1] <= v && v < r[3])
+                .map(|r| (r[0].max(1).next_multiple_of(stride), r[2].min(w - 1))),
+        );
+        spans.sort_unstable();
+        let mut merged_end = 0usize;
+        for &(start, end) in &spans {
+            let start = start.max(merged_end.next_multiple_of(stride));
+            if start >= end {
                 continue;
             }
-            let d = row[u];
-            // Flying pixels: the pixel and its four grid neighbours must be valid and close in
-            // depth.
-            let close = |n: f32| valid(n) && (n - d).abs() <= jump;
-            if !valid(d)
-                || !close(row[u - 1])
-                || !close(row[u + 1])
-                || !close(depth[(v - 1) * w + u])
-                || !close(depth[(v + 1) * w + u])
-            {
-                continue;
-            }
-            let (x, y) = rays.at(u, v, w);
-            let p = rotation * Vector3::new(x * d, y * d, d) + translation;
-            // Biased to positive before the cast, so truncation is floor (`floor` itself is a
-            // libm call on baseline x86-64); cast to i64, one instruction, where a cast to u64 is
-            // a compare, two conversions and a select.
-            let cell = |c: f32| (f64::from(c) * inv_voxel + BIAS_F) as i64 as u64 & KEY_MASK;
-            let key = (cell(p.x) << 42) | (cell(p.y) << 21) | cell(p.z);
-            if key != recent[0].0 {
-                if key == recent[1].0 {
-                    recent.swap(0, 1);
-                } else {
-                    recent = [(key, sums.slot(key)), recent[0]];
+            merged_end = end;
+            let span = start..end;
+            match rays {
+                Rays::Pinhole { xs, ys } => {
+                    let a = n_c.y * ys[v] + n_c.z;
+                    for ((height, &d), &x) in heights[span.clone()]
+                        .iter_mut()
+                        .zip(&row[span.clone()])
+                        .zip(&xs[span.clone()])
+                    {
+                        *height = d * (n_c.x * x + a) + d_c;
+                    }
+                }
+                Rays::Table(table) => {
+                    let table_row = &table[v * w + start..v * w + end];
+                    for ((height, &d), &[x, y]) in heights[span.clone()]
+                        .iter_mut()
+                        .zip(&row[span.clone()])
+                        .zip(table_row)
+                    {
+                        *height = d * (n_c.x * x + n_c.y * y + n_c.z) + d_c;
+                    }
                 }
             }
-            let slot = recent[0].1;
-            let s = &mut sums.sums[slot];
-            s[0] += f64::from(p.x);
-            s[1] += f64::from(p.y);
-            s[2] += f64::from(p.z);
-            sums.counts[slot] += 1;
+            for u in span.step_by(stride) {
+                let height = heights[u];
+                if !(height > low && height < high) {
+                    continue;
+                }
+                let d = row[u];
+                // Flying pixels: the pixel and its four grid neighbours must be valid and close in
+                // depth.
+                let close = |n: f32| valid(n) && (n - d).abs() <= jump;
+                if !valid(d)
+                    || !close(row[u - 1])
+                    || !close(row[u + 1])
+                    || !close(depth[(v - 1) * w + u])
+                    || !close(depth[(v + 1) * w + u])
+                {
+                    continue;
+                }
+                let (x, y) = rays.at(u, v, w);
+                let p = rotation * Vector3::new(x * d, y * d, d) + translation;
+                // Biased to positive before the cast, so truncation is floor (`floor` itself is a
+                // libm call on baseline x86-64); cast to i64, one instruction, where a cast to u64 is
+                // a compare, two conversions and a select.
+                let cell = |c: f32| (f64::from(c) * inv_voxel + BIAS_F) as i64 as u64 & KEY_MASK;
+                let key = (cell(p.x) << 42) | (cell(p.y) << 21) | cell(p.z);
+                if key != recent[0].0 {
+                    if key == recent[1].0 {
+                        recent.swap(0, 1);
+                    } else {
+                        recent = [(key, sums.slot(key)), recent[0]];
+                    }
+                }
+                let slot = recent[0].1;
+                let s = &mut sums.sums[slot];
+                s[0] += f64::from(p.x);
+                s[1] += f64::from(p.y);
+                s[2] += f64::from(p.z);
+                sums.counts[slot] += 1;
+            }
         }
     }
     sums
@@ -527,6 +596,29 @@ fn voxelize_rows(
 /// # Errors
 /// [`CloudError`] when there are no frames, a frame is malformed, or no table plane is seen.
 pub fn fuse_views(frames: &[Frame], config: &CloudConfig) -> Result<FusedCloud, CloudError> {
+    fuse(frames, None, config)
+}
+
+/// [`fuse_views`] lifting only the pixels inside the boxes of each view (`boxes[i]` are pixel
+/// boxes `[x0, y0, x1, y1]` of `frames[i]`, widened by [`CloudConfig::box_margin`]): what lies
+/// outside every box can match no target. A view without boxes adds no points; the table plane
+/// is still fitted on whole views.
+///
+/// # Errors
+/// As [`fuse_views`].
+pub fn fuse_views_in_boxes(
+    frames: &[Frame],
+    boxes: &[Vec<[f64; 4]>],
+    config: &CloudConfig,
+) -> Result<FusedCloud, CloudError> {
+    fuse(frames, Some(boxes), config)
+}
+
+fn fuse(
+    frames: &[Frame],
+    regions: Option<&[Vec<[f64; 4]>]>,
+    config: &CloudConfig,
+) -> Result<FusedCloud, CloudError> {
     if frames.is_empty() {
         return Err(CloudError::NoFrames);
     }
@@ -549,10 +641,25 @@ pub fn fuse_views(frames: &[Frame], config: &CloudConfig) -> Result<FusedCloud, 
     timings.plane_ms = ms(clock);
 
     let clock = Instant::now();
-    let rays: Vec<Rays> = frames.iter().map(|f| Rays::new(&f.intrinsics)).collect();
-    let strides: Vec<usize> = frames
+    let walks: Vec<Walk> = frames
         .iter()
-        .map(|f| pixel_stride(f, &plane, config))
+        .enumerate()
+        .map(|(i, f)| match regions {
+            Some(regions) => {
+                Walk::new(f, regions.get(i).map_or(&[], Vec::as_slice), &plane, config)
+            }
+            None => Walk::new(
+                f,
+                &[[
+                    0.0,
+                    0.0,
+                    f64::from(f.depth.width),
+                    f64::from(f.depth.height),
+                ]],
+                &plane,
+                config,
+            ),
+        })
         .collect();
     let work: Vec<(usize, usize)> = frames
         .iter()
@@ -567,7 +674,7 @@ pub fn fuse_views(frames: &[Frame], config: &CloudConfig) -> Result<FusedCloud, 
         .par_iter()
         .map(|&(i, start)| {
             let end = (start + ROWS_PER_CHUNK).min(frames[i].depth.height as usize);
-            voxelize_rows(&frames[i], &rays[i], &plane, config, start..end, strides[i])
+            voxelize_rows(&frames[i], &walks[i], &plane, config, start..end)
         })
         .collect();
     timings.voxelize_ms = ms(clock);

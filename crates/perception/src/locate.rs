@@ -291,7 +291,7 @@ fn box_centre(fused: &FusedCloud, members: &[usize]) -> [f64; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cloud::{CloudConfig, fuse_views};
+    use crate::cloud::{CloudConfig, fuse_views, fuse_views_in_boxes};
     use crate::synth::{SynthObject, SynthScene};
 
     /// Ground-truth boxes of each target in each view, from the synthetic segmentation.
@@ -359,6 +359,39 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn lifting_only_the_boxes_pixels_keeps_the_boxed_object_and_drops_the_rest() {
+        let objects = vec![
+            SynthObject::sphere("orange", [0.45, -0.15], 0.04),
+            SynthObject::cuboid("block", [0.62, 0.15], [0.025, 0.03, 0.025]),
+            SynthObject::cylinder("small_box", [0.7, -0.1], 0.06, 0.05),
+        ];
+        let scene = SynthScene::table_with(0.0, objects);
+        let frames = scene.frames(0.0003, 4);
+        let config = CloudConfig::default();
+        let boxes = gt_boxes(&frames, &["block"]);
+        let regions: Vec<Vec<[f64; 4]>> = boxes
+            .iter()
+            .map(|view| view.iter().map(|(_, b)| *b).collect())
+            .collect();
+        let cropped = fuse_views_in_boxes(&frames, &regions, &config).expect("fused");
+        assert_eq!(cropped.clusters.len(), 1);
+        let whole = fuse_views(&frames, &config).expect("fused");
+        assert_eq!(whole.clusters.len(), 3);
+        let truth = scene.objects[1].centre(scene.table_z);
+        for fused in [&cropped, &whole] {
+            let found = locate(fused, &frames, &boxes, 1, config.voxel_m)[0]
+                .clone()
+                .expect("located");
+            let error = (Point3::from(found.position) - truth).norm();
+            assert!(error < 0.005, "{:.1} mm off", error * 1e3);
+        }
+        // No boxes in any view: nothing is lifted.
+        let empty = fuse_views_in_boxes(&frames, &vec![Vec::new(); frames.len()], &config)
+            .expect("the table is still fitted");
+        assert!(empty.voxels.is_empty() && empty.clusters.is_empty());
     }
 
     #[test]

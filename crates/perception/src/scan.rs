@@ -4,7 +4,7 @@
 //! the gripper holds an object (it hangs in front of the lens), before moving anything.
 
 use crate::annotate::{AnnotationError, Annotator, Mark};
-use crate::cloud::{CloudConfig, CloudError, StageTimings, fuse_views, ms};
+use crate::cloud::{CloudConfig, CloudError, StageTimings, fuse_views_in_boxes, ms};
 use crate::geometry::{GeometryError, lift_pixel};
 use crate::locate::{ViewBoxes, locate};
 use crate::parse::{ParseError, parse_boxes, parse_point, parse_presence};
@@ -354,7 +354,12 @@ pub fn scan(
     }
 
     report.views = visited.iter().map(|v| v.name.clone()).collect();
-    let fused = fuse_views(&frames, &options.cloud)?;
+    // Only pixels in (or near) a box can match a target.
+    let regions: Vec<Vec<[f64; 4]>> = boxes
+        .iter()
+        .map(|view_boxes| view_boxes.iter().map(|(_, bbox)| *bbox).collect())
+        .collect();
+    let fused = fuse_views_in_boxes(&frames, &regions, &options.cloud)?;
     report.timings = fused.timings;
     let clock = Instant::now();
     let located = locate(
