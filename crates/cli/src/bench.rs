@@ -57,30 +57,30 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         BenchCommand::Motion { json } => {
             let problems = motion::standard_problems();
             if json {
-                println!("{}", serde_json::to_string(&motion::measure(&problems))?);
+                out!("{}", serde_json::to_string(&motion::measure(&problems))?)?;
             } else {
                 for line in motion::summary(&problems) {
-                    println!("{line}");
+                    out!("{line}")?;
                 }
             }
         }
         BenchCommand::Perception { json, export_ply } => {
             let figures = perception::measure(perception::REPEATS, export_ply.as_deref())?;
             if json {
-                println!("{}", serde_json::to_string(&figures)?);
+                out!("{}", serde_json::to_string(&figures)?)?;
             } else {
                 for line in perception::summary(&figures) {
-                    println!("{line}");
+                    out!("{line}")?;
                 }
             }
         }
         BenchCommand::Render { json, frames } => {
             let figures = render::measure(frames)?;
             if json {
-                println!("{}", serde_json::to_string(&figures)?);
+                out!("{}", serde_json::to_string(&figures)?)?;
             } else {
                 for line in render::summary(&figures) {
-                    println!("{line}");
+                    out!("{line}")?;
                 }
             }
         }
@@ -189,7 +189,7 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
     let results = paper::run_suite(&settings, &planning)?;
     paper::write_outputs(&results, &args.out)?;
     if args.json {
-        println!("{}", paper::summary_json(&results));
+        out!("{}", paper::summary_json(&results))?;
     } else {
         print!("{}", paper::table_markdown(&results));
     }

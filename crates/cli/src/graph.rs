@@ -107,7 +107,7 @@ pub fn run(args: GraphArgs) -> anyhow::Result<ExitCode> {
                 "--tolerance-m must be a non-negative number of metres"
             );
             for change in diff(&load(&a)?, &load(&b)?, tolerance_m) {
-                println!("{change}");
+                out!("{change}")?;
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -123,7 +123,7 @@ pub fn run(args: GraphArgs) -> anyhow::Result<ExitCode> {
                 EdgesKey::Edges
             };
             let data = load(&file)?.to_networkx_json(key);
-            println!("{}", serde_json::to_string_pretty(&data)?);
+            out!("{}", serde_json::to_string_pretty(&data)?)?;
             Ok(ExitCode::SUCCESS)
         }
     }
@@ -132,7 +132,7 @@ pub fn run(args: GraphArgs) -> anyhow::Result<ExitCode> {
 fn validate(file: &Path) -> anyhow::Result<ExitCode> {
     match SceneGraph::load(file) {
         Ok(graph) => {
-            println!("{}: valid, {} nodes", file.display(), graph.node_count());
+            out!("{}: valid, {} nodes", file.display(), graph.node_count())?;
             Ok(ExitCode::SUCCESS)
         }
         Err(SceneGraphError::Io { path, source }) => {
@@ -204,19 +204,22 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
         .graph
         .save(&args.out)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
-    print_generated(&trial, &generated, &model.name());
+    print_generated(&trial, &generated, &model.name())?;
     for (layer, usage) in recording.usage.snapshot() {
-        println!(
+        out!(
             "{layer} model: {} call(s), {} prompt + {} completion tokens, {:.1} s",
-            usage.calls, usage.prompt_tokens, usage.completion_tokens, usage.seconds
-        );
+            usage.calls,
+            usage.prompt_tokens,
+            usage.completion_tokens,
+            usage.seconds
+        )?;
     }
-    println!(
+    out!(
         "wrote {} ({} nodes) in {:.1} s",
         args.out.display(),
         generated.graph.node_count(),
         started.elapsed().as_secs_f64()
-    );
+    )?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -235,31 +238,31 @@ fn catalogue() -> anyhow::Result<Vec<String>> {
 
 /// What was seen, localised (with the error against the simulator's ground truth), and how the
 /// graph compares with the scenario's given graph.
-fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) {
-    println!(
+fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) -> std::io::Result<()> {
+    out!(
         "{} (seed {}): the camera saw {} object(s): {}",
         trial.scenario,
         trial.seed,
         generated.seen.len(),
         generated.seen.join(", ")
-    );
+    )?;
     for (object, other) in &generated.within {
-        println!("  seen from above within the outline of {other}: {object}");
+        out!("  seen from above within the outline of {other}: {object}")?;
     }
-    println!(
+    out!(
         "scene graph written by {model} in {} answer(s)",
         generated.attempts
-    );
+    )?;
     for (node, container) in &generated.placed_by_default {
-        println!("left in no container by the model, placed in {container}: {node}");
+        out!("left in no container by the model, placed in {container}: {node}")?;
     }
     if !generated.left_out.is_empty() {
-        println!(
+        out!(
             "seen but left out by the model: {}",
             generated.left_out.join(", ")
-        );
+        )?;
     }
-    println!("localised (base frame, metres; distance to the simulator's ground truth):");
+    out!("localised (base frame, metres; distance to the simulator's ground truth):")?;
     for located in &generated.scan.located {
         let [x, y, z] = located.position;
         let truth = trial
@@ -270,14 +273,14 @@ fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) {
                 format!("{:.1} mm", error * 1e3)
             })
             .unwrap_or_else(|| "no such body".into());
-        println!("  {:<20} [{x:.3}, {y:.3}, {z:.3}]  {truth}", located.name);
+        out!("  {:<20} [{x:.3}, {y:.3}, {z:.3}]  {truth}", located.name)?;
     }
     let not_localised = generated.not_localised();
     if !not_localised.is_empty() {
-        println!(
+        out!(
             "not localised (coordinates left []): {}",
             not_localised.join(", ")
-        );
+        )?;
     }
     let changes = diff(&trial.scene_graph, &generated.graph, COMPARE_TOLERANCE_M);
     let names = |pick: fn(&Change) -> bool| -> Vec<&str> {
@@ -289,28 +292,28 @@ fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) {
     };
     let missing = names(|c| matches!(c, Change::Removed { .. }));
     let extra = names(|c| matches!(c, Change::Added { .. }));
-    println!("compared with the scenario's given graph:");
-    println!(
+    out!("compared with the scenario's given graph:")?;
+    out!(
         "  missing nodes: {}",
         if missing.is_empty() {
             "none".to_string()
         } else {
             missing.join(", ")
         }
-    );
-    println!(
+    )?;
+    out!(
         "  extra nodes: {}",
         if extra.is_empty() {
             "none".to_string()
         } else {
             extra.join(", ")
         }
-    );
+    )?;
     for change in &changes {
         match change {
-            Change::Moved { .. } => println!("  containment differs: {change}"),
+            Change::Moved { .. } => out!("  containment differs: {change}")?,
             Change::AttributeChanged { attribute, .. } if attribute == "affordance" => {
-                println!("  affordance differs: {change}");
+                out!("  affordance differs: {change}")?;
             }
             _ => {}
         }
@@ -319,7 +322,7 @@ fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) {
         .iter()
         .filter(|c| matches!(c, Change::AttributeChanged { attribute, .. } if attribute != "affordance"))
         .count();
-    println!("  {wording} free-text attribute(s) worded differently (things_to_know, position)");
+    out!("  {wording} free-text attribute(s) worded differently (things_to_know, position)")
 }
 
 fn load(file: &Path) -> anyhow::Result<SceneGraph> {

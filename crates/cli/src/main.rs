@@ -8,6 +8,15 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+/// `println!` that hands back the write error instead of panicking: output piped into a reader
+/// that stops early (`| head`) ends the command quietly (see `main`).
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($arg)*)
+    }};
+}
+
 mod bench;
 mod graph;
 mod models;
@@ -28,7 +37,7 @@ struct Cli {
 enum Command {
     /// Scene-graph files: validate, show, diff, export.
     Graph(graph::GraphArgs),
-    /// Benchmarks: motion planning.
+    /// Benchmarks: motion planning, rendering, perception, the paper's Table I.
     Bench(bench::BenchArgs),
     /// Scenarios (the paper's ten experiments): list, show, validate.
     Scenario(scenario::ScenarioArgs),
@@ -51,6 +60,13 @@ fn main() -> ExitCode {
         Command::Chat(args) => run::chat(args),
     };
     result.unwrap_or_else(|error| {
+        // The reader of our output went away: nothing is wrong with the command.
+        let broken_pipe = error
+            .downcast_ref::<std::io::Error>()
+            .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe);
+        if broken_pipe {
+            return ExitCode::SUCCESS;
+        }
         eprintln!("error: {error:#}");
         ExitCode::from(2)
     })

@@ -88,7 +88,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         confirmer,
         Box::new(graspgraph_interaction::GoAheadUser::default()),
     )?;
-    Ok(summarise(&report))
+    Ok(summarise(&report)?)
 }
 
 /// A dialogue on stdin/stdout: the first line is the request.
@@ -96,7 +96,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
 /// # Errors
 /// As [`run`].
 pub fn chat(args: ChatArgs) -> anyhow::Result<ExitCode> {
-    println!("robot: Hello! What would you like me to do on the table?");
+    out!("robot: Hello! What would you like me to do on the table?")?;
     let Some(request) = read_line("you: ")? else {
         return Ok(ExitCode::SUCCESS);
     };
@@ -106,7 +106,7 @@ pub fn chat(args: ChatArgs) -> anyhow::Result<ExitCode> {
         Box::new(TerminalConfirmer),
         Box::new(TerminalUser),
     )?;
-    Ok(summarise(&report))
+    Ok(summarise(&report)?)
 }
 
 fn episode(
@@ -156,10 +156,10 @@ fn episode(
 }
 
 /// Prints the outcome; the exit code says whether the goal holds at the end.
-fn summarise(report: &EpisodeReport) -> ExitCode {
-    println!("robot: {}", report.final_message);
+fn summarise(report: &EpisodeReport) -> std::io::Result<ExitCode> {
+    out!("robot: {}", report.final_message)?;
     let ok = report.tool_calls.iter().filter(|c| c.ok).count();
-    println!(
+    out!(
         "{} tool calls ({ok} ok); ending: {}; goal {}; scene graph {}",
         report.tool_calls.len(),
         report.ending,
@@ -169,12 +169,12 @@ fn summarise(report: &EpisodeReport) -> ExitCode {
         } else {
             "wrong"
         },
-    );
-    if report.goal_met {
+    )?;
+    Ok(if report.goal_met {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE
-    }
+    })
 }
 
 fn read_line(prompt: &str) -> anyhow::Result<Option<String>> {
@@ -192,7 +192,10 @@ struct TerminalConfirmer;
 
 impl Confirmer for TerminalConfirmer {
     fn confirm(&mut self, plan: &str) -> bool {
-        println!("robot: this is the plan:\n{plan}");
+        // A closed terminal declines, as end of input does.
+        if out!("robot: this is the plan:\n{plan}").is_err() {
+            return false;
+        }
         matches!(read_line("execute it? [y/N] "), Ok(Some(a)) if a.eq_ignore_ascii_case("y") || a.eq_ignore_ascii_case("yes"))
     }
 }
@@ -202,7 +205,7 @@ struct TerminalUser;
 
 impl User for TerminalUser {
     fn reply(&mut self, assistant_text: &str) -> Option<String> {
-        println!("robot: {assistant_text}");
+        out!("robot: {assistant_text}").ok()?;
         read_line("you: ").ok().flatten()
     }
 }

@@ -43,7 +43,7 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<ExitCode> {
     match args.command {
         ScenarioCommand::List => {
             for scenario in Scenario::all_embedded()? {
-                println!("{}\t{}", scenario.id, scenario.title);
+                out!("{}\t{}", scenario.id, scenario.title)?;
             }
         }
         ScenarioCommand::Show {
@@ -52,27 +52,27 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<ExitCode> {
             seed,
         } => {
             let (scenario, trial) = load_trial(&scenario, configuration.as_deref(), seed)?;
-            println!("{}: {}", scenario.id, scenario.title);
+            out!("{}: {}", scenario.id, scenario.title)?;
             if !scenario.description.is_empty() {
-                println!("{}", scenario.description);
+                out!("{}", scenario.description)?;
             }
             let names: Vec<&str> = scenario
                 .configurations
                 .iter()
                 .map(|c| c.name.as_str())
                 .collect();
-            println!(
+            out!(
                 "configurations: {} (showing {})",
                 names.join(", "),
                 trial.configuration
-            );
-            println!("tools: {}", trial.tools.join(", "));
-            println!("requests:");
+            )?;
+            out!("tools: {}", trial.tools.join(", "))?;
+            out!("requests:")?;
             for r in &trial.requests {
-                println!("  - {r}");
+                out!("  - {r}")?;
             }
-            println!("goal: {}", serde_json::to_string(&trial.goal)?);
-            println!("bodies:");
+            out!("goal: {}", serde_json::to_string(&trial.goal)?)?;
+            out!("bodies:")?;
             for body in trial.world.bodies() {
                 let c = trial
                     .world
@@ -82,35 +82,41 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<ExitCode> {
                     Some(s) => serde_json::to_string(s)?,
                     None => "held".to_string(),
                 };
-                println!(
+                out!(
                     "  {:<20} {:<10} at [{:.3}, {:.3}, {:.3}] on {rest}",
-                    body.name, body.category, c[0], c[1], c[2]
-                );
+                    body.name,
+                    body.category,
+                    c[0],
+                    c[1],
+                    c[2]
+                )?;
             }
-            println!("vantage points:");
+            out!("vantage points:")?;
             for v in &trial.vantage_points {
-                println!(
+                out!(
                     "  {:<8} camera {:?} looking at {:?}",
-                    v.name, v.camera_position, v.look_at
-                );
+                    v.name,
+                    v.camera_position,
+                    v.look_at
+                )?;
             }
-            println!("reference plan:");
+            out!("reference plan:")?;
             for (k, call) in trial.reference_plan.iter().enumerate() {
-                println!("  {:>2}. {}({})", k + 1, call.name, call.arguments);
+                out!("  {:>2}. {}({})", k + 1, call.name, call.arguments)?;
             }
-            println!("initial scene graph:");
-            println!("{}", trial.scene_graph.to_json_pretty());
+            out!("initial scene graph:")?;
+            out!("{}", trial.scene_graph.to_json_pretty())?;
         }
         ScenarioCommand::Validate { file } => {
             let text = file.to_string_lossy();
             let checked = Scenario::resolve(&text).and_then(|s| s.validate().map(|()| s));
             match checked {
-                Ok(s) => println!(
+                Ok(s) => out!(
                     "ok: {} ({} configuration{})",
                     s.id,
                     s.configurations.len(),
                     if s.configurations.len() == 1 { "" } else { "s" }
-                ),
+                )?,
                 Err(error) => {
                     eprintln!("invalid: {error}");
                     return Ok(ExitCode::from(1));

@@ -101,13 +101,13 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
                     serde_json::to_string_pretty(&seg.labels)?,
                 )?;
             }
-            println!(
+            out!(
                 "{} / {} / {}: wrote rgb.png, depth.png, depth.pfm, seg.png, seg.json to {}",
                 scenario.id,
                 trial.configuration,
                 vantage.name,
                 out.display()
-            );
+            )?;
         }
     }
     Ok(ExitCode::SUCCESS)
