@@ -189,8 +189,8 @@ pub fn render(
         .zip(ids.par_chunks_mut(w))
         .enumerate()
         .for_each_init(
-            || vec![NOTHING; w],
-            |nearest, (v, ((rgb_row, depth_row), id_row))| {
+            || (vec![NOTHING; w], vec![0.0; w]),
+            |(nearest, ranges), (v, ((rgb_row, depth_row), id_row))| {
                 let y = (v as f64 + 0.5 - intrinsics.cy) / intrinsics.fy;
                 nearest.fill(NOTHING);
                 for (k, target) in targets.iter().enumerate() {
@@ -210,20 +210,22 @@ pub fn render(
                     let o = &target.origin_in_part;
                     // One loop per kind of solid, so that the loop holds no dispatch.
                     match target.solid {
-                        Solid::Box(h) => row.cast(|d| intersect_box(&h, o, d, NEAR_M)),
+                        Solid::Box(h) => match BoxSlabs::along(&h, o, &row.ray(u0), &row.ray(u1)) {
+                            Some(slabs) => row.cast(|d| slabs.intersect(d, NEAR_M)),
+                            None => row.cast(|d| intersect_box(&h, o, d, NEAR_M)),
+                        },
                         solid => row.cast(|d| intersect(&solid, o, d, NEAR_M)),
                     }
                 }
                 let base_start = base_from_camera_rot * Vector3::new(x0, y, 1.0);
                 let base_step = base_from_camera_rot.column(0) / intrinsics.fx;
-                let row_start = v * w;
                 let pixels = nearest
                     .iter()
                     .zip(rgb_row.chunks_exact_mut(3))
                     .zip(id_row.iter_mut())
-                    .zip(depth_row.iter_mut())
+                    .zip(ranges.iter_mut())
                     .enumerate();
-                for (u, (((best, rgb_out), id_out), depth_out)) in pixels {
+                for (u, (((best, rgb_out), id_out), range)) in pixels {
                     let dir_base = base_start + base_step * u as f64;
                     let target = targets.get(best.target as usize);
                     // A flat face without a tag: its shading is known but for shadows.
@@ -268,14 +270,10 @@ pub fn render(
                     };
                     rgb_out.copy_from_slice(&colour);
                     *id_out = id;
-                    let noise = pixel_noise(options.seed, (row_start + u) as u64);
-                    let missing = noise.0 < options.missing_fraction || grazing || !t.is_finite();
-                    *depth_out = if missing {
-                        0.0
-                    } else {
-                        (t + noise.1 * options.depth_noise_std_m) as f32
-                    };
+                    // The sensor misses surfaces seen edge-on.
+                    *range = if grazing { f64::INFINITY } else { t };
                 }
+                sensor_noise(depth_row, ranges, (v * w) as u32, options);
             },
         );
     let labels = world
@@ -330,12 +328,19 @@ struct Span<'a> {
 }
 
 impl Span<'_> {
+    /// The ray direction of pixel `u`.
+    #[inline]
+    fn ray(&self, u: usize) -> Vector3 {
+        self.start + self.step * u as f64
+    }
+
     /// Keeps the target's hits (from `hit`, a ray direction's parameter and face) nearer than
     /// those so far.
     #[inline]
     fn cast(self, hit: impl Fn(&Vector3) -> Option<(f64, Face)>) {
+        let (start, step) = (self.start, self.step);
         for (u, best) in (self.u0..).zip(self.pixels.iter_mut()) {
-            let d = self.start + self.step * u as f64;
+            let d = start + step * u as f64;
             if let Some((t, face)) = hit(&d)
                 && t < best.t
             {
@@ -585,22 +590,42 @@ impl std::ops::Mul<f64> for Colour {
     }
 }
 
-/// Two per-pixel random numbers from a hash: a uniform one in [0, 1) and one of zero mean and
-/// unit variance (the sum of two uniforms, a triangular distribution: close enough to sensor
-/// noise, and cheaper than a Gaussian sampler per pixel). A hash rather than a generator keeps
-/// the rows independent for the parallel loop and the image the same for the same seed.
-fn pixel_noise(seed: u64, pixel: u64) -> (f64, f64) {
-    let mut z = seed ^ pixel.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    const UNIT: f64 = 1.0 / (1u64 << 21) as f64;
-    // Through i64: x86 converts signed integers to floats in one instruction, unsigned ones not.
-    let a = (z >> 43) as i64 as f64 * UNIT;
-    let b = ((z >> 22) & 0x1F_FFFF) as i64 as f64 * UNIT;
-    let c = (z & 0x1F_FFFF) as i64 as f64 * UNIT;
-    // b + c − 1 has variance 1/6.
-    (a, (b + c - 1.0) * 6f64.sqrt())
+/// The depth row of the true ranges `ranges` (infinite where the sensor sees nothing): noise
+/// added, and a random `missing_fraction` of the pixels missing (0). `first_pixel` is the row's
+/// first pixel's index in the image.
+///
+/// Per pixel, two 32-bit hashes of the seed and the pixel index give a uniform number (does
+/// the pixel go missing?) and two more whose sum, less its mean, has a triangular distribution
+/// of unit variance: close enough to sensor noise, and cheaper than a Gaussian sampler. Hashes
+/// rather than a generator keep the rows independent for the parallel loop and the image the
+/// same for the same seed; 32-bit integer arithmetic lets the loop run on vector instructions.
+fn sensor_noise(depth: &mut [f32], ranges: &[f64], first_pixel: u32, options: &RenderOptions) {
+    // Hash of the 64-bit seed to 32 bits.
+    let seed = (options.seed ^ (options.seed >> 32)) as u32;
+    let seed = mix32(seed ^ 0x9E37_79B9);
+    // A pixel goes missing when the top 24 bits of its first hash fall under this.
+    let missing = (options.missing_fraction.clamp(0.0, 1.0) * f64::from(1u32 << 24)).ceil() as u32;
+    // Two 16-bit uniforms summed: mean 65535, variance 2 · (65536² − 1) / 12.
+    let unit = 6f64.sqrt() / 65536.0 * options.depth_noise_std_m;
+    for (k, (out, &range)) in depth.iter_mut().zip(ranges).enumerate() {
+        let pixel = first_pixel.wrapping_add(k as u32).wrapping_mul(2);
+        let (h1, h2) = (mix32(pixel ^ seed), mix32((pixel | 1) ^ seed));
+        let noise = ((h2 >> 16) as i32 + (h2 & 0xFFFF) as i32 - 65535) as f64 * unit;
+        *out = if (h1 >> 8) < missing || !range.is_finite() {
+            0.0
+        } else {
+            (range + noise) as f32
+        };
+    }
+}
+
+/// A 32-bit integer hash with good avalanche (Wellons's "lowbias32" constants).
+fn mix32(mut x: u32) -> u32 {
+    x ^= x >> 16;
+    x = x.wrapping_mul(0x7FEB_352D);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x846C_A68B);
+    x ^ (x >> 16)
 }
 
 /// The parts to cast primary rays at, and the same parts as shadow casters (index for index).
@@ -1023,6 +1048,59 @@ fn intersect_box(h: &Vector3, o: &Vector3, d: &Vector3, t_min: f64) -> Option<(f
         return None; // the ray misses the box, or starts inside it
     }
     Some((t0, Face::Box(axis, if d[axis] > 0.0 { -1.0 } else { 1.0 })))
+}
+
+/// A box's slabs for the rays of a span whose direction components keep their signs (and stay
+/// off zero) along it: then the face by which each slab is entered is known, and
+/// [`BoxSlabs::intersect`] gives what [`intersect_box`] gives with fewer tests.
+struct BoxSlabs {
+    /// Numerators of the ray parameters where the rays enter and leave each slab.
+    entry: Vector3,
+    exit: Vector3,
+    /// Sign of the normal of the face by which the rays enter each slab.
+    face_sign: [f64; 3],
+}
+
+impl BoxSlabs {
+    /// The slabs of the box of half extents `h` seen from `o` for the rays from direction
+    /// `first` to `last` (the directions along a span change linearly, so their components
+    /// lie between those of its ends); `None` if a component changes sign or nears zero.
+    fn along(h: &Vector3, o: &Vector3, first: &Vector3, last: &Vector3) -> Option<Self> {
+        let steady = (0..3).all(|k| {
+            (first[k] > 0.0) == (last[k] > 0.0) && first[k].abs() >= 1e-12 && last[k].abs() >= 1e-12
+        });
+        steady.then(|| {
+            let (near, far) = ((-h - o), (h - o));
+            let pick = |k: usize, forward: bool| if forward { near[k] } else { far[k] };
+            Self {
+                entry: Vector3::from_fn(|k, _| pick(k, first[k] > 0.0)),
+                exit: Vector3::from_fn(|k, _| pick(k, first[k] <= 0.0)),
+                face_sign: std::array::from_fn(|k| if first[k] > 0.0 { -1.0 } else { 1.0 }),
+            }
+        })
+    }
+
+    #[inline]
+    fn intersect(&self, d: &Vector3, t_min: f64) -> Option<(f64, Face)> {
+        let mut t0 = t_min;
+        let mut t1 = f64::INFINITY;
+        let mut axis = 3;
+        for k in 0..3 {
+            let inv = 1.0 / d[k];
+            let (entry, exit) = (self.entry[k] * inv, self.exit[k] * inv);
+            if entry > t0 {
+                t0 = entry;
+                axis = k;
+            }
+            if exit < t1 {
+                t1 = exit;
+            }
+        }
+        if axis == 3 || t0 > t1 {
+            return None; // the ray misses the box, or starts inside it
+        }
+        Some((t0, Face::Box(axis, self.face_sign[axis])))
+    }
 }
 
 /// Hit of the lateral surface of a z-cylinder: the entering root for the outside (`outside`),
