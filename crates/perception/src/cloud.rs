@@ -11,10 +11,11 @@
 //!   and summed into 5 mm voxels. A 5 mm voxel spans 8–10 Zivid pixels at working distance, so the
 //!   grid is walked with a pixel stride that still puts a few samples along every voxel edge (the
 //!   organised cloud's voxel downsampling: a quarter of the pixels at stride 2, with the same
-//!   voxels);
+//!   voxels). A scan walks only the pixels in and around the VLM's boxes of each view
+//!   ([`fuse_views_in_boxes`]): nothing outside every box can match a target;
 //! - outliers (sparse voxels, voxels with too few occupied neighbours) and clusters (connected
-//!   components) come from the voxel grid's 26-neighbourhood, a hash lookup per neighbour instead
-//!   of a k-d tree over the raw cloud (FACTS.md: 22 s for 21-NN on 2.3 M points).
+//!   components) come from the voxel grid's 26-neighbourhood, a hash lookup per neighbouring pair
+//!   instead of a k-d tree over the raw cloud (FACTS.md: 22 s for 21-NN on 2.3 M points).
 
 use crate::geometry::Rays;
 use graspgraph_types::Frame;
@@ -148,7 +149,8 @@ pub struct Voxel {
 pub struct StageTimings {
     /// RANSAC table-plane fit on the grid sample.
     pub plane_ms: f64,
-    /// Streaming every pixel: plane and flying-pixel filter, transform, voxel sums.
+    /// Walking the pixel grids (strided, within the boxes): plane and flying-pixel filter,
+    /// transform, voxel sums.
     pub voxelize_ms: f64,
     /// Merging the views' voxel sums.
     pub merge_ms: f64,
