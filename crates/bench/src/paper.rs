@@ -19,6 +19,7 @@ use crate::episode::{
 };
 use graspgraph_cognitive::{SymbolicState, verify};
 use graspgraph_execution::ObstacleMode;
+use graspgraph_interaction::Budgets;
 use graspgraph_perception::Vlm;
 use graspgraph_providers::{LayerUsage, UsageTotals};
 use graspgraph_sim::scenario::{Scenario, ScenarioError};
@@ -93,6 +94,8 @@ pub struct SuiteSettings {
     pub obstacles: ObstacleMode,
     /// What the scan tool localises with.
     pub perception: PerceptionMode,
+    /// Budgets of each trial's run (a slow local model is stopped by `max_wall_s`).
+    pub budgets: Budgets,
     /// Show a progress bar per experiment (on stderr).
     pub progress: bool,
 }
@@ -108,6 +111,7 @@ impl SuiteSettings {
             jobs: 1,
             obstacles: ObstacleMode::AllBodies,
             perception: PerceptionMode::Vlm,
+            budgets: Budgets::default(),
             progress: false,
         }
     }
@@ -465,6 +469,7 @@ fn run_trial(
     spec.request = Some(request.clone());
     spec.obstacles = settings.obstacles;
     spec.perception = settings.perception;
+    spec.budgets = settings.budgets;
     spec.vlm = models.vlm;
     let report = match run_episode(spec, models.driver) {
         Ok(r) => r,

@@ -6,6 +6,7 @@ use clap::{Args, Subcommand};
 use graspgraph_bench::episode::PerceptionMode;
 use graspgraph_bench::paper::{self, Planning, SuiteSettings, TrialModels};
 use graspgraph_bench::{motion, perception, render};
+use graspgraph_interaction::Budgets;
 
 /// Arguments of `graspgraph bench`.
 #[derive(Debug, Args)]
@@ -133,6 +134,10 @@ pub struct PaperArgs {
     /// What the scan tool localises with.
     #[arg(long, value_enum, default_value_t = PerceptionChoice::Vlm)]
     perception: PerceptionChoice,
+    /// Wall-clock budget of each trial's run in seconds; a run that spends it ends as
+    /// `budget_spent` (default: 900).
+    #[arg(long, value_name = "SECONDS")]
+    max_wall_s: Option<f64>,
     /// Print one JSON object: {"experiments": {id: {trials, pf, tcr, sgh}}, "wall_s"}.
     #[arg(long)]
     json: bool,
@@ -160,6 +165,10 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
         perception: match args.perception {
             PerceptionChoice::Vlm => PerceptionMode::Vlm,
             PerceptionChoice::Oracle => PerceptionMode::Oracle,
+        },
+        budgets: Budgets {
+            max_wall_s: args.max_wall_s.unwrap_or(Budgets::default().max_wall_s),
+            ..Budgets::default()
         },
         progress: std::io::stderr().is_terminal(),
     };
