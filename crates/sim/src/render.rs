@@ -225,6 +225,8 @@ pub fn render(
                     .zip(id_row.iter_mut())
                     .zip(ranges.iter_mut())
                     .enumerate();
+                // Neighbouring pixels mostly look up the same shadow block.
+                let (mut on_parts, mut on_table) = (BlockCursor::NONE, BlockCursor::NONE);
                 for (u, (((best, rgb_out), id_out), range)) in pixels {
                     let dir_base = base_start + base_step * u as f64;
                     let target = targets.get(best.target as usize);
@@ -237,8 +239,11 @@ pub fn render(
                         (Some(target), Some(flat)) => {
                             let face = &target.flat[flat];
                             let lit = face.faces_light
-                                && !scene
-                                    .in_shadow(&(camera + dir_base * best.t), best.target as usize);
+                                && !scene.in_shadow(
+                                    &(camera + dir_base * best.t),
+                                    best.target as usize,
+                                    &mut on_parts,
+                                );
                             let colour = if lit { face.lit } else { face.dark };
                             let grazing = face.normal.dot(&dir_base).abs() / dir_base.norm() < 0.08;
                             (colour, best.t, target.id, grazing)
@@ -259,12 +264,13 @@ pub fn render(
                             };
                             let point = camera + dir_base * best.t;
                             let base_colour = surface_colour(target, &hit);
-                            let lit = scene.shade(&point, &normal, best.target as usize);
+                            let lit =
+                                scene.shade(&point, &normal, best.target as usize, &mut on_parts);
                             let grazing = normal.dot(&dir_base).abs() / dir_base.norm() < 0.08;
                             (to_rgb(base_colour * lit), best.t, target.id, grazing)
                         }
                         (None, _) => {
-                            let (colour, t) = scene.background(&camera, &dir_base);
+                            let (colour, t) = scene.background(&camera, &dir_base, &mut on_table);
                             (colour, t, 0, false)
                         }
                     };
@@ -462,12 +468,18 @@ impl<'a> Scene<'a> {
 
     /// Light reaching a point on part `own` with the given normal: ambient, plus direct light
     /// when unshadowed.
-    fn shade(&self, point: &Vector3, normal: &Vector3, own: usize) -> f64 {
+    fn shade(
+        &self,
+        point: &Vector3,
+        normal: &Vector3,
+        own: usize,
+        cursor: &mut BlockCursor,
+    ) -> f64 {
         let lambert = normal.dot(&self.light).max(0.0);
         if lambert <= 0.0 {
             return AMBIENT;
         }
-        let shadowed = self.in_shadow(point, own);
+        let shadowed = self.in_shadow(point, own, cursor);
         AMBIENT
             + if shadowed {
                 0.0
@@ -478,12 +490,12 @@ impl<'a> Scene<'a> {
 
     /// Whether the light is blocked on its way to `point`, on part `own`.
     #[inline]
-    fn in_shadow(&self, point: &Vector3, own: usize) -> bool {
+    fn in_shadow(&self, point: &Vector3, own: usize, cursor: &mut BlockCursor) -> bool {
         let height = point.z - self.table_z;
         let sx = point.x + self.shadow_slope[0] * height;
         let sy = point.y + self.shadow_slope[1] * height;
         self.shadows
-            .block(sx, sy)
+            .block(sx, sy, cursor)
             .is_some_and(|block| self.blocked(block, point, [sx, sy], Some(own)))
     }
 
@@ -517,9 +529,9 @@ impl<'a> Scene<'a> {
 
     /// Whether the table point (x, y) is in shadow.
     #[inline]
-    fn table_in_shadow(&self, x: f64, y: f64) -> bool {
+    fn table_in_shadow(&self, x: f64, y: f64, cursor: &mut BlockCursor) -> bool {
         // The table faces up, and its points are their own shadow points.
-        self.shadows.block(x, y).is_some_and(|block| {
+        self.shadows.block(x, y, cursor).is_some_and(|block| {
             block.full || self.blocked(block, &Vector3::new(x, y, self.table_z), [x, y], None)
         })
     }
@@ -527,14 +539,19 @@ impl<'a> Scene<'a> {
     /// Colour and depth of a ray that meets no body: the table top, the floor or the far wall.
     /// Depth equals the ray parameter because camera-frame directions have z = 1.
     #[inline]
-    fn background(&self, camera: &Vector3, dir: &Vector3) -> ([u8; 3], f64) {
+    fn background(
+        &self,
+        camera: &Vector3,
+        dir: &Vector3,
+        cursor: &mut BlockCursor,
+    ) -> ([u8; 3], f64) {
         if dir.z < -1e-9 {
             let t_table = (self.table_z - camera.z) / dir.z;
             let (x, y) = (camera.x + dir.x * t_table, camera.y + dir.y * t_table);
             let r = &self.table_rect;
             let on_table = x >= r[0] && x <= r[2] && y >= r[1] && y <= r[3];
             if on_table && t_table > 0.0 {
-                let colour = if self.table_in_shadow(x, y) {
+                let colour = if self.table_in_shadow(x, y, cursor) {
                     self.table_shadowed
                 } else {
                     self.table_lit
@@ -813,6 +830,22 @@ struct ShadowMap {
     items: Vec<u16>,
 }
 
+/// The block of a [`ShadowMap`] lookup: its indices along x and y (as floats, compared with a
+/// point's block coordinates, whose integer parts they are) and what it holds.
+#[derive(Debug, Clone, Copy)]
+struct BlockCursor {
+    cell: [f64; 2],
+    block: Option<Block>,
+}
+
+impl BlockCursor {
+    /// No block yet (no point falls in a cell at infinity).
+    const NONE: Self = Self {
+        cell: [f64::INFINITY; 2],
+        block: None,
+    };
+}
+
 /// One block of a [`ShadowMap`]: its candidates are `items[start..start + len]`.
 #[derive(Debug, Clone, Copy)]
 struct Block {
@@ -915,16 +948,27 @@ impl ShadowMap {
     }
 
     /// The block holding the table-plane point (x, y), `None` where no part's shadow may fall.
+    /// `cursor` holds the block of an earlier lookup, returned again while the points stay in it.
     #[inline]
-    fn block(&self, x: f64, y: f64) -> Option<Block> {
+    fn block(&self, x: f64, y: f64, cursor: &mut BlockCursor) -> Option<Block> {
         let fx = (x - self.origin[0]) * self.per_block;
         let fy = (y - self.origin[1]) * self.per_block;
+        let [bx, by] = cursor.cell;
+        if fx >= bx && fx < bx + 1.0 && fy >= by && fy < by + 1.0 {
+            return cursor.block;
+        }
         if !(fx >= 0.0 && fy >= 0.0 && fx < self.size_f64[0] && fy < self.size_f64[1]) {
             return None;
         }
         // In range: the casts truncate without saturating (cheaper than casts to usize).
-        let block = self.blocks[fy as u32 as usize * self.size[0] + fx as u32 as usize];
-        (block.len > 0).then_some(block)
+        let (bx, by) = (fx as u32, fy as u32);
+        let block = self.blocks[by as usize * self.size[0] + bx as usize];
+        let block = (block.len > 0).then_some(block);
+        *cursor = BlockCursor {
+            cell: [f64::from(bx), f64::from(by)],
+            block,
+        };
+        block
     }
 
     /// The parts whose shadow may touch the block.
@@ -1253,6 +1297,7 @@ mod tests {
         let shadows = ShadowMap::new(&casters, &light, table.height_m);
         let scene = Scene::new(&casters, &shadows, light, &table);
         let (mut shadowed, mut full) = (0, 0);
+        let mut cursor = BlockCursor::NONE;
         // Every 2 mm over the bodies and their shadows.
         for i in 0..400 {
             for j in 0..150 {
@@ -1260,12 +1305,12 @@ mod tests {
                 let origin = Vector3::new(x, y, table.height_m) + light * 1e-4;
                 let by_ray = casters.iter().any(|c| c.blocks(&origin, &light));
                 assert_eq!(
-                    scene.table_in_shadow(x, y),
+                    scene.table_in_shadow(x, y, &mut cursor),
                     by_ray,
                     "table point ({x}, {y})"
                 );
                 shadowed += usize::from(by_ray);
-                full += usize::from(shadows.block(x, y).is_some_and(|b| b.full));
+                full += usize::from(shadows.block(x, y, &mut cursor).is_some_and(|b| b.full));
             }
         }
         // The bodies' shadows cover thousands of the points, most of them in blocks that need
