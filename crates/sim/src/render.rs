@@ -1,10 +1,15 @@
 //! The wrist camera's renderer: RGB with Lambert shading and shadows, depth in metres with noise
 //! and missing pixels, and ground-truth instance segmentation, by analytic ray casting.
 //!
-//! Each body part is intersected exactly in its own frame, and only for the pixels inside its
-//! projected screen rectangle; the table is a plane. Shadows come from one fixed directional light:
-//! a hit point is shadowed when the ray towards the light meets a part, and only parts whose shadow
-//! on the table plane covers the point's own shadow position are tested (a coarse grid of those).
+//! Each body part is intersected exactly in its own frame. A row of the image is cast part by
+//! part, each part visiting only the pixels where the plane through the row's rays cuts its
+//! bounding box, keeping the nearest hit per pixel; then the row is shaded. The table is a
+//! plane. Shadows come from one fixed directional light: a point is shadowed when the ray
+//! towards the light meets a part. A shadow map of 8 mm blocks over the table plane lists
+//! the parts whose shadow may fall in each block, so only those are tested, and marks the
+//! blocks one convex part shadows wholly, where table points need no test at all. Flat faces
+//! are shaded from colours computed once per face. The images are the same as a ray test per
+//! pixel against every part gives.
 
 use crate::body::Solid;
 use crate::tag36h11;
@@ -159,11 +164,7 @@ const NOTHING: Nearest = Nearest {
     face: Face::Sphere,
 };
 
-/// Renders the world as the camera at `base_from_camera` sees it.
-///
-/// Each row is cast part by part: every part visits only the pixels of the row where the plane
-/// through the row's rays cuts its bounding box, keeping the nearest hit per pixel; the pixels
-/// are then shaded. The table's shadows come from a [`ShadowMap`].
+/// Renders the world as the camera at `base_from_camera` sees it (the module doc says how).
 pub fn render(
     world: &World,
     base_from_camera: &Isometry3,
