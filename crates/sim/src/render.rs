@@ -490,7 +490,7 @@ impl<'a> Scene<'a> {
     }
 
     /// Whether the light is blocked on its way to `point`, on part `own`.
-    #[inline]
+    #[inline(always)]
     fn in_shadow(&self, point: &Vector3, own: usize, cursor: &mut BlockCursor) -> bool {
         let height = point.z - self.table_z;
         let sx = point.x + self.shadow_slope[0] * height;
@@ -616,7 +616,8 @@ impl std::ops::Mul<f64> for Colour {
 /// the pixel go missing?) and two more whose sum, less its mean, has a triangular distribution
 /// of unit variance: close enough to sensor noise, and cheaper than a Gaussian sampler. Hashes
 /// rather than a generator keep the rows independent for the parallel loop and the image the
-/// same for the same seed; 32-bit integer arithmetic lets the loop run on vector instructions.
+/// same for the same seed. The two 32-bit hashes cost fewer instructions than the 64-bit hash
+/// with unsigned-to-float conversions they replaced (measured with callgrind).
 fn sensor_noise(depth: &mut [f32], ranges: &[f64], first_pixel: u32, options: &RenderOptions) {
     // Hash of the 64-bit seed to 32 bits.
     let seed = (options.seed ^ (options.seed >> 32)) as u32;
