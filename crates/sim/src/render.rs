@@ -91,33 +91,43 @@ struct Caster {
     convex: bool,
     /// Bounding rectangle of its shadow on the table plane: min x, min y, max x, max y.
     rect: [f64; 4],
-    /// Centre in the base frame and the radius of a sphere holding the part.
-    centre: Vector3,
-    radius: f64,
     /// Rotation from the base frame into the part frame, and the base origin in the part frame.
     part_from_base_rot: Matrix3<f64>,
     base_origin_in_part: Vector3,
     /// Direction towards the light in the part frame.
     light_in_part: Vector3,
+    /// For a box whose slabs the light crosses (no component of `light_in_part` near zero),
+    /// the components' reciprocals.
+    inverse_light: Option<[f64; 3]>,
     /// Convex hull, counter-clockwise, of the shadow of the part's bounding box on the table
     /// plane: it holds the part's shadow.
     hull: Vec<[f64; 2]>,
 }
 
 impl Caster {
-    /// Whether the ray from `origin` towards the light (`light`, base frame) meets the part.
+    /// Whether the ray from `origin` (base frame) towards the light meets the part.
     #[inline(never)]
-    fn blocks(&self, origin: &Vector3, light: &Vector3) -> bool {
-        // Bounding-sphere test before the exact one: is the part's centre near the ray?
-        let to_centre = self.centre - origin;
-        let along = to_centre.dot(light);
-        if along < -self.radius
-            || to_centre.norm_squared() - along * along > self.radius * self.radius
-        {
-            return false;
-        }
+    fn blocks(&self, origin: &Vector3) -> bool {
         let o = self.part_from_base_rot * origin + self.base_origin_in_part;
-        intersect(&self.solid, &o, &self.light_in_part, 1e-4).is_some()
+        match (self.solid, self.inverse_light) {
+            // The slab test of `intersect_box` with its divisions done once per part.
+            (Solid::Box(h), Some(inv)) => {
+                let (mut t0, mut t1, mut entered) = (1e-4, f64::INFINITY, false);
+                for k in 0..3 {
+                    let (a, b) = ((-h[k] - o[k]) * inv[k], (h[k] - o[k]) * inv[k]);
+                    let (entry, exit) = if inv[k] > 0.0 { (a, b) } else { (b, a) };
+                    if entry > t0 {
+                        t0 = entry;
+                        entered = true;
+                    }
+                    if exit < t1 {
+                        t1 = exit;
+                    }
+                }
+                entered && t0 <= t1
+            }
+            _ => intersect(&self.solid, &o, &self.light_in_part, 1e-4).is_some(),
+        }
     }
 
     /// Whether the hull may overlap the axis-aligned rectangle `r` (min x, min y, max x, max y):
@@ -524,7 +534,7 @@ impl<'a> Scene<'a> {
             if sx < r[0] || sx > r[2] || sy < r[1] || sy > r[3] {
                 return false;
             }
-            c.blocks(&origin, &self.light)
+            c.blocks(&origin)
         })
     }
 
@@ -714,15 +724,17 @@ fn targets(
                 }),
             });
             let hull = shadow_hull(&corners.map(|c| base_from_part * c), light, table_z);
+            let light_in_part = part_from_base.rotation * light;
             casters.push(Caster {
                 solid: part.solid,
                 convex: !matches!(part.solid, Solid::Tube { .. }),
                 rect: bounds(&hull),
-                centre: base_from_part.translation.vector,
-                radius: half.norm(),
                 part_from_base_rot: part_from_base.rotation.to_rotation_matrix().into_inner(),
                 base_origin_in_part: part_from_base.translation.vector,
-                light_in_part: part_from_base.rotation * light,
+                light_in_part,
+                inverse_light: (matches!(part.solid, Solid::Box(_))
+                    && light_in_part.iter().all(|l| l.abs() >= 1e-12))
+                .then(|| light_in_part.map(|l| 1.0 / l).into()),
                 hull,
             });
         }
@@ -925,7 +937,7 @@ impl ShadowMap {
                     .map(|[x, y]| Vector3::new(x, y, table_z) + light * 1e-4);
                 list.iter().any(|&k| {
                     let c = &casters[usize::from(k)];
-                    c.convex && corners.iter().all(|o| c.blocks(o, light))
+                    c.convex && corners.iter().all(|o| c.blocks(o))
                 })
             })
             .collect();
@@ -1305,7 +1317,7 @@ mod tests {
             for j in 0..150 {
                 let (x, y) = (-0.4 + 0.002 * f64::from(i), -0.75 + 0.002 * f64::from(j));
                 let origin = Vector3::new(x, y, table.height_m) + light * 1e-4;
-                let by_ray = casters.iter().any(|c| c.blocks(&origin, &light));
+                let by_ray = casters.iter().any(|c| c.blocks(&origin));
                 assert_eq!(
                     scene.table_in_shadow(x, y, &mut cursor),
                     by_ray,
