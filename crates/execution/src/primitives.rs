@@ -297,28 +297,36 @@ impl Executor {
                 name: object.to_string(),
             })?;
         // The part the fingers close on: of the body's shapes within reach of the centroid
-        // estimate, the highest that fits between the fingers (a lid's knob, which a centroid
-        // estimate of the whole lid misses by its offset), else the highest, else the nearest.
+        // estimate, the highest that fits between the fingers; when none near it fits but the
+        // estimate lies on the body (a lid's plate, located off-centre when partly seen), the
+        // fitting part nearest to it (the lid's knob); else the highest near it, else the nearest.
         let estimate = centroid.coords.xy();
         let max_opening_m = self.model.gripper.max_opening_m;
         let horizontal = |s: &PlacedShape| (s.pose.translation.vector.xy() - estimate).norm();
+        let nearest = |a: &&PlacedShape, b: &&PlacedShape| horizontal(a).total_cmp(&horizontal(b));
         let highest = |a: &&PlacedShape, b: &&PlacedShape| a.top_z().total_cmp(&b.top_z());
+        let fits = |s: &&PlacedShape| s.shape.grasp_width() <= max_opening_m;
         let near: Vec<&PlacedShape> = body
             .shapes
             .iter()
             .filter(|s| footprint_overlaps(s, &estimate, PART_REACH_M))
             .collect();
+        let on_body = body
+            .shapes
+            .iter()
+            .any(|s| footprint_overlaps(s, &estimate, 1e-9));
         let part = near
             .iter()
             .copied()
-            .filter(|s| s.shape.grasp_width() <= max_opening_m)
+            .filter(fits)
             .max_by(highest)
-            .or_else(|| near.iter().copied().max_by(highest))
             .or_else(|| {
-                body.shapes
-                    .iter()
-                    .min_by(|a, b| horizontal(a).total_cmp(&horizontal(b)))
+                on_body
+                    .then(|| body.shapes.iter().filter(fits).min_by(nearest))
+                    .flatten()
             })
+            .or_else(|| near.iter().copied().max_by(highest))
+            .or_else(|| body.shapes.iter().min_by(nearest))
             .ok_or_else(|| MotionError::InvalidInput {
                 what: format!("object '{object}' has no shape in the robot's world"),
             })?;

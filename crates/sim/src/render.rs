@@ -194,7 +194,9 @@ pub fn render(
     let camera = base_from_camera.translation.vector;
     let base_from_camera_rot = base_from_camera.rotation.to_rotation_matrix().into_inner();
     let scene = Scene::new(&casters, &shadows, light, table);
-    let x0 = (0.5 - intrinsics.cx) / intrinsics.fx;
+    // Pixel (u, v) looks along the ray through (u, v) itself: the OpenCV convention of the
+    // intrinsics (integer coordinates at pixel centres) that the perception layer lifts with.
+    let x0 = -intrinsics.cx / intrinsics.fx;
     rgb.par_chunks_mut(w * 3)
         .zip(depth.par_chunks_mut(w))
         .zip(ids.par_chunks_mut(w))
@@ -202,7 +204,7 @@ pub fn render(
         .for_each_init(
             || (vec![NOTHING; w], vec![0.0; w]),
             |(nearest, ranges), (v, ((rgb_row, depth_row), id_row))| {
-                let y = (v as f64 + 0.5 - intrinsics.cy) / intrinsics.fy;
+                let y = (v as f64 - intrinsics.cy) / intrinsics.fy;
                 nearest.fill(NOTHING);
                 for (k, target) in targets.iter().enumerate() {
                     let Some((u0, u1)) = row_interval(target, v as i64, y, intrinsics) else {
@@ -411,8 +413,8 @@ fn row_interval(
     if !cut {
         return None;
     }
-    let u0 = ((lo * intrinsics.fx + intrinsics.cx - 0.5).floor() as i64 - 1).max(s[0]);
-    let u1 = ((hi * intrinsics.fx + intrinsics.cx - 0.5).ceil() as i64 + 1).min(s[1]);
+    let u0 = ((lo * intrinsics.fx + intrinsics.cx).floor() as i64 - 1).max(s[0]);
+    let u1 = ((hi * intrinsics.fx + intrinsics.cx).ceil() as i64 + 1).min(s[1]);
     (u0 <= u1).then_some((u0 as usize, u1 as usize))
 }
 
