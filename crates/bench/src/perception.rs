@@ -244,19 +244,9 @@ pub fn measure(
         objects: targets.len(),
         not_located,
         vlm_ms_per_scan: median(reports.iter().map(|r| r.vlm_ms).collect()),
-        threads: rayon_threads(),
+        threads: rayon::current_num_threads(),
         repeats: reports.len(),
     })
-}
-
-/// Threads the pipeline's parallel stages use (rayon's global pool: one per core unless
-/// `RAYON_NUM_THREADS` says otherwise).
-fn rayon_threads() -> usize {
-    std::env::var("RAYON_NUM_THREADS")
-        .ok()
-        .and_then(|n| n.parse().ok())
-        .filter(|n| *n > 0)
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from))
 }
 
 fn write(path: PathBuf, points: Vec<[f32; 3]>) -> Result<(), PerceptionBenchError> {

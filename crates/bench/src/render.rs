@@ -36,8 +36,8 @@ pub struct RenderFigures {
     pub height: u32,
     /// Frames rendered.
     pub frames: usize,
-    /// Hardware threads available (the renderer's pool uses them all unless `RAYON_NUM_THREADS`
-    /// says otherwise).
+    /// Threads of the renderer's pool (rayon's global pool: one per core unless
+    /// `RAYON_NUM_THREADS` says otherwise).
     pub threads: usize,
     /// Wall time per frame (RGB, depth and segmentation together).
     pub ms_per_frame: FrameMs,
@@ -196,7 +196,7 @@ pub fn measure(frames: usize) -> Result<RenderFigures, WorldError> {
         width: intrinsics.width,
         height: intrinsics.height,
         frames: ms.len(),
-        threads: std::thread::available_parallelism().map_or(1, usize::from),
+        threads: rayon::current_num_threads(),
         ms_per_frame: FrameMs {
             median: ms[ms.len() / 2],
             min: ms[0],
