@@ -18,7 +18,6 @@ use graspgraph_sim::robot::SimRobot;
 use graspgraph_sim::scenario::{Scenario, ScenarioError, Trial};
 use graspgraph_sim::world::World;
 use serde::Serialize;
-use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -72,7 +71,7 @@ impl Localiser for GroundTruthScan {
         let mut report = ScanReport::default();
         for name in names {
             let seen = world
-                .filter(|w| !under_a_lid(w, name))
+                .filter(|w| w.shut_in_by(name).is_none())
                 .and_then(|w| w.centroid(name));
             match seen {
                 Some(c) => report.located.push(LocatedObject {
@@ -86,18 +85,6 @@ impl Localiser for GroundTruthScan {
         }
         Ok(report)
     }
-}
-
-/// Whether `name` lies in a container (at any depth) that a lid closes.
-fn under_a_lid(world: &World, name: &str) -> bool {
-    let mut container = world.inside(name);
-    while let Some(c) = container {
-        if world.lid_on(c).is_some() {
-            return true;
-        }
-        container = world.inside(c);
-    }
-    false
 }
 
 /// How one episode is set up.
@@ -247,12 +234,7 @@ pub fn reference_plan(trial: &Trial) -> Result<Plan, EpisodeError> {
 
 /// The simulator VLM for a world: every body answers to its name and aliases.
 pub fn simulator_vlm(world: &World) -> SimulatorVlm {
-    let aliases: HashMap<String, Vec<String>> = world
-        .bodies()
-        .iter()
-        .map(|b| (b.name.clone(), b.aliases.clone()))
-        .collect();
-    SimulatorVlm::new(aliases)
+    SimulatorVlm::new(world.aliases())
 }
 
 /// Runs one episode and scores it.

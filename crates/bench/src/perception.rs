@@ -16,7 +16,6 @@ use graspgraph_sim::render::{RenderOptions, look_at, render};
 use graspgraph_sim::scenario::Scenario;
 use graspgraph_types::{Frame, Intrinsics, Point3, VantagePoint};
 use serde::Serialize;
-use std::collections::HashMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -184,12 +183,6 @@ pub fn measure(
         .iter()
         .map(|b| b.name.clone())
         .collect();
-    let aliases: HashMap<String, Vec<String>> = trial
-        .world
-        .bodies()
-        .iter()
-        .map(|b| (b.name.clone(), b.aliases.clone()))
-        .collect();
     if let Some(dir) = export_ply {
         export(dir, &trial.vantage_points, &frames)?;
     }
@@ -198,7 +191,7 @@ pub fn measure(
         views: trial.vantage_points.clone(),
         frames,
     };
-    let mut vlm = SimulatorVlm::new(aliases);
+    let mut vlm = SimulatorVlm::new(trial.world.aliases());
     let options = PerceptionOptions::default();
     let mut reports = Vec::with_capacity(repeats.max(1));
     for _ in 0..repeats.max(1) {

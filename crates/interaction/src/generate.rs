@@ -21,7 +21,7 @@
 //!    find keeps `[]` and is reported: coordinates are never invented, nor taken from the LLM.
 
 use graspgraph_perception::parse::{parse_boxes, parse_presence};
-use graspgraph_perception::scan::{self, CaptureError, PerceptionOptions};
+use graspgraph_perception::scan::{self, PerceptionOptions};
 use graspgraph_perception::{PerceptionError, ScanReport, Viewpoints, Vlm, VlmError, VlmQuery};
 use graspgraph_providers::{ChatModel, ChatRequest, Message, ProviderError, ResponseFormat};
 use graspgraph_scene_graph::{ROOT, SceneGraph, SceneGraphError, ValidationError};
@@ -157,26 +157,10 @@ pub enum Defect {
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum GenerateError {
-    /// The gripper holds an object that blocks the camera.
-    #[error(
-        "the camera is blocked: the gripper is holding '{held}'; place it before generating a scene graph"
-    )]
-    CameraBlocked {
-        /// The held object.
-        held: String,
-    },
-    /// The robot offers no vantage point.
-    #[error("no vantage points are configured for the camera")]
-    NoVantagePoints,
-    /// The overview frame could not be captured.
-    #[error("capture at the overview vantage point '{view}' failed: {source}")]
-    Capture {
-        /// The vantage point.
-        view: String,
-        /// The cause.
-        #[source]
-        source: CaptureError,
-    },
+    /// The overview frame could not be taken (the camera is blocked while holding, no vantage
+    /// point, a failed capture).
+    #[error("the overview could not be captured: {0}")]
+    Overview(#[source] PerceptionError),
     /// The VLM failed.
     #[error(transparent)]
     Vlm(#[from] VlmError),
@@ -287,22 +271,7 @@ fn see_objects(
     vlm: &mut (impl Vlm + ?Sized),
     vocabulary: &[String],
 ) -> Result<Overview, GenerateError> {
-    if let Some(held) = cell.held_object() {
-        return Err(GenerateError::CameraBlocked { held });
-    }
-    let views = cell.vantage_points();
-    let view = views
-        .iter()
-        .find(|v| v.name == "top")
-        .or(views.first())
-        .cloned()
-        .ok_or(GenerateError::NoVantagePoints)?;
-    let frame = cell
-        .capture_at(&view)
-        .map_err(|source| GenerateError::Capture {
-            view: view.name.clone(),
-            source,
-        })?;
+    let frame = scan::capture_top(cell).map_err(GenerateError::Overview)?;
     let answer = vlm.ask(
         &VlmQuery::Vqa {
             question: LIST_QUESTION.to_string(),
@@ -843,7 +812,7 @@ mod tests {
     use graspgraph_perception::parse::BoxDetection;
     use graspgraph_providers::{ChatResponse, Usage};
     use graspgraph_sim::scenario::{Scenario, Trial};
-    use std::collections::{HashMap, VecDeque};
+    use std::collections::VecDeque;
 
     /// A model that answers with scripted texts, in order, and keeps the requests.
     struct Scripted {
@@ -886,18 +855,13 @@ mod tests {
             .expect("embedded scenario")
             .trial(0, 3)
             .expect("the scenario lays out");
-        let aliases: HashMap<String, Vec<String>> = trial
-            .world
-            .bodies()
-            .iter()
-            .map(|b| (b.name.clone(), b.aliases.clone()))
-            .collect();
         let cell = RobotCell::new(
             Box::new(trial.robot(3)),
             Executor::new(RobotModel::ur10e()),
             trial.vantage_points.clone(),
         );
-        (trial, cell, SimulatorVlm::new(aliases))
+        let vlm = SimulatorVlm::new(trial.world.aliases());
+        (trial, cell, vlm)
     }
 
     fn object(affordance: &[&str], contains: &[&str], things_to_know: &str) -> Value {

@@ -44,7 +44,7 @@ pub use apriltags::{AprilTagError, TagSighting, detect_apriltags, visible_aprilt
 pub use endpoint::EndpointVlm;
 pub use scan::{
     CaptureError, LocatedObject, PerceptionError, PerceptionOptions, PointAnswer, ScanReport,
-    Viewpoints, point, scan, vqa,
+    Viewpoints, capture_top, point, scan, vqa,
 };
 pub use simulator_vlm::SimulatorVlm;
 pub use vlm::{CoordinateConvention, ModelProfile, Prompt, Vlm, VlmError, VlmQuery, smart_resize};

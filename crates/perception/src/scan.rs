@@ -465,10 +465,11 @@ pub fn vqa(
     Ok(answer.trim().to_string())
 }
 
-/// Captures the top view, for tools that need one frame (AprilTags).
-pub(crate) fn capture_top(
-    viewpoints: &mut (impl Viewpoints + ?Sized),
-) -> Result<Frame, PerceptionError> {
+/// Captures the top view, for tools that need one frame (AprilTags, scene-graph generation).
+///
+/// # Errors
+/// [`PerceptionError::CameraBlocked`] while holding; no vantage point; a failed capture.
+pub fn capture_top(viewpoints: &mut (impl Viewpoints + ?Sized)) -> Result<Frame, PerceptionError> {
     ensure_camera_free(viewpoints)?;
     let view = top_view(viewpoints)?;
     capture(viewpoints, &view)

@@ -283,6 +283,14 @@ impl World {
         &self.bodies
     }
 
+    /// Every body's other names, by node name (what a stand-in VLM matches requests against).
+    pub fn aliases(&self) -> HashMap<String, Vec<String>> {
+        self.bodies
+            .iter()
+            .map(|b| (b.name.clone(), b.aliases.clone()))
+            .collect()
+    }
+
     fn index_of(&self, name: &str) -> Option<usize> {
         self.index.get(name).copied()
     }
@@ -362,6 +370,24 @@ impl World {
     /// Whether a lid closes the container.
     pub fn is_closed(&self, container: &str) -> bool {
         self.lid_on(container).is_some()
+    }
+
+    /// The lid that shuts `name` in: the lid on the innermost closed container it is inside, at
+    /// any depth.
+    pub fn shut_in_by(&self, name: &str) -> Option<&str> {
+        let mut enclosing = self.inside(name);
+        let mut hops = 0;
+        while let Some(c) = enclosing {
+            if let Some(lid) = self.lid_on(c) {
+                return Some(lid);
+            }
+            hops += 1;
+            if hops > self.bodies.len() {
+                break;
+            }
+            enclosing = self.inside(c);
+        }
+        None
     }
 
     /// Name of the held body.
@@ -775,15 +801,9 @@ impl World {
                 by: self.bodies[k].name.clone(),
             });
         }
-        let mut enclosing = self.inside(&name).map(str::to_string);
-        while let Some(c) = enclosing {
-            if let Some(lid) = self.lid_on(&c) {
-                return Err(GraspFailure::Covered {
-                    object: name,
-                    by: lid.to_string(),
-                });
-            }
-            enclosing = self.inside(&c).map(str::to_string);
+        if let Some(lid) = self.shut_in_by(&name) {
+            let by = lid.to_string();
+            return Err(GraspFailure::Covered { object: name, by });
         }
         let width = if is_upright(&self.poses[i]) {
             body.shape.grasp_width_m()

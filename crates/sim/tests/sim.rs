@@ -82,6 +82,16 @@ fn tool_at(p: [f64; 3]) -> Isometry3 {
     )
 }
 
+/// The UR10e's joints holding the TCP at `p`, pointing down (the first IK solution near the
+/// ready pose).
+fn joints_at(p: [f64; 3]) -> [f64; 6] {
+    graspgraph_execution::RobotModel::ur10e()
+        .ik_solutions(&tool_at(p), &[0.0, -1.2, 1.6, -1.97, -1.57, 0.0])
+        .into_iter()
+        .next()
+        .expect("reachable")
+}
+
 /// Grasps `name` at its grasp point with a top-down tool, the way the oracle agent does.
 fn grasp(world: &mut World, name: &str) -> Result<(), GraspFailure> {
     let pose = world.pose(name).expect("body exists");
@@ -421,19 +431,9 @@ fn the_robot_refuses_bad_trajectories_and_knocks_over_what_it_sweeps() {
         },
     );
     bottle.colour = [60, 30, 20];
-    let model = graspgraph_execution::RobotModel::ur10e();
-    let seed = [0.0, -1.2, 1.6, -1.97, -1.57, 0.0];
     // Put the bottle where the TCP passes 5 cm above the table.
-    let low = model
-        .ik_solutions(&tool_at([0.0, -0.7, 0.05]), &seed)
-        .into_iter()
-        .next()
-        .expect("reachable");
-    let high = model
-        .ik_solutions(&tool_at([0.3, -0.7, 0.05]), &seed)
-        .into_iter()
-        .next()
-        .expect("reachable");
+    let low = joints_at([0.0, -0.7, 0.05]);
+    let high = joints_at([0.3, -0.7, 0.05]);
     world
         .add_body(bottle, on_table([0.15, -0.7]))
         .expect("fits");
@@ -472,18 +472,9 @@ fn the_robot_picks_carries_and_places_and_the_camera_sees_the_held_body() {
     let mut orange = body("orange", BodyShape::Sphere { radius_m: 0.037 });
     orange.colour = [255, 130, 0];
     world.add_body(orange, on_table([0.1, -0.6])).expect("fits");
-    let model = graspgraph_execution::RobotModel::ur10e();
-    let seed = [0.0, -1.2, 1.6, -1.97, -1.57, 0.0];
-    let ik = |p: [f64; 3]| {
-        model
-            .ik_solutions(&tool_at(p), &seed)
-            .into_iter()
-            .next()
-            .expect("reachable")
-    };
-    let grasp_q = ik([0.1, -0.6, 0.037]);
-    let lift_q = ik([0.1, -0.6, 0.3]);
-    let place_q = ik([-0.2, -0.7, 0.04]);
+    let grasp_q = joints_at([0.1, -0.6, 0.037]);
+    let lift_q = joints_at([0.1, -0.6, 0.3]);
+    let place_q = joints_at([-0.2, -0.7, 0.04]);
     let mut robot = SimRobot::new(world, 3).with_joints(grasp_q);
     let report = robot.close_gripper().expect("orange between the fingers");
     assert_eq!(report.object, "orange");
@@ -538,20 +529,11 @@ fn fingers_sweep_at_their_opening() {
         world
             .add_body(cube("b", 0.05), on_table([0.1, -0.49]))
             .expect("fits");
-        let model = graspgraph_execution::RobotModel::ur10e();
-        let seed = [0.0, -1.2, 1.6, -1.97, -1.57, 0.0];
-        let ik = |p: [f64; 3]| {
-            model
-                .ik_solutions(&tool_at(p), &seed)
-                .into_iter()
-                .next()
-                .expect("reachable")
-        };
-        let mut robot = SimRobot::new(world, 3).with_joints(ik([0.1, -0.6, 0.3]));
+        let mut robot = SimRobot::new(world, 3).with_joints(joints_at([0.1, -0.6, 0.3]));
         assert_eq!(robot.open_gripper(opening_m), Ok(None));
         let start = robot.joint_positions();
         robot
-            .execute(&trajectory(&start, &ik([0.1, -0.6, 0.03]), 3.0))
+            .execute(&trajectory(&start, &joints_at([0.1, -0.6, 0.03]), 3.0))
             .expect("within limits");
         robot.world().pose("b").expect("b").translation.y
     };
@@ -565,17 +547,8 @@ fn slip_probability_one_always_slips() {
     world
         .add_body(cube("a", 0.05), on_table([0.1, -0.6]))
         .expect("fits");
-    let model = graspgraph_execution::RobotModel::ur10e();
-    let q = model
-        .ik_solutions(
-            &tool_at([0.1, -0.6, 0.025]),
-            &[0.0, -1.2, 1.6, -1.97, -1.57, 0.0],
-        )
-        .into_iter()
-        .next()
-        .expect("reachable");
     let mut robot = SimRobot::new(world, 5)
-        .with_joints(q)
+        .with_joints(joints_at([0.1, -0.6, 0.025]))
         .with_slip_probability(1.0);
     assert!(matches!(
         robot.close_gripper(),
