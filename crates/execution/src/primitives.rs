@@ -498,7 +498,7 @@ impl Executor {
                 point,
                 onto: target.onto.clone(),
             };
-            for dyaw in PLACE_YAWS_RAD {
+            for dyaw in TURNS_RAD {
                 let rotation = top_down(start_yaw + dyaw);
                 let Some((release, drop_m)) =
                     self.release_pose(scene, held, &rotation, target, drop)
@@ -795,17 +795,7 @@ impl Executor {
         let flange_from_tool = self.model.flange_from_tool;
         let camera_from_flange = mount.flange_from_camera.inverse();
         let mut last = None;
-        let rolls = [
-            0.0,
-            FRAC_PI_2,
-            -FRAC_PI_2,
-            PI,
-            FRAC_PI_4,
-            -FRAC_PI_4,
-            3.0 * FRAC_PI_4,
-            -3.0 * FRAC_PI_4,
-        ];
-        for roll in rolls {
+        for roll in TURNS_RAD {
             let base_from_camera =
                 Isometry3::from_parts(eye.coords.into(), look_rotation(&forward, roll));
             let tool = base_from_camera * camera_from_flange * flange_from_tool;
@@ -869,9 +859,11 @@ const CANDIDATE_STEP_M: f64 = 0.02;
 /// metres.
 const CONTAINER_DROPS_M: [f64; 3] = [0.0, 0.03, 0.06];
 
-/// Tool yaws tried at each release point, relative to the yaw the object is carried at: the
-/// fingers and the held object turn to fit between walls and what a container holds already.
-const PLACE_YAWS_RAD: [f64; 8] = [
+/// Turns about the tool axis tried when a pose is blocked, quarter turns first, then the
+/// diagonals: the camera's roll about its optical axis at a vantage point, and the tool's yaw at
+/// each release point relative to the yaw the object is carried at (the fingers and the held
+/// object turn to fit between walls and what a container holds already).
+const TURNS_RAD: [f64; 8] = [
     0.0,
     FRAC_PI_2,
     -FRAC_PI_2,
@@ -906,16 +898,18 @@ fn place_candidates(
         .as_ref()
         .and_then(|n| scene.obstacles.iter().find(|o| &o.name == n));
     let Some(body) = body else {
-        let mut out = vec![target.point];
-        let mut r = CANDIDATE_STEP_M.min(POINT_TOLERANCE_M);
-        while r <= POINT_TOLERANCE_M + 1e-9 {
-            out.extend((0..8).map(|k| {
+        // Rings every step out to the tolerance, the last one at the tolerance itself.
+        let radii = (1..)
+            .map(|k| f64::from(k) * CANDIDATE_STEP_M)
+            .take_while(|r| *r < POINT_TOLERANCE_M - 1e-9)
+            .chain([POINT_TOLERANCE_M]);
+        let rings = radii.flat_map(|r| {
+            (0..8).map(move |k| {
                 let a = f64::from(k) * FRAC_PI_4;
                 at(xy.x + r * a.cos(), xy.y + r * a.sin())
-            }));
-            r += CANDIDATE_STEP_M;
-        }
-        return (out, &[0.0]);
+            })
+        });
+        return (std::iter::once(target.point).chain(rings).collect(), &[0.0]);
     };
     // Shapes centred on the point are the floor or the body itself; the others are walls.
     let centre = |s: &PlacedShape| s.pose.translation.vector.xy();
