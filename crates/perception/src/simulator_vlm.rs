@@ -24,7 +24,10 @@
 //!   where a free table spot leaves `clearance_m` to every object (a search over a 4× downsampled
 //!   distance transform of the table pixels). Anything else gets "I cannot tell where that is.";
 //! - visual questions about presence ("is there…", "do you see…"), count ("how many…") and colour
-//!   ("what colour is…"); anything else gets "I cannot tell.".
+//!   ("what colour is…"), and a request to list what it sees ("list…", "what objects…"): one
+//!   line per visible body, `name: where`, the body's name in words and where the image shows it
+//!   (`on the table`; `inside the X` or `on top of the X` when its outline lies within X's and
+//!   its top is below or above X's top); anything else gets "I cannot tell.".
 
 use crate::geometry::pixel_to_ray;
 use crate::vlm::{ModelProfile, Vlm, VlmError, VlmQuery};
@@ -117,6 +120,10 @@ static COUNT: LazyLock<Regex> = LazyLock::new(|| {
 });
 static COLOUR: LazyLock<Regex> = LazyLock::new(|| {
     Regex::new(r"(?i)what\s+colou?r\s+(?:is|are)\s+(.+?)\??$").expect("constant regex")
+});
+static LIST: LazyLock<Regex> = LazyLock::new(|| {
+    Regex::new(r"(?i)^\s*(?:please\s+)?(?:list|name|enumerate)\b|\b(?:what|which)\s+(?:objects|things|items)\b")
+        .expect("constant regex")
 });
 static PRESENCE: LazyLock<Regex> = LazyLock::new(|| {
     Regex::new(r"(?i)^\s*(?:is there|are there|do you see|can you see|is|are)\s+(.+?)\??$")
@@ -370,7 +377,54 @@ impl SimulatorVlm {
         }
     }
 
+    /// One line per visible body, `name: where` (see the module doc).
+    fn inventory(&self, views: &[BodyView]) -> String {
+        let visible: Vec<&BodyView> = views
+            .iter()
+            .filter(|v| v.pixels >= self.min_visible_pixels && !self.names(TABLE, &v.body))
+            .collect();
+        if visible.is_empty() {
+            return "I see no objects on the table.".to_string();
+        }
+        let area = |b: &[u32; 4]| f64::from(b[2] - b[0]) * f64::from(b[3] - b[1]);
+        let lines: Vec<String> = visible
+            .iter()
+            .map(|view| {
+                let b = view.bbox;
+                // The smallest larger outline holding 90 % of this one: what it sits in or on.
+                let holder = visible
+                    .iter()
+                    .filter(|other| other.body != view.body && area(&other.bbox) >= 2.0 * area(&b))
+                    .filter(|other| {
+                        let o = other.bbox;
+                        let overlap = [
+                            b[0].max(o[0]),
+                            b[1].max(o[1]),
+                            b[2].min(o[2]),
+                            b[3].min(o[3]),
+                        ];
+                        overlap[0] < overlap[2]
+                            && overlap[1] < overlap[3]
+                            && area(&overlap) >= 0.9 * area(&b)
+                    })
+                    .min_by(|x, y| area(&x.bbox).total_cmp(&area(&y.bbox)));
+                let place = match holder {
+                    Some(h) if view.highest.1 < h.highest.1 => {
+                        format!("inside the {}", spoken(&h.body))
+                    }
+                    Some(h) => format!("on top of the {}", spoken(&h.body)),
+                    None => "on the table".to_string(),
+                };
+                format!("{}: {place}", spoken(&view.body))
+            })
+            .collect();
+        lines.join("\n")
+    }
+
     fn vqa(&self, gt: &GroundTruthSegmentation, views: &[BodyView], question: &str) -> String {
+        if LIST.is_match(question) {
+            return self.inventory(views);
+        }
         if let Some(c) = COUNT.captures(question) {
             let phrase = &c[1];
             let n = views
@@ -417,6 +471,11 @@ impl SimulatorVlm {
         }
         "I cannot tell.".to_string()
     }
+}
+
+/// A node name as words (`large_box` → `large box`).
+fn spoken(name: &str) -> String {
+    name.replace('_', " ")
 }
 
 /// Distance between colours, on chromaticity and brightness, so shading changes little.
@@ -756,6 +815,39 @@ mod tests {
         assert_eq!(vqa("What color is the apple?"), "It is red.");
         assert_eq!(vqa("What colour is the big box?"), "It is blue.");
         assert_eq!(vqa("Why is the sky blue?"), "I cannot tell.");
+    }
+
+    #[test]
+    fn the_inventory_lists_visible_bodies_and_what_they_sit_on() {
+        let frame = &scene().frames(0.0, 1)[0];
+        let list = |frame: &Frame| {
+            ask(
+                frame,
+                VlmQuery::Vqa {
+                    question: "List every object you can see on the table, one per line.".into(),
+                },
+            )
+        };
+        assert_eq!(
+            list(frame),
+            "apple: on the table\nlarge box: on the table\norange: on the table"
+        );
+        // A ball resting on the box's top: its outline lies within the box's and it is higher.
+        let mut stacked = scene();
+        let mut ball = SynthObject::sphere("orange", [0.7, 0.0], 0.03);
+        ball.lift = 0.1 + 0.03;
+        stacked.objects[1] = ball;
+        let frame = &stacked.frames(0.0, 1)[0];
+        assert!(
+            list(frame).contains("orange: on top of the large box"),
+            "{}",
+            list(frame)
+        );
+        let empty = SynthScene::table_with(0.0, Vec::new());
+        assert_eq!(
+            list(&empty.frames(0.0, 1)[0]),
+            "I see no objects on the table."
+        );
     }
 
     #[test]
