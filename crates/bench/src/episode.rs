@@ -3,11 +3,13 @@
 //!
 //! `graspgraph run` runs one episode; `graspgraph bench paper` runs many.
 
+use crate::score::{GraphScore, scene_graph_errors, score_generated};
 use graspgraph_cognitive::{Plan, Step, ToolName, ToolSet};
 use graspgraph_execution::{Executor, ObstacleMode, RobotModel};
 use graspgraph_interaction::{
-    AlwaysConfirm, Budgets, Confirmer, Ending, GoAheadUser, Localiser, PerceptionScan, PlanRun,
-    RobotCell, TaskPlanner, ToolCallRecord, Toolbox, ToolboxParts, User, run_plan, run_session,
+    AlwaysConfirm, Budgets, Confirmer, Ending, GenerateOptions, GoAheadUser, Localiser,
+    PerceptionScan, PlanRun, RobotCell, TaskPlanner, ToolCallRecord, Toolbox, ToolboxParts, User,
+    generate_scene_graph, run_plan, run_session,
 };
 use graspgraph_perception::Vlm;
 use graspgraph_perception::scan::{LocatedObject, PerceptionError, PerceptionOptions, ScanReport};
@@ -15,7 +17,7 @@ use graspgraph_perception::simulator_vlm::SimulatorVlm;
 use graspgraph_providers::ChatModel;
 use graspgraph_scene_graph::{JournaledGraph, SceneGraph, SceneGraphError};
 use graspgraph_sim::robot::SimRobot;
-use graspgraph_sim::scenario::{Scenario, ScenarioError, Trial};
+use graspgraph_sim::scenario::{InitialGraph, Scenario, ScenarioError, Trial};
 use graspgraph_sim::world::World;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -150,15 +152,20 @@ pub struct EpisodeReport {
     pub completed: Option<bool>,
     /// Goal conjuncts that do not hold at the end.
     pub unmet: Vec<String>,
+    /// Whether the agent was given the initial scene graph or the models wrote it. A reference
+    /// plan is always given the scenario's graph: it names the scenario's nodes.
+    pub initial_graph: InitialGraph,
+    /// How the models' initial graph scored against ground truth, when they wrote one.
+    pub graph_generation: Option<GenerationReport>,
     /// Whether the final scene graph agrees with ground truth (containment exactly,
-    /// claimed coordinates as [`SGH_TOLERANCE_M`] says).
+    /// claimed coordinates as [`crate::score::SGH_TOLERANCE_M`] says).
     pub scene_graph_correct: bool,
     /// Where the final scene graph disagrees with ground truth, one line each.
     pub scene_graph_errors: Vec<String>,
     /// Every tool call.
     pub tool_calls: Vec<ToolCallRecord>,
-    /// How the run ended (`finished`, `declined`, `budget_spent`, `model_failed`, `stuck`, or `plan_failed`
-    /// / `plan_done` for a reference plan).
+    /// How the run ended (`finished`, `declined`, `budget_spent`, `model_failed`, `stuck`,
+    /// `graph_generation_failed`, or `plan_failed` / `plan_done` for a reference plan).
     pub ending: String,
     /// The model's last words, or the failed step's message.
     pub final_message: String,
@@ -167,18 +174,28 @@ pub struct EpisodeReport {
     /// The plans the planner made (the reference plan for [`Driver::ReferencePlan`]).
     #[serde(skip)]
     pub plans: Vec<Plan>,
-    /// The initial scene graph.
+    /// The initial scene graph the agent started from (given or generated).
     #[serde(skip)]
-    pub initial_graph: SceneGraph,
+    pub start_graph: SceneGraph,
     /// The final scene graph.
     #[serde(skip)]
     pub final_graph: SceneGraph,
 }
 
-/// Claimed coordinates count as correct when they lie within this horizontal distance of the
-/// body's centroid and within its vertical extent (give or take the same distance): a point
-/// query returns a point on the object's surface, not its centroid.
-pub const SGH_TOLERANCE_M: f64 = 0.03;
+/// The models' initial scene graph: how it came about and how it scored.
+#[derive(Debug, Clone, Serialize)]
+pub struct GenerationReport {
+    /// Whether a valid graph was written; `false` ends the episode before any plan.
+    pub ok: bool,
+    /// The error when it was not.
+    pub error: Option<String>,
+    /// Node names of what the camera saw.
+    pub seen: Vec<String>,
+    /// The scene-graph model's answers (1 when the first was valid).
+    pub attempts: usize,
+    /// The graph against the world (`None` when no graph was written).
+    pub score: Option<GraphScore>,
+}
 
 /// Why an episode could not run.
 #[derive(Debug, thiserror::Error)]
@@ -254,37 +271,85 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
             .cloned()
             .unwrap_or_default()
     });
-    let graph = match &spec.out_dir {
-        Some(dir) => {
-            std::fs::create_dir_all(dir).map_err(|source| SceneGraphError::Io {
-                path: dir.clone(),
-                source,
-            })?;
-            JournaledGraph::create(
-                dir.join("initial_scene_graph.json"),
-                trial.scene_graph.clone(),
-            )?
-        }
-        None => JournaledGraph::in_memory(trial.scene_graph.clone()),
-    };
     let robot = trial.robot(spec.seed);
     let mut executor = Executor::new(RobotModel::ur10e());
     executor.config.collision.mode = spec.obstacles;
     executor.config.planner.seed = spec.seed;
-    let cell = RobotCell::new(Box::new(robot), executor, trial.vantage_points.clone());
-    let vlm = spec
+    let mut cell = RobotCell::new(Box::new(robot), executor, trial.vantage_points.clone());
+    let mut vlm = spec
         .vlm
         .unwrap_or_else(|| Box::new(simulator_vlm(&trial.world)));
     let perception = PerceptionOptions {
         annotations: spec.out_dir.as_ref().map(|d| d.join("images")),
         ..PerceptionOptions::default()
     };
-    let (planner, interaction): (Box<dyn TaskPlanner>, Option<Box<dyn ChatModel>>) = match driver {
-        Driver::Model {
-            interaction,
-            planner,
-        } => (planner, Some(interaction)),
-        Driver::ReferencePlan => (Box::new(FixedPlanner(reference_plan(&trial)?)), None),
+    let (planner, mut interaction): (Box<dyn TaskPlanner>, Option<Box<dyn ChatModel>>) =
+        match driver {
+            Driver::Model {
+                interaction,
+                planner,
+            } => (planner, Some(interaction)),
+            Driver::ReferencePlan => (Box::new(FixedPlanner(reference_plan(&trial)?)), None),
+        };
+    let mut confirmer = spec.confirmer;
+    // The initial graph: the scenario's, or written by the interaction model from the camera
+    // (the paper's GPT-4.1 with Qwen2.5-VL). A reference plan names the scenario's nodes, so it
+    // is always given the scenario's graph.
+    let mut stop = None;
+    let (start_graph, initial_graph, graph_generation) =
+        match (trial.initial_graph, interaction.as_mut()) {
+            (InitialGraph::Generated, Some(model)) => {
+                if confirmer.confirm(GENERATION_NOTICE) {
+                    let options = GenerateOptions {
+                        perception: perception.clone(),
+                        ..GenerateOptions::default()
+                    };
+                    match generate_scene_graph(&mut cell, vlm.as_mut(), model.as_mut(), &options) {
+                        Ok(generated) => {
+                            let report = GenerationReport {
+                                ok: true,
+                                error: None,
+                                seen: generated.seen.clone(),
+                                attempts: generated.attempts,
+                                score: Some(score_generated(&generated.graph, cell_world(&cell)?)),
+                            };
+                            (generated.graph, InitialGraph::Generated, Some(report))
+                        }
+                        Err(e) => {
+                            stop = Some(("graph_generation_failed", e.to_string()));
+                            let report = GenerationReport {
+                                ok: false,
+                                error: Some(e.to_string()),
+                                seen: Vec::new(),
+                                attempts: 0,
+                                score: None,
+                            };
+                            (
+                                trial.scene_graph.clone(),
+                                InitialGraph::Generated,
+                                Some(report),
+                            )
+                        }
+                    }
+                } else {
+                    stop = Some((
+                        "declined",
+                        "the user declined the look around the table".into(),
+                    ));
+                    (trial.scene_graph.clone(), InitialGraph::Generated, None)
+                }
+            }
+            _ => (trial.scene_graph.clone(), InitialGraph::Given, None),
+        };
+    let graph = match &spec.out_dir {
+        Some(dir) => {
+            std::fs::create_dir_all(dir).map_err(|source| SceneGraphError::Io {
+                path: dir.clone(),
+                source,
+            })?;
+            JournaledGraph::create(dir.join("initial_scene_graph.json"), start_graph.clone())?
+        }
+        None => JournaledGraph::in_memory(start_graph.clone()),
     };
     let mut toolbox = Toolbox::new(ToolboxParts {
         graph,
@@ -295,14 +360,15 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
             PerceptionMode::Oracle => Box::new(GroundTruthScan),
         },
         planner,
-        confirmer: spec.confirmer,
+        confirmer,
         tools: tools.clone(),
         perception,
         budgets: spec.budgets,
     });
     let mut user = spec.user;
-    let (ending, final_message, plans) = match interaction {
-        Some(mut model) => {
+    let (ending, final_message, plans) = match (stop, interaction) {
+        (Some((ending, why)), _) => (ending.to_string(), why, Vec::new()),
+        (None, Some(mut model)) => {
             let note = perception_note(&tools);
             let outcome = run_session(model.as_mut(), &mut toolbox, user.as_mut(), &request, note);
             (
@@ -311,7 +377,7 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
                 toolbox.plans().to_vec(),
             )
         }
-        None => {
+        (None, None) => {
             let plan = reference_plan(&trial)?;
             let run: PlanRun = run_plan(&mut toolbox, &plan);
             match run.failure {
@@ -328,16 +394,7 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
             }
         }
     };
-    let world = toolbox
-        .cell()
-        .robot()
-        .as_any()
-        .downcast_ref::<SimRobot>()
-        .map(|r| r.world().clone())
-        .ok_or_else(|| EpisodeError::BadScenario {
-            scenario: trial.scenario.clone(),
-            detail: "the robot backend is not the simulator".into(),
-        })?;
+    let world = cell_world(toolbox.cell())?.clone();
     let unmet: Vec<String> = graspgraph_sim::goal::unmet(&world, &trial.goal)
         .map(|u| u.iter().map(|p| format!("{p:?}")).collect())
         .unwrap_or_else(|e| vec![e.to_string()]);
@@ -345,7 +402,19 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
     if let Some(dir) = &spec.out_dir {
         final_graph.save(dir.join("scene_graph.json"))?;
     }
-    let scene_graph_errors = scene_graph_errors(&final_graph, &world);
+    let mut scene_graph_errors = scene_graph_errors(&final_graph, &world);
+    if let Some(GenerationReport {
+        ok: false, error, ..
+    }) = &graph_generation
+    {
+        scene_graph_errors.insert(
+            0,
+            format!(
+                "the models wrote no initial scene graph: {}",
+                error.as_deref().unwrap_or("")
+            ),
+        );
+    }
     let completed = trial
         .requests
         .contains(&request)
@@ -358,6 +427,8 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         goal_met: unmet.is_empty(),
         completed,
         unmet,
+        initial_graph,
+        graph_generation,
         scene_graph_correct: scene_graph_errors.is_empty(),
         scene_graph_errors,
         tool_calls: toolbox.records().to_vec(),
@@ -365,61 +436,24 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         final_message,
         wall_s: started.elapsed().as_secs_f64(),
         plans,
-        initial_graph: trial.scene_graph.clone(),
+        start_graph,
         final_graph,
     })
 }
 
-/// Where the final scene graph disagrees with the world: every node that is a body must sit in
-/// the container (or on the body, or on the table) the body rests in or on, and coordinates it
-/// claims must be within [`SGH_TOLERANCE_M`] of the body's centroid.
-pub fn scene_graph_errors(graph: &SceneGraph, world: &World) -> Vec<String> {
-    let mut errors = Vec::new();
-    for body in world.bodies() {
-        let Some(node) = graph.node(&body.name) else {
-            continue;
-        };
-        let expected = ground_truth_parent(world, &body.name, graph);
-        let actual = graph.parent(&body.name).unwrap_or("(none)");
-        if actual != expected {
-            errors.push(format!(
-                "{}: scene graph says in '{actual}', world says '{expected}'",
-                body.name
-            ));
-        }
-        if let (Some(c), Some(truth), Some(pose)) = (
-            node.coordinates,
-            world.centroid(&body.name),
-            world.pose(&body.name),
-        ) {
-            let horizontal = (c[0] - truth.x).hypot(c[1] - truth.y);
-            let bottom = pose.translation.z;
-            let top = bottom + body.shape.height_m();
-            let vertical_ok = c[2] >= bottom - SGH_TOLERANCE_M && c[2] <= top + SGH_TOLERANCE_M;
-            if horizontal > SGH_TOLERANCE_M || !vertical_ok {
-                errors.push(format!(
-                    "{}: coordinates [{:.3}, {:.3}, {:.3}] are {horizontal:.3} m across from the body's centroid (z span {bottom:.3}..{top:.3})",
-                    body.name, c[0], c[1], c[2]
-                ));
-            }
-        }
-    }
-    errors
-}
+/// What the user is asked before the models write the initial scene graph.
+const GENERATION_NOTICE: &str = "First the arm moves the camera over the table to look, and the models write the initial scene graph from what it sees (nothing is picked). Go ahead?";
 
-/// The scene-graph parent a body should have: the innermost container it is inside, else the
-/// body it rests on, else the table (the graph's default container).
-fn ground_truth_parent<'g>(world: &World, name: &str, graph: &'g SceneGraph) -> &'g str {
-    let in_graph = |n: &str| graph.names().find(|g| *g == n);
-    if let Some(c) = world.inside(name).and_then(in_graph) {
-        return c;
-    }
-    if let Some(graspgraph_types::Support::Body(b)) = world.support(name)
-        && let Some(b) = in_graph(b)
-    {
-        return b;
-    }
-    graph.default_container()
+/// The simulated world behind a robot cell.
+fn cell_world(cell: &RobotCell) -> Result<&World, EpisodeError> {
+    cell.robot()
+        .as_any()
+        .downcast_ref::<SimRobot>()
+        .map(SimRobot::world)
+        .ok_or_else(|| EpisodeError::BadScenario {
+            scenario: String::new(),
+            detail: "the robot backend is not the simulator".into(),
+        })
 }
 
 fn ending_name(ending: &Ending) -> &'static str {

@@ -10,3 +10,4 @@ pub mod motion;
 pub mod paper;
 pub mod perception;
 pub mod render;
+pub mod score;

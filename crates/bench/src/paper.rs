@@ -14,9 +14,11 @@
 //! [`write_outputs`] writes `results.json`, `results.csv`, `table.md` (laid out like the paper's
 //! Table I, the paper's numbers beside ours) and `table.png` (ours against the paper's).
 
+use crate::episode::GenerationReport;
 use crate::episode::{
     Driver, EpisodeReport, EpisodeSpec, PerceptionMode, offered_tools, run_episode,
 };
+use crate::score::{GraphScore, NodeMatch};
 use graspgraph_cognitive::{SymbolicState, verify};
 use graspgraph_execution::ObstacleMode;
 use graspgraph_interaction::Budgets;
@@ -181,6 +183,9 @@ pub struct TrialResult {
     pub tcr: bool,
     /// Scene graph agreement with ground truth.
     pub sgh: bool,
+    /// Whether the models' initial scene graph was right (every visible body a node in the right
+    /// container with correct coordinates, nothing invented); `None` when the graph was given.
+    pub generated_graph: Option<bool>,
     /// How the run ended (see [`EpisodeReport::ending`]; `error` when it could not run).
     pub ending: String,
     /// Why a metric failed, one clause per failed metric; `None` when all three hold.
@@ -210,6 +215,9 @@ pub struct ExperimentResult {
     pub tcr: f64,
     /// Scene Graph Handling, fraction 0..1.
     pub sgh: f64,
+    /// The fraction of the trials with a generated initial graph whose graph was right; `None`
+    /// when every trial was given its graph.
+    pub generated_graphs: Option<f64>,
     /// The paper's row.
     pub paper: Option<PaperRow>,
     /// Every trial, in order.
@@ -387,6 +395,10 @@ pub fn summarise(id: &str, results: Vec<TrialResult>) -> ExperimentResult {
         pf: rate(results.iter().map(|r| r.pf)),
         tcr: rate(results.iter().map(|r| r.tcr)),
         sgh: rate(results.iter().map(|r| r.sgh)),
+        generated_graphs: results
+            .iter()
+            .any(|r| r.generated_graph.is_some())
+            .then(|| rate(results.iter().filter_map(|r| r.generated_graph))),
         paper,
         results,
     }
@@ -426,6 +438,7 @@ fn run_trial(
         pf: false,
         tcr: false,
         sgh: false,
+        generated_graph: None,
         ending: "error".to_string(),
         failure: Some(why),
         tool_calls: 0,
@@ -499,6 +512,11 @@ fn run_trial(
     if !sgh {
         why.push(format!("sgh: {}", report.scene_graph_errors.join("; ")));
     }
+    let generation = report.graph_generation.as_ref();
+    let generated_graph = generation.map(|g| g.score.as_ref().is_some_and(GraphScore::correct));
+    if let Some(g) = generation.filter(|_| generated_graph == Some(false)) {
+        why.push(format!("generated graph: {}", generation_faults(g)));
+    }
     TrialResult {
         experiment: scenario.id.clone(),
         index,
@@ -508,6 +526,7 @@ fn run_trial(
         pf: pf.is_ok(),
         tcr,
         sgh,
+        generated_graph,
         ending: report.ending.clone(),
         failure: (!why.is_empty()).then(|| why.join(" | ")),
         tool_calls: report.tool_calls.len(),
@@ -515,6 +534,26 @@ fn run_trial(
         usage: models.usage.map(|u| u.snapshot()).unwrap_or_default(),
         seconds: started.elapsed().as_secs_f64(),
     }
+}
+
+/// What was wrong with a generated graph, in one line.
+fn generation_faults(g: &GenerationReport) -> String {
+    let Some(score) = &g.score else {
+        return g.error.clone().unwrap_or_default();
+    };
+    let mut faults = Vec::new();
+    let list = |label: &str, names: &[String]| format!("{label} {}", names.join(", "));
+    if !score.missed.is_empty() {
+        faults.push(list("missed", &score.missed));
+    }
+    if !score.invented.is_empty() {
+        faults.push(list("invented", &score.invented));
+    }
+    if !score.unlocated.is_empty() {
+        faults.push(list("not localised", &score.unlocated));
+    }
+    faults.extend(score.errors.iter().cloned());
+    faults.join("; ")
 }
 
 fn layout_failure(e: &ScenarioError) -> String {
@@ -532,8 +571,13 @@ fn planning_feasibility(
         .first()
         .ok_or("no plan was made (the planner was never called or failed)")?;
     let tools = offered_tools(trial).map_err(|e| e.to_string())?;
-    let state = SymbolicState::new(report.initial_graph.clone());
-    let verdict = verify(plan, &state, &tools, Some(&trial.goal));
+    // The goal names bodies; a generated graph may call them otherwise.
+    let matched = NodeMatch::new(&report.start_graph, &trial.world);
+    let goal = trial
+        .goal
+        .renamed(&|body: &str| matched.node_of(body).unwrap_or(body).to_string());
+    let state = SymbolicState::new(report.start_graph.clone());
+    let verdict = verify(plan, &state, &tools, Some(&goal));
     if verdict.planning_feasible() {
         Ok(())
     } else if !verdict.is_feasible() {
@@ -543,7 +587,8 @@ fn planning_feasibility(
     }
 }
 
-/// The `--json` summary: `{"experiments": {id: {trials, pf, tcr, sgh}}, "wall_s": w}`.
+/// The `--json` summary: `{"experiments": {id: {trials, pf, tcr, sgh, generated_graphs}},
+/// "wall_s": w}` (`generated_graphs` null where the graphs were given).
 pub fn summary_json(results: &SuiteResults) -> serde_json::Value {
     let experiments: serde_json::Map<String, serde_json::Value> = results
         .experiments
@@ -551,7 +596,7 @@ pub fn summary_json(results: &SuiteResults) -> serde_json::Value {
         .map(|e| {
             (
                 e.id.clone(),
-                serde_json::json!({"trials": e.trials, "pf": e.pf, "tcr": e.tcr, "sgh": e.sgh}),
+                serde_json::json!({"trials": e.trials, "pf": e.pf, "tcr": e.tcr, "sgh": e.sgh, "generated_graphs": e.generated_graphs}),
             )
         })
         .collect();
@@ -580,7 +625,7 @@ pub fn write_outputs(results: &SuiteResults, dir: &Path) -> Result<(), PaperErro
 }
 
 /// The columns of `results.csv`.
-pub const CSV_HEADER: &str = "experiment,trial,seed,configuration,pf,tcr,sgh,ending,tool_calls,tool_calls_failed,prompt_tokens,completion_tokens,seconds,failure";
+pub const CSV_HEADER: &str = "experiment,trial,seed,configuration,pf,tcr,sgh,generated_graph,ending,tool_calls,tool_calls_failed,prompt_tokens,completion_tokens,seconds,failure";
 
 /// One line per trial under [`CSV_HEADER`].
 pub fn csv(results: &SuiteResults) -> String {
@@ -591,7 +636,7 @@ pub fn csv(results: &SuiteResults) -> String {
         let prompt: u64 = r.usage.values().map(|u| u.prompt_tokens).sum();
         let completion: u64 = r.usage.values().map(|u| u.completion_tokens).sum();
         out.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{prompt},{completion},{:.3},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{prompt},{completion},{:.3},{}\n",
             r.experiment,
             r.index,
             r.seed,
@@ -599,6 +644,8 @@ pub fn csv(results: &SuiteResults) -> String {
             u8::from(r.pf),
             u8::from(r.tcr),
             u8::from(r.sgh),
+            r.generated_graph
+                .map_or(String::new(), |g| u8::from(g).to_string()),
             r.ending,
             r.tool_calls,
             r.tool_calls_failed,
@@ -657,6 +704,25 @@ pub fn table_markdown(results: &SuiteResults) -> String {
             extra.pf * 100.0,
             extra.tcr * 100.0,
             extra.sgh * 100.0
+        ));
+    }
+    let generated: Vec<String> = results
+        .experiments
+        .iter()
+        .filter_map(|e| {
+            let n = e
+                .results
+                .iter()
+                .filter(|r| r.generated_graph.is_some())
+                .count();
+            e.generated_graphs
+                .map(|rate| format!("{} {:.0} % of {n}", e.label, rate * 100.0))
+        })
+        .collect();
+    if !generated.is_empty() {
+        out.push_str(&format!(
+            "\nInitial scene graphs written by the models and right against ground truth: {}.\n",
+            generated.join(", ")
         ));
     }
     out.push_str(&format!("\nWall time {:.1} s.\n", results.wall_s));

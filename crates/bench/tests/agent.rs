@@ -19,7 +19,7 @@ use graspgraph_providers::{
     ChatRequest, EndpointConfig, Message, OpenAiClient, Recorded, Role, ToolCallRequest,
     TranscriptWriter, UsageTotals, read_transcript,
 };
-use graspgraph_sim::scenario::{Scenario, Trial};
+use graspgraph_sim::scenario::{InitialGraph, Scenario, Trial};
 use serde_json::{Map, Value, json};
 use std::collections::{BTreeMap, VecDeque};
 use std::path::Path;
@@ -197,6 +197,17 @@ impl Competent {
         };
         match received.model.as_deref() {
             Some(PLANNER_MODEL) => self.plan(chat),
+            // The initial scene graph of a scenario that has the models write it.
+            Some(INTERACTION_MODEL)
+                if chat
+                    .response_format
+                    .as_ref()
+                    .is_some_and(|f| f.name == "scene_graph") =>
+            {
+                write_graph(chat).unwrap_or_else(|lost| {
+                    Reply::status(400, format!("the test model is lost: {lost}"))
+                })
+            }
             Some(INTERACTION_MODEL) => {
                 let length = chat.messages.len();
                 if let Some((answered, reply)) = &self.answered
@@ -323,6 +334,77 @@ impl Competent {
         }
         Ok(call(tool, arguments.to_string()))
     }
+}
+
+/// The scene-graph writer: a node for every object the request says the camera saw, each in
+/// what the vision model's description puts it in (`X: inside the Y`, `X: on top of the Y`),
+/// else on the table; whatever holds something is a container.
+fn write_graph(chat: &ChatRequest) -> Result<Reply, String> {
+    let asked = chat
+        .messages
+        .last()
+        .map(Message::text_content)
+        .ok_or("no request")?;
+    let (_, after) = asked
+        .split_once(" saw: ")
+        .ok_or("no list of what was seen")?;
+    let (list, _) = after.split_once('.').ok_or("the list does not end")?;
+    let names: Vec<String> = list.split(", ").map(str::to_owned).collect();
+    let snake = |s: &str| {
+        s.to_lowercase()
+            .split(|c: char| !c.is_alphanumeric())
+            .filter(|w| !w.is_empty())
+            .collect::<Vec<_>>()
+            .join("_")
+    };
+    let mut parent: BTreeMap<String, String> = names
+        .iter()
+        .map(|n| (n.clone(), "table".to_owned()))
+        .collect();
+    for line in asked.lines() {
+        let Some((object, place)) = line.split_once(": ") else {
+            continue;
+        };
+        let Some(holder) = place
+            .strip_prefix("inside the ")
+            .or_else(|| place.strip_prefix("on top of the "))
+        else {
+            continue;
+        };
+        let (object, holder) = (snake(object), snake(holder));
+        if parent.contains_key(&object) && parent.contains_key(&holder) {
+            parent.insert(object, holder);
+        }
+    }
+    let children = |of: &str| -> Vec<&str> {
+        parent
+            .iter()
+            .filter(|(_, p)| *p == of)
+            .map(|(c, _)| c.as_str())
+            .collect()
+    };
+    let mut graph = Map::new();
+    graph.insert(
+        "workspace".into(),
+        json!({"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}),
+    );
+    graph.insert(
+        "table".into(),
+        json!({"affordance": ["fixed in space"], "contains": children("table"), "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}),
+    );
+    for name in &names {
+        let held = children(name);
+        let affordance = if held.is_empty() {
+            json!(["pickable"])
+        } else {
+            json!(["pickable", "container"])
+        };
+        graph.insert(
+            name.clone(),
+            json!({"affordance": affordance, "contains": held, "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "Seen by the camera.", "coordinates": []}),
+        );
+    }
+    Ok(Reply::text(Value::Object(graph).to_string()))
 }
 
 /// A client for `endpoint` with no key.
@@ -457,12 +539,24 @@ fn a_competent_model_completes_exp1a_over_http() {
     let orange = report.final_graph.node("orange").expect("orange node");
     assert_eq!(orange.coordinates, Some(point));
 
+    // The models wrote the initial graph (exp1a asks for it), right against ground truth.
+    assert_eq!(report.initial_graph, InitialGraph::Generated);
+    let generation = report.graph_generation.as_ref().expect("generated");
+    let score = generation.score.as_ref().expect("a graph");
+    assert!(score.correct(), "{score:?}");
+    assert_eq!(score.matched.len(), 3);
+    assert_eq!(report.start_graph.parent("yarn"), Some("table"));
+
     // The reference plan passed the symbolic check at once: one planner exchange.
     let log = server.received();
     assert_eq!(requests_for(&log, PLANNER_MODEL).len(), 1);
     assert_eq!(report.plans.len(), 1);
-    // Every interaction request offered the scenario's tools and was answered once.
-    let interaction = requests_for(&log, INTERACTION_MODEL);
+    // One request wrote the graph; every other interaction request offered the scenario's
+    // tools and was answered once.
+    let (graph_requests, interaction): (Vec<_>, Vec<_>) = requests_for(&log, INTERACTION_MODEL)
+        .into_iter()
+        .partition(|r| r.chat.as_ref().is_some_and(|c| c.tools.is_empty()));
+    assert_eq!(graph_requests.len(), 1);
     assert_eq!(repeated_bodies(&interaction), 0);
     for request in &interaction {
         let chat = request.chat.as_ref().expect("a chat request");
@@ -595,7 +689,11 @@ fn wrong_tool_and_node_names_are_answered_with_the_closest_names_and_corrected()
 
 #[test]
 fn rule_violations_are_refused_with_a_reason_and_move_nothing() {
-    let task = task("exp1a");
+    // Given the scenario's graph, in which nothing has coordinates yet (a generated graph
+    // comes with every object localised).
+    let mut scenario = Scenario::embedded("exp1a").expect("embedded scenario");
+    scenario.initial_graph = InitialGraph::Given;
+    let task = task_of(scenario);
     let expected = expected_names(&task.trial);
     let orange_at_start = task.trial.world.centroid("orange").expect("an orange");
     assert!(

@@ -2,7 +2,14 @@
 //! layer's toolbox, completes its goal and leaves a correct scene graph.
 
 use graspgraph_bench::episode::{Driver, EpisodeSpec, run_episode};
-use graspgraph_sim::scenario::Scenario;
+use graspgraph_sim::scenario::{InitialGraph, Scenario};
+
+/// An embedded scenario with its own initial graph given, whatever the file asks.
+fn given(id: &str) -> Scenario {
+    let mut scenario = Scenario::embedded(id).expect("embedded scenario");
+    scenario.initial_graph = InitialGraph::Given;
+    scenario
+}
 
 fn reference_run(id: &str, seed: u64) -> graspgraph_bench::episode::EpisodeReport {
     let scenario = Scenario::embedded(id).expect("embedded scenario");
@@ -70,7 +77,7 @@ impl graspgraph_interaction::TaskPlanner for NoPlanner {
 
 #[test]
 fn a_model_repeating_a_refused_call_is_stopped_and_nothing_moves() {
-    let scenario = Scenario::embedded("exp1a").expect("embedded scenario");
+    let scenario = given("exp1a");
     let driver = Driver::Model {
         interaction: Box::new(Repeating {
             name: "pick_object",
@@ -120,7 +127,7 @@ impl graspgraph_interaction::TaskPlanner for CountingPlanner {
 
 #[test]
 fn asking_the_planner_again_with_nothing_changed_is_refused_and_the_planner_is_asked_once() {
-    let scenario = Scenario::embedded("exp1a").expect("embedded scenario");
+    let scenario = given("exp1a");
     let trial = scenario.trial(0, 1).expect("lays out");
     let request = trial.requests[1 % trial.requests.len()].clone();
     let calls = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
@@ -191,4 +198,30 @@ fn oracle_perception_does_not_see_into_a_closed_box() {
         (truth.coords - graspgraph_types::Point3::from(apple).coords).norm() < 1e-9,
         "{apple:?} vs {truth}"
     );
+}
+
+#[test]
+fn a_model_that_writes_no_scene_graph_ends_the_episode_before_any_plan() {
+    // exp1a has the models write its initial graph; this model only ever calls a tool.
+    let scenario = Scenario::embedded("exp1a").expect("embedded scenario");
+    assert_eq!(scenario.initial_graph, InitialGraph::Generated);
+    let driver = Driver::Model {
+        interaction: Box::new(Repeating {
+            name: "pick_object",
+            arguments: r#"{"object_name": "orange"}"#,
+        }),
+        planner: Box::new(NoPlanner),
+    };
+    let r = run_episode(EpisodeSpec::new(scenario, 1), driver).expect("episode runs");
+    assert_eq!(r.ending, "graph_generation_failed", "{}", r.final_message);
+    assert!(
+        r.final_message.contains("no JSON object"),
+        "{}",
+        r.final_message
+    );
+    let generation = r.graph_generation.as_ref().expect("generation was tried");
+    assert!(!generation.ok && generation.score.is_none());
+    assert!(r.tool_calls.is_empty() && r.plans.is_empty());
+    assert!(!r.scene_graph_correct, "no graph is no correct graph");
+    assert!(!r.goal_met);
 }

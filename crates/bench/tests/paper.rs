@@ -111,6 +111,7 @@ fn trial(pf: bool, tcr: bool, sgh: bool) -> TrialResult {
         pf,
         tcr,
         sgh,
+        generated_graph: None,
         ending: "finished".into(),
         failure: (!(pf && tcr && sgh)).then(|| "tcr: a \"quoted\" reason".into()),
         tool_calls: 3,
@@ -127,13 +128,24 @@ fn rates_are_fractions_of_trials_and_tables_show_ours_beside_the_paper() {
     let e = summarise(
         "exp3b",
         vec![
-            trial(true, true, true),
-            trial(true, false, true),
+            TrialResult {
+                generated_graph: Some(true),
+                ..trial(true, true, true)
+            },
+            TrialResult {
+                generated_graph: Some(false),
+                ..trial(true, false, true)
+            },
             trial(false, false, true),
             trial(true, true, false),
         ],
     );
     assert_eq!((e.trials, e.pf, e.tcr, e.sgh), (4, 0.75, 0.5, 0.75));
+    assert_eq!(
+        e.generated_graphs,
+        Some(0.5),
+        "of the two trials that generated"
+    );
     assert_eq!(e.label, "III-B");
     let results = SuiteResults {
         planner: "llm".into(),
@@ -150,6 +162,10 @@ fn rates_are_fractions_of_trials_and_tables_show_ours_beside_the_paper() {
         "{table}"
     );
     assert!(table.contains("## Failed trials"));
+    assert!(
+        table.contains("right against ground truth: III-B 50 % of 2."),
+        "{table}"
+    );
     let csv = graspgraph_bench::paper::csv(&results);
     assert!(csv.contains(",\"tcr: a \"\"quoted\"\" reason\"\n"), "{csv}");
 }

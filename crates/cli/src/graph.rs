@@ -12,11 +12,12 @@ use std::time::Instant;
 use anyhow::Context as _;
 use clap::{Args, Subcommand};
 use graspgraph_bench::episode::simulator_vlm;
+use graspgraph_bench::score::score_generated;
 use graspgraph_execution::{Executor, RobotModel};
 use graspgraph_interaction::{
     GenerateError, GenerateOptions, GeneratedGraph, RobotCell, generate_scene_graph,
 };
-use graspgraph_scene_graph::{Change, EdgesKey, SceneGraph, SceneGraphError, diff};
+use graspgraph_scene_graph::{EdgesKey, SceneGraph, SceneGraphError, diff};
 use graspgraph_sim::scenario::{Scenario, Trial};
 
 use crate::models::{ModelArgs, Recording};
@@ -83,6 +84,10 @@ struct GenerateArgs {
     /// Where to write the generated graph (the paper's JSON format).
     #[arg(long)]
     out: PathBuf,
+    /// A folder for the record of the run: `transcript.jsonl` (every model exchange) and the
+    /// annotated camera images.
+    #[arg(long)]
+    run_dir: Option<PathBuf>,
     /// The models: the interaction model writes the graph, the VLM looks.
     #[command(flatten)]
     models: ModelArgs,
@@ -151,25 +156,16 @@ fn validate(file: &Path) -> anyhow::Result<ExitCode> {
     }
 }
 
-/// Coordinate differences up to this distance are not reported by the comparison with the given
-/// graph (which mostly has no coordinates).
-const COMPARE_TOLERANCE_M: f64 = 0.01;
-
 fn generate(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     let scenario = Scenario::resolve(&args.scenario)?;
     let trial = scenario.trial(0, args.seed)?;
     let setup = args.models.resolve()?;
-    let recording = Recording::new(None)?;
+    let recording = Recording::new(args.run_dir.as_deref())?;
     let mut model = setup.interaction(&recording)?;
-    let endpoint_vlm = setup.vlm(&recording)?;
-    // The simulator's stand-in VLM cannot list a scene on its own: it is asked about the object
-    // names of every embedded scenario instead, one by one (a real VLM lists what it sees).
-    let vocabulary = match endpoint_vlm {
-        Some(_) => Vec::new(),
-        None => catalogue()?,
-    };
-    let mut vlm = endpoint_vlm.unwrap_or_else(|| Box::new(simulator_vlm(&trial.world)));
+    let mut vlm = setup
+        .vlm(&recording)?
+        .unwrap_or_else(|| Box::new(simulator_vlm(&trial.world)));
     let mut executor = Executor::new(RobotModel::ur10e());
     executor.config.planner.seed = args.seed;
     let mut cell = RobotCell::new(
@@ -177,10 +173,8 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
         executor,
         trial.vantage_points.clone(),
     );
-    let options = GenerateOptions {
-        vocabulary,
-        ..GenerateOptions::default()
-    };
+    let mut options = GenerateOptions::default();
+    options.perception.annotations = args.run_dir.as_ref().map(|d| d.join("images"));
     let generated = match generate_scene_graph(&mut cell, &mut vlm, &mut model, &options) {
         Ok(generated) => generated,
         Err(GenerateError::Invalid {
@@ -223,21 +217,8 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The object names of every embedded scenario, sorted, each once.
-fn catalogue() -> anyhow::Result<Vec<String>> {
-    let mut names: Vec<String> = Scenario::all_embedded()?
-        .iter()
-        .flat_map(|s| &s.configurations)
-        .flat_map(|c| &c.bodies)
-        .map(|b| b.name.clone())
-        .collect();
-    names.sort();
-    names.dedup();
-    Ok(names)
-}
-
 /// What was seen, localised (with the error against the simulator's ground truth), and how the
-/// graph compares with the scenario's given graph.
+/// graph scores against the world (nodes matched to bodies by name or alias).
 fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) -> std::io::Result<()> {
     out!(
         "{} (seed {}): the camera saw {} object(s): {}",
@@ -262,12 +243,15 @@ fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) -> st
             generated.left_out.join(", ")
         )?;
     }
+    let score = score_generated(&generated.graph, &trial.world);
     out!("localised (base frame, metres; distance to the simulator's ground truth):")?;
     for located in &generated.scan.located {
         let [x, y, z] = located.position;
-        let truth = trial
-            .world
-            .centroid(&located.name)
+        let truth = score
+            .matched
+            .iter()
+            .find(|(node, _)| *node == located.name)
+            .and_then(|(_, body)| trial.world.centroid(body))
             .map(|c| {
                 let error = (graspgraph_types::Point3::from(located.position) - c).norm();
                 format!("{:.1} mm", error * 1e3)
@@ -282,64 +266,31 @@ fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) -> st
             not_localised.join(", ")
         )?;
     }
-    let changes = diff(&trial.scene_graph, &generated.graph, COMPARE_TOLERANCE_M);
-    let names = |pick: fn(&Change) -> bool| -> Vec<&str> {
-        changes
-            .iter()
-            .filter(|c| pick(c))
-            .map(Change::node)
-            .collect()
+    let listed = |names: &[String]| {
+        if names.is_empty() {
+            "none".to_string()
+        } else {
+            names.join(", ")
+        }
     };
-    let missing = names(|c| matches!(c, Change::Removed { .. }));
-    let extra = names(|c| matches!(c, Change::Added { .. }));
-    out!("compared with the scenario's given graph:")?;
     out!(
-        "  missing nodes: {}",
-        if missing.is_empty() {
-            "none".to_string()
-        } else {
-            missing.join(", ")
-        }
+        "against the simulator's ground truth: {} (node recall {:.2}, precision {:.2})",
+        if score.correct() { "right" } else { "wrong" },
+        score.recall(),
+        score.precision()
     )?;
-    out!(
-        "  extra nodes: {}",
-        if extra.is_empty() {
-            "none".to_string()
-        } else {
-            extra.join(", ")
-        }
-    )?;
-    for change in &changes {
-        match change {
-            Change::Moved { .. } => out!("  containment differs: {change}")?,
-            Change::AttributeChanged { attribute, .. } if attribute == "affordance" => {
-                out!("  affordance differs: {change}")?;
-            }
-            _ => {}
-        }
+    for (node, body) in score.matched.iter().filter(|(n, b)| n != b) {
+        out!("  node {node} stands for body {body}")?;
     }
-    let wording = changes
-        .iter()
-        .filter(|c| matches!(c, Change::AttributeChanged { attribute, .. } if attribute != "affordance"))
-        .count();
-    out!("  {wording} free-text attribute(s) worded differently (things_to_know, position)")
+    out!("  visible bodies with no node: {}", listed(&score.missed))?;
+    out!("  nodes for no body: {}", listed(&score.invented))?;
+    for error in &score.errors {
+        out!("  {error}")?;
+    }
+    Ok(())
 }
 
 fn load(file: &Path) -> anyhow::Result<SceneGraph> {
     SceneGraph::load(file)
         .with_context(|| format!("{} is not a usable scene graph", file.display()))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_vocabulary_holds_every_scenario_object_once() {
-        let names = catalogue().expect("embedded scenarios load");
-        for name in ["apple", "yarn", "orange", "toolbox", "disc_1", "red_onion"] {
-            assert!(names.iter().any(|n| n == name), "{name} missing");
-        }
-        assert!(names.windows(2).all(|w| w[0] < w[1]), "sorted, no repeats");
-    }
 }

@@ -140,6 +140,8 @@ fn episode(
         "completed": report.completed,
         "goal_met": report.goal_met,
         "unmet": report.unmet,
+        "initial_graph": report.initial_graph,
+        "graph_generation": report.graph_generation,
         "scene_graph_correct": report.scene_graph_correct,
         "scene_graph_errors": report.scene_graph_errors,
         "ending": report.ending,
@@ -157,6 +159,18 @@ fn episode(
 
 /// Prints the outcome; the exit code says whether the goal holds at the end.
 fn summarise(report: &EpisodeReport) -> std::io::Result<ExitCode> {
+    if let Some(score) = report
+        .graph_generation
+        .as_ref()
+        .and_then(|g| g.score.as_ref())
+    {
+        out!(
+            "initial scene graph written by the models: {} (node recall {:.2}, precision {:.2})",
+            if score.correct() { "right" } else { "wrong" },
+            score.recall(),
+            score.precision()
+        )?;
+    }
     out!("robot: {}", report.final_message)?;
     let ok = report.tool_calls.iter().filter(|c| c.ok).count();
     out!(

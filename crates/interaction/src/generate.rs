@@ -1,12 +1,10 @@
 //! Scene-graph generation: the models write the initial scene graph, as in the paper's Exps. I-A,
 //! I-B and II-A.
 //!
-//! 1. From the overview (top) vantage point the VLM is asked to list the objects it sees. A
-//!    vocabulary of known object names can be checked as well, one name at a time with the
-//!    paper's presence question ("do you see X? 1 or 0"): the simulator's stand-in VLM cannot
-//!    list a scene on its own, and a real VLM may overlook a small object. The VLM then outlines
-//!    the objects seen (the scan's box query); an outline lying within a much larger one is
-//!    passed on as a hint that the object is inside or on top of the other.
+//! 1. From the overview (top) vantage point the VLM is asked to list the objects it sees and
+//!    where they are. The VLM then outlines the objects listed (the scan's box query); an
+//!    outline lying within a much larger one is passed on as a hint that the object is inside
+//!    or on top of the other.
 //! 2. The LLM writes the graph in the paper's JSON format (`workspace` → `table` → objects, with
 //!    `affordance`, `contains`, `position_in_cartesian_space`, `things_to_know`, `coordinates`),
 //!    under a JSON-schema response format whose keys are the names seen, in snake_case, and in
@@ -20,7 +18,7 @@
 //!    and its coordinates are written through the scene graph's edit API. A node the scan cannot
 //!    find keeps `[]` and is reported: coordinates are never invented, nor taken from the LLM.
 
-use graspgraph_perception::parse::{parse_boxes, parse_presence};
+use graspgraph_perception::parse::parse_boxes;
 use graspgraph_perception::scan::{self, PerceptionOptions};
 use graspgraph_perception::{PerceptionError, ScanReport, Viewpoints, Vlm, VlmError, VlmQuery};
 use graspgraph_providers::{ChatModel, ChatRequest, Message, ProviderError, ResponseFormat};
@@ -40,10 +38,6 @@ pub const LIST_QUESTION: &str = "List every separate object you can see on the t
 pub struct GenerateOptions {
     /// Settings of the scan that localises the objects (annotated images folder).
     pub perception: PerceptionOptions,
-    /// Object names the VLM is asked about one by one, besides what it lists on its own. A name
-    /// is skipped when the VLM's list already has it (after snake_case), but not when the list
-    /// calls the same object otherwise ("yarn ball" and "yarn" would make two nodes).
-    pub vocabulary: Vec<String>,
     /// How many times an invalid graph is sent back to the model with its problems.
     pub max_repairs: usize,
     /// Sampling temperature for the model (`None`: the provider's default).
@@ -51,11 +45,10 @@ pub struct GenerateOptions {
 }
 
 impl Default for GenerateOptions {
-    /// No vocabulary, one repair, the provider's temperature.
+    /// One repair, the provider's temperature.
     fn default() -> Self {
         Self {
             perception: PerceptionOptions::default(),
-            vocabulary: Vec::new(),
             max_repairs: 1,
             temperature: None,
         }
@@ -164,9 +157,9 @@ pub enum GenerateError {
     /// The VLM failed.
     #[error(transparent)]
     Vlm(#[from] VlmError),
-    /// The VLM listed nothing and no vocabulary name was seen.
+    /// The VLM listed nothing.
     #[error(
-        "the VLM listed no object in the overview (it answered {answer:?}) and no name of the vocabulary was seen; there is nothing to write a scene graph about"
+        "the VLM listed no object in the overview (it answered {answer:?}); there is nothing to write a scene graph about"
     )]
     NothingSeen {
         /// The VLM's answer to the listing question.
@@ -213,7 +206,7 @@ pub fn generate_scene_graph(
     model: &mut (impl ChatModel + ?Sized),
     options: &GenerateOptions,
 ) -> Result<GeneratedGraph, GenerateError> {
-    let view = see_objects(cell, vlm, &options.vocabulary)?;
+    let view = see_objects(cell, vlm)?;
     let within = nested_outlines(&view.outlines);
     let (seen, vlm_answer) = (view.seen, view.answer);
     let Written {
@@ -264,12 +257,10 @@ struct Overview {
 /// Object names with their top-view boxes, `[x_min, y_min, x_max, y_max]` in pixels.
 type Outlines = Vec<(String, [f64; 4])>;
 
-/// Captures the overview, asks the VLM for its inventory, checks the vocabulary and outlines
-/// the objects seen.
+/// Captures the overview, asks the VLM for its inventory and outlines the objects seen.
 fn see_objects(
     cell: &mut (impl Viewpoints + ?Sized),
     vlm: &mut (impl Vlm + ?Sized),
-    vocabulary: &[String],
 ) -> Result<Overview, GenerateError> {
     let frame = scan::capture_top(cell).map_err(GenerateError::Overview)?;
     let answer = vlm.ask(
@@ -282,22 +273,6 @@ fn see_objects(
     for name in parse_object_list(&answer) {
         let name = snake_case(&name);
         if !seen.contains(&name) {
-            seen.push(name);
-        }
-    }
-    for word in vocabulary {
-        let name = snake_case(word);
-        if name.is_empty() || seen.contains(&name) {
-            continue;
-        }
-        let reply = vlm.ask(
-            &VlmQuery::Presence {
-                object: name.clone(),
-            },
-            &frame,
-        )?;
-        // An unreadable presence answer counts as not seen: nothing is added on a guess.
-        if parse_presence(&reply) == Ok(true) {
             seen.push(name);
         }
     }
@@ -922,17 +897,13 @@ mod tests {
         objects.push(("coffee_mug", mug));
         let script = [answer(&["apple", "yarn", "orange", "coffee_mug"], &objects)];
         let mut model = Scripted::new(&script);
-        let options = GenerateOptions {
-            vocabulary: words(&["apple", "banana", "orange", "yarn", "lemon"]),
-            ..GenerateOptions::default()
-        };
+        let options = GenerateOptions::default();
         let generated =
             generate_scene_graph(&mut cell, &mut vlm, &mut model, &options).expect("generated");
 
-        // The simulator VLM cannot list a scene; the vocabulary's present names were confirmed.
         assert_eq!(
-            parse_object_list(&generated.vlm_answer),
-            Vec::<String>::new()
+            generated.vlm_answer,
+            "apple: on the table\norange: on the table\nyarn: on the table"
         );
         assert_eq!(generated.seen, words(&["apple", "orange", "yarn"]));
         assert_eq!(generated.attempts, 1);
@@ -1004,10 +975,7 @@ mod tests {
             answer(&["toolbox", "food_items_box", "orange"], &second),
         ];
         let mut model = Scripted::new(&script);
-        let options = GenerateOptions {
-            vocabulary: words(&["toolbox", "food_items_box", "lemon", "orange"]),
-            ..GenerateOptions::default()
-        };
+        let options = GenerateOptions::default();
         let generated =
             generate_scene_graph(&mut cell, &mut vlm, &mut model, &options).expect("repaired");
         assert_eq!(generated.attempts, 2);
@@ -1059,10 +1027,7 @@ mod tests {
         objects[0].1["contains"] = json!(["orange"]);
         let bad = answer(&["apple", "yarn", "orange"], &objects);
         let mut model = Scripted::new(&[bad.clone(), bad]);
-        let options = GenerateOptions {
-            vocabulary: words(&["apple", "yarn", "orange"]),
-            ..GenerateOptions::default()
-        };
+        let options = GenerateOptions::default();
         let error = generate_scene_graph(&mut cell, &mut vlm, &mut model, &options)
             .expect_err("still invalid");
         let GenerateError::Invalid {
@@ -1089,10 +1054,7 @@ mod tests {
         let (trial, mut cell, mut vlm) = trial("exp1a");
         let bad = answer(&["apple", "yarn"], &exp1a_objects());
         let mut model = Scripted::new(&[bad.clone(), bad]);
-        let options = GenerateOptions {
-            vocabulary: words(&["apple", "yarn", "orange"]),
-            ..GenerateOptions::default()
-        };
+        let options = GenerateOptions::default();
         let generated =
             generate_scene_graph(&mut cell, &mut vlm, &mut model, &options).expect("salvaged");
         assert_eq!(generated.attempts, 2);
@@ -1109,12 +1071,24 @@ mod tests {
 
     #[test]
     fn nothing_seen_is_an_error_not_an_empty_graph() {
-        let (_, mut cell, mut vlm) = trial("exp1a");
+        /// A VLM that sees nothing, whatever it is shown.
+        struct Blind(graspgraph_perception::ModelProfile);
+        impl Vlm for Blind {
+            fn profile(&self) -> &graspgraph_perception::ModelProfile {
+                &self.0
+            }
+            fn ask(
+                &mut self,
+                _: &VlmQuery,
+                _: &graspgraph_types::Frame,
+            ) -> Result<String, VlmError> {
+                Ok("I see no objects on the table.".into())
+            }
+        }
+        let (_, mut cell, _) = trial("exp1a");
+        let mut vlm = Blind(graspgraph_perception::ModelProfile::qwen2_5_vl());
         let mut model = Scripted::new(&[]);
-        let options = GenerateOptions {
-            vocabulary: words(&["banana"]),
-            ..GenerateOptions::default()
-        };
+        let options = GenerateOptions::default();
         let error = generate_scene_graph(&mut cell, &mut vlm, &mut model, &options)
             .expect_err("nothing seen");
         assert!(
@@ -1172,10 +1146,7 @@ mod tests {
         ];
         let bad = answer(&["toolbox"], &objects);
         let mut model = Scripted::new(&[bad.clone(), bad]);
-        let options = GenerateOptions {
-            vocabulary: words(&["toolbox", "lemon"]),
-            ..GenerateOptions::default()
-        };
+        let options = GenerateOptions::default();
         let generated =
             generate_scene_graph(&mut cell, &mut vlm, &mut model, &options).expect("placed");
         assert_eq!(

@@ -13,6 +13,8 @@
 //! requests = ["Move the orange between the apple and yarn", ...]  # the paper's phrasing first
 //! scene_graph = '''{ ... }'''           # optional: the initial scene graph (paper JSON);
 //!                                       # generated from the world when absent
+//! initial_graph = "given"               # optional: "generated" when the models write the
+//!                                       # initial graph from the camera (Exps. I-A, I-B, II-A)
 //! goal = { op = "between", object = "orange", a = "apple", b = "yarn" }  # graspgraph_types::Predicate
 //!
 //! [table]                               # optional, these are the defaults
@@ -311,6 +313,8 @@ struct ScenarioFile {
     requests: Vec<String>,
     #[serde(default)]
     scene_graph: Option<String>,
+    #[serde(default)]
+    initial_graph: InitialGraph,
     goal: Predicate,
     bodies: Vec<BodySpec>,
     #[serde(default)]
@@ -359,7 +363,22 @@ pub struct Scenario {
     pub vantage_points: Vec<VantagePoint>,
     /// Start/end variants; at least one.
     pub configurations: Vec<Configuration>,
+    /// Whether the agent is given the initial scene graph or the models write it.
+    pub initial_graph: InitialGraph,
     scene_graph: Option<String>,
+}
+
+/// Where the agent's initial scene graph comes from. The paper let the models write it in
+/// Exps. I-A, I-B and II-A and gave it in the others.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialGraph {
+    /// The scenario's graph ([`Trial::scene_graph`]) is given to the agent.
+    #[default]
+    Given,
+    /// The models write it from the camera's view; [`Trial::scene_graph`] is then the
+    /// reference it is scored against.
+    Generated,
 }
 
 /// One trial of a scenario: a world laid out for a seed, and what the agent gets and is judged on.
@@ -373,8 +392,10 @@ pub struct Trial {
     pub seed: u64,
     /// The world.
     pub world: World,
-    /// The initial scene graph given to the agent.
+    /// The initial scene graph given to the agent (the reference, when it is generated).
     pub scene_graph: SceneGraph,
+    /// Whether the agent is given [`Trial::scene_graph`] or the models write the graph.
+    pub initial_graph: InitialGraph,
     /// Request phrasings, the paper's own first.
     pub requests: Vec<String>,
     /// The goal with `for_all` expanded over this world's bodies.
@@ -530,6 +551,7 @@ impl Scenario {
             tools: file.tools,
             vantage_points,
             configurations,
+            initial_graph: file.initial_graph,
             scene_graph: file.scene_graph,
         })
     }
@@ -672,6 +694,7 @@ impl Scenario {
             seed: 0,
             world,
             scene_graph,
+            initial_graph: self.initial_graph,
             requests: config.requests.clone(),
             goal,
             tools: self.tools.clone(),

@@ -291,6 +291,17 @@ impl World {
             .collect()
     }
 
+    /// The body a scene-graph node or a person calls `name`: the body of that name, else the one
+    /// body answering to it as an alias (`ball_of_yarn` → `yarn`); `None` when no body or
+    /// several do.
+    pub fn body_named(&self, name: &str) -> Option<&Body> {
+        self.body(name).or_else(|| {
+            let mut answering = self.bodies.iter().filter(|b| b.answers_to(name));
+            let first = answering.next()?;
+            answering.next().is_none().then_some(first)
+        })
+    }
+
     fn index_of(&self, name: &str) -> Option<usize> {
         self.index.get(name).copied()
     }

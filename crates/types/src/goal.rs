@@ -86,6 +86,37 @@ impl Predicate {
         out
     }
 
+    /// The same predicate with every body name passed through `rename` (the `"_"` placeholder
+    /// kept): a goal written with the world's body names, read in a scene graph's node names.
+    pub fn renamed(&self, rename: &impl Fn(&str) -> String) -> Predicate {
+        let mut out = self.clone();
+        out.rename_in_place(rename);
+        out
+    }
+
+    fn rename_in_place(&mut self, rename: &impl Fn(&str) -> String) {
+        let names: Vec<&mut String> = match self {
+            Predicate::Inside { object, container } => vec![object, container],
+            Predicate::On { object, support } => vec![object, support],
+            Predicate::OnTable { object } => vec![object],
+            Predicate::Between { object, a, b } => vec![object, a, b],
+            Predicate::Near { object, target, .. } => vec![object, target],
+            Predicate::Closed { container } => vec![container],
+            Predicate::HanoiRule { discs } => discs.iter_mut().collect(),
+            Predicate::Not { predicate } | Predicate::ForAll { predicate, .. } => {
+                return predicate.rename_in_place(rename);
+            }
+            Predicate::All { predicates } => {
+                return predicates
+                    .iter_mut()
+                    .for_each(|p| p.rename_in_place(rename));
+            }
+        };
+        for name in names.into_iter().filter(|n| *n != "_") {
+            *name = rename(name);
+        }
+    }
+
     fn collect_bodies<'a>(&'a self, out: &mut Vec<&'a str>) {
         let mut push = |s: &'a String| {
             if s != "_" {
@@ -134,6 +165,14 @@ mod tests {
         )
         .expect("valid predicate JSON");
         assert_eq!(p.bodies(), vec!["orange", "large_box"]);
+        let renamed = p.renamed(&|name: &str| format!("{name}_node"));
+        assert_eq!(renamed.bodies(), vec!["orange_node", "large_box_node"]);
+        assert!(
+            serde_json::to_string(&renamed)
+                .expect("serialises")
+                .contains(r#""object":"_""#),
+            "the placeholder is kept"
+        );
     }
 
     #[test]
