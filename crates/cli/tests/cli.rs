@@ -1,4 +1,5 @@
-//! Runs the built `graspgraph` binary on the scene-graph fixtures.
+//! Runs the built `graspgraph` binary on the scene-graph fixtures, and `graph generate` against
+//! a loopback OpenAI-compatible server.
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -154,4 +155,92 @@ fn output_into_a_reader_that_stops_early_ends_quietly() {
     let output = child.wait_with_output().expect("it ends");
     assert!(output.status.success(), "{}", text(&output.stderr));
     assert!(!text(&output.stderr).contains("panicked"));
+}
+
+#[test]
+fn graph_generate_has_the_model_write_the_graph_and_the_scan_measure_it() {
+    use graspgraph_providers::testing::{Reply, TestServer};
+    // The model's answer: exp1a's three objects, the yarn under a name of its own, coordinates
+    // of its own for the apple (to be replaced by the scan), and a mug nobody saw.
+    let node = |contains: &[&str], coordinates: &[f64]| {
+        serde_json::json!({"affordance": ["pickable"], "contains": contains,
+            "position_in_cartesian_space": "centroid_can_be_obtained",
+            "things_to_know": "Seen by the camera.", "coordinates": coordinates})
+    };
+    let graph = serde_json::json!({
+        "workspace": {"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []},
+        "table": {"affordance": ["fixed in space"], "contains": ["apple", "orange", "ball_of_yarn", "coffee_mug"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []},
+        "apple": node(&[], &[9.0, 9.0, 9.0]),
+        "orange": node(&[], &[]),
+        "ball_of_yarn": node(&[], &[]),
+        "coffee_mug": node(&[], &[]),
+    });
+    let server = TestServer::scripted([Reply::text(graph.to_string())]);
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let out = dir.path().join("generated.json");
+    let run_dir = dir.path().join("run");
+    let output = graspgraph(&[
+        "graph",
+        "generate",
+        "--scenario",
+        "exp1a",
+        "--seed",
+        "2",
+        "--out",
+        path(&out),
+        "--run-dir",
+        path(&run_dir),
+        "--llm-url",
+        server.base_url(),
+        "--llm-model",
+        "test-model",
+    ]);
+    let stdout = text(&output.stdout);
+    assert!(
+        output.status.success(),
+        "{stdout}\n{}",
+        text(&output.stderr)
+    );
+    // The simulator VLM listed what the camera saw; the model was asked once.
+    assert!(
+        stdout.contains("the camera saw 3 object(s): apple, orange, yarn"),
+        "{stdout}"
+    );
+    assert_eq!(server.received().len(), 1);
+    assert!(
+        stdout.contains("seen but left out by the model: yarn"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("node ball_of_yarn stands for body yarn"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("nodes for no body: coffee_mug"), "{stdout}");
+    assert!(
+        stdout.contains("ground truth: wrong"),
+        "the mug is invented: {stdout}"
+    );
+
+    let written = std::fs::read_to_string(&out).expect("the graph file");
+    let written: serde_json::Value = serde_json::from_str(&written).expect("JSON");
+    let point = |name: &str| -> Vec<f64> {
+        serde_json::from_value(written[name]["coordinates"].clone()).expect("a list")
+    };
+    // Coordinates come from the scan: near the table top, not the model's [9, 9, 9].
+    for name in ["apple", "orange", "ball_of_yarn"] {
+        let p = point(name);
+        assert_eq!(p.len(), 3, "{name} was localised: {p:?}");
+        assert!(p[2] > 0.0 && p[2] < 0.1 && p[1] < -0.3, "{name}: {p:?}");
+    }
+    assert!(
+        point("coffee_mug").is_empty(),
+        "never the model's own coordinates"
+    );
+
+    let transcript =
+        std::fs::read_to_string(run_dir.join("transcript.jsonl")).expect("a transcript");
+    assert_eq!(transcript.lines().count(), 1, "{transcript}");
+    assert!(transcript.contains("test-model"), "{transcript}");
+    let images = std::fs::read_dir(run_dir.join("images")).expect("annotated images");
+    assert!(images.count() > 0);
 }
