@@ -225,3 +225,31 @@ fn a_model_that_writes_no_scene_graph_ends_the_episode_before_any_plan() {
     assert!(!r.scene_graph_correct, "no graph is no correct graph");
     assert!(!r.goal_met);
 }
+
+/// A user who declines whatever is proposed.
+struct Declines;
+
+impl graspgraph_interaction::Confirmer for Declines {
+    fn confirm(&mut self, _plan: &str) -> bool {
+        false
+    }
+}
+
+#[test]
+fn declining_the_look_around_the_table_ends_the_episode_with_nothing_done() {
+    let scenario = Scenario::embedded("exp2a").expect("embedded scenario");
+    let driver = Driver::Model {
+        interaction: Box::new(Repeating {
+            name: "pick_object",
+            arguments: r#"{"object_name": "red_block"}"#,
+        }),
+        planner: Box::new(NoPlanner),
+    };
+    let mut spec = EpisodeSpec::new(scenario, 1);
+    spec.confirmer = Box::new(Declines);
+    let r = run_episode(spec, driver).expect("episode runs");
+    assert_eq!(r.ending, "declined", "{}", r.final_message);
+    assert!(r.graph_generation.is_none(), "nothing was generated");
+    assert!(r.tool_calls.is_empty() && r.plans.is_empty());
+    assert!(!r.goal_met);
+}
