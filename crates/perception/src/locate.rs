@@ -10,9 +10,11 @@
 //! so the plain mean of the visible points is biased towards the cameras (by up to half the
 //! object's size). The position of a matched object is therefore fitted to its shape: a sphere
 //! (fruit, balls) or an upright cylinder (cans, discs, round boxes) fitted by linear least squares
-//! to the visible surface when either explains it to within a few percent of its radius, and
-//! otherwise the centre of the voxels' bounding box, with the bottom taken down to the table plane
-//! when the object stands on it.
+//! to the visible surface when either explains it to within a few percent of its radius, is no
+//! wider than the points are, and (a sphere) does not reach through the table; otherwise the centre
+//! of the voxels' bounding box, with the bottom taken down to the table plane when the object
+//! stands on it. (A flat lid seen in part once passed the residual test alone as a shallow cap of
+//! a 0.3 m sphere centred under the table.)
 
 use crate::cloud::FusedCloud;
 use crate::geometry::project;
@@ -170,21 +172,31 @@ pub fn locate(
 const FIT_TOLERANCE: f64 = 0.04;
 /// Smallest RMS residual accepted whatever the radius, metres.
 const FIT_FLOOR_M: f64 = 0.0005;
+/// A fitted radius may exceed half the points' horizontal extent by this much (the outermost
+/// voxels' centroids lie inside the silhouette), metres.
+const FIT_WIDTH_SLACK_M: f64 = 0.01;
+/// A fitted sphere may reach this far below the table plane (fit noise), metres.
+const FIT_BELOW_TABLE_M: f64 = 0.01;
 
 /// The object's centroid from its voxels: sphere fit, upright-cylinder fit, else bounding box.
 fn centroid_estimate(fused: &FusedCloud, members: &[usize]) -> [f64; 3] {
     let points: Vec<[f64; 3]> = members.iter().map(|&j| fused.voxels[j].centroid).collect();
-    let bbox = box_centre(fused, members);
-    let (lo_z, hi_z) = points
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(p[2]), hi.max(p[2]))
-        });
-    let accept = |rms: f64, radius: f64| rms < (FIT_TOLERANCE * radius).max(FIT_FLOOR_M);
+    let (bbox_lo, bbox_hi) = bounds(&points);
+    let bbox = box_centre(fused, bbox_lo, bbox_hi);
+    let (lo_z, hi_z) = (bbox_lo[2], bbox_hi[2]);
+    // A round shape seen from above shows its whole width, so its radius cannot exceed half the
+    // points' horizontal extent (a shallow cap fitted to a flat lid would: its radius is set by
+    // the plate's slight curvature, not by its width).
+    let half_width = ((bbox_hi[0] - bbox_lo[0]).max(bbox_hi[1] - bbox_lo[1])) / 2.0;
+    let accept = |rms: f64, radius: f64| {
+        rms < (FIT_TOLERANCE * radius).max(FIT_FLOOR_M) && radius < half_width + FIT_WIDTH_SLACK_M
+    };
     if let Some((centre, radius, rms)) = fit_sphere(&points)
         && accept(rms, radius)
         && centre[2] - radius < lo_z + 0.01
         && centre[2] + radius > hi_z - 0.01
+        // Nothing reaches through the table.
+        && centre[2] - radius > fused.plane.z_at(centre[0], centre[1]) - FIT_BELOW_TABLE_M
     {
         return centre;
     }
@@ -267,17 +279,21 @@ fn fit_circle(points: &[[f64; 3]]) -> Option<([f64; 2], f64, f64)> {
     radius.is_finite().then_some((centre, radius, rms))
 }
 
-/// Centre of the members' bounding box, bottom extended to the table when standing on it.
-fn box_centre(fused: &FusedCloud, members: &[usize]) -> [f64; 3] {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for &j in members {
-        let c = fused.voxels[j].centroid;
-        for axis in 0..3 {
-            lo[axis] = lo[axis].min(c[axis]);
-            hi[axis] = hi[axis].max(c[axis]);
-        }
-    }
+/// Corners of the points' axis-aligned bounding box.
+fn bounds(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+    points.iter().fold(
+        ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+        |(lo, hi), p| {
+            (
+                [lo[0].min(p[0]), lo[1].min(p[1]), lo[2].min(p[2])],
+                [hi[0].max(p[0]), hi[1].max(p[1]), hi[2].max(p[2])],
+            )
+        },
+    )
+}
+
+/// Centre of the bounding box `lo`–`hi`, bottom extended to the table when standing on it.
+fn box_centre(fused: &FusedCloud, lo: [f64; 3], hi: [f64; 3]) -> [f64; 3] {
     let (x, y) = ((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0);
     let table_z = fused.plane.z_at(x, y);
     let bottom = if lo[2] - table_z < SUPPORT_GAP_M {
@@ -291,7 +307,7 @@ fn box_centre(fused: &FusedCloud, members: &[usize]) -> [f64; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cloud::{CloudConfig, fuse_views, fuse_views_in_boxes};
+    use crate::cloud::{CloudConfig, Plane, Voxel, fuse_views, fuse_views_in_boxes};
     use crate::synth::{SynthObject, SynthScene};
 
     /// Ground-truth boxes of each target in each view, from the synthetic segmentation.
@@ -411,6 +427,41 @@ mod tests {
             let error = (Point3::from(found.position) - object.centre(scene.table_z)).norm();
             assert!(error < 0.012, "{}: {:.1} mm off", object.name, error * 1e3);
         }
+    }
+
+    #[test]
+    fn a_shallow_cap_is_not_taken_for_a_sphere_reaching_under_the_table() {
+        // What a flat lid seen in part looked like to the sphere fit (exp3c trial 19): the visible
+        // surface, 6 to 30 mm above the table, lies on a sphere of radius 0.314 m centred 0.284 m
+        // below the table. It is too wide for what is seen and reaches through the table.
+        let (radius, centre_z) = (0.314, -0.284);
+        let voxels: Vec<Voxel> = (-24..=24)
+            .flat_map(|i| (-24..=24).map(move |j| [f64::from(i) * 0.005, f64::from(j) * 0.005]))
+            .filter(|[x, y]| x.hypot(*y) <= 0.12)
+            .map(|[x, y]| Voxel {
+                centroid: [
+                    0.5 + x,
+                    -0.25 + y,
+                    centre_z + (radius * radius - x * x - y * y).sqrt(),
+                ],
+                points: 4,
+            })
+            .collect();
+        let fused = FusedCloud {
+            plane: Plane {
+                normal: [0.0, 0.0, 1.0],
+                offset: 0.0,
+            },
+            clusters: vec![(0..voxels.len()).collect()],
+            voxels,
+            points_in: 0,
+            timings: Default::default(),
+        };
+        let members: Vec<usize> = (0..fused.voxels.len()).collect();
+        let [x, y, z] = centroid_estimate(&fused, &members);
+        // The bounding box standing on the table: from the table up to the cap's top.
+        assert!((x - 0.5).abs() < 1e-6 && (y + 0.25).abs() < 1e-6, "{x} {y}");
+        assert!((z - (radius + centre_z) / 2.0).abs() < 1e-6, "{z}");
     }
 
     #[test]

@@ -4,9 +4,9 @@
 //! the gripper holds an object (it hangs in front of the lens), before moving anything.
 
 use crate::annotate::{AnnotationError, Annotator, Mark};
-use crate::cloud::{CloudConfig, CloudError, StageTimings, fuse_views_in_boxes, ms};
+use crate::cloud::{CloudConfig, CloudError, Plane, StageTimings, fuse_views_in_boxes, ms};
 use crate::geometry::{GeometryError, lift_pixel};
-use crate::locate::{ViewBoxes, locate};
+use crate::locate::{Located, ViewBoxes, locate};
 use crate::parse::{ParseError, parse_boxes, parse_point, parse_presence};
 use crate::vlm::{Vlm, VlmError, VlmQuery};
 use graspgraph_types::{Frame, SensorError, VantagePoint};
@@ -151,7 +151,8 @@ pub struct ScanReport {
     pub located: Vec<LocatedObject>,
     /// Targets the VLM did not see in any view.
     pub not_seen: Vec<String>,
-    /// Targets the VLM saw but that matched no 3D cluster (e.g. lying flat in the table plane).
+    /// Targets the VLM saw but that matched no 3D cluster (e.g. lying flat in the table plane),
+    /// or whose estimated centre came out below the table plane (see `notes`).
     pub unlocated: Vec<String>,
     /// What went wrong on the way without failing the scan (unreadable VLM answers).
     pub notes: Vec<String>,
@@ -261,10 +262,35 @@ fn assign_boxes(
     assigned
 }
 
+/// A located centre lower than this below the table plane is not reported, metres: every target
+/// rests on or above the table, so its centre lies above the plane.
+const BELOW_TABLE_TOLERANCE_M: f64 = 0.01;
+
+/// Takes back every location whose centre lies below the table plane (beyond
+/// [`BELOW_TABLE_TOLERANCE_M`]), noting why: the target is then reported seen but unlocated.
+fn drop_below_table(
+    located: &mut [Option<Located>],
+    plane: &Plane,
+    targets: &[String],
+    notes: &mut Vec<String>,
+) {
+    for (found, target) in located.iter_mut().zip(targets) {
+        if let Some(f) = found {
+            let below_m = -plane.distance(&f.position);
+            if below_m > BELOW_TABLE_TOLERANCE_M {
+                notes.push(format!(
+                    "{target}: the point cloud put its centre {below_m:.3} m below the table plane, which cannot be; not reported (scan again, from other vantage points if possible)"
+                ));
+                *found = None;
+            }
+        }
+    }
+}
+
 /// Scans `targets`: visits every vantage point, captures RGB-D, asks the VLM whether each target
 /// is present and for the boxes of those that are, fuses the views' clouds, and returns the
 /// centroid of the cluster matched to each target's boxes. Targets no view saw are reported as
-/// not seen, never guessed.
+/// not seen, never guessed; a centre found below the table plane is reported unlocated, with a note.
 ///
 /// # Errors
 /// [`PerceptionError::CameraBlocked`] while holding an object; capture, VLM transport and cloud
@@ -362,13 +388,14 @@ pub fn scan(
     let fused = fuse_views_in_boxes(&frames, &regions, &options.cloud)?;
     report.timings = fused.timings;
     let clock = Instant::now();
-    let located = locate(
+    let mut located = locate(
         &fused,
         &frames,
         &boxes,
         targets.len(),
         options.cloud.voxel_m,
     );
+    drop_below_table(&mut located, &fused.plane, targets, &mut report.notes);
     report.timings.match_ms = ms(clock);
     for (t, target) in targets.iter().enumerate() {
         match &located[t] {
@@ -637,6 +664,43 @@ mod tests {
         );
         let garbled = point(&mut rig, &mut vlm, "the meaning of life", &options);
         assert!(matches!(garbled, Err(PerceptionError::Parse { .. })));
+    }
+
+    #[test]
+    fn a_centre_below_the_table_is_taken_back_with_a_note() {
+        // A table tilted 1° about y, 0.1 m up at x = 0.
+        let tilt: f64 = 1f64.to_radians();
+        let plane = Plane {
+            normal: [-tilt.sin(), 0.0, tilt.cos()],
+            offset: -0.1 * tilt.cos(),
+        };
+        let at = |position: [f64; 3]| {
+            Some(Located {
+                position,
+                voxels: 50,
+                views: vec![0],
+            })
+        };
+        let table_z = plane.z_at(0.5, 0.0);
+        let mut located = vec![
+            at([0.5, 0.0, table_z - 0.3]),
+            at([0.5, 0.0, table_z + 0.005]),
+            None,
+            // Within the tolerance: fit noise of an object lying flat.
+            at([0.5, 0.0, table_z - 0.008]),
+        ];
+        let targets = [
+            "lid".to_string(),
+            "coin".into(),
+            "yarn".into(),
+            "card".into(),
+        ];
+        let mut notes = Vec::new();
+        drop_below_table(&mut located, &plane, &targets, &mut notes);
+        assert!(located[0].is_none() && located[2].is_none());
+        assert!(located[1].is_some() && located[3].is_some());
+        assert_eq!(notes.len(), 1);
+        assert!(notes[0].starts_with("lid: ") && notes[0].contains("0.300 m below the table"));
     }
 
     #[test]

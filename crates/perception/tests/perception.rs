@@ -266,3 +266,80 @@ fn exp2b_tags_are_found_with_ids_and_positions_and_covered_ones_are_not() {
     move_body(&mut views.world, "disc_1", [0.0, -0.65]);
     assert_uncovered_tags_seen(&mut views, "disc_1 on disc_2 on base_2");
 }
+
+/// `graspgraph bench paper --planner oracle --seed 7`, exp3c trial 19: the seed its layout was
+/// drawn with (`bench::paper::trial_seed(7, "exp3c", 19)`).
+const EXP3C_TRIAL_19_SEED: u64 = 1_439_797_588_592_098_708;
+
+/// That trial's world, with the toolbox lid laid aside at `xy` (the temporary spot's
+/// neighbourhood, near the table's edges), scanned for both lids.
+fn scan_lids_with_toolbox_lid_at(xy: [f64; 2]) -> (SimViews, graspgraph_perception::ScanReport) {
+    let trial = Scenario::embedded("exp3c")
+        .and_then(|s| s.trial(0, EXP3C_TRIAL_19_SEED))
+        .expect("exp3c lays out");
+    let mut views = SimViews {
+        world: trial.world,
+        views: trial.vantage_points,
+        held: None,
+        captures: 0,
+    };
+    move_body(&mut views.world, "toolbox_lid", xy);
+    let lids = ["toolbox_lid".to_string(), "food_items_box_lid".into()];
+    let mut vlm = views.vlm();
+    let report = scan(&mut views, &mut vlm, &lids, &PerceptionOptions::default()).expect("scan");
+    assert_eq!(report.located.len(), 2, "{report:?}");
+    (views, report)
+}
+
+#[test]
+fn a_lid_over_the_table_edge_is_located_on_the_table_not_below_it() {
+    // Both lids reach out of the top view and are seen in part. Reaching 8 cm past the table's
+    // edge at y = -0.2 (the floor lies 0.75 m below), the toolbox lid was put 0.30 m under the
+    // table; now its height is exact and its position within a few centimetres.
+    let (mut views, report) = scan_lids_with_toolbox_lid_at([0.5, -0.25]);
+    let table_z = views.world.table().height_m;
+    for found in &report.located {
+        let truth = views.world.centroid(&found.name).expect("placed");
+        assert!(
+            (found.position[2] - truth.z).abs() < 0.005
+                && (found.position[0] - truth.x).hypot(found.position[1] - truth.y) < 0.03,
+            "{}: {:?}, truth {truth:?}",
+            found.name,
+            found.position
+        );
+    }
+    // Reaching 12 cm past the edge at x = 0.7, its knob and outer part out of every view,
+    // it was put 0.59 m under the table (the benchmark's trial: 0.51 m). Now the estimate is the
+    // seen part's centre: on the 0.34 × 0.26 m plate, between the table and the plate's top.
+    let (_, report) = scan_lids_with_toolbox_lid_at([0.65, -0.45]);
+    let found = report
+        .located
+        .iter()
+        .find(|o| o.name == "toolbox_lid")
+        .expect("located");
+    let [x, y, z] = found.position;
+    assert!(
+        (x - 0.65).abs() < 0.17 && (y + 0.45).abs() < 0.13 && z > table_z && z < table_z + 0.012,
+        "{found:?}"
+    );
+    // The plane is the table's, not the floor's, and nothing under it is kept.
+    let frames: Vec<Frame> = views
+        .views
+        .clone()
+        .iter()
+        .map(|v| views.capture_at(v).expect("rendered"))
+        .collect();
+    let fused =
+        graspgraph_perception::cloud::fuse_views(&frames, &Default::default()).expect("fused");
+    assert!(
+        (fused.plane.z_at(0.5, -0.25) - table_z).abs() < 0.003,
+        "{:?}",
+        fused.plane
+    );
+    assert!(
+        fused
+            .voxels
+            .iter()
+            .all(|v| fused.plane.distance(&v.centroid) > 0.0)
+    );
+}
