@@ -311,7 +311,11 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
                                 error: None,
                                 seen: generated.seen.clone(),
                                 attempts: generated.attempts,
-                                score: Some(score_generated(&generated.graph, cell_world(&cell)?)),
+                                score: Some(score_generated(
+                                    &generated.graph,
+                                    cell_world(&cell)?,
+                                    &trial.scene_graph,
+                                )),
                             };
                             (generated.graph, InitialGraph::Generated, Some(report))
                         }

@@ -149,7 +149,9 @@ pub struct GraphScore {
     pub invented: Vec<String>,
     /// Matched nodes with coordinates `[]` (the scan did not find them).
     pub unlocated: Vec<String>,
-    /// Containment and coordinates that disagree with the world ([`scene_graph_errors`]).
+    /// Containment and coordinates that disagree with the world ([`scene_graph_errors`]), and
+    /// nodes whose `pickable` affordance differs from the scenario's graph (the tools and the
+    /// planner pick only what is marked pickable).
     pub errors: Vec<String>,
 }
 
@@ -182,9 +184,31 @@ fn fraction(part: usize, whole: usize) -> f64 {
     }
 }
 
-/// Scores a generated graph against the world.
-pub fn score_generated(graph: &SceneGraph, world: &World) -> GraphScore {
+/// Scores a generated graph against the world and the scenario's own graph `reference` (whose
+/// nodes carry the bodies' names).
+pub fn score_generated(graph: &SceneGraph, world: &World, reference: &SceneGraph) -> GraphScore {
     let matched = NodeMatch::new(graph, world);
+    let pickable = |g: &SceneGraph, node: &str| {
+        g.node(node).is_some_and(|n| {
+            n.affordance
+                .iter()
+                .any(|a| a.trim().eq_ignore_ascii_case("pickable"))
+        })
+    };
+    let mut errors = scene_graph_errors(graph, world);
+    for (node, body) in matched.pairs() {
+        if reference.contains_node(body) && pickable(graph, node) != pickable(reference, body) {
+            errors.push(format!(
+                "{node}: the affordance says {}pickable, the body is {}",
+                if pickable(graph, node) { "" } else { "not " },
+                if pickable(reference, body) {
+                    "pickable"
+                } else {
+                    "not pickable"
+                }
+            ));
+        }
+    }
     let table = graph.default_container();
     let missed = world
         .bodies()
@@ -211,7 +235,7 @@ pub fn score_generated(graph: &SceneGraph, world: &World) -> GraphScore {
         missed,
         invented,
         unlocated,
-        errors: scene_graph_errors(graph, world),
+        errors,
     }
 }
 
@@ -243,7 +267,7 @@ mod tests {
         assert_eq!(matched.node_of("yarn"), Some("ball_of_yarn"));
         assert_eq!(matched.body_of("apple"), Some("apple"));
         assert_eq!(matched.body_of("table"), None);
-        let score = score_generated(&graph, &trial.world);
+        let score = score_generated(&graph, &trial.world, &trial.scene_graph);
         assert!(
             score.missed.is_empty() && score.invented.is_empty(),
             "{score:?}"
@@ -279,7 +303,10 @@ mod tests {
         graph
             .add_node(graspgraph_scene_graph::Node::new("coffee_mug"), &table)
             .expect("added");
-        let score = score_generated(&graph, world);
+        graph
+            .edit("wrench", "affordance", &serde_json::json!(["tool"]))
+            .expect("the wrench is a node");
+        let score = score_generated(&graph, world, &trial.scene_graph);
         assert_eq!(score.missed, ["orange"]);
         assert_eq!(score.invented, ["coffee_mug"]);
         assert!(
@@ -298,10 +325,18 @@ mod tests {
             "{:?}",
             score.errors
         );
+        assert!(
+            score
+                .errors
+                .iter()
+                .any(|e| e == "wrench: the affordance says not pickable, the body is pickable"),
+            "{:?}",
+            score.errors
+        );
         assert!(!score.correct());
         assert!(score.recall() < 1.0 && score.precision() < 1.0);
         // The reference itself scores full marks where every visible body has coordinates.
-        let reference = score_generated(&trial.scene_graph, world);
+        let reference = score_generated(&trial.scene_graph, world, &trial.scene_graph);
         assert!(reference.missed.is_empty() && reference.invented.is_empty());
         assert!(reference.errors.is_empty(), "{:?}", reference.errors);
     }

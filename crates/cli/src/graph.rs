@@ -243,7 +243,7 @@ fn print_generated(trial: &Trial, generated: &GeneratedGraph, model: &str) -> st
             generated.left_out.join(", ")
         )?;
     }
-    let score = score_generated(&generated.graph, &trial.world);
+    let score = score_generated(&generated.graph, &trial.world, &trial.scene_graph);
     out!("localised (base frame, metres; distance to the simulator's ground truth):")?;
     for located in &generated.scan.located {
         let [x, y, z] = located.position;
