@@ -24,7 +24,7 @@ use graspgraph_execution::ObstacleMode;
 use graspgraph_interaction::Budgets;
 use graspgraph_perception::Vlm;
 use graspgraph_providers::{LayerUsage, UsageTotals};
-use graspgraph_sim::scenario::{Scenario, ScenarioError};
+use graspgraph_sim::scenario::{InitialGraph, Scenario, ScenarioError};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use plotters::prelude::*;
 use rayon::prelude::*;
@@ -96,6 +96,8 @@ pub struct SuiteSettings {
     pub obstacles: ObstacleMode,
     /// What the scan tool localises with.
     pub perception: PerceptionMode,
+    /// Where every trial's initial graph comes from; `None`: as each scenario says.
+    pub initial_graph: Option<InitialGraph>,
     /// Budgets of each trial's run (a slow local model is stopped by `max_wall_s`).
     pub budgets: Budgets,
     /// Show a progress bar per experiment (on stderr).
@@ -113,6 +115,7 @@ impl SuiteSettings {
             jobs: 1,
             obstacles: ObstacleMode::AllBodies,
             perception: PerceptionMode::Vlm,
+            initial_graph: None,
             budgets: Budgets::default(),
             progress: false,
         }
@@ -233,6 +236,8 @@ pub struct SuiteResults {
     pub obstacles: String,
     /// `vlm` or `oracle`.
     pub perception: String,
+    /// `scenario` (each as its scenario says), `given` or `generated`.
+    pub initial_graph: String,
     /// Seed of the suite.
     pub seed: u64,
     /// Jobs used.
@@ -378,6 +383,11 @@ pub fn run_suite(
             PerceptionMode::Vlm => "vlm".to_string(),
             PerceptionMode::Oracle => "oracle".to_string(),
         },
+        initial_graph: match settings.initial_graph {
+            None => "scenario".to_string(),
+            Some(InitialGraph::Given) => "given".to_string(),
+            Some(InitialGraph::Generated) => "generated".to_string(),
+        },
         seed: settings.seed,
         jobs: settings.jobs.max(1),
         experiments,
@@ -477,7 +487,11 @@ fn run_trial(
             }
         },
     };
-    let mut spec = EpisodeSpec::new(scenario.clone(), seed);
+    let mut laid_out = scenario.clone();
+    if let Some(initial_graph) = settings.initial_graph {
+        laid_out.initial_graph = initial_graph;
+    }
+    let mut spec = EpisodeSpec::new(laid_out, seed);
     spec.configuration = configuration;
     spec.request = Some(request.clone());
     spec.obstacles = settings.obstacles;
@@ -677,11 +691,12 @@ pub fn table_markdown(results: &SuiteResults) -> String {
         ]
     };
     let mut out = format!(
-        "# Table I: ours (paper)\n\nPlanner {}, perception {}, obstacles {}, seed {}; PF, TCR, SGH \
-         in percent, each cell ours (paper). Trials: {}.\n\n",
+        "# Table I: ours (paper)\n\nPlanner {}, perception {}, obstacles {}, initial graphs {}, seed {}; \
+         PF, TCR, SGH in percent, each cell ours (paper). Trials: {}.\n\n",
         results.planner,
         results.perception,
         results.obstacles,
+        results.initial_graph,
         results.seed,
         results
             .experiments

@@ -309,27 +309,19 @@ mod tests {
         let score = score_generated(&graph, world, &trial.scene_graph);
         assert_eq!(score.missed, ["orange"]);
         assert_eq!(score.invented, ["coffee_mug"]);
+        let has_error = |wanted: &dyn Fn(&str) -> bool| score.errors.iter().any(|e| wanted(e));
         assert!(
-            score
-                .errors
-                .iter()
-                .any(|e| e.starts_with("lemon:") && e.contains(&container)),
+            has_error(&|e| e.starts_with("lemon:") && e.contains(&container)),
             "{:?}",
             score.errors
         );
         assert!(
-            score
-                .errors
-                .iter()
-                .any(|e| e.starts_with("apple: coordinates")),
+            has_error(&|e| e.starts_with("apple: coordinates")),
             "{:?}",
             score.errors
         );
         assert!(
-            score
-                .errors
-                .iter()
-                .any(|e| e == "wrench: the affordance says not pickable, the body is pickable"),
+            has_error(&|e| e == "wrench: the affordance says not pickable, the body is pickable"),
             "{:?}",
             score.errors
         );

@@ -75,16 +75,21 @@ impl graspgraph_interaction::TaskPlanner for NoPlanner {
     }
 }
 
-#[test]
-fn a_model_repeating_a_refused_call_is_stopped_and_nothing_moves() {
-    let scenario = given("exp1a");
-    let driver = Driver::Model {
+/// A model that only ever picks the orange, with a planner that refuses.
+fn picks_the_orange_without_a_planner() -> Driver {
+    Driver::Model {
         interaction: Box::new(Repeating {
             name: "pick_object",
             arguments: r#"{"object_name": "orange"}"#,
         }),
         planner: Box::new(NoPlanner),
-    };
+    }
+}
+
+#[test]
+fn a_model_repeating_a_refused_call_is_stopped_and_nothing_moves() {
+    let scenario = given("exp1a");
+    let driver = picks_the_orange_without_a_planner();
     let r = run_episode(EpisodeSpec::new(scenario, 1), driver).expect("episode runs");
     assert_eq!(r.ending, "stuck", "{}", r.final_message);
     // The loop's own planner call opens the run (this planner refuses), then the model's picks.
@@ -205,13 +210,7 @@ fn a_model_that_writes_no_scene_graph_ends_the_episode_before_any_plan() {
     // exp1a has the models write its initial graph; this model only ever calls a tool.
     let scenario = Scenario::embedded("exp1a").expect("embedded scenario");
     assert_eq!(scenario.initial_graph, InitialGraph::Generated);
-    let driver = Driver::Model {
-        interaction: Box::new(Repeating {
-            name: "pick_object",
-            arguments: r#"{"object_name": "orange"}"#,
-        }),
-        planner: Box::new(NoPlanner),
-    };
+    let driver = picks_the_orange_without_a_planner();
     let r = run_episode(EpisodeSpec::new(scenario, 1), driver).expect("episode runs");
     assert_eq!(r.ending, "graph_generation_failed", "{}", r.final_message);
     assert!(

@@ -151,6 +151,7 @@ fn rates_are_fractions_of_trials_and_tables_show_ours_beside_the_paper() {
         planner: "llm".into(),
         obstacles: "static".into(),
         perception: "vlm".into(),
+        initial_graph: "scenario".into(),
         seed: 0,
         jobs: 1,
         experiments: vec![e],
@@ -183,6 +184,24 @@ fn an_oracle_perception_suite_completes() {
     for e in &results.experiments {
         assert_eq!((e.tcr, e.sgh), (1.0, 1.0), "{:?}", e.results);
     }
+}
+
+#[test]
+fn the_oracle_planner_is_always_given_the_scenarios_graph() {
+    let settings = SuiteSettings {
+        experiments: vec!["exp1a".into()],
+        trials: Some(1),
+        initial_graph: Some(graspgraph_sim::scenario::InitialGraph::Generated),
+        ..SuiteSettings::paper()
+    };
+    let results = run_suite(&settings, &Planning::Oracle).expect("suite runs");
+    assert_eq!(results.initial_graph, "generated");
+    let e = &results.experiments[0];
+    assert_eq!(
+        e.generated_graphs, None,
+        "its plan names the scenario's nodes"
+    );
+    assert_eq!((e.pf, e.tcr, e.sgh), (1.0, 1.0, 1.0), "{:?}", e.results);
 }
 
 #[test]

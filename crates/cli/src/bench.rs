@@ -134,6 +134,10 @@ pub struct PaperArgs {
     /// What the scan tool localises with.
     #[arg(long, value_enum, default_value_t = PerceptionChoice::Vlm)]
     perception: PerceptionChoice,
+    /// Where each trial's initial scene graph comes from (the oracle planner is always given
+    /// the scenario's graph: its plan names the scenario's nodes).
+    #[arg(long, value_enum, default_value_t = crate::run::InitialGraphChoice::Scenario)]
+    initial_graph: crate::run::InitialGraphChoice,
     /// Wall-clock budget of each trial's run in seconds; a run that spends it ends as
     /// `budget_spent` (default: 900).
     #[arg(long, value_name = "SECONDS")]
@@ -166,6 +170,7 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
             PerceptionChoice::Vlm => PerceptionMode::Vlm,
             PerceptionChoice::Oracle => PerceptionMode::Oracle,
         },
+        initial_graph: args.initial_graph.override_of_scenario(),
         budgets: Budgets {
             max_wall_s: args.max_wall_s.unwrap_or(Budgets::default().max_wall_s),
             ..Budgets::default()

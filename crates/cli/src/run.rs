@@ -7,7 +7,7 @@ use anyhow::Context;
 use graspgraph_bench::episode::{Driver, EpisodeReport, EpisodeSpec, run_episode};
 use graspgraph_execution::ObstacleMode;
 use graspgraph_interaction::{AlwaysConfirm, Confirmer, User};
-use graspgraph_sim::scenario::Scenario;
+use graspgraph_sim::scenario::{InitialGraph, Scenario};
 use serde_json::json;
 use std::io::{BufRead, Write};
 use std::path::PathBuf;
@@ -31,6 +31,29 @@ impl From<Obstacles> for ObstacleMode {
     }
 }
 
+/// Where the initial scene graph comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum InitialGraphChoice {
+    /// As the scenario says (the models write it for exp1a, exp1b1, exp1b2 and exp2a, as in the
+    /// paper).
+    Scenario,
+    /// The scenario's own graph is given (to judge the other layers without generation).
+    Given,
+    /// The models write it from the camera's view.
+    Generated,
+}
+
+impl InitialGraphChoice {
+    /// The override of the scenario's choice, if any.
+    pub fn override_of_scenario(self) -> Option<InitialGraph> {
+        match self {
+            InitialGraphChoice::Scenario => None,
+            InitialGraphChoice::Given => Some(InitialGraph::Given),
+            InitialGraphChoice::Generated => Some(InitialGraph::Generated),
+        }
+    }
+}
+
 /// Settings shared by `run` and `chat`.
 #[derive(Debug, clap::Args)]
 pub struct EpisodeArgs {
@@ -49,6 +72,9 @@ pub struct EpisodeArgs {
     /// Which bodies the motion planner avoids.
     #[arg(long, value_enum, default_value_t = Obstacles::Dynamic)]
     obstacles: Obstacles,
+    /// Where the initial scene graph comes from.
+    #[arg(long, value_enum, default_value_t = InitialGraphChoice::Scenario)]
+    initial_graph: InitialGraphChoice,
     #[command(flatten)]
     models: ModelArgs,
 }
@@ -115,7 +141,10 @@ fn episode(
     confirmer: Box<dyn Confirmer>,
     user: Box<dyn User>,
 ) -> anyhow::Result<EpisodeReport> {
-    let scenario = Scenario::resolve(&args.scenario)?;
+    let mut scenario = Scenario::resolve(&args.scenario)?;
+    if let Some(initial_graph) = args.initial_graph.override_of_scenario() {
+        scenario.initial_graph = initial_graph;
+    }
     let setup = args.models.resolve()?;
     let recording = Recording::new(Some(&args.out))?;
     let driver = Driver::Model {
