@@ -105,13 +105,31 @@ impl Plan {
     }
 
     /// The JSON schema response format a planner is asked to answer in: an object with `steps`,
-    /// each step one of the offered tools with that tool's arguments. Node names are free strings
-    /// here, because a plan may name nodes that an earlier step adds.
-    pub fn response_format(tools: &ToolSet) -> ResponseFormat {
+    /// each step one of the offered tools with that tool's arguments. What is picked or scanned
+    /// must be one of `objects` (the graph's nodes; when non-empty) — a plan adds places, not
+    /// things to pick —, while places and edited nodes are free strings, because a plan may name
+    /// nodes that an earlier step adds. A constrained decoder (the local model) cannot write a
+    /// name that is no node; an endpoint takes the schema as a hint.
+    pub fn response_format(tools: &ToolSet, objects: &[&str]) -> ResponseFormat {
         let variants: Vec<Value> = tools
             .iter()
+            // A plan never asks for another plan (the prompt leaves the planner out too).
+            .filter(|tool| *tool != ToolName::PlanUsingAdvancedLlm)
             .map(|tool| {
                 let mut arguments = tool.parameters_schema(&[]);
+                if !objects.is_empty() {
+                    match tool {
+                        ToolName::PickObject => {
+                            arguments["properties"]["object_name"]["enum"] = json!(objects);
+                        }
+                        ToolName::ScanAndUpdateCoordinatesInSceneGraph => {
+                            let targets = &mut arguments["properties"]["targets_to_scan"];
+                            targets["items"]["enum"] = json!(objects);
+                            targets["maxItems"] = json!(objects.len());
+                        }
+                        _ => {}
+                    }
+                }
                 if tool == ToolName::AddObjectToScenegraph {
                     // In a plan the coordinates usually come from an earlier step.
                     arguments["properties"]["coordinates"] = json!({
@@ -454,8 +472,8 @@ mod tests {
     }
 
     #[test]
-    fn response_format_offers_only_the_selected_tools() {
-        let format = Plan::response_format(&ToolSet::apriltag());
+    fn response_format_offers_only_the_selected_tools_and_names_what_is_picked() {
+        let format = Plan::response_format(&ToolSet::apriltag(), &["orange", "large_box"]);
         let variants = format.schema["properties"]["steps"]["items"]["anyOf"]
             .as_array()
             .expect("one variant per tool")
@@ -466,7 +484,37 @@ mod tests {
             .collect();
         assert!(tools.contains(&"get_current_position_of_visible_apriltags"));
         assert!(!tools.contains(&"scan_and_update_coordinates_in_scene_graph"));
-        assert_eq!(tools.len(), ToolSet::apriltag().iter().count());
+        assert!(
+            !tools.contains(&"plan_using_advanced_llm"),
+            "a plan asks for no plan"
+        );
+        assert_eq!(tools.len(), ToolSet::apriltag().iter().count() - 1);
+        let arguments = |tool: &str| {
+            variants
+                .iter()
+                .find(|v| v["properties"]["tool"]["enum"][0] == tool)
+                .map(|v| v["properties"]["arguments"]["properties"].clone())
+                .expect("offered")
+        };
+        assert_eq!(
+            arguments("pick_object")["object_name"]["enum"],
+            json!(["orange", "large_box"])
+        );
+        // A place may be a node an earlier step adds.
+        assert!(arguments("place_object")["place_position_name"]["enum"].is_null());
+        let scan = Plan::response_format(&ToolSet::vlm(), &["orange"]);
+        let targets = scan.schema["properties"]["steps"]["items"]["anyOf"]
+            .as_array()
+            .and_then(|v| {
+                v.iter().find(|v| {
+                    v["properties"]["tool"]["enum"][0]
+                        == "scan_and_update_coordinates_in_scene_graph"
+                })
+            })
+            .map(|v| v["properties"]["arguments"]["properties"]["targets_to_scan"].clone())
+            .expect("the scan is offered");
+        assert_eq!(targets["items"]["enum"], json!(["orange"]));
+        assert_eq!(targets["maxItems"], 1);
     }
 
     #[test]

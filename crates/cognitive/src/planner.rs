@@ -164,10 +164,15 @@ impl<M: ChatModel> Planner<M> {
                 situation.join("\n")
             )));
         }
+        let graph = request.state.graph();
+        let objects: Vec<&str> = graph
+            .names()
+            .filter(|n| *n != graspgraph_scene_graph::ROOT && *n != graph.default_container())
+            .collect();
         let response_format: Option<ResponseFormat> = self
             .config
             .structured_output
-            .then(|| Plan::response_format(request.tools));
+            .then(|| Plan::response_format(request.tools, &objects));
         let mut attempts = Vec::new();
         let mut best: Option<(Plan, VerifyReport)> = None;
         let mut last_error = None;
