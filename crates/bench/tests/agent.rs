@@ -116,7 +116,8 @@ fn exchanges(messages: &[Message]) -> Vec<Exchange> {
 }
 
 /// What a tool result gives a later step: the `[x, y, z]` a point query starts with, the
-/// `name at [x, y, z]` positions of a scan, or else the text.
+/// `name at [x, y, z]` positions of a scan, the `tag N: [x, y, z]` positions of AprilTags, or
+/// else the text.
 fn result_value(text: &str) -> Value {
     if text.starts_with('[')
         && let Some(end) = text.find(']')
@@ -124,13 +125,23 @@ fn result_value(text: &str) -> Value {
     {
         return point;
     }
+    // `name at [x, y, z]` (a scan) or `tag N: [x, y, z]` (AprilTags, read as `tag_N`).
     let located: Map<String, Value> = text
         .split("; ")
         .filter_map(|part| {
-            let (name, rest) = part.split_once(" at [")?;
+            let (name, rest) = part.split_once(" at [").or_else(|| {
+                let (head, rest) = part.split_once(": [")?;
+                let id = head.rsplit_once("tag ")?.1;
+                Some((id, rest)).filter(|(id, _)| id.chars().all(|c| c.is_ascii_digit()))
+            })?;
+            let name = if part.contains(" at [") {
+                name.trim().to_owned()
+            } else {
+                format!("tag_{name}")
+            };
             let (numbers, _) = rest.split_once(']')?;
             let point = serde_json::from_str(&format!("[{numbers}]")).ok()?;
-            Some((name.trim().to_owned(), point))
+            Some((name, point))
         })
         .collect();
     if located.is_empty() {
@@ -338,7 +349,8 @@ impl Competent {
 
 /// The scene-graph writer: a node for every object the request says the camera saw, each in
 /// what the vision model's description puts it in (`X: inside the Y`, `X: on top of the Y`),
-/// else on the table; whatever holds something is a container.
+/// else on the table; whatever holds something is a container, and everything is pickable but
+/// fixtures, which it tells by their names as a language model would (a base, a stand).
 fn write_graph(chat: &ChatRequest) -> Result<Reply, String> {
     let asked = chat
         .messages
@@ -394,11 +406,17 @@ fn write_graph(chat: &ChatRequest) -> Result<Reply, String> {
     );
     for name in &names {
         let held = children(name);
-        let affordance = if held.is_empty() {
-            json!(["pickable"])
+        let fixture = ["base", "stand"]
+            .iter()
+            .any(|w| name.split('_').any(|p| p == *w));
+        let mut affordance = vec![if fixture {
+            "fixed in space"
         } else {
-            json!(["pickable", "container"])
-        };
+            "pickable"
+        }];
+        if !held.is_empty() {
+            affordance.push("container");
+        }
         graph.insert(
             name.clone(),
             json!({"affordance": affordance, "contains": held, "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "Seen by the camera.", "coordinates": []}),
@@ -975,4 +993,47 @@ fn the_api_key_is_sent_as_bearer_and_appears_in_no_report_transcript_file_or_log
         "the client's events were captured: {traced}"
     );
     assert!(!traced.contains(SECRET), "the key was logged");
+}
+
+#[test]
+fn a_generated_graph_of_a_stacked_tower_holds_its_stacking() {
+    // Exp. II-B is given its graph in the paper; here the models write it: the discs stand on
+    // each other on a base, which the VLM's listing says and the graph must keep.
+    let mut scenario = Scenario::embedded("exp2b").expect("embedded scenario");
+    scenario.initial_graph = InitialGraph::Generated;
+    let task = task_of(scenario);
+    let reference = task.trial.scene_graph.clone();
+    let model = Competent::new(&task);
+    let (report, _server) = run_competent(task, model);
+    let score = report
+        .graph_generation
+        .as_ref()
+        .and_then(|g| g.score.as_ref())
+        .expect("a generated graph");
+    assert!(
+        score.missed.is_empty() && score.invented.is_empty(),
+        "{score:?}"
+    );
+    // Containment and affordances are right. Coordinates are not yet: the scan does not tell
+    // the stacked discs apart (the paper localised this experiment with AprilTags), so the
+    // bottom disc stays without coordinates and its pick is refused.
+    assert!(
+        score.errors.iter().all(|e| e.contains(": coordinates [")),
+        "{score:?}"
+    );
+    for disc in ["disc_1", "disc_2", "disc_3"] {
+        assert_eq!(
+            report.start_graph.parent(disc),
+            reference.parent(disc),
+            "{disc}"
+        );
+    }
+    assert_eq!(
+        report
+            .start_graph
+            .node("disc_3")
+            .and_then(|n| n.coordinates),
+        None
+    );
+    assert!(!refused(&report, "pick_object").is_empty() && !report.goal_met);
 }

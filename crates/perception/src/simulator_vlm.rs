@@ -25,9 +25,10 @@
 //!   distance transform of the table pixels). Anything else gets "I cannot tell where that is.";
 //! - visual questions about presence ("is there…", "do you see…"), count ("how many…") and colour
 //!   ("what colour is…"), and a request to list what it sees ("list…", "what objects…"): one
-//!   line per visible body, `name: where`, the body's name in words and where the image shows it
-//!   (`on the table`; `inside the X` or `on top of the X` when its outline lies within X's and
-//!   its top is below or above X's top); anything else gets "I cannot tell.".
+//!   line per visible body, `name: where`, the body's name in words and where the image shows it:
+//!   among the larger bodies whose outline holds its own, `inside the X` for the smallest whose
+//!   top rises above its top, else `on top of the X` for the highest below it, else `on the
+//!   table`; anything else gets "I cannot tell.".
 
 use crate::geometry::pixel_to_ray;
 use crate::vlm::{ModelProfile, Vlm, VlmError, VlmQuery};
@@ -391,10 +392,10 @@ impl SimulatorVlm {
             .iter()
             .map(|view| {
                 let b = view.bbox;
-                // The smallest larger outline holding 90 % of this one: what it sits in or on.
-                let holder = visible
+                // Larger outlines holding 90 % of this one: what it sits in or on.
+                let holders: Vec<&&BodyView> = visible
                     .iter()
-                    .filter(|other| other.body != view.body && area(&other.bbox) >= 2.0 * area(&b))
+                    .filter(|other| other.body != view.body && area(&other.bbox) > area(&b))
                     .filter(|other| {
                         let o = other.bbox;
                         let overlap = [
@@ -407,13 +408,21 @@ impl SimulatorVlm {
                             && overlap[1] < overlap[3]
                             && area(&overlap) >= 0.9 * area(&b)
                     })
+                    .collect();
+                // One whose top rises above this one's encloses it (the smallest such); else it
+                // rests on the highest one below its top (a disc on the next larger disc).
+                let enclosing = holders
+                    .iter()
+                    .filter(|h| h.highest.1 > view.highest.1)
                     .min_by(|x, y| area(&x.bbox).total_cmp(&area(&y.bbox)));
-                let place = match holder {
-                    Some(h) if view.highest.1 < h.highest.1 => {
-                        format!("inside the {}", spoken(&h.body))
-                    }
-                    Some(h) => format!("on top of the {}", spoken(&h.body)),
-                    None => "on the table".to_string(),
+                let under = holders
+                    .iter()
+                    .filter(|h| h.highest.1 <= view.highest.1)
+                    .max_by(|x, y| x.highest.1.total_cmp(&y.highest.1));
+                let place = match (enclosing, under) {
+                    (Some(h), _) => format!("inside the {}", spoken(&h.body)),
+                    (None, Some(h)) => format!("on top of the {}", spoken(&h.body)),
+                    (None, None) => "on the table".to_string(),
                 };
                 format!("{}: {place}", spoken(&view.body))
             })
@@ -842,6 +851,24 @@ mod tests {
             list(frame).contains("orange: on top of the large box"),
             "{}",
             list(frame)
+        );
+        // A tower of discs, each a little smaller: each rests on the next larger one.
+        let disc = |name: &str, radius: f64, level: f64| {
+            let mut d = SynthObject::cylinder(name, [0.6, 0.0], radius, 0.0125);
+            d.lift = 0.0125 + 0.025 * level;
+            d
+        };
+        let tower = SynthScene::table_with(
+            0.0,
+            vec![
+                disc("disc_3", 0.065, 0.0),
+                disc("disc_2", 0.05, 1.0),
+                disc("disc_1", 0.035, 2.0),
+            ],
+        );
+        assert_eq!(
+            list(&tower.frames(0.0, 1)[0]),
+            "disc 1: on top of the disc 2\ndisc 2: on top of the disc 3\ndisc 3: on the table"
         );
         let empty = SynthScene::table_with(0.0, Vec::new());
         assert_eq!(
