@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
-use graspgraph_sim::scenario::Scenario;
+use graspgraph_sim::scenario::{InitialGraph, Scenario};
 
 /// Arguments of `graspgraph scenario`.
 #[derive(Debug, Args)]
@@ -104,7 +104,14 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<ExitCode> {
             for (k, call) in trial.reference_plan.iter().enumerate() {
                 out!("  {:>2}. {}({})", k + 1, call.name, call.arguments)?;
             }
-            out!("initial scene graph:")?;
+            out!(
+                "initial scene graph ({}):",
+                match trial.initial_graph {
+                    InitialGraph::Given => "given to the agent",
+                    InitialGraph::Generated =>
+                        "the models write it from the camera; this is the reference it is scored against",
+                }
+            )?;
             out!("{}", trial.scene_graph.to_json_pretty())?;
         }
         ScenarioCommand::Validate { file } => {
