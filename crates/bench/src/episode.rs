@@ -445,8 +445,9 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
     })
 }
 
-/// What the user is asked before the models write the initial scene graph.
-const GENERATION_NOTICE: &str = "First the arm moves the camera over the table to look, and the models write the initial scene graph from what it sees (nothing is picked). Go ahead?";
+/// What the user is asked to confirm before the models write the initial scene graph (shown as
+/// a plan: the arm moves, so it needs a yes like any plan).
+const GENERATION_NOTICE: &str = "1. Move the camera over the table and look (the arm moves; nothing is picked).\n2. Have the models write the initial scene graph from what the camera sees and localise every object in it.\nThen the request is planned and shown for confirmation.";
 
 /// The simulated world behind a robot cell.
 fn cell_world(cell: &RobotCell) -> Result<&World, EpisodeError> {
