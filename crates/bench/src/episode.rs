@@ -292,59 +292,24 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
             Driver::ReferencePlan => (Box::new(FixedPlanner(reference_plan(&trial)?)), None),
         };
     let mut confirmer = spec.confirmer;
-    // The initial graph: the scenario's, or written by the interaction model from the camera
-    // (the paper's GPT-4.1 with Qwen2.5-VL). A reference plan names the scenario's nodes, so it
-    // is always given the scenario's graph.
-    let mut stop = None;
-    let (start_graph, initial_graph, graph_generation) =
-        match (trial.initial_graph, interaction.as_mut()) {
-            (InitialGraph::Generated, Some(model)) => {
-                if confirmer.confirm(GENERATION_NOTICE) {
-                    let options = GenerateOptions {
-                        perception: perception.clone(),
-                        ..GenerateOptions::default()
-                    };
-                    match generate_scene_graph(&mut cell, vlm.as_mut(), model.as_mut(), &options) {
-                        Ok(generated) => {
-                            let report = GenerationReport {
-                                ok: true,
-                                error: None,
-                                seen: generated.seen.clone(),
-                                attempts: generated.attempts,
-                                score: Some(score_generated(
-                                    &generated.graph,
-                                    cell_world(&cell)?,
-                                    &trial.scene_graph,
-                                )),
-                            };
-                            (generated.graph, InitialGraph::Generated, Some(report))
-                        }
-                        Err(e) => {
-                            stop = Some(("graph_generation_failed", e.to_string()));
-                            let report = GenerationReport {
-                                ok: false,
-                                error: Some(e.to_string()),
-                                seen: Vec::new(),
-                                attempts: 0,
-                                score: None,
-                            };
-                            (
-                                trial.scene_graph.clone(),
-                                InitialGraph::Generated,
-                                Some(report),
-                            )
-                        }
-                    }
-                } else {
-                    stop = Some((
-                        "declined",
-                        "the user declined the look around the table".into(),
-                    ));
-                    (trial.scene_graph.clone(), InitialGraph::Generated, None)
-                }
-            }
-            _ => (trial.scene_graph.clone(), InitialGraph::Given, None),
-        };
+    // A reference plan names the scenario's nodes: it is always given the scenario's graph.
+    let start = match (trial.initial_graph, interaction.as_mut()) {
+        (InitialGraph::Generated, Some(model)) => generate_start(
+            &trial,
+            &mut cell,
+            vlm.as_mut(),
+            model.as_mut(),
+            confirmer.as_mut(),
+            &perception,
+        )?,
+        _ => Start::given(&trial),
+    };
+    let Start {
+        graph: start_graph,
+        initial_graph,
+        generation: graph_generation,
+        stop,
+    } = start;
     let graph = match &spec.out_dir {
         Some(dir) => {
             std::fs::create_dir_all(dir).map_err(|source| SceneGraphError::Io {
@@ -442,6 +407,81 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         plans,
         start_graph,
         final_graph,
+    })
+}
+
+/// The graph an episode starts from, and why it ends before planning when it does.
+struct Start {
+    graph: SceneGraph,
+    initial_graph: InitialGraph,
+    generation: Option<GenerationReport>,
+    /// `(ending, message)`.
+    stop: Option<(&'static str, String)>,
+}
+
+impl Start {
+    /// The scenario's own graph.
+    fn given(trial: &Trial) -> Self {
+        Self {
+            graph: trial.scene_graph.clone(),
+            initial_graph: InitialGraph::Given,
+            generation: None,
+            stop: None,
+        }
+    }
+}
+
+/// The initial graph written by `model` from the camera (the paper's GPT-4.1 with Qwen2.5-VL),
+/// after the user confirms the look, and scored against the world. A decline or a failed
+/// generation stops the episode (the scenario's graph stands in, unused).
+fn generate_start(
+    trial: &Trial,
+    cell: &mut RobotCell,
+    vlm: &mut (dyn Vlm + Send),
+    model: &mut dyn ChatModel,
+    confirmer: &mut dyn Confirmer,
+    perception: &PerceptionOptions,
+) -> Result<Start, EpisodeError> {
+    let stopped = |stop: (&'static str, String), generation| Start {
+        graph: trial.scene_graph.clone(),
+        initial_graph: InitialGraph::Generated,
+        generation,
+        stop: Some(stop),
+    };
+    if !confirmer.confirm(GENERATION_NOTICE) {
+        let why = "the user declined the look around the table".to_string();
+        return Ok(stopped(("declined", why), None));
+    }
+    let options = GenerateOptions {
+        perception: perception.clone(),
+        ..GenerateOptions::default()
+    };
+    Ok(match generate_scene_graph(cell, vlm, model, &options) {
+        Ok(generated) => {
+            let score = score_generated(&generated.graph, cell_world(cell)?, &trial.scene_graph);
+            Start {
+                generation: Some(GenerationReport {
+                    ok: true,
+                    error: None,
+                    seen: generated.seen,
+                    attempts: generated.attempts,
+                    score: Some(score),
+                }),
+                graph: generated.graph,
+                initial_graph: InitialGraph::Generated,
+                stop: None,
+            }
+        }
+        Err(e) => {
+            let report = GenerationReport {
+                ok: false,
+                error: Some(e.to_string()),
+                seen: Vec::new(),
+                attempts: 0,
+                score: None,
+            };
+            stopped(("graph_generation_failed", e.to_string()), Some(report))
+        }
     })
 }
 
