@@ -4,7 +4,13 @@
 //! behind the surface the depth image saw at that pixel), each box of that view votes: +1 when the
 //! voxel falls inside the box, −1 when it falls outside. A target's cluster is the one with the
 //! most positive votes. When several targets claim one cluster (objects touching each other),
-//! each voxel goes to the target whose boxes it fell in most often.
+//! each voxel goes to the target whose boxes it fell in most often. Where their boxes nest (a
+//! disc's box inside the box of the disc it is stacked on, in the views that box both), the outer
+//! box holds every voxel the inner one does, so a voxel goes to the innermost target whose boxes
+//! it fell outside of no more often than the leaders'; each height layer of a nested pair then
+//! stays with the one holding most of it (what boxes cannot tell apart: a square base's corners
+//! inside a round disc's box), and a target standing on another is not extended down to the
+//! table. The boxes are all this needs, so a real VLM's boxes work the same way.
 //!
 //! A camera never sees an object's underside, and a few vantage points rarely see all of its sides,
 //! so the plain mean of the visible points is biased towards the cameras (by up to half the
@@ -61,12 +67,12 @@ pub fn locate(
     }
     let tolerance_m = 1.5 * voxel_m;
     // The views vote independently (in parallel); their votes are summed.
-    let votes: Vec<Vec<Vec<i32>>> = frames
+    let votes: Vec<Vec<Vec<Votes>>> = frames
         .par_iter()
         .zip(boxes)
         .filter(|(_, view_boxes)| !view_boxes.is_empty())
         .map(|(frame, view_boxes)| {
-            let mut score = vec![vec![0i32; n]; targets];
+            let mut tallies = vec![vec![Votes::default(); n]; targets];
             let camera_from_base = frame.base_from_camera.inverse();
             let (w, h) = (frame.depth.width, frame.depth.height);
             // Where each voxel projects: the pixel's index, the image point and the voxel's depth.
@@ -103,21 +109,30 @@ pub fn locate(
                     continue; // occluded in this view
                 }
                 for (target, bbox) in view_boxes.iter().filter(|(t, _)| *t < targets) {
-                    let inside = u >= bbox[0] && u <= bbox[2] && v >= bbox[1] && v <= bbox[3];
-                    score[*target][j] += if inside { 1 } else { -1 };
+                    let tally = &mut tallies[*target][j];
+                    if u >= bbox[0] && u <= bbox[2] && v >= bbox[1] && v <= bbox[3] {
+                        tally.inside += 1;
+                    } else {
+                        tally.outside += 1;
+                    }
                 }
             }
-            score
+            tallies
         })
         .collect();
-    let mut score = vec![vec![0i32; n]; targets];
-    for view_score in &votes {
-        for (total, part) in score.iter_mut().zip(view_score) {
+    let mut tallies = vec![vec![Votes::default(); n]; targets];
+    for view_tallies in &votes {
+        for (total, part) in tallies.iter_mut().zip(view_tallies) {
             for (t, p) in total.iter_mut().zip(part) {
-                *t += p;
+                t.inside += p.inside;
+                t.outside += p.outside;
             }
         }
     }
+    let score: Vec<Vec<i32>> = tallies
+        .iter()
+        .map(|target| target.iter().map(|t| t.score()).collect())
+        .collect();
 
     // Each target claims the cluster with the most positive votes.
     let mut claims: Vec<Vec<usize>> = vec![Vec::new(); fused.clusters.len()];
@@ -140,32 +155,168 @@ pub fn locate(
         }
     }
 
+    let nested = nesting(boxes, targets);
     let mut located = vec![None; targets];
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); targets];
     for (c, claimants) in claims.iter().enumerate() {
+        for part in &mut members {
+            part.clear();
+        }
+        for &j in &fused.clusters[c] {
+            let owner = match claimants.as_slice() {
+                [] => None,
+                [only] => (score[*only][j] >= 0).then_some(*only),
+                _ => owner(claimants, &tallies, &nested, j),
+            };
+            if let Some(t) = owner {
+                members[t].push(j);
+            }
+        }
+        let lowest = keep_own_layers(fused, claimants, &nested, &mut members, voxel_m);
         for &target in claimants {
-            let members: Vec<usize> = fused.clusters[c]
-                .iter()
-                .copied()
-                .filter(|&j| {
-                    let own = score[target][j];
-                    if claimants.len() == 1 {
-                        own >= 0
-                    } else {
-                        own > 0 && claimants.iter().all(|&o| o == target || score[o][j] < own)
-                    }
-                })
-                .collect();
-            if members.is_empty() {
+            if members[target].is_empty() {
                 continue;
             }
+            // On a target its boxes nest in, and above that target's lowest layer: it stands on
+            // it, not on the table.
+            let stacked = claimants
+                .iter()
+                .any(|&o| o != target && nested[target][o] && lowest[o] < lowest[target]);
             located[target] = Some(Located {
-                position: centroid_estimate(fused, &members),
-                voxels: members.len(),
+                position: centroid_estimate(fused, &members[target], stacked),
+                voxels: members[target].len(),
                 views: voted_views[target].clone(),
             });
         }
     }
     located
+}
+
+/// One voxel's votes for one target: the views whose box held it, the views whose box did not.
+#[derive(Debug, Clone, Copy, Default)]
+struct Votes {
+    inside: i32,
+    outside: i32,
+}
+
+impl Votes {
+    fn score(self) -> i32 {
+        self.inside - self.outside
+    }
+}
+
+/// A target's boxes lie within another's when at least this fraction of their area, summed over
+/// the views boxing both, falls inside the other's boxes (and theirs are the smaller). Not all:
+/// a side view sees the top of a stacked object stick out above the box of what it stands on.
+const NESTED_AREA_FRACTION: f64 = 0.75;
+
+/// `nested[a][b]`: target `a`'s boxes lie within target `b`'s (`a` stands on `b`, or in it, as the
+/// cameras see it). Costs one pass over every pair of boxes of each view.
+fn nesting(boxes: &[ViewBoxes], targets: usize) -> Vec<Vec<bool>> {
+    let area = |b: [f64; 4]| (b[2] - b[0]).max(0.0) * (b[3] - b[1]).max(0.0);
+    // own[a][b]: a's box area, shared[a][b]: the overlap, over the views boxing both a and b.
+    let mut own = vec![vec![0.0; targets]; targets];
+    let mut shared = vec![vec![0.0; targets]; targets];
+    for view in boxes {
+        for &(a, box_a) in view.iter().filter(|(t, _)| *t < targets) {
+            for &(b, box_b) in view.iter().filter(|(t, _)| *t < targets && *t != a) {
+                own[a][b] += area(box_a);
+                shared[a][b] += area([
+                    box_a[0].max(box_b[0]),
+                    box_a[1].max(box_b[1]),
+                    box_a[2].min(box_b[2]),
+                    box_a[3].min(box_b[3]),
+                ]);
+            }
+        }
+    }
+    (0..targets)
+        .map(|a| {
+            (0..targets)
+                .map(|b| {
+                    own[a][b] > 0.0
+                        && own[a][b] < own[b][a]
+                        && shared[a][b] >= NESTED_AREA_FRACTION * own[a][b]
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Height layers of a cluster: slabs one voxel thick, counted up from the table plane.
+fn layer(fused: &FusedCloud, j: usize, voxel_m: f64) -> i64 {
+    // Heights within the 0.6 m above the table: the cast rounds down to the slab.
+    (fused.plane.distance(&fused.voxels[j].centroid) / voxel_m).floor() as i64
+}
+
+/// Where two claimants of one cluster nest (one stands on the other), each height layer belongs
+/// to the one holding more of its voxels, and the other's voxels in it are dropped: the voxels a
+/// box cannot tell apart (the corners of a base inside a round disc's box; a wall voxel half a
+/// pixel outside its tight box in one view) are a few in a layer that is the other's. Targets
+/// that do not nest keep all their voxels (two fruits side by side share every layer). Returns
+/// each target's lowest kept layer (`i64::MAX` for none). Costs one pass over the cluster.
+fn keep_own_layers(
+    fused: &FusedCloud,
+    claimants: &[usize],
+    nested: &[Vec<bool>],
+    members: &mut [Vec<usize>],
+    voxel_m: f64,
+) -> Vec<i64> {
+    let mut lowest = vec![i64::MAX; members.len()];
+    let mut counts: std::collections::HashMap<(usize, i64), usize> = Default::default();
+    for &t in claimants {
+        for &j in &members[t] {
+            *counts.entry((t, layer(fused, j, voxel_m))).or_default() += 1;
+        }
+    }
+    let count = |t: usize, l: i64| counts.get(&(t, l)).copied().unwrap_or(0);
+    for &t in claimants {
+        members[t].retain(|&j| {
+            let l = layer(fused, j, voxel_m);
+            claimants
+                .iter()
+                .all(|&o| o == t || !(nested[t][o] || nested[o][t]) || count(o, l) <= count(t, l))
+        });
+        if let Some(l) = members[t].iter().map(|&j| layer(fused, j, voxel_m)).min() {
+            lowest[t] = l;
+        }
+    }
+    lowest
+}
+
+/// Which of several targets claiming one cluster voxel `j` belongs to. The leaders are the
+/// targets with the best positive score (box held it minus box did not). A box nested in the
+/// leaders' boxes holds every voxel of its own object and a part of the leaders' voxels too, so
+/// it can never score more than they: the voxel goes to the innermost target nested in every
+/// leader (or a leader itself) that no view contradicts more than it does the leaders (no more
+/// votes outside its box). A tie between targets that do not nest (two objects side by side) gives
+/// the voxel to nobody. Costs O(k²) for k claimants.
+fn owner(
+    claimants: &[usize],
+    tallies: &[Vec<Votes>],
+    nested: &[Vec<bool>],
+    j: usize,
+) -> Option<usize> {
+    let votes = |t: usize| tallies[t][j];
+    let best = claimants.iter().map(|&t| votes(t).score()).max()?;
+    if best <= 0 {
+        return None;
+    }
+    let leaders = || {
+        claimants
+            .iter()
+            .copied()
+            .filter(move |&t| votes(t).score() == best)
+    };
+    let fewest_outside = leaders().map(|t| votes(t).outside).min()?;
+    let consistent = || {
+        claimants.iter().copied().filter(move |&t| {
+            votes(t).score() > 0
+                && votes(t).outside <= fewest_outside
+                && leaders().all(|l| l == t || nested[t][l])
+        })
+    };
+    consistent().find(|&t| consistent().all(|o| o == t || nested[t][o]))
 }
 
 /// A fit accepts a shape whose RMS residual is below this fraction of its radius (or the floor).
@@ -179,10 +330,10 @@ const FIT_WIDTH_SLACK_M: f64 = 0.01;
 const FIT_BELOW_TABLE_M: f64 = 0.01;
 
 /// The object's centroid from its voxels: sphere fit, upright-cylinder fit, else bounding box.
-fn centroid_estimate(fused: &FusedCloud, members: &[usize]) -> [f64; 3] {
+fn centroid_estimate(fused: &FusedCloud, members: &[usize], stacked: bool) -> [f64; 3] {
     let points: Vec<[f64; 3]> = members.iter().map(|&j| fused.voxels[j].centroid).collect();
     let (bbox_lo, bbox_hi) = bounds(&points);
-    let bbox = box_centre(fused, bbox_lo, bbox_hi);
+    let bbox = box_centre(fused, bbox_lo, bbox_hi, stacked);
     let (lo_z, hi_z) = (bbox_lo[2], bbox_hi[2]);
     // A round shape seen from above shows its whole width, so its radius cannot exceed half the
     // points' horizontal extent (a shallow cap fitted to a flat lid would: its radius is set by
@@ -292,11 +443,12 @@ fn bounds(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
     )
 }
 
-/// Centre of the bounding box `lo`–`hi`, bottom extended to the table when standing on it.
-fn box_centre(fused: &FusedCloud, lo: [f64; 3], hi: [f64; 3]) -> [f64; 3] {
+/// Centre of the bounding box `lo`–`hi`, bottom extended to the table when standing on it (not
+/// `stacked` on another target).
+fn box_centre(fused: &FusedCloud, lo: [f64; 3], hi: [f64; 3], stacked: bool) -> [f64; 3] {
     let (x, y) = ((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0);
     let table_z = fused.plane.z_at(x, y);
-    let bottom = if lo[2] - table_z < SUPPORT_GAP_M {
+    let bottom = if !stacked && lo[2] - table_z < SUPPORT_GAP_M {
         table_z
     } else {
         lo[2]
@@ -458,7 +610,7 @@ mod tests {
             timings: Default::default(),
         };
         let members: Vec<usize> = (0..fused.voxels.len()).collect();
-        let [x, y, z] = centroid_estimate(&fused, &members);
+        let [x, y, z] = centroid_estimate(&fused, &members, false);
         // The bounding box standing on the table: from the table up to the cap's top.
         assert!((x - 0.5).abs() < 1e-6 && (y + 0.25).abs() < 1e-6, "{x} {y}");
         assert!((z - (radius + centre_z) / 2.0).abs() < 1e-6, "{z}");
@@ -472,5 +624,43 @@ mod tests {
         let fused = fuse_views(&frames, &CloudConfig::default()).expect("fused");
         let boxes = vec![Vec::new(); frames.len()];
         assert_eq!(locate(&fused, &frames, &boxes, 1, 0.005), vec![None]);
+    }
+
+    #[test]
+    fn a_voxel_of_nested_boxes_goes_to_the_innermost_box_no_view_contradicts() {
+        // Two views of a disc (0) on a larger disc (1), and an apple (2) beside them. The small
+        // disc's top sticks out of the large one's box in the side view.
+        let boxes = vec![
+            vec![
+                (0, [40.0, 40.0, 60.0, 60.0]),
+                (1, [30.0, 30.0, 70.0, 70.0]),
+                (2, [80.0, 40.0, 100.0, 60.0]),
+            ],
+            vec![(0, [40.0, 20.0, 60.0, 50.0]), (1, [30.0, 26.0, 70.0, 80.0])],
+        ];
+        let nested = nesting(&boxes, 3);
+        assert!(
+            nested[0][1],
+            "the small disc's boxes lie within the large one's"
+        );
+        assert!(!nested[1][0] && !nested[0][2] && !nested[2][0] && !nested[1][2]);
+        let votes = |v: &[(i32, i32)]| -> Vec<Vec<Votes>> {
+            v.iter()
+                .map(|&(inside, outside)| vec![Votes { inside, outside }])
+                .collect()
+        };
+        let claimants = [0, 1, 2];
+        // Inside both discs' boxes in both views: the small disc's.
+        let top = votes(&[(2, 0), (2, 0), (0, 1)]);
+        assert_eq!(owner(&claimants, &top, &nested, 0), Some(0));
+        // The small disc was not boxed in one view: still its own.
+        let unboxed = votes(&[(1, 0), (2, 0), (0, 1)]);
+        assert_eq!(owner(&claimants, &unboxed, &nested, 0), Some(0));
+        // The large disc's ring, in a corner of the small disc's box in one view only.
+        let ring = votes(&[(1, 1), (2, 0), (0, 1)]);
+        assert_eq!(owner(&claimants, &ring, &nested, 0), Some(1));
+        // A tie between boxes that do not nest: nobody's.
+        let tie = votes(&[(0, 2), (1, 0), (1, 0)]);
+        assert_eq!(owner(&claimants, &tie, &nested, 0), None);
     }
 }

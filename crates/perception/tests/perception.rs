@@ -343,3 +343,73 @@ fn a_lid_over_the_table_edge_is_located_on_the_table_not_below_it() {
             .all(|v| fused.plane.distance(&v.centroid) > 0.0)
     );
 }
+
+/// Scans `targets` over `world` from `vantage_points` with the stand-in VLM the benchmark uses
+/// (the bodies' aliases).
+fn scan_world(
+    world: World,
+    vantage_points: Vec<VantagePoint>,
+    targets: &[&str],
+) -> (SimViews, graspgraph_perception::ScanReport) {
+    let mut vlm = SimulatorVlm::new(world.aliases());
+    let mut views = SimViews {
+        world,
+        views: vantage_points,
+        held: None,
+        captures: 0,
+    };
+    let targets: Vec<String> = targets.iter().map(|t| t.to_string()).collect();
+    let report = scan(
+        &mut views,
+        &mut vlm,
+        &targets,
+        &PerceptionOptions::default(),
+    )
+    .expect("scan");
+    (views, report)
+}
+
+/// Checks that every target was located within `horizontal_m` of its true centroid across and
+/// between its bottom and its top.
+fn assert_located_within(
+    views: &SimViews,
+    report: &graspgraph_perception::ScanReport,
+    targets: &[&str],
+    horizontal_m: f64,
+) {
+    for target in targets {
+        let found = report
+            .located
+            .iter()
+            .find(|o| o.name == *target)
+            .unwrap_or_else(|| panic!("{target} not located: {report:?}"));
+        let truth = views.world.centroid(target).expect("placed");
+        let half_height = views.world.body(target).expect("a body").shape.height_m() / 2.0;
+        let [x, y, z] = found.position;
+        let across = (x - truth.x).hypot(y - truth.y);
+        assert!(
+            across < horizontal_m && (z - truth.z).abs() < half_height,
+            "{target}: at {:?}, {:.1} mm across and {:.1} mm in height from {truth:?}",
+            found.position,
+            across * 1e3,
+            (z - truth.z) * 1e3
+        );
+    }
+}
+
+#[test]
+fn each_disc_of_a_tower_of_hanoi_and_its_base_are_located() {
+    // exp2b: three discs stacked on base_1, touching each other and the base: one cluster, claimed
+    // by four nested boxes. disc_3, seen only as a ring around disc_2 and its wall, was unlocated,
+    // disc_2 put 44 mm off and disc_1 14 mm; now each is within 1 mm across and 4 mm in height.
+    let trial = Scenario::embedded("exp2b")
+        .and_then(|s| s.trial(0, 1))
+        .expect("exp2b lays out");
+    let targets = ["base_1", "base_2", "base_3", "disc_1", "disc_2", "disc_3"];
+    let (views, report) = scan_world(trial.world, trial.vantage_points, &targets);
+    assert!(
+        report.not_seen.is_empty() && report.unlocated.is_empty(),
+        "{report:?}"
+    );
+    assert_located_within(&views, &report, &targets, 0.015);
+}
