@@ -406,10 +406,17 @@ fn each_disc_of_a_tower_of_hanoi_and_its_base_are_located() {
         .and_then(|s| s.trial(0, 1))
         .expect("exp2b lays out");
     let targets = ["base_1", "base_2", "base_3", "disc_1", "disc_2", "disc_3"];
-    let (views, report) = scan_world(trial.world, trial.vantage_points, &targets);
+    let (views, report) = scan_world(trial.world.clone(), trial.vantage_points.clone(), &targets);
     assert!(
         report.not_seen.is_empty() && report.unlocated.is_empty(),
         "{report:?}"
     );
+    assert_located_within(&views, &report, &targets, 0.015);
+    // Midway through the puzzle: disc_1 on disc_2 on base_2, disc_3 alone on base_1.
+    let mut world = trial.world;
+    move_body(&mut world, "disc_1", [0.25, -0.65]);
+    move_body(&mut world, "disc_2", [0.0, -0.65]);
+    move_body(&mut world, "disc_1", [0.0, -0.65]);
+    let (views, report) = scan_world(world, trial.vantage_points, &targets);
     assert_located_within(&views, &report, &targets, 0.015);
 }
