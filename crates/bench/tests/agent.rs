@@ -996,9 +996,10 @@ fn the_api_key_is_sent_as_bearer_and_appears_in_no_report_transcript_file_or_log
 }
 
 #[test]
-fn a_generated_graph_of_a_stacked_tower_holds_its_stacking() {
+fn a_generated_graph_of_a_stacked_tower_holds_its_stacking_and_the_puzzle_is_solved() {
     // Exp. II-B is given its graph in the paper; here the models write it: the discs stand on
-    // each other on a base, which the VLM's listing says and the graph must keep.
+    // each other on a base, which the VLM's listing says and the graph must keep, and the scan
+    // must tell the stacked discs apart.
     let mut scenario = Scenario::embedded("exp2b").expect("embedded scenario");
     scenario.initial_graph = InitialGraph::Generated;
     let task = task_of(scenario);
@@ -1010,17 +1011,7 @@ fn a_generated_graph_of_a_stacked_tower_holds_its_stacking() {
         .as_ref()
         .and_then(|g| g.score.as_ref())
         .expect("a generated graph");
-    assert!(
-        score.missed.is_empty() && score.invented.is_empty(),
-        "{score:?}"
-    );
-    // Containment and affordances are right. Coordinates are not yet: the scan does not tell
-    // the stacked discs apart (the paper localised this experiment with AprilTags), so the
-    // bottom disc stays without coordinates and its pick is refused.
-    assert!(
-        score.errors.iter().all(|e| e.contains(": coordinates [")),
-        "{score:?}"
-    );
+    assert!(score.correct(), "{score:?}");
     for disc in ["disc_1", "disc_2", "disc_3"] {
         assert_eq!(
             report.start_graph.parent(disc),
@@ -1028,12 +1019,5 @@ fn a_generated_graph_of_a_stacked_tower_holds_its_stacking() {
             "{disc}"
         );
     }
-    assert_eq!(
-        report
-            .start_graph
-            .node("disc_3")
-            .and_then(|n| n.coordinates),
-        None
-    );
-    assert!(!refused(&report, "pick_object").is_empty() && !report.goal_met);
+    assert_completed(&report);
 }
