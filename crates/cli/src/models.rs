@@ -248,6 +248,9 @@ impl Recording {
     }
 }
 
+/// The answer budget of a local planner model, in tokens: about 30 steps of a plan.
+const LOCAL_PLAN_TOKENS: u32 = 2048;
+
 impl ModelSetup {
     /// The interaction model, recorded.
     ///
@@ -265,7 +268,14 @@ impl ModelSetup {
     /// As [`ModelSetup::interaction`].
     pub fn planner(&self, recording: &Recording) -> anyhow::Result<Box<dyn TaskPlanner>> {
         let model = recording.connect(&self.planner, "planner")?;
-        Ok(Box::new(Planner::new(model, PlannerConfig::default())))
+        let config = PlannerConfig {
+            // A local model's default answer (256 tokens) suits one tool call, not a plan of
+            // dozens of steps; an endpoint keeps its own limit (a reasoning model's thinking
+            // counts against it).
+            max_tokens: matches!(self.planner, ModelConfig::Local(_)).then_some(LOCAL_PLAN_TOKENS),
+            ..PlannerConfig::default()
+        };
+        Ok(Box::new(Planner::new(model, config)))
     }
 
     /// The VLM, recorded; `None` means the simulator's stand-in.

@@ -136,6 +136,27 @@ const ANSWER_FORMAT: &str = "Answer with the plan as JSON and nothing else:\n\
 {\"steps\": [{\"tool\": \"<tool name>\", \"arguments\": {<every argument of the tool>}, \"why\": \"<one short reason>\"}, ...]}\n\
 Each step is one call of one of the tools listed below. Do not call plan_using_advanced_llm.";
 
+/// A worked example: a request on [`EXAMPLE_GRAPH`] and a good plan for it.
+struct Example {
+    request: &'static str,
+    plan: &'static str,
+}
+
+/// The small scene of the worked examples (not one of the scenarios).
+const EXAMPLE_GRAPH: &str = r#"{"workspace": {"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "table": {"affordance": ["fixed in space"], "contains": ["banana", "mug", "bowl"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []}, "banana": {"affordance": ["pickable", "edible"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A yellow banana.", "coordinates": []}, "mug": {"affordance": ["pickable"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A white mug.", "coordinates": []}, "bowl": {"affordance": ["pickable", "container"], "contains": [], "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": "A wide blue bowl.", "coordinates": []}}"#;
+
+/// Two patterns of the default variant: a place found by a point query, and a container.
+const DEFAULT_EXAMPLES: [Example; 2] = [
+    Example {
+        request: "Move the banana next to the mug",
+        plan: r#"{"steps": [{"tool": "get_a_specific_coordinate_point_using_vlm", "arguments": {"prompt_to_vlm": "a free spot on the table next to the mug"}, "why": "find where the banana goes"}, {"tool": "add_object_to_scenegraph", "arguments": {"object_name": "spot_next_to_mug", "affordance": ["location"], "position_in_cartesian_space": "Position is explicitly defined", "things_to_know": "A free spot next to the mug.", "coordinates": "{{step_1}}", "contains": []}, "why": "a node to place at"}, {"tool": "scan_and_update_coordinates_in_scene_graph", "arguments": {"targets_to_scan": ["banana"]}, "why": "the banana has no coordinates"}, {"tool": "pick_object", "arguments": {"object_name": "banana"}, "why": "take the banana"}, {"tool": "place_object", "arguments": {"place_position_name": "spot_next_to_mug"}, "why": "put it next to the mug"}, {"tool": "edit_scenegraph", "arguments": {"node_name": "banana", "attribute_name": "coordinates", "value": "{{step_1}}"}, "why": "record where the banana is now"}]}"#,
+    },
+    Example {
+        request: "Put the banana in the bowl",
+        plan: r#"{"steps": [{"tool": "scan_and_update_coordinates_in_scene_graph", "arguments": {"targets_to_scan": ["banana", "bowl"]}, "why": "both need coordinates"}, {"tool": "pick_object", "arguments": {"object_name": "banana"}, "why": "take the banana"}, {"tool": "place_object", "arguments": {"place_position_name": "bowl"}, "why": "put it into the bowl"}, {"tool": "edit_scenegraph", "arguments": {"node_name": "bowl", "attribute_name": "contains", "value": ["banana"]}, "why": "the bowl now holds the banana"}]}"#,
+    },
+];
+
 impl PlannerPrompt<'_> {
     /// The role, the rules of the variant and the answer format.
     pub fn system(&self) -> String {
@@ -188,9 +209,21 @@ impl PlannerPrompt<'_> {
         out
     }
 
-    /// The system and user messages of a planner request.
+    /// The system message, the worked examples of the variant (a request on a small scene of
+    /// its own and a good plan for it, as earlier turns) and the user message.
     pub fn messages(&self) -> Vec<Message> {
-        vec![Message::system(self.system()), Message::user(self.user())]
+        let mut messages = vec![Message::system(self.system())];
+        if self.variant == PromptVariant::Default {
+            for example in DEFAULT_EXAMPLES {
+                messages.push(Message::user(format!(
+                    "User request: {}\n\nThe scene graph as it is now:\n{}\n",
+                    example.request, EXAMPLE_GRAPH
+                )));
+                messages.push(Message::assistant(example.plan));
+            }
+        }
+        messages.push(Message::user(self.user()));
+        messages
     }
 }
 
@@ -269,9 +302,11 @@ mod tests {
         ));
         assert!(!system.contains("When you scan"));
         let messages = prompt.messages();
-        assert_eq!(messages.len(), 2);
+        assert_eq!(messages.len(), 2 + 2 * DEFAULT_EXAMPLES.len());
         assert!(
-            messages[1]
+            messages
+                .last()
+                .expect("the request")
                 .text_content()
                 .starts_with("User request: Stack the blocks")
         );
