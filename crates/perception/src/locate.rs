@@ -1,7 +1,7 @@
 //! Matching the fused cloud's clusters to the VLM's boxes, and the centroid of each match.
 //!
-//! Every voxel is projected into every view that has boxes. Where the voxel is visible (not
-//! behind the surface the depth image saw at that pixel), each box of that view votes: +1 when the
+//! Every voxel is projected into every view that has boxes. Where the view saw it (the depth
+//! image's surface at that pixel lies within 1.5 voxels of it), each box of that view votes: +1 when the
 //! voxel falls inside the box, −1 when it falls outside. A target's cluster is the one with the
 //! most positive votes. When several targets claim one cluster (objects touching each other),
 //! each voxel goes to the target whose boxes it fell in most often. Where their boxes nest (a
@@ -105,8 +105,13 @@ pub fn locate(
                 if !(seen_m.is_finite() && seen_m > 0.0) {
                     continue;
                 }
-                if f64::from(seen_m) < z - tolerance_m {
-                    continue; // occluded in this view
+                // Only a view that saw the voxel's surface votes: not where something nearer hides
+                // it, nor where the view sees past it. The latter happens at a silhouette: a voxel
+                // of an object's side seen from above projects up to half a pixel outside the
+                // object's tight box (whose edge pixels are those whose centres hit it), and its
+                // vote against its own box handed a cube's sides to the cube below (exp2a).
+                if (f64::from(seen_m) - z).abs() > tolerance_m {
+                    continue;
                 }
                 for (target, bbox) in view_boxes.iter().filter(|(t, _)| *t < targets) {
                     let tally = &mut tallies[*target][j];

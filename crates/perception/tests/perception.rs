@@ -370,12 +370,13 @@ fn scan_world(
 }
 
 /// Checks that every target was located within `horizontal_m` of its true centroid across and
-/// between its bottom and its top.
+/// within `vertical_m` of it in height (and between its bottom and its top).
 fn assert_located_within(
     views: &SimViews,
     report: &graspgraph_perception::ScanReport,
     targets: &[&str],
     horizontal_m: f64,
+    vertical_m: f64,
 ) {
     for target in targets {
         let found = report
@@ -385,10 +386,11 @@ fn assert_located_within(
             .unwrap_or_else(|| panic!("{target} not located: {report:?}"));
         let truth = views.world.centroid(target).expect("placed");
         let half_height = views.world.body(target).expect("a body").shape.height_m() / 2.0;
+        let vertical_m = vertical_m.min(half_height);
         let [x, y, z] = found.position;
         let across = (x - truth.x).hypot(y - truth.y);
         assert!(
-            across < horizontal_m && (z - truth.z).abs() < half_height,
+            across < horizontal_m && (z - truth.z).abs() < vertical_m,
             "{target}: at {:?}, {:.1} mm across and {:.1} mm in height from {truth:?}",
             found.position,
             across * 1e3,
@@ -411,12 +413,32 @@ fn each_disc_of_a_tower_of_hanoi_and_its_base_are_located() {
         report.not_seen.is_empty() && report.unlocated.is_empty(),
         "{report:?}"
     );
-    assert_located_within(&views, &report, &targets, 0.015);
+    assert_located_within(&views, &report, &targets, 0.015, 0.006);
     // Midway through the puzzle: disc_1 on disc_2 on base_2, disc_3 alone on base_1.
     let mut world = trial.world;
     move_body(&mut world, "disc_1", [0.25, -0.65]);
     move_body(&mut world, "disc_2", [0.0, -0.65]);
     move_body(&mut world, "disc_1", [0.0, -0.65]);
     let (views, report) = scan_world(world, trial.vantage_points, &targets);
-    assert_located_within(&views, &report, &targets, 0.015);
+    assert_located_within(&views, &report, &targets, 0.015, 0.006);
+}
+#[test]
+fn a_cube_on_a_cube_are_both_located() {
+    // The boxes of two stacked cubes seen obliquely overlap without nesting. The sides of the
+    // upper one were given to the lower one (voted out of its own box from above, at its
+    // silhouette): the lower one was put 19 mm too high and the upper one 25 mm too low; now
+    // both are within 2 mm.
+    let trial = Scenario::embedded("exp2a")
+        .and_then(|s| s.nominal(0))
+        .expect("exp2a lays out");
+    let mut world = trial.world;
+    let white = world.centroid("white_block").expect("placed");
+    move_body(&mut world, "red_block", [white.x, white.y]);
+    assert!(
+        matches!(world.support("red_block"), Some(graspgraph_types::Support::Body(b)) if b == "white_block"),
+        "the red block rests on the white one"
+    );
+    let targets = ["white_block", "red_block"];
+    let (views, report) = scan_world(world, trial.vantage_points, &targets);
+    assert_located_within(&views, &report, &targets, 0.015, 0.006);
 }
