@@ -422,6 +422,7 @@ fn each_disc_of_a_tower_of_hanoi_and_its_base_are_located() {
     let (views, report) = scan_world(world, trial.vantage_points, &targets);
     assert_located_within(&views, &report, &targets, 0.015, 0.006);
 }
+
 #[test]
 fn a_cube_on_a_cube_are_both_located() {
     // The boxes of two stacked cubes seen obliquely overlap without nesting. The sides of the
