@@ -7,10 +7,12 @@
 //! each voxel goes to the target whose boxes it fell in most often. Where their boxes nest (a
 //! disc's box inside the box of the disc it is stacked on, in the views that box both), the outer
 //! box holds every voxel the inner one does, so a voxel goes to the innermost target whose boxes
-//! it fell outside of no more often than the leaders'; each height layer of a nested pair then
-//! stays with the one holding most of it (what boxes cannot tell apart: a square base's corners
-//! inside a round disc's box), and a target standing on another is not extended down to the
-//! table. The boxes are all this needs, so a real VLM's boxes work the same way.
+//! it fell outside of no more often than the leaders'. Where one target stands on another (its
+//! boxes nest in the other's and its height layers lie above the other's; not an object inside a
+//! container, whose walls rise beside it), each height layer then stays with the one holding most
+//! of it (what boxes cannot tell apart: a square base's corners inside a round disc's box), and
+//! the upper one is not extended down to the table. The boxes are all this needs, so a real VLM's
+//! boxes work the same way.
 //!
 //! A camera never sees an object's underside, and a few vantage points rarely see all of its sides,
 //! so the plain mean of the visible points is biased towards the cameras (by up to half the
@@ -177,18 +179,14 @@ pub fn locate(
                 members[t].push(j);
             }
         }
-        let lowest = keep_own_layers(fused, claimants, &nested, &mut members, voxel_m);
+        let standing = keep_own_layers(fused, claimants, &nested, &mut members, voxel_m);
         for &target in claimants {
             if members[target].is_empty() {
                 continue;
             }
-            // On a target its boxes nest in, and above that target's lowest layer: it stands on
-            // it, not on the table.
-            let stacked = claimants
-                .iter()
-                .any(|&o| o != target && nested[target][o] && lowest[o] < lowest[target]);
             located[target] = Some(Located {
-                position: centroid_estimate(fused, &members[target], stacked),
+                // Standing on another target, not on the table.
+                position: centroid_estimate(fused, &members[target], standing[target]),
                 voxels: members[target].len(),
                 views: voted_views[target].clone(),
             });
@@ -254,39 +252,54 @@ fn layer(fused: &FusedCloud, j: usize, voxel_m: f64) -> i64 {
     (fused.plane.distance(&fused.voxels[j].centroid) / voxel_m).floor() as i64
 }
 
-/// Where two claimants of one cluster nest (one stands on the other), each height layer belongs
-/// to the one holding more of its voxels, and the other's voxels in it are dropped: the voxels a
-/// box cannot tell apart (the corners of a base inside a round disc's box; a wall voxel half a
-/// pixel outside its tight box in one view) are a few in a layer that is the other's. Targets
-/// that do not nest keep all their voxels (two fruits side by side share every layer). Returns
-/// each target's lowest kept layer (`i64::MAX` for none). Costs one pass over the cluster.
+/// Where one claimant of a cluster stands on another, each height layer belongs to the one
+/// holding more of its voxels, and the other's voxels in it are dropped: the voxels a box cannot
+/// tell apart (the corners of a square base inside a round disc's box, a disc's wall inside the
+/// base's box in a side view) are a few in a layer that is the other's. `a` stands on `b` when
+/// `a`'s boxes nest in `b`'s and every layer `b` holds more of lies below every layer `a` holds
+/// more of; an object inside a container does not (the walls rise beside it, and it would lose
+/// every layer), nor do targets that do not nest (two fruits side by side share every layer).
+/// Returns, by target, whether it stands on another claimant. Costs one pass over the cluster and
+/// O(k² × layers) for k claimants.
 fn keep_own_layers(
     fused: &FusedCloud,
     claimants: &[usize],
     nested: &[Vec<bool>],
     members: &mut [Vec<usize>],
     voxel_m: f64,
-) -> Vec<i64> {
-    let mut lowest = vec![i64::MAX; members.len()];
-    let mut counts: std::collections::HashMap<(usize, i64), usize> = Default::default();
+) -> Vec<bool> {
+    let mut counts: std::collections::BTreeMap<(usize, i64), usize> = Default::default();
     for &t in claimants {
         for &j in &members[t] {
             *counts.entry((t, layer(fused, j, voxel_m))).or_default() += 1;
         }
     }
     let count = |t: usize, l: i64| counts.get(&(t, l)).copied().unwrap_or(0);
+    let layers: std::collections::BTreeSet<i64> = counts.keys().map(|&(_, l)| l).collect();
+    let stands_on = |a: usize, b: usize| {
+        let top_of_b = layers.iter().filter(|&&l| count(b, l) > count(a, l)).max();
+        let bottom_of_a = layers.iter().filter(|&&l| count(a, l) > count(b, l)).min();
+        nested[a][b] && matches!((top_of_b, bottom_of_a), (Some(t), Some(b)) if t < b)
+    };
+    let stacks: Vec<(usize, usize)> = claimants
+        .iter()
+        .flat_map(|&a| claimants.iter().map(move |&b| (a, b)))
+        .filter(|&(a, b)| a != b && stands_on(a, b))
+        .collect();
     for &t in claimants {
         members[t].retain(|&j| {
             let l = layer(fused, j, voxel_m);
-            claimants
+            stacks
                 .iter()
-                .all(|&o| o == t || !(nested[t][o] || nested[o][t]) || count(o, l) <= count(t, l))
+                .filter_map(|&(a, b)| (a == t).then_some(b).or((b == t).then_some(a)))
+                .all(|o| count(o, l) <= count(t, l))
         });
-        if let Some(l) = members[t].iter().map(|&j| layer(fused, j, voxel_m)).min() {
-            lowest[t] = l;
-        }
     }
-    lowest
+    let mut standing = vec![false; members.len()];
+    for (a, _) in stacks {
+        standing[a] = true;
+    }
+    standing
 }
 
 /// Which of several targets claiming one cluster voxel `j` belongs to. The leaders are the

@@ -443,3 +443,25 @@ fn a_cube_on_a_cube_are_both_located() {
     let (views, report) = scan_world(world, trial.vantage_points, &targets);
     assert_located_within(&views, &report, &targets, 0.015, 0.006);
 }
+
+#[test]
+fn a_screwdriver_in_an_open_container_or_across_its_wall_is_located() {
+    // exp1c's goal. Inside, its boxes nest in the container's and the walls rise beside it: it was
+    // unlocated (ties), now 5 mm across. Across the wall it was put 82 mm off, now 3 mm.
+    let trial = Scenario::embedded("exp1c")
+        .and_then(|s| s.nominal(0))
+        .expect("exp1c lays out");
+    for (spot, inside) in [([0.28, -0.76], true), ([0.2, -0.7], false)] {
+        let mut world = trial.world.clone();
+        move_body(&mut world, "screwdriver", spot);
+        assert_eq!(
+            world.inside("screwdriver").is_some(),
+            inside,
+            "{:?}",
+            world.support("screwdriver")
+        );
+        let targets = ["container", "screwdriver", "apple"];
+        let (views, report) = scan_world(world, trial.vantage_points.clone(), &targets);
+        assert_located_within(&views, &report, &targets, 0.01, 0.005);
+    }
+}
