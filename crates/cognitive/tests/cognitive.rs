@@ -110,20 +110,19 @@ fn a_flawed_plan_is_sent_back_and_the_repair_is_taken() {
     );
     let requests = &planner.model().requests;
     assert_eq!(requests.len(), 2);
-    // The first request: system rules, user request with tools and graph, the plan schema.
-    assert_eq!(requests[0].messages.len(), 2);
-    assert!(
-        requests[0].messages[1]
-            .text_content()
-            .contains("\"large_box\": {")
-    );
+    // The first request: system rules, worked examples, then the user request with tools and
+    // graph, and the plan schema.
+    let first = &requests[0].messages;
+    let asked = first.len();
+    assert_eq!(first[0].role, Role::System);
+    assert!(first[asked - 1].text_content().contains("\"large_box\": {"));
     assert!(requests[0].response_format.is_some());
     // The repair request carries the model's answer and the violation, written for it.
     let repair = &requests[1].messages;
-    assert_eq!(repair.len(), 4);
-    assert_eq!(repair[2].role, Role::Assistant);
-    assert_eq!(repair[2].text_content(), FLAWED);
-    let feedback = repair[3].text_content();
+    assert_eq!(repair.len(), asked + 2);
+    assert_eq!(repair[asked].role, Role::Assistant);
+    assert_eq!(repair[asked].text_content(), FLAWED);
+    let feedback = repair[asked + 1].text_content();
     assert!(feedback.contains("step 1: `orange` has no coordinates yet"));
     assert!(feedback.contains("send the whole corrected plan"));
 }
@@ -152,7 +151,8 @@ fn repairs_stop_at_the_bound_and_the_best_plan_is_returned() {
     assert_eq!(outcome.report.violations.len(), 1);
     assert!(!outcome.report.is_feasible());
     // No repair message follows the last answer.
-    assert_eq!(planner.model().requests[2].messages.len(), 6);
+    let asked = planner.model().requests[0].messages.len();
+    assert_eq!(planner.model().requests[2].messages.len(), asked + 4);
 }
 
 #[test]
@@ -181,9 +181,10 @@ fn unreadable_answers_are_answered_then_given_up_on() {
         Err(PlannerError::NoPlan { attempts, .. }) => assert_eq!(attempts, 3),
         other => panic!("expected NoPlan, got {other:?}"),
     }
+    let asked = planner.model().requests[0].messages.len();
     let second = &planner.model().requests[1].messages;
     assert!(
-        second[3]
+        second[asked + 1]
             .text_content()
             .starts_with("Your answer could not be read as a plan: no plan found")
     );
@@ -229,7 +230,7 @@ fn a_replan_shows_what_happened_and_starts_from_the_real_state() {
         outcome.report.feedback()
     );
     let messages = &planner.model().requests[0].messages;
-    let situation = messages[2].text_content();
+    let situation = messages.last().expect("the situation").text_content();
     assert!(situation.contains(context));
     assert!(situation.contains("The gripper holds `orange` now."));
     assert!(situation.contains("coordinates are out of date: small_box."));
