@@ -247,6 +247,7 @@ impl LocalModel {
 
         let mut bytes = Vec::new();
         let mut completion_tokens = 0_u64;
+        let mut answer: Vec<i32> = Vec::new();
         for position in (to_position(prompt_tokens)..).take(max_tokens) {
             // `sample` also accepts the token into the chain (grammar included): no `accept`.
             let token = sampler.sample(&context, batch.n_tokens() - 1);
@@ -255,6 +256,11 @@ impl LocalModel {
             }
             completion_tokens += 1;
             bytes.extend(vocab.token_to_piece(token, false, None));
+            answer.push(token.0);
+            if answer.len() % LOOP_CHECK_EVERY == 0 && looping(&answer) {
+                // Greedy decoding has fallen into a cycle that only the token budget would end.
+                break;
+            }
             batch.clear();
             batch
                 .add(token, position, &[0], true)
@@ -465,6 +471,33 @@ pub(crate) fn render_prompt(request: &ChatRequest) -> String {
     prompt
 }
 
+/// A cycle is looked for every this many answer tokens.
+const LOOP_CHECK_EVERY: usize = 16;
+/// The shortest cycle length looked for, in tokens (a shorter cycle repeats at a multiple of it).
+const LOOP_MIN_PERIOD: usize = 16;
+/// The longest cycle length looked for, in tokens (about two steps of a plan).
+const LOOP_MAX_PERIOD: usize = 256;
+/// How many times a cycle must repeat exactly, back to back, at the end of the answer.
+const LOOP_REPEATS: usize = 3;
+
+/// Whether the end of `answer` is one stretch of tokens repeated [`LOOP_REPEATS`] times back to
+/// back, for a period between [`LOOP_MIN_PERIOD`] and [`LOOP_MAX_PERIOD`]: the degenerate loop a
+/// small model falls into under greedy decoding (the same plan steps over and over). Legitimate
+/// answers repeat structure, not long identical token runs (names and values differ). Costs
+/// O(periods × period × repeats) comparisons, run every [`LOOP_CHECK_EVERY`] tokens.
+fn looping(answer: &[i32]) -> bool {
+    (LOOP_MIN_PERIOD..=LOOP_MAX_PERIOD).any(|period| {
+        let span = period * LOOP_REPEATS;
+        answer.len() >= span && {
+            let tail = &answer[answer.len() - span..];
+            tail[period..]
+                .iter()
+                .zip(tail)
+                .all(|(later, earlier)| later == earlier)
+        }
+    })
+}
+
 impl ChatModel for LocalModel {
     fn complete(&mut self, request: &ChatRequest) -> Result<ChatResponse, ProviderError> {
         if request
@@ -568,5 +601,30 @@ mod tests {
             ..request()
         };
         assert!(matches!(shape(&none), Shape::Text));
+    }
+
+    #[test]
+    fn a_cycle_repeated_three_times_is_a_loop_and_varied_repetition_is_not() {
+        let step: Vec<i32> = (0..40).collect();
+        let looped: Vec<i32> = (0..7)
+            .chain(step.iter().copied().cycle().take(120))
+            .collect();
+        assert!(looping(&looped));
+        // Twice is not yet a loop.
+        let twice: Vec<i32> = (0..7)
+            .chain(step.iter().copied().cycle().take(80))
+            .collect();
+        assert!(!looping(&twice));
+        // A two-token cycle repeats at every multiple of its period, the shortest looked for too.
+        let short: Vec<i32> = [5, 6].iter().copied().cycle().take(48).collect();
+        assert!(looping(&short));
+        // The same structure with a different name in each repeat (a plan's steps) is no loop.
+        let varied: Vec<i32> = (0..3)
+            .flat_map(|k| {
+                step.iter()
+                    .map(move |&t| if t == 20 { 1000 + k } else { t })
+            })
+            .collect();
+        assert!(!looping(&varied));
     }
 }
