@@ -257,7 +257,7 @@ impl LocalModel {
             completion_tokens += 1;
             bytes.extend(vocab.token_to_piece(token, false, None));
             answer.push(token.0);
-            if answer.len() % LOOP_CHECK_EVERY == 0 && looping(&answer) {
+            if answer.len().is_multiple_of(LOOP_CHECK_EVERY) && looping(&answer) {
                 // Greedy decoding has fallen into a cycle that only the token budget would end.
                 break;
             }
