@@ -142,7 +142,8 @@ pub struct PaperArgs {
     /// `budget_spent` (default: 900).
     #[arg(long, value_name = "SECONDS")]
     max_wall_s: Option<f64>,
-    /// Print one JSON object: {"experiments": {id: {trials, pf, tcr, sgh}}, "wall_s"}.
+    /// Print one JSON object: {"experiments": {id: {trials, pf, tcr, sgh, generated_graphs}},
+    /// "wall_s"} (generated_graphs: the share of right generated initial graphs, or null).
     #[arg(long)]
     json: bool,
     /// Output folder (per-trial transcripts go to DIR/trials/).
