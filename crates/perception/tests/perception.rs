@@ -432,16 +432,28 @@ fn a_cube_on_a_cube_are_both_located() {
     let trial = Scenario::embedded("exp2a")
         .and_then(|s| s.nominal(0))
         .expect("exp2a lays out");
-    let mut world = trial.world;
-    let white = world.centroid("white_block").expect("placed");
-    move_body(&mut world, "red_block", [white.x, white.y]);
-    assert!(
-        matches!(world.support("red_block"), Some(graspgraph_types::Support::Body(b)) if b == "white_block"),
-        "the red block rests on the white one"
+    let white = trial.world.centroid("white_block").expect("placed");
+    let world = moved(
+        &trial.world,
+        "red_block",
+        [white.x, white.y],
+        |w| matches!(w.support("red_block"), Some(graspgraph_types::Support::Body(b)) if b == "white_block"),
     );
     let targets = ["white_block", "red_block"];
     let (views, report) = scan_world(world, trial.vantage_points, &targets);
     assert_located_within(&views, &report, &targets, 0.015, 0.006);
+}
+
+/// `world` with `body` moved to `xy`, where `expected` must hold of the result.
+fn moved(world: &World, body: &str, xy: [f64; 2], expected: impl Fn(&World) -> bool) -> World {
+    let mut world = world.clone();
+    move_body(&mut world, body, xy);
+    assert!(
+        expected(&world),
+        "{body} at {xy:?}: {:?}",
+        world.support(body)
+    );
+    world
 }
 
 #[test]
@@ -452,14 +464,9 @@ fn a_screwdriver_in_an_open_container_or_across_its_wall_is_located() {
         .and_then(|s| s.nominal(0))
         .expect("exp1c lays out");
     for (spot, inside) in [([0.28, -0.76], true), ([0.2, -0.7], false)] {
-        let mut world = trial.world.clone();
-        move_body(&mut world, "screwdriver", spot);
-        assert_eq!(
-            world.inside("screwdriver").is_some(),
-            inside,
-            "{:?}",
-            world.support("screwdriver")
-        );
+        let world = moved(&trial.world, "screwdriver", spot, |w| {
+            w.inside("screwdriver").is_some() == inside
+        });
         let targets = ["container", "screwdriver", "apple"];
         let (views, report) = scan_world(world, trial.vantage_points.clone(), &targets);
         assert_located_within(&views, &report, &targets, 0.01, 0.005);
