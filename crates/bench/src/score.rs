@@ -6,7 +6,7 @@
 //! aliases in snake_case (`ball_of_yarn` for `yarn`): a graph the models wrote names objects as
 //! the VLM called them.
 
-use graspgraph_scene_graph::{ROOT, SceneGraph};
+use graspgraph_scene_graph::SceneGraph;
 use graspgraph_sim::world::World;
 use graspgraph_types::Support;
 use serde::Serialize;
@@ -29,11 +29,7 @@ impl NodeMatch {
     /// bodies: same names first, then aliases, each body to one node at most.
     pub fn new(graph: &SceneGraph, world: &World) -> Self {
         let mut matched = Self::default();
-        let table = graph.default_container();
-        let objects: Vec<&str> = graph
-            .names()
-            .filter(|n| *n != ROOT && *n != table)
-            .collect();
+        let objects: Vec<&str> = graph.object_names().collect();
         for node in &objects {
             if world.body(node).is_some() {
                 matched.pair(node, node);
@@ -209,7 +205,6 @@ pub fn score_generated(graph: &SceneGraph, world: &World, reference: &SceneGraph
             ));
         }
     }
-    let table = graph.default_container();
     let missed = world
         .bodies()
         .iter()
@@ -218,8 +213,8 @@ pub fn score_generated(graph: &SceneGraph, world: &World, reference: &SceneGraph
         .map(str::to_string)
         .collect();
     let invented = graph
-        .names()
-        .filter(|n| *n != ROOT && *n != table && matched.body_of(n).is_none())
+        .object_names()
+        .filter(|n| matched.body_of(n).is_none())
         .map(str::to_string)
         .collect();
     let unlocated = matched

@@ -164,11 +164,7 @@ impl<M: ChatModel> Planner<M> {
                 situation.join("\n")
             )));
         }
-        let graph = request.state.graph();
-        let objects: Vec<&str> = graph
-            .names()
-            .filter(|n| *n != graspgraph_scene_graph::ROOT && *n != graph.default_container())
-            .collect();
+        let objects: Vec<&str> = request.state.graph().object_names().collect();
         let response_format: Option<ResponseFormat> = self
             .config
             .structured_output

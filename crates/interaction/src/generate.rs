@@ -219,11 +219,7 @@ pub fn generate_scene_graph(
         .filter(|name| !graph.contains_node(name))
         .cloned()
         .collect();
-    let objects: Vec<String> = graph
-        .names()
-        .filter(|name| *name != ROOT && *name != TABLE)
-        .map(str::to_string)
-        .collect();
+    let objects: Vec<String> = graph.object_names().map(str::to_string).collect();
     // Coordinates come from the scan only: whatever the model wrote is dropped.
     for name in &objects {
         graph.set_coordinates(name, None)?;

@@ -303,6 +303,13 @@ impl SceneGraph {
         self.nodes.keys().map(String::as_str)
     }
 
+    /// The names of the objects: every node but the workspace and the table (the default
+    /// container), in document order.
+    pub fn object_names(&self) -> impl Iterator<Item = &str> + '_ {
+        let table = self.default_container();
+        self.names().filter(move |n| *n != ROOT && *n != table)
+    }
+
     /// Number of nodes (at least one: the root).
     pub fn node_count(&self) -> usize {
         self.nodes.len()

@@ -49,6 +49,11 @@ mod paper_graphs {
                 "large_box"
             ]
         );
+        assert_eq!(
+            graph.object_names().collect::<Vec<_>>(),
+            graph.names().skip(2).collect::<Vec<_>>(),
+            "every node but the workspace and the table"
+        );
         assert_eq!(graph.root().name, "workspace");
         assert_eq!(graph.parent("orange"), Some("table"));
         assert_eq!(
