@@ -18,6 +18,7 @@
 //!    and its coordinates are written through the scene graph's edit API. A node the scan cannot
 //!    find keeps `[]` and is reported: coordinates are never invented, nor taken from the LLM.
 
+use graspgraph_perception::geometry::{box_area, box_overlap};
 use graspgraph_perception::parse::parse_boxes;
 use graspgraph_perception::scan::{self, PerceptionOptions};
 use graspgraph_perception::{PerceptionError, ScanReport, Viewpoints, Vlm, VlmError, VlmQuery};
@@ -305,19 +306,9 @@ fn see_objects(
     })
 }
 
-fn area(b: &[f64; 4]) -> f64 {
-    (b[2] - b[0]).max(0.0) * (b[3] - b[1]).max(0.0)
-}
-
 /// The fraction of box `a`'s area that lies inside box `b`.
 fn share_inside(a: &[f64; 4], b: &[f64; 4]) -> f64 {
-    let overlap = [
-        a[0].max(b[0]),
-        a[1].max(b[1]),
-        a[2].min(b[2]),
-        a[3].min(b[3]),
-    ];
-    area(&overlap) / area(a).max(f64::MIN_POSITIVE)
+    box_overlap(a, b) / box_area(a).max(f64::MIN_POSITIVE)
 }
 
 /// Whether the top view allows `outer` to hold `inner` (inside or on top): at least half of
@@ -338,9 +329,9 @@ fn nested_outlines(outlines: &Outlines) -> Vec<(String, String)> {
         let holder = outlines
             .iter()
             .filter(|(other, b)| {
-                other != inner && area(b) >= 2.0 * area(a) && share_inside(a, b) >= 0.9
+                other != inner && box_area(b) >= 2.0 * box_area(a) && share_inside(a, b) >= 0.9
             })
-            .min_by(|(_, b), (_, c)| area(b).total_cmp(&area(c)));
+            .min_by(|(_, b), (_, c)| box_area(b).total_cmp(&box_area(c)));
         if let Some((other, _)) = holder {
             within.push((inner.clone(), other.clone()));
         }

@@ -269,10 +269,34 @@ pub fn organised_cloud(frame: &Frame) -> OrganisedCloud {
     }
 }
 
+/// Area of a pixel box `[x_min, y_min, x_max, y_max]`, 0 when it is empty.
+pub fn box_area(b: &[f64; 4]) -> f64 {
+    (b[2] - b[0]).max(0.0) * (b[3] - b[1]).max(0.0)
+}
+
+/// Area of the intersection of two pixel boxes, 0 when they do not overlap.
+pub fn box_overlap(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    box_area(&[
+        a[0].max(b[0]),
+        a[1].max(b[1]),
+        a[2].min(b[2]),
+        a[3].min(b[3]),
+    ])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use graspgraph_types::Intrinsics;
+
+    #[test]
+    fn box_areas_and_overlaps_are_zero_when_empty() {
+        let a = [0.0, 0.0, 4.0, 2.0];
+        assert_eq!(box_area(&a), 8.0);
+        assert_eq!(box_area(&[3.0, 0.0, 1.0, 2.0]), 0.0);
+        assert_eq!(box_overlap(&a, &[2.0, 1.0, 6.0, 6.0]), 2.0);
+        assert_eq!(box_overlap(&a, &[5.0, 0.0, 6.0, 2.0]), 0.0);
+    }
 
     fn flat_frame(depth_m: f32) -> Frame {
         let intrinsics = Intrinsics::small();

@@ -25,7 +25,7 @@
 //! a 0.3 m sphere centred under the table.)
 
 use crate::cloud::FusedCloud;
-use crate::geometry::project;
+use crate::geometry::{box_area, box_overlap, project};
 use graspgraph_types::{Frame, Point3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -216,20 +216,14 @@ const NESTED_AREA_FRACTION: f64 = 0.75;
 /// `nested[a][b]`: target `a`'s boxes lie within target `b`'s (`a` stands on `b`, or in it, as the
 /// cameras see it). Costs one pass over every pair of boxes of each view.
 fn nesting(boxes: &[ViewBoxes], targets: usize) -> Vec<Vec<bool>> {
-    let area = |b: [f64; 4]| (b[2] - b[0]).max(0.0) * (b[3] - b[1]).max(0.0);
     // own[a][b]: a's box area, shared[a][b]: the overlap, over the views boxing both a and b.
     let mut own = vec![vec![0.0; targets]; targets];
     let mut shared = vec![vec![0.0; targets]; targets];
     for view in boxes {
         for &(a, box_a) in view.iter().filter(|(t, _)| *t < targets) {
             for &(b, box_b) in view.iter().filter(|(t, _)| *t < targets && *t != a) {
-                own[a][b] += area(box_a);
-                shared[a][b] += area([
-                    box_a[0].max(box_b[0]),
-                    box_a[1].max(box_b[1]),
-                    box_a[2].min(box_b[2]),
-                    box_a[3].min(box_b[3]),
-                ]);
+                own[a][b] += box_area(&box_a);
+                shared[a][b] += box_overlap(&box_a, &box_b);
             }
         }
     }

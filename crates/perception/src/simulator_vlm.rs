@@ -30,7 +30,7 @@
 //!   top rises above its top, else `on top of the X` for the highest below it, else `on the
 //!   table`; anything else gets "I cannot tell.".
 
-use crate::geometry::pixel_to_ray;
+use crate::geometry::{box_area, box_overlap, pixel_to_ray};
 use crate::vlm::{ModelProfile, Vlm, VlmError, VlmQuery};
 use graspgraph_types::{Frame, GroundTruthSegmentation, Point3, Vector3};
 use regex::Regex;
@@ -387,7 +387,7 @@ impl SimulatorVlm {
         if visible.is_empty() {
             return "I see no objects on the table.".to_string();
         }
-        let area = |b: &[u32; 4]| f64::from(b[2] - b[0]) * f64::from(b[3] - b[1]);
+        let area = |b: &[u32; 4]| box_area(&b.map(f64::from));
         let lines: Vec<String> = visible
             .iter()
             .map(|view| {
@@ -397,16 +397,7 @@ impl SimulatorVlm {
                     .iter()
                     .filter(|other| other.body != view.body && area(&other.bbox) > area(&b))
                     .filter(|other| {
-                        let o = other.bbox;
-                        let overlap = [
-                            b[0].max(o[0]),
-                            b[1].max(o[1]),
-                            b[2].min(o[2]),
-                            b[3].min(o[3]),
-                        ];
-                        overlap[0] < overlap[2]
-                            && overlap[1] < overlap[3]
-                            && area(&overlap) >= 0.9 * area(&b)
+                        box_overlap(&b.map(f64::from), &other.bbox.map(f64::from)) >= 0.9 * area(&b)
                     })
                     .collect();
                 // One whose top rises above this one's encloses it (the smallest such); else it
