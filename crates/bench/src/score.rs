@@ -6,6 +6,7 @@
 //! aliases in snake_case (`ball_of_yarn` for `yarn`): a graph the models wrote names objects as
 //! the VLM called them.
 
+use graspgraph_cognitive::symbolic::is_pickable;
 use graspgraph_scene_graph::SceneGraph;
 use graspgraph_sim::world::World;
 use graspgraph_types::Support;
@@ -74,7 +75,11 @@ impl NodeMatch {
 /// table), and coordinates it claims must be within [`SGH_TOLERANCE_M`] of the body's centroid.
 /// Bodies no node stands for are not judged here (see [`score_generated`]).
 pub fn scene_graph_errors(graph: &SceneGraph, world: &World) -> Vec<String> {
-    let matched = NodeMatch::new(graph, world);
+    errors_as_matched(graph, world, &NodeMatch::new(graph, world))
+}
+
+/// [`scene_graph_errors`] with the nodes already matched to the bodies.
+fn errors_as_matched(graph: &SceneGraph, world: &World, matched: &NodeMatch) -> Vec<String> {
     let mut errors = Vec::new();
     for body in world.bodies() {
         let Some(name) = matched.node_of(&body.name) else {
@@ -88,7 +93,7 @@ pub fn scene_graph_errors(graph: &SceneGraph, world: &World) -> Vec<String> {
         } else {
             format!("{name} (body {})", body.name)
         };
-        let expected = ground_truth_parent(world, &body.name, &matched, graph);
+        let expected = ground_truth_parent(world, &body.name, matched, graph);
         let actual = graph.parent(name).unwrap_or("(none)");
         if actual != expected {
             errors.push(format!(
@@ -184,14 +189,8 @@ fn fraction(part: usize, whole: usize) -> f64 {
 /// nodes carry the bodies' names).
 pub fn score_generated(graph: &SceneGraph, world: &World, reference: &SceneGraph) -> GraphScore {
     let matched = NodeMatch::new(graph, world);
-    let pickable = |g: &SceneGraph, node: &str| {
-        g.node(node).is_some_and(|n| {
-            n.affordance
-                .iter()
-                .any(|a| a.trim().eq_ignore_ascii_case("pickable"))
-        })
-    };
-    let mut errors = scene_graph_errors(graph, world);
+    let pickable = |g: &SceneGraph, node: &str| g.node(node).is_some_and(is_pickable);
+    let mut errors = errors_as_matched(graph, world, &matched);
     for (node, body) in matched.pairs() {
         if reference.contains_node(body) && pickable(graph, node) != pickable(reference, body) {
             errors.push(format!(
