@@ -65,11 +65,7 @@ impl Localiser for GroundTruthScan {
         if names.is_empty() {
             return Err(PerceptionError::NoTargets);
         }
-        let world = cell
-            .robot()
-            .as_any()
-            .downcast_ref::<SimRobot>()
-            .map(SimRobot::world);
+        let world = sim_world(cell);
         let mut report = ScanReport::default();
         for name in names {
             let seen = world
@@ -363,7 +359,7 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
             }
         }
     };
-    let world = cell_world(toolbox.cell())?.clone();
+    let world = cell_world(toolbox.cell(), &trial)?.clone();
     let unmet: Vec<String> = graspgraph_sim::goal::unmet(&world, &trial.goal)
         .map(|u| u.iter().map(|p| format!("{p:?}")).collect())
         .unwrap_or_else(|e| vec![e.to_string()]);
@@ -458,7 +454,11 @@ fn generate_start(
     };
     Ok(match generate_scene_graph(cell, vlm, model, &options) {
         Ok(generated) => {
-            let score = score_generated(&generated.graph, cell_world(cell)?, &trial.scene_graph);
+            let score = score_generated(
+                &generated.graph,
+                cell_world(cell, trial)?,
+                &trial.scene_graph,
+            );
             Start {
                 generation: Some(GenerationReport {
                     ok: true,
@@ -489,16 +489,20 @@ fn generate_start(
 /// a plan: the arm moves, so it needs a yes like any plan).
 const GENERATION_NOTICE: &str = "1. Move the camera over the table and look (the arm moves; nothing is picked).\n2. Have the models write the initial scene graph from what the camera sees and localise every object in it.\nThen the request is planned and shown for confirmation.";
 
-/// The simulated world behind a robot cell.
-fn cell_world(cell: &RobotCell) -> Result<&World, EpisodeError> {
+/// The simulated world behind a robot cell, if its robot is the simulator.
+fn sim_world(cell: &RobotCell) -> Option<&World> {
     cell.robot()
         .as_any()
         .downcast_ref::<SimRobot>()
         .map(SimRobot::world)
-        .ok_or_else(|| EpisodeError::BadScenario {
-            scenario: String::new(),
-            detail: "the robot backend is not the simulator".into(),
-        })
+}
+
+/// The simulated world behind a trial's robot cell.
+fn cell_world<'c>(cell: &'c RobotCell, trial: &Trial) -> Result<&'c World, EpisodeError> {
+    sim_world(cell).ok_or_else(|| EpisodeError::BadScenario {
+        scenario: trial.scenario.clone(),
+        detail: "the robot backend is not the simulator".into(),
+    })
 }
 
 fn ending_name(ending: &Ending) -> &'static str {
