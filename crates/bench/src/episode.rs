@@ -4,15 +4,16 @@
 //! `graspgraph run` runs one episode; `graspgraph bench paper` runs many.
 
 use crate::score::{GraphScore, scene_graph_errors, score_generated};
-use graspgraph_cognitive::{Plan, Step, ToolName, ToolSet};
+use graspgraph_cognitive::{Plan, SymbolicState, ToolName, ToolSet, verify};
 use graspgraph_execution::{Executor, ObstacleMode, RobotModel};
 use graspgraph_interaction::{
     AlwaysConfirm, Budgets, Confirmer, Ending, GenerateOptions, GoAheadUser, Localiser,
     PerceptionScan, PlanRun, RobotCell, TaskPlanner, ToolCallRecord, Toolbox, ToolboxParts, User,
     generate_scene_graph, run_plan, run_session,
 };
+use graspgraph_perception::PerceptionError;
 use graspgraph_perception::Vlm;
-use graspgraph_perception::scan::{LocatedObject, PerceptionError, PerceptionOptions, ScanReport};
+use graspgraph_perception::scan::{LocatedObject, PerceptionOptions, ScanReport};
 use graspgraph_perception::simulator_vlm::SimulatorVlm;
 use graspgraph_providers::ChatModel;
 use graspgraph_scene_graph::{JournaledGraph, SceneGraph, SceneGraphError};
@@ -213,36 +214,52 @@ pub enum EpisodeError {
     },
 }
 
-/// The tools a trial offers, as a [`ToolSet`]: the scenario's, and always the planner, the
-/// interaction layer's way to the cognitive layer (the planner's own prompt leaves it out).
-pub fn offered_tools(trial: &Trial) -> Result<ToolSet, EpisodeError> {
-    ToolSet::from_names(&trial.tools)
-        .map(|tools| tools.with(ToolName::PlanUsingAdvancedLlm))
-        .map_err(|e| EpisodeError::BadScenario {
-            scenario: trial.scenario.clone(),
-            detail: e.to_string(),
-        })
+/// The tools a trial offers: the scenario's, and always the planner, the interaction layer's way
+/// to the cognitive layer (the planner's own prompt leaves it out).
+pub fn offered_tools(trial: &Trial) -> ToolSet {
+    trial.tools.clone().with(ToolName::PlanUsingAdvancedLlm)
 }
 
 /// The trial's reference plan as a [`Plan`].
-pub fn reference_plan(trial: &Trial) -> Result<Plan, EpisodeError> {
-    let steps = trial
-        .reference_plan
-        .iter()
-        .enumerate()
-        .map(|(i, call)| {
-            let bad = |detail: String| EpisodeError::BadScenario {
-                scenario: trial.scenario.clone(),
-                detail: format!("reference plan step {}: {detail}", i + 1),
-            };
-            let tool = call
-                .name
-                .parse::<ToolName>()
-                .map_err(|e| bad(e.to_string()))?;
-            Ok(Step::new(tool, call.arguments.clone()))
-        })
-        .collect::<Result<Vec<_>, EpisodeError>>()?;
-    Ok(Plan::new(steps))
+pub fn reference_plan(trial: &Trial) -> Plan {
+    Plan::from_tool_calls(&trial.reference_plan)
+}
+
+/// Checks every configuration's reference plan with the cognitive layer's verifier, from the
+/// scenario's initial graph with its tools: each step obeys the rules and the goal is reached
+/// symbolically.
+///
+/// # Errors
+/// The first plan that does not, naming the configuration, the step and the rule.
+pub fn check_reference_plans(scenario: &Scenario) -> Result<(), String> {
+    for k in 0..scenario.configurations.len() {
+        let trial = scenario.nominal(k).map_err(|e| e.to_string())?;
+        let plan = reference_plan(&trial);
+        if plan.steps.is_empty() {
+            continue;
+        }
+        let field = if scenario.configurations.len() > 1 {
+            format!("configurations[{k}].reference_plan")
+        } else {
+            "reference_plan".to_string()
+        };
+        let state = SymbolicState::new(trial.scene_graph.clone());
+        let report = verify(&plan, &state, &offered_tools(&trial), Some(&trial.goal));
+        if let Some((step, violation)) = report.violations.first() {
+            return Err(format!(
+                "scenario '{}': {field}[{}]: {violation}",
+                scenario.id,
+                step - 1
+            ));
+        }
+        if !report.planning_feasible() {
+            return Err(format!(
+                "scenario '{}': {field} does not reach the goal",
+                scenario.id
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The simulator VLM for a world: every body answers to its name and aliases.
@@ -258,7 +275,7 @@ pub fn simulator_vlm(world: &World) -> SimulatorVlm {
 pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, EpisodeError> {
     let started = Instant::now();
     let trial = spec.scenario.trial(spec.configuration, spec.seed)?;
-    let tools = offered_tools(&trial)?;
+    let tools = offered_tools(&trial);
     let request = spec.request.clone().unwrap_or_else(|| {
         let n = trial.requests.len().max(1);
         trial
@@ -285,7 +302,7 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
                 interaction,
                 planner,
             } => (planner, Some(interaction)),
-            Driver::ReferencePlan => (Box::new(FixedPlanner(reference_plan(&trial)?)), None),
+            Driver::ReferencePlan => (Box::new(FixedPlanner(reference_plan(&trial))), None),
         };
     let mut confirmer = spec.confirmer;
     // A reference plan names the scenario's nodes: it is always given the scenario's graph.
@@ -343,7 +360,7 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
             )
         }
         (None, None) => {
-            let plan = reference_plan(&trial)?;
+            let plan = reference_plan(&trial);
             let run: PlanRun = run_plan(&mut toolbox, &plan);
             match run.failure {
                 Some((step, text)) => (

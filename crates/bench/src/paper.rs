@@ -584,7 +584,7 @@ fn planning_feasibility(
         .plans
         .first()
         .ok_or("no plan was made (the planner was never called or failed)")?;
-    let tools = offered_tools(trial).map_err(|e| e.to_string())?;
+    let tools = offered_tools(trial);
     // The goal names bodies; a generated graph may call them otherwise.
     let matched = NodeMatch::new(&report.start_graph, &trial.world);
     let goal = trial

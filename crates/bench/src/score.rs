@@ -6,7 +6,7 @@
 //! aliases in snake_case (`ball_of_yarn` for `yarn`): a graph the models wrote names objects as
 //! the VLM called them.
 
-use graspgraph_cognitive::symbolic::is_pickable;
+use graspgraph_cognitive::rules::is_pickable;
 use graspgraph_scene_graph::SceneGraph;
 use graspgraph_sim::world::World;
 use graspgraph_types::Support;

@@ -151,12 +151,12 @@ fn result_value(text: &str) -> Value {
     }
 }
 
-/// A refusal "there is no node named 'X' ... Closest names: A, B" read as (X, A).
+/// A refusal "there is no node `X` ... (did you mean `A` or `B`?)" read as (X, A).
 fn suggested_name(refusal: &str) -> Option<(String, String)> {
-    let (_, after) = refusal.split_once("no node named '")?;
-    let (wrong, _) = after.split_once('\'')?;
-    let (_, names) = refusal.split_once("Closest names: ")?;
-    let first = names.split([',', '.']).next()?.trim();
+    let (_, after) = refusal.split_once("there is no node `")?;
+    let (wrong, _) = after.split_once('`')?;
+    let (_, names) = refusal.split_once("did you mean `")?;
+    let (first, _) = names.split_once('`')?;
     (!first.is_empty()).then(|| (wrong.to_owned(), first.to_owned()))
 }
 
@@ -188,7 +188,7 @@ struct Competent {
 
 impl Competent {
     fn new(task: &Task) -> Self {
-        let plan = reference_plan(&task.trial).expect("the reference plan reads");
+        let plan = reference_plan(&task.trial);
         Self {
             request: task.request.clone(),
             plan_json: plan.to_json_pretty(),
@@ -497,7 +497,12 @@ fn ok_names(report: &EpisodeReport) -> Vec<&str> {
 /// The plan call followed by the reference plan's tools: what a faultless run calls.
 fn expected_names(trial: &Trial) -> Vec<String> {
     std::iter::once(PLAN_TOOL.to_owned())
-        .chain(trial.reference_plan.iter().map(|c| c.name.clone()))
+        .chain(
+            trial
+                .reference_plan
+                .iter()
+                .map(|c| c.tool.as_str().to_owned()),
+        )
         .collect()
 }
 
@@ -687,7 +692,7 @@ fn wrong_tool_and_node_names_are_answered_with_the_closest_names_and_corrected()
     assert_eq!(no_tool.len(), 1, "{}", describe(&report));
     let text = &no_tool[0].result;
     assert!(
-        text.contains("no tool named 'pick_up_object'") && text.contains("pick_object"),
+        text.contains("no tool `pick_up_object`") && text.contains("did you mean `pick_object`"),
         "{text}"
     );
     let misspelt = refused(&report, "pick_object");
@@ -746,7 +751,7 @@ fn rule_violations_are_refused_with_a_reason_and_move_nothing() {
     let picks = refused(&report, "pick_object");
     assert_eq!(picks.len(), 1, "{}", describe(&report));
     assert!(
-        picks[0].result.contains("no coordinates") && picks[0].result.contains("Localise it"),
+        picks[0].result.contains("no coordinates") && picks[0].result.contains("localise it"),
         "{}",
         picks[0].result
     );
@@ -781,7 +786,7 @@ fn rule_violations_are_refused_with_a_reason_and_move_nothing() {
     let scans = refused(&report, "scan_and_update_coordinates_in_scene_graph");
     assert_eq!(scans.len(), 1, "{}", describe(&report));
     assert!(
-        scans[0].result.contains("camera is blocked") && scans[0].result.contains("'orange'"),
+        scans[0].result.contains("wrist camera") && scans[0].result.contains("`orange`"),
         "{}",
         scans[0].result
     );

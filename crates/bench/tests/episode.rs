@@ -1,7 +1,7 @@
 //! Episodes on the simulator: every scenario's reference plan, run through the interaction
 //! layer's toolbox, completes its goal and leaves a correct scene graph.
 
-use graspgraph_bench::episode::{Driver, EpisodeSpec, run_episode};
+use graspgraph_bench::episode::{Driver, EpisodeReport, EpisodeSpec, run_episode};
 use graspgraph_sim::scenario::{InitialGraph, Scenario};
 
 /// An embedded scenario with its own initial graph given, whatever the file asks.
@@ -137,7 +137,7 @@ fn asking_the_planner_again_with_nothing_changed_is_refused_and_the_planner_is_a
     let request = trial.requests[1 % trial.requests.len()].clone();
     let calls = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let planner = CountingPlanner {
-        plan: graspgraph_bench::episode::reference_plan(&trial).expect("a reference plan"),
+        plan: graspgraph_bench::episode::reference_plan(&trial),
         calls: calls.clone(),
     };
     let arguments = serde_json::json!({ "request_from_user": request }).to_string();
@@ -163,31 +163,45 @@ fn asking_the_planner_again_with_nothing_changed_is_refused_and_the_planner_is_a
     );
 }
 
-#[test]
-fn oracle_perception_does_not_see_into_a_closed_box() {
+/// exp3c with the oracle's ground-truth scan, a model repeating one scan of `targets`.
+fn oracle_scan_of(targets: &str) -> EpisodeReport {
     let scenario = Scenario::embedded("exp3c").expect("embedded scenario");
     let driver = Driver::Model {
         interaction: Box::new(Repeating {
             name: "scan_and_update_coordinates_in_scene_graph",
-            arguments: r#"{"targets_to_scan": ["lemon", "apple"]}"#,
+            arguments: Box::leak(format!(r#"{{"targets_to_scan": {targets}}}"#).into_boxed_str()),
         }),
         planner: Box::new(NoPlanner),
     };
     let mut spec = EpisodeSpec::new(scenario, 1);
     spec.perception = graspgraph_bench::episode::PerceptionMode::Oracle;
-    let r = run_episode(spec, driver).expect("episode runs");
+    run_episode(spec, driver).expect("episode runs")
+}
+
+#[test]
+fn a_scan_of_what_a_closed_box_hides_is_refused_naming_the_lid() {
+    let r = oracle_scan_of(r#"["lemon", "apple"]"#);
     let scan = r
         .tool_calls
         .iter()
         .find(|c| c.name == "scan_and_update_coordinates_in_scene_graph")
         .expect("the model scanned");
-    // The lemon lies in the closed toolbox; the apple on the table, where the world has it.
-    assert!(scan.ok, "{scan:?}");
+    // The lemon lies in the closed toolbox: the rules refuse before the camera moves.
+    assert!(!scan.ok, "{scan:?}");
     assert!(
-        scan.result
-            .contains("not seen (hidden or absent, coordinates unchanged): lemon"),
+        scan.result.contains("lemon") && scan.result.contains("toolbox_lid"),
         "{scan:?}"
     );
+    assert_eq!(
+        r.final_graph.node("apple").map(|n| n.coordinates),
+        Some(None),
+        "the refused scan wrote nothing"
+    );
+}
+
+#[test]
+fn the_oracle_scan_reports_ground_truth() {
+    let r = oracle_scan_of(r#"["apple"]"#);
     let apple = r
         .final_graph
         .node("apple")
@@ -251,4 +265,203 @@ fn declining_the_look_around_the_table_ends_the_episode_with_nothing_done() {
     assert!(r.graph_generation.is_none(), "nothing was generated");
     assert!(r.tool_calls.is_empty() && r.plans.is_empty());
     assert!(!r.goal_met);
+}
+
+#[test]
+fn every_embedded_reference_plan_passes_the_cognitive_verifier() {
+    for scenario in Scenario::all_embedded().expect("embedded scenarios") {
+        graspgraph_bench::episode::check_reference_plans(&scenario)
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+}
+
+#[test]
+fn a_reference_plan_breaking_the_rules_is_refused_naming_the_step() {
+    // exp1c's plan without its scan: the screwdriver is picked without coordinates.
+    let text = include_str!("../../sim/scenarios/exp1c.toml").replacen(
+        "name = \"scan_and_update_coordinates_in_scene_graph\"\narguments = { targets_to_scan = [\"screwdriver\"] }",
+        "name = \"ask_vqa_vlm\"\narguments = { query_to_vlm = \"Is there a screwdriver?\" }",
+        1,
+    );
+    let scenario = Scenario::from_toml_str(&text, "plan.toml").expect("parses");
+    scenario.validate().expect("the world is fine");
+    let error = graspgraph_bench::episode::check_reference_plans(&scenario)
+        .expect_err("a pick without coordinates");
+    assert!(
+        error.contains("reference_plan[1]") && error.contains("screwdriver"),
+        "{error}"
+    );
+}
+
+/// A model that sends the given tool calls one per turn, then says it is done.
+struct Sequence(std::collections::VecDeque<(String, String)>);
+
+impl graspgraph_providers::ChatModel for Sequence {
+    fn complete(
+        &mut self,
+        _request: &graspgraph_providers::ChatRequest,
+    ) -> Result<graspgraph_providers::ChatResponse, graspgraph_providers::ProviderError> {
+        let message = match self.0.pop_front() {
+            Some((name, arguments)) => graspgraph_providers::Message::assistant_tool_calls(vec![
+                graspgraph_providers::ToolCallRequest {
+                    id: "call".into(),
+                    name,
+                    arguments,
+                },
+            ]),
+            None => graspgraph_providers::Message::assistant("Done."),
+        };
+        Ok(graspgraph_providers::ChatResponse {
+            message,
+            usage: graspgraph_providers::Usage::default(),
+            latency_s: 0.0,
+            model: "sequence".into(),
+        })
+    }
+
+    fn name(&self) -> String {
+        "sequence".into()
+    }
+}
+
+/// Where a place's answer says the object came to rest: "... updated: X: old -> PARENT (...".
+fn came_to_rest(answer: &str) -> Option<(String, String)> {
+    let (_, change) = answer.split_once("Scene graph updated: ")?;
+    let (object, rest) = change.split_once(": ")?;
+    let (_, rest) = rest.split_once(" -> ")?;
+    let (parent, _) = rest.split_once(" (")?;
+    Some((object.to_owned(), parent.to_owned()))
+}
+
+/// A seeded random call over a scene: mostly picks, places and scans of the graph's nodes (and
+/// a name that is none), sometimes an edit, a point added with literal coordinates, a question.
+fn random_step(
+    rng: &mut impl rand::Rng,
+    names: &[String],
+    tools: &graspgraph_cognitive::ToolSet,
+) -> graspgraph_cognitive::Step {
+    use graspgraph_cognitive::{Step, ToolName};
+    use serde_json::json;
+    fn name(rng: &mut impl rand::Rng, names: &[String]) -> String {
+        if rng.random_bool(0.05) {
+            "no_such_thing".to_owned()
+        } else {
+            names[rng.random_range(0..names.len())].clone()
+        }
+    }
+    loop {
+        let step = match rng.random_range(0..20) {
+            0..=5 => Step::new(
+                ToolName::PickObject,
+                json!({"object_name": name(rng, names)}),
+            ),
+            6..=10 => Step::new(
+                ToolName::PlaceObject,
+                json!({"place_position_name": name(rng, names)}),
+            ),
+            11..=13 => Step::new(
+                ToolName::ScanAndUpdateCoordinatesInSceneGraph,
+                json!({"targets_to_scan": [name(rng, names), name(rng, names)]}),
+            ),
+            14 => Step::new(
+                ToolName::GetCurrentPositionOfVisibleApriltags,
+                json!({"trigger": true}),
+            ),
+            15 => Step::new(
+                ToolName::AskVqaVlm,
+                json!({"query_to_vlm": "How many objects are on the table?"}),
+            ),
+            16 => {
+                let x = rng.random_range(-0.3..0.3);
+                Step::new(
+                    ToolName::AddObjectToScenegraph,
+                    json!({"object_name": format!("spot_{}", rng.random_range(0..3)),
+                           "affordance": ["location"], "position_in_cartesian_space": "on the table",
+                           "things_to_know": "a free spot", "coordinates": [x, -0.55, 0.0], "contains": []}),
+                )
+            }
+            17 => Step::new(
+                ToolName::EditScenegraph,
+                json!({"node_name": name(rng, names), "attribute_name": "things_to_know", "value": "seen"}),
+            ),
+            18 => Step::new(ToolName::PickObject, json!({"object_name": "{{step_1}}"})),
+            _ => Step::new(ToolName::PlaceObject, json!({"place_position_name": 3})),
+        };
+        if tools.contains(step.tool) {
+            return step;
+        }
+    }
+}
+
+#[test]
+fn the_gate_on_the_simulator_refuses_exactly_what_the_verifier_refuses() {
+    use graspgraph_cognitive::SymbolicState;
+    use rand::SeedableRng;
+    let mut compared = 0;
+    let mut refusals = 0;
+    for id in ["exp1c", "exp2b", "exp3a", "exp3c"] {
+        let scenario = given(id);
+        for seed in 0..4_u64 {
+            let trial = scenario.trial(0, seed).expect("lays out");
+            let tools = graspgraph_bench::episode::offered_tools(&trial);
+            let names: Vec<String> = trial.scene_graph.names().map(str::to_owned).collect();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed * 7 + 1);
+            let mut steps: Vec<graspgraph_cognitive::Step> = Vec::new();
+            while steps.len() < 30 {
+                let step = random_step(&mut rng, &names, &tools);
+                // A repeated failing call would end the run as stuck.
+                if steps.last() != Some(&step) {
+                    steps.push(step);
+                }
+            }
+            let calls = steps
+                .iter()
+                .map(|s| {
+                    let arguments = serde_json::Value::Object(s.arguments.clone()).to_string();
+                    (s.tool.as_str().to_owned(), arguments)
+                })
+                .collect();
+            let driver = Driver::Model {
+                interaction: Box::new(Sequence(calls)),
+                planner: Box::new(NoPlanner),
+            };
+            let mut spec = EpisodeSpec::new(scenario.clone(), seed);
+            spec.perception = graspgraph_bench::episode::PerceptionMode::Oracle;
+            let report = run_episode(spec, driver).expect("episode runs");
+            // The opening plan call (this planner refuses) comes first.
+            let records = &report.tool_calls[1..];
+            let mut verifier = SymbolicState::new(trial.scene_graph.clone());
+            for (k, (step, record)) in steps.iter().zip(records).enumerate() {
+                let at = format!("{id} seed {seed} step {}: {}", k + 1, record.name);
+                match verifier.apply(step) {
+                    Err(violation) => {
+                        assert!(
+                            !record.ok && record.refused_by_rules,
+                            "{at}: the verifier refuses ({violation}), the gate said: {}",
+                            record.result
+                        );
+                        assert_eq!(record.result, violation.to_string(), "{at}");
+                        refusals += 1;
+                    }
+                    Ok(_) => {
+                        assert!(
+                            !record.refused_by_rules,
+                            "{at}: the verifier admits it, the gate refused: {}",
+                            record.result
+                        );
+                        // The robot did otherwise than planned (a failed grasp, a roll):
+                        // the two states part here.
+                        let rolled = came_to_rest(&record.result)
+                            .is_some_and(|(object, on)| verifier.resting_on(&object) != Some(&on));
+                        if !record.ok || rolled {
+                            break;
+                        }
+                    }
+                }
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared >= 100, "only {compared} steps compared");
+    assert!(refusals >= 40, "only {refusals} refusals compared");
 }

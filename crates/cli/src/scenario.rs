@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
+use graspgraph_bench::episode::check_reference_plans;
 use graspgraph_sim::scenario::{InitialGraph, Scenario};
 
 /// Arguments of `graspgraph scenario`.
@@ -66,7 +67,7 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<ExitCode> {
                 names.join(", "),
                 trial.configuration
             )?;
-            out!("tools: {}", trial.tools.join(", "))?;
+            out!("tools: {}", trial.tools.names())?;
             out!("requests:")?;
             for r in &trial.requests {
                 out!("  - {r}")?;
@@ -102,7 +103,12 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<ExitCode> {
             }
             out!("reference plan:")?;
             for (k, call) in trial.reference_plan.iter().enumerate() {
-                out!("  {:>2}. {}({})", k + 1, call.name, call.arguments)?;
+                out!(
+                    "  {:>2}. {}({})",
+                    k + 1,
+                    call.tool,
+                    serde_json::Value::Object(call.arguments.clone())
+                )?;
             }
             out!(
                 "initial scene graph ({}):",
@@ -116,7 +122,10 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<ExitCode> {
         }
         ScenarioCommand::Validate { file } => {
             let text = file.to_string_lossy();
-            let checked = Scenario::resolve(&text).and_then(|s| s.validate().map(|()| s));
+            let checked = Scenario::resolve(&text)
+                .and_then(|s| s.validate().map(|()| s))
+                .map_err(|e| e.to_string())
+                .and_then(|s| check_reference_plans(&s).map(|()| s));
             match checked {
                 Ok(s) => out!(
                     "ok: {} ({} configuration{})",

@@ -244,3 +244,95 @@ fn graph_generate_has_the_model_write_the_graph_and_the_scan_measure_it() {
     let images = std::fs::read_dir(run_dir.join("images")).expect("annotated images");
     assert!(images.count() > 0);
 }
+
+/// The dependency table of ARCHITECTURE.md: crate folder → (dependencies, extra dev-dependencies).
+fn architecture_table() -> std::collections::BTreeMap<String, (Vec<String>, Vec<String>)> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let text = std::fs::read_to_string(root.join("ARCHITECTURE.md")).expect("ARCHITECTURE.md");
+    let start = text
+        .find("<!-- dependency-table -->")
+        .expect("ARCHITECTURE.md marks its dependency table");
+    let end = text
+        .find("<!-- /dependency-table -->")
+        .expect("the table's end marker");
+    let list = |cell: &str| -> Vec<String> {
+        cell.split(',')
+            .map(str::trim)
+            .filter(|name| !name.is_empty() && *name != "-")
+            .map(str::to_owned)
+            .collect()
+    };
+    text[start..end]
+        .lines()
+        .filter(|line| {
+            line.starts_with('|') && !line.starts_with("|---") && !line.contains("| crate |")
+        })
+        .map(|line| {
+            let cells: Vec<&str> = line.trim_matches('|').split('|').collect();
+            assert_eq!(cells.len(), 3, "a table row has three cells: {line}");
+            (cells[0].trim().to_owned(), (list(cells[1]), list(cells[2])))
+        })
+        .collect()
+}
+
+/// Our crates a manifest section names, as crate folders (`graspgraph-scene-graph` →
+/// `scene_graph`), the crate itself excluded.
+fn our_dependencies(manifest: &toml::Table, section: &str, me: &str) -> Vec<String> {
+    let folder = |package: &str| match package {
+        "graspgraph" => Some("cli".to_owned()),
+        other => other
+            .strip_prefix("graspgraph-")
+            .map(|name| name.replace('-', "_")),
+    };
+    manifest
+        .get(section)
+        .and_then(toml::Value::as_table)
+        .map(|deps| {
+            deps.keys()
+                .filter_map(|name| folder(name))
+                .collect::<Vec<_>>()
+        })
+        .unwrap_or_default()
+        .into_iter()
+        .filter(|name| name != me)
+        .collect()
+}
+
+#[test]
+fn the_crates_depend_only_on_what_architecture_allows() {
+    let table = architecture_table();
+    let crates = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let mut folders: Vec<String> = std::fs::read_dir(&crates)
+        .expect("the crates folder")
+        .filter_map(Result::ok)
+        .filter(|entry| entry.path().join("Cargo.toml").exists())
+        .map(|entry| entry.file_name().to_string_lossy().into_owned())
+        .collect();
+    folders.sort();
+    let rows: Vec<String> = table.keys().cloned().collect();
+    assert_eq!(
+        folders, rows,
+        "every crate has exactly one row in ARCHITECTURE.md's dependency table"
+    );
+    let mut broken = Vec::new();
+    for folder in &folders {
+        let text =
+            std::fs::read_to_string(crates.join(folder).join("Cargo.toml")).expect("a manifest");
+        let manifest: toml::Table = text.parse().expect("a valid manifest");
+        let (allowed, dev_allowed) = &table[folder];
+        for dependency in our_dependencies(&manifest, "dependencies", folder) {
+            if !allowed.contains(&dependency) {
+                broken.push(format!("{folder} depends on {dependency}"));
+            }
+        }
+        for dependency in our_dependencies(&manifest, "dev-dependencies", folder) {
+            if !allowed.contains(&dependency) && !dev_allowed.contains(&dependency) {
+                broken.push(format!("{folder} has the dev-dependency {dependency}"));
+            }
+        }
+    }
+    assert!(
+        broken.is_empty(),
+        "dependencies ARCHITECTURE.md does not allow (change the code, or the table if the design changed): {broken:?}"
+    );
+}

@@ -1,16 +1,17 @@
 //! The cognitive layer of graspgraph: what the reasoning model is told, what it answers, and a
 //! symbolic model of the tools that checks its plans before anything moves.
 //!
-//! - [`tools`]: the paper's nine tools ([`ToolName`]) with our descriptions carrying its rules,
-//!   their argument schemas with node-name enums, and the selection a scenario offers
-//!   ([`ToolSet`]);
+//! - [`tools`]: what the models read of the paper's nine tools ([`ToolName`], [`ToolSet`], the
+//!   shared types' one table): our descriptions carrying its rules, and argument schemas with
+//!   node-name enums;
 //! - [`plan`]: the plan format ([`Plan`], [`Step`]) with `{{step_N}}` placeholders for results of
 //!   earlier steps ([`resolve_placeholders`]); [`parse`] reads a plan from what models send
 //!   ([`parse_plan`]);
 //! - [`prompt`]: the planner prompt of our own with the paper's rules ([`PlannerPrompt`], default
 //!   and AprilTag variants);
-//! - [`symbolic`]: the symbolic tool model ([`SymbolicState`]): each tool's preconditions and
-//!   effects over the scene graph, refused with a [`Violation`] written for the model;
+//! - [`rules`]: the rules of the tools, in one place ([`SymbolicState`]): each tool's
+//!   preconditions and effects over the scene graph, refused with a [`Violation`] written for
+//!   the model; the verifier, the planner and the interaction layer's toolbox all read them;
 //! - [`verify`](mod@verify): a whole plan through the model, and the goal judged symbolically
 //!   ([`verify()`], [`VerifyReport`]) — the repair loop's check and the benchmark's Planning
 //!   Feasibility;
@@ -47,20 +48,20 @@ pub mod parse;
 pub mod plan;
 pub mod planner;
 pub mod prompt;
-pub mod symbolic;
+pub mod rules;
 #[cfg(test)]
 mod test_support;
 pub mod tools;
 pub mod verify;
 pub mod violation;
 
+pub use graspgraph_types::{ToolCall, ToolName, ToolSet, UnknownTool};
 pub use parse::{PlanParseError, parse_plan};
 pub use plan::{PlaceholderError, Plan, Step, resolve_placeholders, step_references};
 pub use planner::{
     Attempt, AttemptOutcome, PlanOutcome, PlanRequest, Planner, PlannerConfig, PlannerError,
 };
 pub use prompt::{GraphRendering, PlannerPrompt, PromptVariant};
-pub use symbolic::{CoordinateSource, Effects, Localisation, StepValue, SymbolicState};
-pub use tools::{ToolName, ToolSet, UnknownTool};
+pub use rules::{CoordinateSource, Effects, Localisation, Observed, StepValue, SymbolicState};
 pub use verify::{VerifyReport, verify};
 pub use violation::{Violation, ViolationList};

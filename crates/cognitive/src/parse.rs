@@ -14,7 +14,7 @@ use graspgraph_types::ToolCall;
 use serde_json::{Map, Value};
 
 use crate::plan::{Plan, Step};
-use crate::tools::{ToolName, UnknownTool};
+use graspgraph_types::{ToolName, UnknownTool};
 
 /// Why no plan could be read from a model's answer.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -95,40 +95,13 @@ pub fn parse_plan(text: &str) -> Result<Plan, PlanParseError> {
 
 impl Plan {
     /// A plan of these tool calls, e.g. a scenario's reference plan.
-    ///
-    /// # Errors
-    /// [`PlanParseError::UnknownTool`] for a name that is no tool, [`PlanParseError::BadStep`] for
-    /// arguments that are not a JSON object, [`PlanParseError::NoSteps`] for no calls.
-    pub fn from_tool_calls(calls: &[ToolCall]) -> Result<Plan, PlanParseError> {
-        if calls.is_empty() {
-            return Err(PlanParseError::NoSteps);
-        }
-        calls
-            .iter()
-            .enumerate()
-            .map(|(index, call)| {
-                let step = index + 1;
-                let tool: ToolName = call
-                    .name
-                    .parse()
-                    .map_err(|source| PlanParseError::UnknownTool { step, source })?;
-                match &call.arguments {
-                    Value::Object(arguments) => Ok(Step {
-                        tool,
-                        arguments: arguments.clone(),
-                        why: None,
-                    }),
-                    Value::Null => Ok(Step::new(tool, Value::Null)),
-                    other => Err(PlanParseError::BadStep {
-                        step,
-                        reason: format!(
-                            "the arguments of {tool} must be a JSON object, found {other}"
-                        ),
-                    }),
-                }
-            })
-            .collect::<Result<Vec<_>, _>>()
-            .map(Plan::new)
+    pub fn from_tool_calls(calls: &[ToolCall]) -> Plan {
+        Plan::new(
+            calls
+                .iter()
+                .map(|call| Step::new(call.tool, Value::Object(call.arguments.clone())))
+                .collect(),
+        )
     }
 }
 
@@ -759,17 +732,15 @@ mod tests {
     #[test]
     fn reference_plans_come_as_tool_calls() {
         let calls = vec![
-            ToolCall::new("pick_object", json!({"object_name": "disc_1"})),
-            ToolCall::new("place_object", json!({"place_position_name": "base_3"})),
+            ToolCall::new(ToolName::PickObject, json!({"object_name": "disc_1"})),
+            ToolCall::new(
+                ToolName::PlaceObject,
+                json!({"place_position_name": "base_3"}),
+            ),
         ];
-        let plan = Plan::from_tool_calls(&calls).expect("known tools");
+        let plan = Plan::from_tool_calls(&calls);
         assert_eq!(plan.steps[1].tool, ToolName::PlaceObject);
         assert_eq!(plan.steps[0].to_tool_call(), calls[0]);
-        let bad = [ToolCall::new("pick_object", json!(["disc_1"]))];
-        assert!(matches!(
-            Plan::from_tool_calls(&bad),
-            Err(PlanParseError::BadStep { step: 1, .. })
-        ));
     }
 
     #[test]

@@ -13,7 +13,8 @@ use graspgraph_types::ToolCall;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value, json};
 
-use crate::tools::{ToolName, ToolSet};
+use crate::tools::parameters_schema;
+use graspgraph_types::{ToolName, ToolSet};
 
 /// An exhaustive plan: the tool calls to make, in order.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -56,7 +57,7 @@ impl Step {
 
     /// The step as a tool call (placeholders left as they are).
     pub fn to_tool_call(&self) -> ToolCall {
-        ToolCall::new(self.tool.as_str(), Value::Object(self.arguments.clone()))
+        ToolCall::new(self.tool, Value::Object(self.arguments.clone()))
     }
 
     /// The earlier steps (1-based) this step's arguments refer to, in order of first mention.
@@ -116,7 +117,7 @@ impl Plan {
             // A plan never asks for another plan (the prompt leaves the planner out too).
             .filter(|tool| *tool != ToolName::PlanUsingAdvancedLlm)
             .map(|tool| {
-                let mut arguments = tool.parameters_schema(&[]);
+                let mut arguments = parameters_schema(tool, &[]);
                 if !objects.is_empty() {
                     match tool {
                         ToolName::PickObject => {

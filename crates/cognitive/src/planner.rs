@@ -11,10 +11,10 @@ use graspgraph_providers::{ChatModel, ChatRequest, Message, ProviderError, Respo
 use crate::parse::{PlanParseError, parse_plan};
 use crate::plan::Plan;
 use crate::prompt::{GraphRendering, PlannerPrompt, PromptVariant};
-use crate::symbolic::SymbolicState;
-use crate::tools::ToolSet;
+use crate::rules::SymbolicState;
 use crate::verify::{VerifyReport, verify};
 use crate::violation::ViolationList;
+use graspgraph_types::ToolSet;
 
 /// How the planner asks.
 #[derive(Debug, Clone, PartialEq)]

@@ -9,7 +9,8 @@
 use graspgraph_providers::Message;
 use graspgraph_scene_graph::SceneGraph;
 
-use crate::tools::{ToolName, ToolSet};
+use crate::tools::description;
+use graspgraph_types::{ToolName, ToolSet};
 
 /// Which of the paper's two planner prompts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -195,7 +196,7 @@ impl PlannerPrompt<'_> {
             out.push_str(&format!(
                 "- {tool}({}): {}\n",
                 tool.parameters().join(", "),
-                tool.description()
+                description(tool)
             ));
         }
         out.push_str("\nThe scene graph as it is now:\n");

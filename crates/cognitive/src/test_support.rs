@@ -4,8 +4,8 @@ use graspgraph_scene_graph::SceneGraph;
 use serde_json::{Value, json};
 
 use crate::plan::Step;
-use crate::symbolic::SymbolicState;
-use crate::tools::ToolName;
+use crate::rules::SymbolicState;
+use graspgraph_types::ToolName;
 
 /// The paper's initial scene graph of Exp. III-A.
 pub(crate) fn exp3a() -> SymbolicState {

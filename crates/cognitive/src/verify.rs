@@ -3,7 +3,7 @@
 //! Planning Feasibility.
 //!
 //! Goals are judged symbolically: `inside`, `on` and `on_table` by where the bodies rest,
-//! `closed` by the lid convention of [`crate::symbolic`], `not` and `all` as logic. `between` and
+//! `closed` by the lid convention of [`crate::rules`], `not` and `all` as logic. `between` and
 //! `near` hold when the object was put at a location point (whose coordinates a point query, an
 //! AprilTag reading or the planner's own numbers gave) and has stayed there; `near` also holds when
 //! the object rests in or on its target. This trusts the VLM to have pointed at the right spot, as
@@ -15,9 +15,9 @@
 use graspgraph_types::Predicate;
 
 use crate::plan::Plan;
-use crate::symbolic::SymbolicState;
-use crate::tools::{ToolName, ToolSet};
+use crate::rules::{Observed, SymbolicState, offered};
 use crate::violation::{Violation, ViolationList};
+use graspgraph_types::{ToolName, ToolSet};
 
 /// What checking a plan found.
 #[derive(Debug, Clone)]
@@ -62,20 +62,18 @@ pub fn verify(
     let hanoi_rules: Vec<&[String]> = goal.map(hanoi_rules).unwrap_or_default();
     let mut broken_rules: Vec<&[String]> = Vec::new();
     let mut reported_breaches: Vec<(String, String)> = Vec::new();
-    let offered: Vec<ToolName> = tools_offered.iter().collect();
     for (index, step) in plan.steps.iter().enumerate() {
         let number = index + 1;
-        let mut found = Vec::new();
-        if !tools_offered.contains(step.tool) {
-            found.push(Violation::ToolNotOffered {
-                tool: step.tool,
-                offered: offered.clone(),
-            });
-        }
+        let mut found: Vec<Violation> = offered(step.tool, tools_offered)
+            .err()
+            .into_iter()
+            .collect();
         if step.tool == ToolName::PlanUsingAdvancedLlm {
             found.push(Violation::PlannerInPlan);
         }
-        state.run(step, &mut found);
+        // Each plan step is a model turn of its own.
+        state.begin_turn();
+        state.run(step, &Observed::AsAsked, &mut found);
         for discs in &hanoi_rules {
             for (disc, onto) in hanoi_breaches(&state, discs) {
                 if !broken_rules.contains(discs) {

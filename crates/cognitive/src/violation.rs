@@ -3,7 +3,7 @@
 
 use std::fmt;
 
-use crate::tools::ToolName;
+use graspgraph_types::ToolName;
 
 /// A broken precondition of a tool call, or a broken rule of the task.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -16,6 +16,24 @@ pub enum Violation {
         tool: ToolName,
         /// The tools offered.
         offered: Vec<ToolName>,
+    },
+    /// A live call carries a `{{step_N}}` placeholder, which only plans may hold.
+    #[error(
+        "the argument `{argument}` of {tool} holds a {{{{step_N}}}} placeholder; in a call, write the value itself (the coordinates or name an earlier result gave)"
+    )]
+    PlaceholderInCall {
+        /// The tool.
+        tool: ToolName,
+        /// The argument holding it.
+        argument: String,
+    },
+    /// A second pick or place in one model turn.
+    #[error(
+        "{tool} was not executed: only one movement (pick_object or place_object) per turn, and one was already called in this turn. Read its result, then call {tool} again in your next turn"
+    )]
+    SecondMovementInTurn {
+        /// The movement refused.
+        tool: ToolName,
     },
     /// A plan step calls the planner itself.
     #[error(

@@ -237,10 +237,9 @@ fn a_replan_shows_what_happened_and_starts_from_the_real_state() {
     // Placing onto the moved box would have needed it localised again.
     let stale = verify(
         &Plan::from_tool_calls(&[ToolCall::new(
-            "place_object",
+            ToolName::PlaceObject,
             json!({"place_position_name": "small_box"}),
-        )])
-        .expect("known tool"),
+        )]),
         &state,
         &tools,
         None,
@@ -262,7 +261,9 @@ fn a_reference_plan_in_tool_calls_reaches_its_goal() {
     let graph = SceneGraph::from_json_str(include_str!("fixtures/closed_toolbox.json"))
         .expect("valid graph");
     let state = SymbolicState::new(graph);
-    let call = |name: &str, arguments: serde_json::Value| ToolCall::new(name, arguments);
+    let call = |name: &str, arguments: serde_json::Value| {
+        ToolCall::new(name.parse().expect("a tool of the paper"), arguments)
+    };
     let edit = |node: &str, value: serde_json::Value| {
         call(
             "edit_scenegraph",
@@ -330,7 +331,7 @@ fn a_reference_plan_in_tool_calls_reaches_its_goal() {
             json!({"place_position_name": "food_items_box"}),
         ),
     ];
-    let plan = Plan::from_tool_calls(&calls).expect("every call names a tool");
+    let plan = Plan::from_tool_calls(&calls);
     let inside = |object: &str, container: &str| Predicate::Inside {
         object: object.into(),
         container: container.into(),
@@ -351,7 +352,7 @@ fn a_reference_plan_in_tool_calls_reaches_its_goal() {
     assert!(report.is_feasible(), "{}", report.feedback());
     assert_eq!(report.goal_reached_symbolically, Some(true));
     // Without opening the box first, the lemon is out of reach.
-    let hasty = Plan::from_tool_calls(&calls[8..]).expect("known tools");
+    let hasty = Plan::from_tool_calls(&calls[8..]);
     let report = verify(&hasty, &state, &ToolSet::vlm(), Some(&goal));
     assert!(matches!(
         &report.violations[0],

@@ -305,7 +305,7 @@ impl Executor {
         let horizontal = |s: &PlacedShape| (s.pose.translation.vector.xy() - estimate).norm();
         let nearest = |a: &&PlacedShape, b: &&PlacedShape| horizontal(a).total_cmp(&horizontal(b));
         let highest = |a: &&PlacedShape, b: &&PlacedShape| a.top_z().total_cmp(&b.top_z());
-        let fits = |s: &&PlacedShape| s.shape.grasp_width() <= max_opening_m;
+        let fits = |s: &&PlacedShape| s.shape.grasp_width_m() <= max_opening_m;
         let near: Vec<&PlacedShape> = body
             .shapes
             .iter()
@@ -337,7 +337,7 @@ impl Executor {
         } else {
             estimate
         };
-        let width = part.shape.grasp_width();
+        let width = part.shape.grasp_width_m();
         if width > max_opening_m {
             return Err(MotionError::GraspFailed(GraspFailure::TooWide {
                 object: object.to_string(),

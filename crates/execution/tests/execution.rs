@@ -323,7 +323,7 @@ impl Robot for FakeRobot {
             })
             .ok_or(RobotError::Grasp(GraspFailure::NothingThere))?;
         let body = self.scene.obstacles.remove(index);
-        let width_m = body.shapes[0].shape.grasp_width();
+        let width_m = body.shapes[0].shape.grasp_width_m();
         let tool_from_base = tcp.inverse();
         let tool_from_object = tool_from_base * body.shapes[0].pose;
         self.scene.attached = Some(NamedObstacle {

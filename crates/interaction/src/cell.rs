@@ -2,7 +2,7 @@
 //! vantage points of a scan. It is what the perception layer sees as [`Viewpoints`].
 
 use graspgraph_execution::{Executor, MotionError, PlaceTarget, Point3};
-use graspgraph_perception::scan::{CaptureError, Viewpoints};
+use graspgraph_perception::{CaptureError, Viewpoints};
 use graspgraph_types::{Frame, GraspReport, ReleaseReport, Robot, VantagePoint, WristCamera};
 
 /// A robot with a wrist camera: what the interaction layer drives. The simulator is the first
@@ -46,29 +46,35 @@ impl RobotCell {
         self.robot.as_ref()
     }
 
-    /// Picks `object` whose centroid is at `centroid` (base frame).
+    /// Picks `object` whose centroid is at `base_from_object_m` (base frame, metres).
     ///
     /// # Errors
     /// The execution layer's [`MotionError`], written for the model.
-    pub fn pick(&mut self, object: &str, centroid: [f64; 3]) -> Result<GraspReport, MotionError> {
+    pub fn pick(
+        &mut self,
+        object: &str,
+        base_from_object_m: [f64; 3],
+    ) -> Result<GraspReport, MotionError> {
         let robot: &mut dyn Robot = self.robot.as_mut();
-        self.executor.pick(robot, object, Point3::from(centroid))
+        self.executor
+            .pick(robot, object, Point3::from(base_from_object_m))
     }
 
-    /// Places the held object at `point`, on or into `onto` when given.
+    /// Places the held object at `base_from_place_m` (base frame, metres), on or into `onto`
+    /// when given.
     ///
     /// # Errors
     /// The execution layer's [`MotionError`], written for the model.
     pub fn place(
         &mut self,
-        point: [f64; 3],
+        base_from_place_m: [f64; 3],
         onto: Option<String>,
     ) -> Result<ReleaseReport, MotionError> {
         let robot: &mut dyn Robot = self.robot.as_mut();
         self.executor.place(
             robot,
             &PlaceTarget {
-                point: Point3::from(point),
+                point: Point3::from(base_from_place_m),
                 onto,
             },
         )

@@ -259,7 +259,7 @@ fn see_objects(
     cell: &mut (impl Viewpoints + ?Sized),
     vlm: &mut (impl Vlm + ?Sized),
 ) -> Result<Overview, GenerateError> {
-    let frame = scan::capture_top(cell).map_err(GenerateError::Overview)?;
+    let frame = graspgraph_perception::capture_top(cell).map_err(GenerateError::Overview)?;
     let answer = vlm.ask(
         &VlmQuery::Vqa {
             question: LIST_QUESTION.to_string(),

@@ -3,13 +3,15 @@
 //! It takes the user's request, gets a plan from the cognitive layer (`plan_using_advanced_llm`),
 //! asks the user to confirm, then executes the paper's tools one movement at a time, reads every
 //! result, updates the scene graph from what the robot and the camera report, and re-plans on
-//! failure within budgets. The rules are enforced in [`Toolbox::call`], whoever calls: a model
-//! ([`run_session`]) or a given plan ([`run_plan`]).
+//! failure within budgets. The rules — the cognitive layer's, the same code that verifies plans —
+//! are enforced in [`Toolbox::call`], whoever calls: a model ([`run_session`]) or a given plan
+//! ([`run_plan`]); no motion runs before the user confirmed the plan, and then only its steps.
 //!
 //! The interaction layer knows no simulator: the robot comes in as a [`RobotBackend`] (the
 //! execution layer's `Robot` plus a `WristCamera`), the VLM as a perception-layer `Vlm`.
 
 mod cell;
+mod consent;
 pub mod generate;
 mod plan_runner;
 mod planner;

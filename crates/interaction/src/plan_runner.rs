@@ -18,8 +18,10 @@ pub struct PlanRun {
     pub failure: Option<(usize, String)>,
 }
 
-/// Executes `plan` step by step; stops at the first failed step.
+/// Proposes `plan` for confirmation (asked before its first motion) and executes it step by
+/// step; stops at the first failed step.
 pub fn run_plan(toolbox: &mut Toolbox, plan: &Plan) -> PlanRun {
+    toolbox.propose(plan.clone());
     let mut results: Vec<Value> = Vec::with_capacity(plan.steps.len());
     let steps_total = plan.steps.len();
     for (i, step) in plan.steps.iter().enumerate() {

@@ -127,7 +127,7 @@ pub fn run_session(
         let names: Vec<String> = toolbox.graph().names().map(str::to_string).collect();
         let names: Vec<&str> = names.iter().map(String::as_str).collect();
         let request = ChatRequest {
-            tools: toolbox.tools().tool_specs(&names),
+            tools: graspgraph_cognitive::tools::tool_specs(toolbox.tools(), &names),
             tool_choice: ToolChoice::Auto,
             ..ChatRequest::new(messages.clone())
         };

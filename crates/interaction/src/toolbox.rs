@@ -1,20 +1,23 @@
-//! The paper's tools, executed for real, with the rules enforced in code.
+//! The paper's tools, executed for real behind a thin gate over the rules.
 //!
-//! Every call goes through [`Toolbox::call`], which parses the model's raw argument text, checks
-//! the rules (names exist, one movement per turn, confirmation before motion, fresh coordinates
-//! before a pick, an object in hand before a place; the camera rule is enforced by the
-//! perception layer), runs the tool, updates the scene graph from what the robot and the camera
-//! report, and answers with a text the model can act on. A refused call changes nothing.
+//! Every call goes through [`Toolbox::call`]: parse the model's raw argument text → resolve node
+//! names → check the call with the cognitive layer's rules ([`graspgraph_cognitive::rules`], the
+//! same code that verifies plans) → bind it to the plan the user confirmed, asking before the
+//! first motion of any kind ([`crate::consent`]) → execute → record what the robot and the camera
+//! actually reported, in the scene graph and in the live rules state. A refused call changes
+//! nothing and moves nothing; its answer names the rule and what to do instead.
 
 use crate::cell::RobotCell;
-use graspgraph_cognitive::{Plan, ToolName, ToolSet};
-use graspgraph_perception::scan::{self, PerceptionError, PerceptionOptions, ScanReport};
+use crate::consent::Consent;
+use graspgraph_cognitive::rules::{self, Observed, SymbolicState};
+use graspgraph_cognitive::{Plan, Step, ToolName, ToolSet, Violation};
+use graspgraph_perception::PerceptionError;
+use graspgraph_perception::scan::{self, PerceptionOptions, ScanReport};
 use graspgraph_perception::{Vlm, apriltags};
 use graspgraph_scene_graph::{JournaledGraph, Origin, SceneGraph, SceneGraphError};
 use graspgraph_types::{ReleaseReport, Support};
 use serde::Serialize;
-use serde_json::{Value, json};
-use std::collections::BTreeSet;
+use serde_json::{Map, Value, json};
 
 /// What a tool call returned.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -26,6 +29,9 @@ pub struct ToolOutcome {
     /// The step's value for `{{step_N}}` placeholders: `[x, y, z]` for a point query, the text
     /// of a VQA answer, the located positions of a scan; `null` otherwise.
     pub value: Value,
+    /// The rule the call broke, when the rules refused it (nothing ran).
+    #[serde(skip)]
+    pub violation: Option<Violation>,
 }
 
 impl ToolOutcome {
@@ -34,6 +40,7 @@ impl ToolOutcome {
             ok: true,
             text: text.into(),
             value,
+            violation: None,
         }
     }
 
@@ -42,6 +49,14 @@ impl ToolOutcome {
             ok: false,
             text: text.into(),
             value: Value::Null,
+            violation: None,
+        }
+    }
+
+    fn broke(violation: Violation) -> Self {
+        Self {
+            violation: Some(violation.clone()),
+            ..Self::refused(violation.to_string())
         }
     }
 }
@@ -59,6 +74,9 @@ pub struct ToolCallRecord {
     pub ok: bool,
     /// What the model was told.
     pub result: String,
+    /// Whether the rules refused the call (nothing ran), rather than the tool failing.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub refused_by_rules: bool,
 }
 
 /// Asks the user to confirm the plan before the robot first moves.
@@ -169,14 +187,12 @@ pub struct Toolbox {
     tools: ToolSet,
     perception: PerceptionOptions,
     budgets: Budgets,
-    /// Nodes whose coordinates were measured (or given) since the robot last moved them.
-    fresh: BTreeSet<String>,
+    /// The rules state of this run, in step with what the robot and the camera reported.
+    rules: SymbolicState,
+    /// The plan the user was shown, whether they confirmed it, and how far the run is.
+    consent: Consent,
     turn: usize,
-    movement_this_turn: bool,
-    confirmed: bool,
-    declined: bool,
     plans: Vec<Plan>,
-    last_plan_text: Option<String>,
     records: Vec<ToolCallRecord>,
 }
 
@@ -205,13 +221,7 @@ pub struct ToolboxParts {
 impl Toolbox {
     /// Assembles a toolbox. Nodes that already have coordinates count as freshly localised.
     pub fn new(parts: ToolboxParts) -> Self {
-        let fresh = parts
-            .graph
-            .graph()
-            .nodes()
-            .filter(|n| n.coordinates.is_some())
-            .map(|n| n.name.clone())
-            .collect();
+        let rules = SymbolicState::live(parts.graph.graph().clone());
         Self {
             graph: parts.graph,
             cell: parts.cell,
@@ -222,15 +232,24 @@ impl Toolbox {
             tools: parts.tools,
             perception: parts.perception,
             budgets: parts.budgets,
-            fresh,
+            rules,
+            consent: Consent::default(),
             turn: 0,
-            movement_this_turn: false,
-            confirmed: false,
-            declined: false,
             plans: Vec::new(),
-            last_plan_text: None,
             records: Vec::new(),
         }
+    }
+
+    /// The live rules state: where bodies rest, what is held, whose coordinates are fresh.
+    pub fn rules(&self) -> &SymbolicState {
+        &self.rules
+    }
+
+    /// Proposes `plan` for confirmation, as a plan the code (not a model) will run: the user is
+    /// asked before its first motion, and only its steps are admitted after.
+    pub fn propose(&mut self, plan: Plan) {
+        self.consent.propose(plan.to_lines(), plan.clone());
+        self.plans.push(plan);
     }
 
     /// The scene graph now.
@@ -270,13 +289,13 @@ impl Toolbox {
 
     /// Whether the user declined the plan when the robot was first to move.
     pub fn declined(&self) -> bool {
-        self.declined
+        self.consent.declined()
     }
 
     /// Starts a new model turn: one movement tool is allowed again.
     pub fn begin_turn(&mut self) {
         self.turn += 1;
-        self.movement_this_turn = false;
+        self.rules.begin_turn();
     }
 
     /// Calls tool `name` with the model's raw argument text, records the call and returns the
@@ -288,7 +307,8 @@ impl Toolbox {
             .unwrap_or_else(|_| Value::String(raw_arguments.into()));
         let outcome = match parsed {
             Err(e) => ToolOutcome::refused(e),
-            Ok(args) => self.dispatch(name, &args),
+            Ok(Value::Object(args)) => self.dispatch(name, args),
+            Ok(_) => ToolOutcome::refused("the arguments must be a JSON object"),
         };
         tracing::debug!(tool = name, ok = outcome.ok, "{}", outcome.text);
         self.records.push(ToolCallRecord {
@@ -297,11 +317,12 @@ impl Toolbox {
             arguments: recorded_args,
             ok: outcome.ok,
             result: outcome.text.clone(),
+            refused_by_rules: outcome.violation.is_some(),
         });
         outcome
     }
 
-    fn dispatch(&mut self, name: &str, args: &Value) -> ToolOutcome {
+    fn dispatch(&mut self, name: &str, args: Map<String, Value>) -> ToolOutcome {
         if self.records.len() >= self.budgets.max_tool_calls {
             return ToolOutcome::refused(format!(
                 "the run's budget of {} tool calls is spent. Stop and report to the user what was done and what was not",
@@ -309,21 +330,25 @@ impl Toolbox {
             ));
         }
         let tool = match name.parse::<ToolName>() {
-            Ok(t) if self.tools.contains(t) => t,
-            Ok(t) => {
-                return ToolOutcome::refused(format!(
-                    "the tool '{}' is not available in this task. Available tools: {}",
-                    t.as_str(),
-                    self.tool_list()
-                ));
-            }
-            Err(_) => {
-                return ToolOutcome::refused(format!(
-                    "there is no tool named '{name}'. Available tools: {}",
-                    self.tool_list()
-                ));
-            }
+            Ok(tool) => tool,
+            Err(unknown) => return ToolOutcome::refused(unknown.to_string()),
         };
+        let step = self
+            .rules
+            .resolve_names(&Step::new(tool, Value::Object(args)));
+        if let Err(violation) =
+            rules::offered(tool, &self.tools).and_then(|()| self.rules.check(&step))
+        {
+            return ToolOutcome::broke(violation);
+        }
+        if tool.moves_robot()
+            && let Err(refusal) = self
+                .consent
+                .admit(&step, &self.rules, self.confirmer.as_mut())
+        {
+            return ToolOutcome::refused(refusal);
+        }
+        let args = &step.arguments;
         let result = match tool {
             ToolName::PickObject => self.pick(args),
             ToolName::PlaceObject => self.place(args),
@@ -335,94 +360,34 @@ impl Toolbox {
             ToolName::EditScenegraph => self.edit(args),
             ToolName::PlanUsingAdvancedLlm => self.plan(args),
         };
-        result.unwrap_or_else(ToolOutcome::refused)
-    }
-
-    fn tool_list(&self) -> String {
-        self.tools
-            .iter()
-            .map(ToolName::as_str)
-            .collect::<Vec<_>>()
-            .join(", ")
-    }
-
-    /// The node a model meant by `name`: exact, or after normalising case and separators.
-    fn resolve(&self, name: &str) -> Result<String, String> {
-        let graph = self.graph.graph();
-        if graph.contains_node(name) {
-            return Ok(name.to_string());
-        }
-        let normal = normalise(name);
-        if let Some(n) = graph.names().find(|n| normalise(n) == normal) {
-            return Ok(n.to_string());
-        }
-        let close = graph.closest_names(name, 3);
-        Err(format!(
-            "there is no node named '{name}' in the scene graph. Closest names: {}. Use a name exactly as the scene graph writes it",
-            close.join(", ")
-        ))
-    }
-
-    fn start_movement(&mut self, what: &str) -> Result<(), String> {
-        if self.movement_this_turn {
-            return Err(format!(
-                "refused: only one movement (pick_object or place_object) per turn, and one was already called in this turn. {what} was not executed: read the previous result, then call it again in your next turn"
-            ));
-        }
-        if !self.confirmed {
-            let plan = self.last_plan_text.clone().unwrap_or_else(|| {
-                "(no plan was made; the robot is asked to move directly)".into()
-            });
-            if !self.confirmer.confirm(&plan) {
-                self.declined = true;
-                return Err(
-                    "the user did not confirm the plan, so the robot must not move. Ask the user what to change"
-                        .into(),
-                );
+        match result {
+            Ok((outcome, observed)) => {
+                if tool.moves_robot() {
+                    self.consent.done();
+                }
+                self.rules.observe(&step, &observed);
+                self.rules.know(self.graph.graph().clone());
+                outcome
             }
-            self.confirmed = true;
+            Err(text) => {
+                self.rules.failed(tool);
+                ToolOutcome::refused(text)
+            }
         }
-        self.movement_this_turn = true;
-        Ok(())
     }
 
-    fn pick(&mut self, args: &Value) -> Result<ToolOutcome, String> {
-        let name = self.resolve(&string_arg(args, "object_name")?)?;
-        let node = self
-            .graph
-            .graph()
-            .node(&name)
-            .cloned()
-            .ok_or("node vanished")?;
-        if !node
-            .affordance
-            .iter()
-            .any(|a| a.eq_ignore_ascii_case("pickable"))
-        {
+    fn pick(&mut self, args: &Map<String, Value>) -> Executed {
+        let name = rules::args::name(ToolName::PickObject, args, "object_name")
+            .map_err(|v| v.to_string())?;
+        // The rules admitted the pick, so the node has fresh coordinates.
+        let Some(base_from_object_m) = self.graph.graph().node(&name).and_then(|n| n.coordinates)
+        else {
             return Err(format!(
-                "'{name}' is not pickable (its affordance is {:?}). Pick an object whose affordance includes 'pickable'",
-                node.affordance
-            ));
-        }
-        if let Some(held) = self.cell.robot().held_object() {
-            return Err(format!(
-                "the gripper already holds '{held}'. Place it first (place_object)"
-            ));
-        }
-        let Some(coordinates) = node.coordinates else {
-            return Err(format!(
-                "'{name}' has no coordinates in the scene graph. Localise it first (scan_and_update_coordinates_in_scene_graph, or AprilTags and edit_scenegraph)"
+                "'{name}' has no coordinates in the scene graph. Localise it first"
             ));
         };
-        if !self.fresh.contains(&name) {
-            return Err(format!(
-                "the coordinates of '{name}' are stale: it moved since it was last localised. Localise it again before picking it"
-            ));
-        }
-        self.start_movement("pick_object")?;
-        match self.cell.pick(&name, coordinates) {
+        match self.cell.pick(&name, base_from_object_m) {
             Ok(report) => {
-                self.fresh.remove(&report.object);
                 let held = json!("in the gripper");
                 self.graph
                     .edit(
@@ -438,33 +403,30 @@ impl Toolbox {
                     .map_err(|e| {
                         format!("picked '{name}', but the scene graph could not be updated: {e}")
                     })?;
-                Ok(ToolOutcome::ok(
-                    format!(
-                        "picked '{}': it is in the gripper now. Scene graph updated: its coordinates are cleared until it is placed and localised again. The camera is blocked until it is placed",
-                        report.object
+                Ok((
+                    ToolOutcome::ok(
+                        format!(
+                            "picked '{}': it is in the gripper now. Scene graph updated: its coordinates are cleared until it is placed and localised again. The camera is blocked until it is placed",
+                            report.object
+                        ),
+                        Value::Null,
                     ),
-                    Value::Null,
+                    Observed::AsAsked,
                 ))
             }
             Err(e) => Err(format!("pick of '{name}' failed: {e}")),
         }
     }
 
-    fn place(&mut self, args: &Value) -> Result<ToolOutcome, String> {
-        let target = self.resolve(&string_arg(args, "place_position_name")?)?;
-        let Some(held) = self.cell.robot().held_object() else {
-            return Err(
-                "the gripper holds nothing to place. Pick an object first (pick_object)".into(),
-            );
-        };
-        if target == held {
+    fn place(&mut self, args: &Map<String, Value>) -> Executed {
+        let target = rules::args::name(ToolName::PlaceObject, args, "place_position_name")
+            .map_err(|v| v.to_string())?;
+        let held = self.cell.robot().held_object().unwrap_or_default();
+        // The rules admitted the place, so the target has fresh coordinates.
+        let Some(base_from_place_m) = self.graph.graph().node(&target).and_then(|n| n.coordinates)
+        else {
             return Err(format!(
-                "'{held}' cannot be placed on itself. Name another place"
-            ));
-        }
-        let Some(point) = self.graph.graph().node(&target).and_then(|n| n.coordinates) else {
-            return Err(format!(
-                "'{target}' has no coordinates in the scene graph. Get a point for it first (get_a_specific_coordinate_point_using_vlm, then add_object_to_scenegraph or edit_scenegraph), or localise it"
+                "'{target}' has no coordinates in the scene graph. Get a point for it first"
             ));
         };
         let is_body = self
@@ -474,22 +436,28 @@ impl Toolbox {
             .obstacles
             .iter()
             .any(|o| o.name == target);
-        self.start_movement("place_object")?;
         let report = self
             .cell
-            .place(point, is_body.then(|| target.clone()))
+            .place(base_from_place_m, is_body.then(|| target.clone()))
             .map_err(|e| format!("place of '{held}' on '{target}' failed: {e}"))?;
-        let change = self.record_release(&report).map_err(|e| {
+        let (change, rests_on) = self.record_release(&report).map_err(|e| {
             format!("'{held}' was released, but the scene graph could not be updated: {e}")
         })?;
-        Ok(ToolOutcome::ok(
-            format!("placed '{held}' at '{target}'. Scene graph updated: {change}"),
-            Value::Null,
+        Ok((
+            ToolOutcome::ok(
+                format!("placed '{held}' at '{target}'. Scene graph updated: {change}"),
+                Value::Null,
+            ),
+            Observed::CameToRest { on: rests_on },
         ))
     }
 
-    /// Writes where a released object came to rest into the scene graph; returns the change.
-    fn record_release(&mut self, report: &ReleaseReport) -> Result<String, SceneGraphError> {
+    /// Writes where a released object came to rest into the scene graph; returns the change and
+    /// the node it rests on or in.
+    fn record_release(
+        &mut self,
+        report: &ReleaseReport,
+    ) -> Result<(String, String), SceneGraphError> {
         let object = &report.object;
         let graph = self.graph.graph();
         let known = |n: &str| graph.contains_node(n).then(|| n.to_string());
@@ -518,23 +486,19 @@ impl Toolbox {
         )?;
         self.graph
             .set_coordinates(Origin::Execution, object, None)?;
-        self.fresh.remove(object);
-        Ok(format!(
+        let change = format!(
             "{object}: {} -> {parent} ({text}); its coordinates are cleared until it is localised again",
             old_parent.unwrap_or_else(|| "?".into())
-        ))
+        );
+        Ok((change, parent))
     }
 
-    fn scan(&mut self, args: &Value) -> Result<ToolOutcome, String> {
-        let raw = args.get("targets_to_scan").ok_or(
-            "missing argument 'targets_to_scan': give a list of scene-graph node names to localise",
-        )?;
-        let names = graspgraph_scene_graph::coerce::string_list(raw)
-            .map_err(|expected| format!("targets_to_scan: expected {expected}"))?;
-        let names: Vec<String> = names
-            .iter()
-            .map(|n| self.resolve(n))
-            .collect::<Result<_, _>>()?;
+    fn scan(&mut self, args: &Map<String, Value>) -> Executed {
+        let names = args
+            .get("targets_to_scan")
+            .map(graspgraph_scene_graph::coerce::string_list)
+            .and_then(Result::ok)
+            .unwrap_or_default();
         let report = self
             .localiser
             .localise(&mut self.cell, self.vlm.as_mut(), &names, &self.perception)
@@ -548,47 +512,66 @@ impl Toolbox {
                         located.name
                     )
                 })?;
-            self.fresh.insert(located.name.clone());
         }
         let value = json!(
             report
                 .located
                 .iter()
                 .map(|l| (l.name.clone(), json!(l.position)))
-                .collect::<serde_json::Map<_, _>>()
+                .collect::<Map<_, _>>()
         );
-        Ok(ToolOutcome {
-            ok: !report.located.is_empty(),
-            text: report.summary(),
-            value,
-        })
-    }
-
-    fn point(&mut self, args: &Value) -> Result<ToolOutcome, String> {
-        let prompt = string_arg(args, "prompt_to_vlm")?;
-        let answer = scan::point(&mut self.cell, &mut self.vlm, &prompt, &self.perception)
-            .map_err(|e| format!("point query failed: {e}"))?;
-        let [x, y, z] = answer.position;
-        Ok(ToolOutcome::ok(
-            format!(
-                "[{x:.4}, {y:.4}, {z:.4}] (metres, base frame). Add or update a scene-graph node with these coordinates to use it as a place"
-            ),
-            json!([x, y, z]),
+        let observed = Observed::Located {
+            targets: report.located.iter().map(|l| l.name.clone()).collect(),
+        };
+        Ok((
+            ToolOutcome {
+                ok: !report.located.is_empty(),
+                text: report.summary(),
+                value,
+                violation: None,
+            },
+            observed,
         ))
     }
 
-    fn vqa(&mut self, args: &Value) -> Result<ToolOutcome, String> {
-        let question = string_arg(args, "query_to_vlm")?;
-        let answer = scan::vqa(&mut self.cell, &mut self.vlm, &question, &self.perception)
-            .map_err(|e| format!("VQA failed: {e}"))?;
-        Ok(ToolOutcome::ok(answer.clone(), Value::String(answer)))
+    fn point(&mut self, args: &Map<String, Value>) -> Executed {
+        let prompt = text_argument(
+            ToolName::GetASpecificCoordinatePointUsingVlm,
+            args,
+            "prompt_to_vlm",
+        );
+        let answer = scan::point(&mut self.cell, &mut self.vlm, &prompt, &self.perception)
+            .map_err(|e| format!("point query failed: {e}"))?;
+        let [x, y, z] = answer.position;
+        Ok((
+            ToolOutcome::ok(
+                format!(
+                    "[{x:.4}, {y:.4}, {z:.4}] (metres, base frame). Add or update a scene-graph node with these coordinates to use it as a place"
+                ),
+                json!([x, y, z]),
+            ),
+            Observed::AsAsked,
+        ))
     }
 
-    fn apriltags(&mut self) -> Result<ToolOutcome, String> {
+    fn vqa(&mut self, args: &Map<String, Value>) -> Executed {
+        let question = text_argument(ToolName::AskVqaVlm, args, "query_to_vlm");
+        let answer = scan::vqa(&mut self.cell, &mut self.vlm, &question, &self.perception)
+            .map_err(|e| format!("VQA failed: {e}"))?;
+        Ok((
+            ToolOutcome::ok(answer.clone(), Value::String(answer)),
+            Observed::AsAsked,
+        ))
+    }
+
+    fn apriltags(&mut self) -> Executed {
         let tags = apriltags::visible_apriltags(&mut self.cell)
             .map_err(|e| format!("AprilTag detection failed: {e}"))?;
         if tags.is_empty() {
-            return Ok(ToolOutcome::ok("no AprilTag is visible", json!([])));
+            return Ok((
+                ToolOutcome::ok("no AprilTag is visible", json!([])),
+                Observed::AsAsked,
+            ));
         }
         let lines: Vec<String> = tags
             .iter()
@@ -601,60 +584,50 @@ impl Toolbox {
         let value = json!(
             tags.iter()
                 .map(|t| (format!("tag_{}", t.id), json!(t.position)))
-                .collect::<serde_json::Map<_, _>>()
+                .collect::<Map<_, _>>()
         );
-        Ok(ToolOutcome::ok(
-            format!(
-                "visible AprilTags (metres, base frame): {}. Write them into the scene graph (edit_scenegraph coordinates) to pick or place there",
-                lines.join("; ")
+        Ok((
+            ToolOutcome::ok(
+                format!(
+                    "visible AprilTags (metres, base frame): {}. Write them into the scene graph (edit_scenegraph coordinates) to pick or place there",
+                    lines.join("; ")
+                ),
+                value,
             ),
-            value,
+            Observed::AsAsked,
         ))
     }
 
-    fn add_object(&mut self, args: &Value) -> Result<ToolOutcome, String> {
-        let name = string_arg(args, "object_name")?;
+    fn add_object(&mut self, args: &Map<String, Value>) -> Executed {
+        let name = text_argument(ToolName::AddObjectToScenegraph, args, "object_name");
         self.graph
-            .add_object(Origin::Tool, args)
+            .add_object(Origin::Tool, &Value::Object(args.clone()))
             .map_err(|e| e.to_string())?;
-        let has_coordinates = self
-            .graph
-            .graph()
-            .node(&name)
-            .is_some_and(|n| n.coordinates.is_some());
-        if has_coordinates {
-            self.fresh.insert(name.clone());
-        }
-        Ok(ToolOutcome::ok(
-            format!("added '{name}' to the scene graph"),
-            Value::Null,
+        Ok((
+            ToolOutcome::ok(format!("added '{name}' to the scene graph"), Value::Null),
+            Observed::AsAsked,
         ))
     }
 
-    fn edit(&mut self, args: &Value) -> Result<ToolOutcome, String> {
-        let node = self.resolve(&string_arg(args, "node_name")?)?;
-        let attribute = string_arg(args, "attribute_name")?;
+    fn edit(&mut self, args: &Map<String, Value>) -> Executed {
+        let node = text_argument(ToolName::EditScenegraph, args, "node_name");
+        let attribute = text_argument(ToolName::EditScenegraph, args, "attribute_name");
         let value = args.get("value").cloned().unwrap_or(Value::Null);
         self.graph
             .edit(Origin::Tool, &node, &attribute, &value)
             .map_err(|e| e.to_string())?;
-        if attribute.eq_ignore_ascii_case("coordinates") {
-            match self.graph.graph().node(&node).and_then(|n| n.coordinates) {
-                Some(_) => self.fresh.insert(node.clone()),
-                None => self.fresh.remove(&node),
-            };
-        }
-        Ok(ToolOutcome::ok(
-            format!("set '{attribute}' of '{node}'"),
-            Value::Null,
+        Ok((
+            ToolOutcome::ok(format!("set '{attribute}' of '{node}'"), Value::Null),
+            Observed::AsAsked,
         ))
     }
 
-    fn plan(&mut self, args: &Value) -> Result<ToolOutcome, String> {
-        let request = string_arg(args, "request_from_user")?;
+    fn plan(&mut self, args: &Map<String, Value>) -> Executed {
+        let request = text_argument(ToolName::PlanUsingAdvancedLlm, args, "request_from_user");
         // Nothing happened since the planner answered the same request (refused planner calls
         // change nothing): it would plan the same.
         let planner = ToolName::PlanUsingAdvancedLlm.as_str();
+        let arguments = Value::Object(args.clone());
         if let Some(last) = self
             .records
             .iter()
@@ -662,7 +635,7 @@ impl Toolbox {
             .find(|r| r.ok || r.name != planner)
             && last.ok
             && last.name == planner
-            && last.arguments == *args
+            && last.arguments == arguments
         {
             return Err(
                 "the planner has just answered this request and nothing changed since: carry out its plan from the first step (or re-plan with the failure after a step fails)"
@@ -682,11 +655,27 @@ impl Toolbox {
             &self.tools,
             holding.as_deref(),
         )?;
+        self.consent
+            .propose(planned.text.clone(), planned.plan.clone());
         self.plans.push(planned.plan);
-        self.last_plan_text = Some(planned.text.clone());
-        Ok(ToolOutcome::ok(planned.text, Value::Null))
+        Ok((
+            ToolOutcome::ok(planned.text, Value::Null),
+            Observed::AsAsked,
+        ))
     }
 }
+
+/// What a tool that ran returns: the answer and what the rules state should record, or what
+/// went wrong (nothing recorded).
+type Executed = Result<(ToolOutcome, Observed), String>;
+
+/// A text argument the rules already checked is present and a string.
+fn text_argument(tool: ToolName, args: &Map<String, Value>, argument: &'static str) -> String {
+    rules::args::name(tool, args, argument).unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests;
 
 /// Parses the model's argument text: a JSON object (an empty text is `{}`).
 fn parse_arguments(raw: &str) -> Result<Value, String> {
@@ -703,23 +692,4 @@ fn parse_arguments(raw: &str) -> Result<Value, String> {
             "the arguments are not valid JSON ({e}). Call the tool again with a JSON object of its parameters"
         )),
     }
-}
-
-fn string_arg(args: &Value, name: &str) -> Result<String, String> {
-    match args.get(name) {
-        Some(Value::String(s)) if !s.trim().is_empty() => Ok(s.trim().to_string()),
-        Some(Value::Number(n)) => Ok(n.to_string()),
-        Some(other) => Err(format!(
-            "argument '{name}' must be a non-empty string, not {other}"
-        )),
-        None => Err(format!("missing argument '{name}'")),
-    }
-}
-
-fn normalise(name: &str) -> String {
-    name.trim()
-        .to_lowercase()
-        .chars()
-        .map(|c| if c == ' ' || c == '-' { '_' } else { c })
-        .collect()
 }

@@ -3,8 +3,9 @@
 //! Detection is the AprilTag 3 C library through the `apriltag` crate (vendored sources built
 //! with `cc`). Only tags the camera sees are reported: a tag under another object is not.
 
+use crate::error::{AprilTagError, PerceptionError};
 use crate::geometry::lift_pixel;
-use crate::scan::{PerceptionError, Viewpoints, capture_top};
+use crate::viewpoints::{Viewpoints, capture_top};
 use apriltag::{Detector, DetectorBuilder, Image, families::Tag36h11};
 use graspgraph_types::Frame;
 use serde::{Deserialize, Serialize};
@@ -25,11 +26,6 @@ const MAX_HAMMING: usize = 1;
 
 /// Frames at least this wide are decimated by 2 before quad detection (for speed).
 const DECIMATE_FROM_WIDTH_PX: usize = 1000;
-
-/// Why the AprilTag library could not run.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("the AprilTag detector could not be set up: {0}")]
-pub struct AprilTagError(pub String);
 
 fn detector() -> Result<Detector, AprilTagError> {
     DetectorBuilder::new()

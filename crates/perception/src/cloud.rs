@@ -15,7 +15,8 @@
 //!   ([`fuse_views_in_boxes`]): nothing outside every box can match a target;
 //! - outliers (sparse voxels, voxels with too few occupied neighbours) and clusters (connected
 //!   components) come from the voxel grid's 26-neighbourhood, a hash lookup per neighbouring pair
-//!   instead of a k-d tree over the raw cloud (FACTS.md: 22 s for 21-NN on 2.3 M points).
+//!   instead of a k-d tree over the raw cloud (a 21-nearest-neighbour query for every one of a
+//!   frame's 2.3 M points takes about 22 s with kiddo on 2 cores).
 
 use crate::geometry::Rays;
 use graspgraph_types::Frame;

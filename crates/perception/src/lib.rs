@@ -31,6 +31,7 @@ pub mod annotate;
 pub mod apriltags;
 pub mod cloud;
 pub mod endpoint;
+pub mod error;
 pub mod geometry;
 pub mod locate;
 pub mod parse;
@@ -38,13 +39,13 @@ pub mod scan;
 pub mod simulator_vlm;
 #[cfg(test)]
 mod synth;
+pub mod viewpoints;
 pub mod vlm;
 
-pub use apriltags::{AprilTagError, TagSighting, detect_apriltags, visible_apriltags};
+pub use apriltags::{TagSighting, detect_apriltags, visible_apriltags};
 pub use endpoint::EndpointVlm;
-pub use scan::{
-    CaptureError, LocatedObject, PerceptionError, PerceptionOptions, PointAnswer, ScanReport,
-    Viewpoints, capture_top, point, scan, vqa,
-};
+pub use error::{AprilTagError, CaptureError, PerceptionError};
+pub use scan::{LocatedObject, PerceptionOptions, PointAnswer, ScanReport, point, scan, vqa};
 pub use simulator_vlm::SimulatorVlm;
+pub use viewpoints::{Viewpoints, capture_top};
 pub use vlm::{CoordinateConvention, ModelProfile, Prompt, Vlm, VlmError, VlmQuery, smart_resize};

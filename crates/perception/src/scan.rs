@@ -3,110 +3,18 @@
 //! Moving the camera is the caller's job, through [`Viewpoints`]; every function here refuses while
 //! the gripper holds an object (it hangs in front of the lens), before moving anything.
 
-use crate::annotate::{AnnotationError, Annotator, Mark};
-use crate::cloud::{CloudConfig, CloudError, Plane, StageTimings, fuse_views_in_boxes, ms};
-use crate::geometry::{GeometryError, lift_pixel};
+use crate::annotate::{Annotator, Mark};
+use crate::cloud::{CloudConfig, Plane, StageTimings, fuse_views_in_boxes, ms};
+use crate::error::{CaptureError, PerceptionError};
+use crate::geometry::lift_pixel;
 use crate::locate::{Located, ViewBoxes, locate};
-use crate::parse::{ParseError, parse_boxes, parse_point, parse_presence};
-use crate::vlm::{Vlm, VlmError, VlmQuery};
-use graspgraph_types::{Frame, SensorError, VantagePoint};
+use crate::parse::{parse_boxes, parse_point, parse_presence};
+use crate::viewpoints::{Viewpoints, capture, ensure_camera_free, top_view};
+use crate::vlm::{Vlm, VlmQuery};
+
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::time::Instant;
-
-/// Why a frame could not be captured at a vantage point.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[non_exhaustive]
-pub enum CaptureError {
-    /// The arm could not bring the camera to the vantage point.
-    #[error("the camera could not be moved to vantage point '{view}': {reason}")]
-    Unreachable {
-        /// The vantage point's name.
-        view: String,
-        /// Why (from the motion planner).
-        reason: String,
-    },
-    /// The camera failed.
-    #[error(transparent)]
-    Sensor(#[from] SensorError),
-}
-
-/// What the perception layer needs from the robot: where the camera can look from, and frames
-/// captured there. The interaction layer implements it with the execution layer and the camera.
-pub trait Viewpoints {
-    /// The object in the gripper, if any: while there is one, the camera sees only it.
-    fn held_object(&self) -> Option<String>;
-    /// The vantage points of a scan. The one named `top` (or else the first) is the top view that
-    /// point queries, VQA and AprilTags use.
-    fn vantage_points(&self) -> Vec<VantagePoint>;
-    /// Moves the camera to `view` and captures one RGB-D frame there.
-    ///
-    /// # Errors
-    /// [`CaptureError`] when the arm cannot get there or the camera fails.
-    fn capture_at(&mut self, view: &VantagePoint) -> Result<Frame, CaptureError>;
-}
-
-/// Why a perception tool failed. Written for the model that called the tool.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum PerceptionError {
-    /// The gripper holds an object that blocks the camera.
-    #[error(
-        "the camera is blocked: the gripper is holding '{held}'. Place it first (place_object), then use the camera"
-    )]
-    CameraBlocked {
-        /// The held object.
-        held: String,
-    },
-    /// The robot offers no vantage point.
-    #[error("no vantage points are configured for the camera")]
-    NoVantagePoints,
-    /// No target names were given to scan.
-    #[error("no targets to scan: name the objects whose coordinates you want")]
-    NoTargets,
-    /// Capturing at a vantage point failed.
-    #[error("capture at vantage point '{view}' failed: {source}")]
-    Capture {
-        /// The vantage point.
-        view: String,
-        /// The cause.
-        #[source]
-        source: CaptureError,
-    },
-    /// The VLM failed.
-    #[error(transparent)]
-    Vlm(#[from] VlmError),
-    /// The VLM's answer could not be read.
-    #[error("in view '{view}': {source}")]
-    Parse {
-        /// The vantage point.
-        view: String,
-        /// The cause.
-        #[source]
-        source: ParseError,
-    },
-    /// The AprilTag detector failed.
-    #[error(transparent)]
-    AprilTag(#[from] crate::apriltags::AprilTagError),
-    /// A pixel could not be lifted to 3D.
-    #[error(transparent)]
-    Geometry(#[from] GeometryError),
-    /// The point clouds could not be processed.
-    #[error(transparent)]
-    Cloud(#[from] CloudError),
-    /// An annotated image could not be saved.
-    #[error(transparent)]
-    Annotation(#[from] AnnotationError),
-    /// The annotation folder could not be created.
-    #[error("could not use the annotation folder {path}: {source}")]
-    AnnotationDir {
-        /// The folder.
-        path: PathBuf,
-        /// The cause.
-        #[source]
-        source: std::io::Error,
-    },
-}
 
 /// Options shared by the perception tools.
 #[derive(Debug, Clone, Default)]
@@ -193,37 +101,6 @@ impl ScanReport {
         }
         parts.join("; ")
     }
-}
-
-/// Refuses while the gripper holds something.
-fn ensure_camera_free(viewpoints: &(impl Viewpoints + ?Sized)) -> Result<(), PerceptionError> {
-    match viewpoints.held_object() {
-        Some(held) => Err(PerceptionError::CameraBlocked { held }),
-        None => Ok(()),
-    }
-}
-
-/// The vantage point named `top`, or the first one.
-fn top_view(viewpoints: &(impl Viewpoints + ?Sized)) -> Result<VantagePoint, PerceptionError> {
-    let views = viewpoints.vantage_points();
-    views
-        .iter()
-        .find(|v| v.name == "top")
-        .or(views.first())
-        .cloned()
-        .ok_or(PerceptionError::NoVantagePoints)
-}
-
-fn capture(
-    viewpoints: &mut (impl Viewpoints + ?Sized),
-    view: &VantagePoint,
-) -> Result<Frame, PerceptionError> {
-    viewpoints
-        .capture_at(view)
-        .map_err(|source| PerceptionError::Capture {
-            view: view.name.clone(),
-            source,
-        })
 }
 
 /// Normalised label for matching a box label to a target name.
@@ -492,21 +369,13 @@ pub fn vqa(
     Ok(answer.trim().to_string())
 }
 
-/// Captures the top view, for tools that need one frame (AprilTags, scene-graph generation).
-///
-/// # Errors
-/// [`PerceptionError::CameraBlocked`] while holding; no vantage point; a failed capture.
-pub fn capture_top(viewpoints: &mut (impl Viewpoints + ?Sized)) -> Result<Frame, PerceptionError> {
-    ensure_camera_free(viewpoints)?;
-    let view = top_view(viewpoints)?;
-    capture(viewpoints, &view)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::simulator_vlm::SimulatorVlm;
     use crate::synth::{SynthObject, SynthScene};
+    use crate::viewpoints::capture_top;
+    use graspgraph_types::{Frame, VantagePoint};
     use std::collections::HashMap;
 
     /// Vantage points over a synthetic scene; `held` blocks the camera.

@@ -62,17 +62,16 @@
 //! `{{step_N}}` (N is the 1-based step index), or for one member of an object result with
 //! `{{step_N.KEY}}` (e.g. `{{step_3.tag_4}}`: tag 4 of an AprilTag query).
 //!
-//! Rules a reference plan obeys (checked by [`Scenario::validate`]): tools are among those offered,
-//! with the paper's parameter names; a pick and its place alternate; no camera tool while holding;
-//! an object is picked, or placed upon, only with fresh coordinates (given in the initial scene
-//! graph, scanned, or edited from a query) taken after it last moved.
+//! The tools and a reference plan's tool names are the paper's (read as the shared types'
+//! [`ToolSet`] and [`ToolCall`]). Whether a reference plan obeys the rules of the tools is the
+//! cognitive layer's verifier's to say; the simulator knows the world, not the rules.
 
 use crate::body::{AprilTag, Body, BodyShape};
 use crate::goal::{self, GoalError};
 use crate::robot::SimRobot;
 use crate::world::{Placement, Table, World, WorldError};
 use graspgraph_scene_graph::{Node, SceneGraph};
-use graspgraph_types::{Predicate, Support, ToolCall, VantagePoint};
+use graspgraph_types::{Predicate, Support, ToolCall, ToolSet, VantagePoint};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
@@ -81,42 +80,6 @@ use std::path::Path;
 
 /// The scenario file format version this crate reads.
 pub const FORMAT_VERSION: u32 = 1;
-
-/// Every tool of the paper with its parameter names.
-pub const KNOWN_TOOLS: [(&str, &[&str]); 8] = [
-    ("pick_object", &["object_name"]),
-    ("place_object", &["place_position_name"]),
-    ("ask_vqa_vlm", &["query_to_vlm"]),
-    (
-        "scan_and_update_coordinates_in_scene_graph",
-        &["targets_to_scan"],
-    ),
-    (
-        "get_a_specific_coordinate_point_using_vlm",
-        &["prompt_to_vlm"],
-    ),
-    ("get_current_position_of_visible_apriltags", &["trigger"]),
-    (
-        "add_object_to_scenegraph",
-        &[
-            "object_name",
-            "affordance",
-            "position_in_cartesian_space",
-            "things_to_know",
-            "coordinates",
-            "contains",
-        ],
-    ),
-    ("edit_scenegraph", &["node_name", "attribute_name", "value"]),
-];
-
-/// Tools that use the wrist camera (forbidden while the gripper holds something).
-pub const CAMERA_TOOLS: [&str; 4] = [
-    "ask_vqa_vlm",
-    "scan_and_update_coordinates_in_scene_graph",
-    "get_a_specific_coordinate_point_using_vlm",
-    "get_current_position_of_visible_apriltags",
-];
 
 /// Ids of the embedded scenarios: the paper's ten experiments.
 pub const EMBEDDED_IDS: [&str; 10] = [
@@ -309,7 +272,7 @@ struct ScenarioFile {
     description: String,
     #[serde(default)]
     table: TableSpec,
-    tools: Vec<String>,
+    tools: ToolSet,
     requests: Vec<String>,
     #[serde(default)]
     scene_graph: Option<String>,
@@ -357,8 +320,8 @@ pub struct Scenario {
     pub description: String,
     /// The table.
     pub table: Table,
-    /// The tools offered to the agent, the paper's names.
-    pub tools: Vec<String>,
+    /// The tools offered to the agent.
+    pub tools: ToolSet,
     /// Named camera viewpoints for scanning.
     pub vantage_points: Vec<VantagePoint>,
     /// Start/end variants; at least one.
@@ -401,7 +364,7 @@ pub struct Trial {
     /// The goal with `for_all` expanded over this world's bodies.
     pub goal: Predicate,
     /// The tools offered.
-    pub tools: Vec<String>,
+    pub tools: ToolSet,
     /// Vantage points for scanning.
     pub vantage_points: Vec<VantagePoint>,
     /// The reference plan.
@@ -706,20 +669,8 @@ impl Scenario {
 
     /// Checks everything: every configuration lays out (nominally and for a few seeds) without
     /// overlaps, the scene graph agrees with the world, the goal names only bodies and `for_all`
-    /// categories that exist, the tools are the paper's, and the reference plan obeys the rules.
+    /// categories that exist.
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        let known: Vec<&str> = KNOWN_TOOLS.iter().map(|(n, _)| *n).collect();
-        for (k, tool) in self.tools.iter().enumerate() {
-            if !known.contains(&tool.as_str()) {
-                return Err(self.invalid(
-                    &format!("tools[{k}]"),
-                    format!(
-                        "'{tool}' is not one of the paper's tools ({})",
-                        known.join(", ")
-                    ),
-                ));
-            }
-        }
         if self.configurations.iter().any(|c| c.requests.is_empty()) {
             return Err(self.invalid("requests", "give at least one request".to_string()));
         }
@@ -729,13 +680,6 @@ impl Scenario {
             for seed in 1..4 {
                 self.trial(k, seed)?;
             }
-            let field = if self.configurations.len() > 1 {
-                format!("configurations[{k}].reference_plan")
-            } else {
-                "reference_plan".to_string()
-            };
-            check_plan(&config.reference_plan, &self.tools, &trial)
-                .map_err(|(step, m)| self.invalid(&format!("{field}[{step}]"), m))?;
         }
         Ok(())
     }
@@ -900,187 +844,5 @@ fn check_categories(predicate: &Predicate, world: &World) -> Result<(), String> 
             .iter()
             .try_for_each(|p| check_categories(p, world)),
         _ => Ok(()),
-    }
-}
-
-/// Checks a reference plan against the rules; the error carries the 0-based step index.
-fn check_plan(plan: &[ToolCall], tools: &[String], trial: &Trial) -> Result<(), (usize, String)> {
-    let world = &trial.world;
-    let graph = &trial.scene_graph;
-    // Objects with coordinates the agent may use now.
-    let mut fresh: Vec<String> = graph
-        .nodes()
-        .filter(|n| n.coordinates.is_some())
-        .map(|n| n.name.clone())
-        .collect();
-    let mut added: Vec<String> = Vec::new();
-    let mut held: Option<String> = None;
-    let mut query_steps: Vec<usize> = Vec::new();
-    let tagged: Vec<String> = world
-        .bodies()
-        .iter()
-        .filter(|b| b.apriltag.is_some())
-        .map(|b| b.name.clone())
-        .collect();
-    for (k, call) in plan.iter().enumerate() {
-        let step = k + 1;
-        if !tools.contains(&call.name) {
-            return Err((
-                k,
-                format!("tool '{}' is not offered by this scenario", call.name),
-            ));
-        }
-        let params = KNOWN_TOOLS
-            .iter()
-            .find(|(n, _)| *n == call.name)
-            .map(|(_, p)| *p)
-            .unwrap_or(&[]);
-        let Some(args) = call.arguments.as_object() else {
-            return Err((k, "arguments must be a JSON object".to_string()));
-        };
-        for p in params {
-            if !args.contains_key(*p) {
-                return Err((k, format!("'{}' needs the argument '{p}'", call.name)));
-            }
-        }
-        if let Some(extra) = args.keys().find(|a| !params.contains(&a.as_str())) {
-            return Err((k, format!("'{}' has no parameter '{extra}'", call.name)));
-        }
-        for reference in placeholders(&call.arguments) {
-            if !query_steps.contains(&reference) || reference >= step {
-                return Err((
-                    k,
-                    format!("{{{{step_{reference}}}}} does not refer to an earlier query step"),
-                ));
-            }
-        }
-        let text = |key: &str| {
-            args.get(key)
-                .and_then(|v| v.as_str())
-                .unwrap_or("")
-                .to_string()
-        };
-        if CAMERA_TOOLS.contains(&call.name.as_str()) {
-            if let Some(h) = &held {
-                return Err((
-                    k,
-                    format!("'{}' uses the camera while '{h}' is held", call.name),
-                ));
-            }
-            query_steps.push(step);
-        }
-        match call.name.as_str() {
-            "pick_object" => {
-                let object = text("object_name");
-                if let Some(h) = &held {
-                    return Err((k, format!("picks '{object}' while still holding '{h}'")));
-                }
-                if world.body(&object).is_none() {
-                    return Err((k, format!("picks '{object}', which is not a body")));
-                }
-                if !fresh.contains(&object) {
-                    return Err((
-                        k,
-                        format!(
-                            "picks '{object}' without fresh coordinates: scan it after it last moved"
-                        ),
-                    ));
-                }
-                fresh.retain(|f| f != &object);
-                held = Some(object);
-            }
-            "place_object" => {
-                let target = text("place_position_name");
-                let Some(object) = held.take() else {
-                    return Err((k, format!("places at '{target}' with nothing held")));
-                };
-                let known = world.body(&target).is_some() || added.contains(&target);
-                if !known {
-                    return Err((
-                        k,
-                        format!("places at '{target}', which is neither a body nor an added point"),
-                    ));
-                }
-                if world.body(&target).is_some() && !fresh.contains(&target) {
-                    return Err((
-                        k,
-                        format!(
-                            "places '{object}' on '{target}' without fresh coordinates of '{target}'"
-                        ),
-                    ));
-                }
-                // A point is used up once something stands on it.
-                added.retain(|a| a != &target);
-            }
-            "scan_and_update_coordinates_in_scene_graph" => {
-                let targets: Vec<String> = match args.get("targets_to_scan") {
-                    Some(serde_json::Value::Array(items)) => items
-                        .iter()
-                        .filter_map(|v| v.as_str().map(str::to_string))
-                        .collect(),
-                    Some(serde_json::Value::String(s)) => {
-                        s.split(',').map(|t| t.trim().to_string()).collect()
-                    }
-                    _ => Vec::new(),
-                };
-                for t in targets {
-                    if world.body(&t).is_none() {
-                        return Err((k, format!("scans '{t}', which is not a body")));
-                    }
-                    if !fresh.contains(&t) {
-                        fresh.push(t);
-                    }
-                }
-            }
-            "get_current_position_of_visible_apriltags" => {}
-            "add_object_to_scenegraph" => added.push(text("object_name")),
-            "edit_scenegraph" => {
-                let node = text("node_name");
-                if text("attribute_name") == "coordinates"
-                    && !placeholders(args.get("value").unwrap_or(&serde_json::Value::Null))
-                        .is_empty()
-                    && !fresh.contains(&node)
-                {
-                    fresh.push(node);
-                }
-            }
-            _ => {}
-        }
-        // AprilTag queries refresh every tagged body (the plan edits them from the answer).
-        if call.name == "get_current_position_of_visible_apriltags" {
-            for t in &tagged {
-                if !fresh.contains(t) && held.as_deref() != Some(t.as_str()) {
-                    fresh.push(t.clone());
-                }
-            }
-        }
-    }
-    if let Some(h) = held {
-        return Err((
-            plan.len().saturating_sub(1),
-            format!("the plan ends holding '{h}'"),
-        ));
-    }
-    Ok(())
-}
-
-/// Step numbers referenced by `{{step_N}}` or `{{step_N.KEY}}` anywhere in a JSON value.
-pub fn placeholders(value: &serde_json::Value) -> Vec<usize> {
-    match value {
-        serde_json::Value::String(s) => {
-            let mut out = Vec::new();
-            let mut rest = s.as_str();
-            while let Some(start) = rest.find("{{step_") {
-                rest = &rest[start + 7..];
-                let digits: String = rest.chars().take_while(char::is_ascii_digit).collect();
-                if let Ok(n) = digits.parse() {
-                    out.push(n);
-                }
-            }
-            out
-        }
-        serde_json::Value::Array(items) => items.iter().flat_map(placeholders).collect(),
-        serde_json::Value::Object(map) => map.values().flat_map(placeholders).collect(),
-        _ => Vec::new(),
     }
 }

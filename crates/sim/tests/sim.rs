@@ -7,8 +7,8 @@ use graspgraph_sim::robot::SimRobot;
 use graspgraph_sim::scenario::{EMBEDDED_IDS, Scenario, ScenarioError, Trial};
 use graspgraph_sim::world::{Gripper, Placement, Table, World};
 use graspgraph_types::{
-    GraspFailure, Intrinsics, Isometry3, Predicate, Robot, RobotError, Support, Trajectory,
-    TrajectoryPoint, UnitQuaternion, Vector3, WristCamera,
+    GraspFailure, Intrinsics, Isometry3, Predicate, Robot, RobotError, Support, ToolName,
+    Trajectory, TrajectoryPoint, UnitQuaternion, Vector3, WristCamera,
 };
 use std::collections::BTreeMap;
 
@@ -200,10 +200,10 @@ fn run_reference_plan(trial: &Trial) -> World {
     let mut points: BTreeMap<String, [f64; 3]> = BTreeMap::new();
     for (k, call) in trial.reference_plan.iter().enumerate() {
         let arg = |key: &str| call.arguments[key].as_str().unwrap_or("").to_string();
-        match call.name.as_str() {
-            "pick_object" => grasp(&mut world, &arg("object_name"))
+        match call.tool {
+            ToolName::PickObject => grasp(&mut world, &arg("object_name"))
                 .unwrap_or_else(|e| panic!("{} step {}: {e}", trial.scenario, k + 1)),
-            "place_object" => {
+            ToolName::PlaceObject => {
                 let target = arg("place_position_name");
                 let (xy, z) = if let Some(p) = points.get(&target) {
                     ([p[0], p[1]], p[2] + 0.005)
@@ -215,7 +215,7 @@ fn run_reference_plan(trial: &Trial) -> World {
                 };
                 release_over(&mut world, xy, z);
             }
-            "add_object_to_scenegraph" => {
+            ToolName::AddObjectToScenegraph => {
                 // Literal coordinates, or a placeholder for a VLM answer.
                 let answer = match call.arguments["coordinates"].as_str() {
                     Some(coords) => {
@@ -670,25 +670,4 @@ fn bad_scenarios_name_the_file_the_field_and_the_body() {
         text.contains("graph.toml") && text.contains("scene_graph") && text.contains("orange"),
         "{text}"
     );
-}
-
-#[test]
-fn a_reference_plan_breaking_the_rules_is_refused() {
-    let base = include_str!("../scenarios/exp1c.toml");
-    // Drop the scan: the screwdriver is picked without coordinates.
-    let no_scan = base.replacen(
-        "[[reference_plan]]\nname = \"scan_and_update_coordinates_in_scene_graph\"",
-        "[[reference_plan]]\nname = \"ask_vqa_vlm\"",
-        1,
-    );
-    let no_scan = no_scan.replacen(
-        "arguments = { targets_to_scan = [\"screwdriver\"] }",
-        "arguments = { query_to_vlm = \"Is there a screwdriver?\" }",
-        1,
-    );
-    let err = Scenario::from_toml_str(&no_scan, "plan.toml")
-        .expect("parses")
-        .validate()
-        .expect_err("pick without coordinates");
-    assert!(err.to_string().contains("reference_plan[1]"), "{err}");
 }

@@ -1,9 +1,10 @@
 //! Value types shared by the layers of graspgraph.
 //!
 //! Perception, planning, the simulator and the agent depend on these types, not on each other:
-//! a pose, a collision shape, an RGB-D frame, a joint trajectory, a tool call. The two traits
-//! [`Robot`] and [`WristCamera`] are what the execution and perception layers drive; the simulator
-//! is their first backend.
+//! a pose, a collision shape, an RGB-D frame, a joint trajectory, the paper's tools
+//! ([`ToolName`], [`ToolSet`]) and a call of one ([`ToolCall`]). The two traits [`Robot`] and
+//! [`WristCamera`] are what the execution and perception layers drive; the simulator is their
+//! first backend.
 //!
 //! Conventions: SI units (metres, seconds, kilograms) and radians everywhere; every pose is in the
 //! robot's base frame (z up) unless its name says otherwise (`flange_from_camera`).
@@ -19,7 +20,7 @@ mod camera;
 mod goal;
 mod robot;
 mod shape;
-mod tool_call;
+mod tool;
 
 pub use camera::{
     CameraMount, DepthImage, Frame, GroundTruthSegmentation, Intrinsics, SegmentLabel, SensorError,
@@ -31,7 +32,7 @@ pub use robot::{
     Support, Trajectory, TrajectoryPoint,
 };
 pub use shape::{PlacedShape, Shape};
-pub use tool_call::ToolCall;
+pub use tool::{ToolCall, ToolName, ToolSet, UnknownTool};
 
 /// A point in metres, in the frame its name gives (the base frame when unnamed).
 pub type Point3 = nalgebra::Point3<f64>;

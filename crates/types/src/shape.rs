@@ -65,7 +65,7 @@ impl Shape {
 
     /// Width across the shape in the horizontal plane (what a top-down gripper must span),
     /// taking the narrower horizontal side of a box.
-    pub fn grasp_width(&self) -> f64 {
+    pub fn grasp_width_m(&self) -> f64 {
         match *self {
             Shape::Box { half_extents } => 2.0 * half_extents.x.min(half_extents.y),
             Shape::Cylinder { radius, .. }
