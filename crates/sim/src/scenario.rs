@@ -477,6 +477,7 @@ impl Scenario {
                 ),
             ));
         }
+        check_numbers(&file).map_err(|(field, message)| invalid(&field, message))?;
         let table = Table {
             height_m: file.table.height_m,
             centre_xy: file.table.centre_xy,
@@ -601,8 +602,14 @@ impl Scenario {
             )
         })?;
         let mut world = World::new(self.table);
-        for spec in &config.bodies {
-            let field = format!("bodies[{}]", body_index(&config.bodies, &spec.name));
+        for (k, spec) in config.bodies.iter().enumerate() {
+            let field = format!("bodies[{k}]");
+            if !(spec.jitter_m.is_finite() && spec.jitter_m >= 0.0) {
+                return Err(self.invalid(
+                    &format!("{field}.jitter_m"),
+                    format!("body '{}' needs a finite jitter of 0 m or more", spec.name),
+                ));
+            }
             let mut jitter = [0.0, 0.0];
             if let Some(rng) = rng.as_deref_mut()
                 && spec.jitter_m > 0.0
@@ -741,8 +748,189 @@ impl Scenario {
     }
 }
 
-fn body_index(bodies: &[BodySpec], name: &str) -> usize {
-    bodies.iter().position(|b| b.name == name).unwrap_or(0)
+/// The most bodies a scenario may have: layout is quadratic in the count (each body lands on
+/// the highest of those under it), and a tabletop scene of pick-and-place has a few dozen.
+pub const MAX_BODIES: usize = 256;
+/// The horizontal reach of the UR10e from its base axis (rated 1300 mm): a body placed farther
+/// from the base than this could never be picked.
+pub const REACH_M: f64 = 1.3;
+/// The largest table side, metres (the reach bounds a useful table well below it).
+const MAX_TABLE_SIDE_M: f64 = 2.0 * REACH_M;
+/// The largest extent of one body along any axis, metres.
+const MAX_BODY_SIZE_M: f64 = 2.0;
+/// The heaviest body, kilograms (fixed furniture included; the gripper lifts 6 kg).
+const MAX_MASS_KG: f64 = 1000.0;
+/// The largest per-trial jitter, metres.
+const MAX_JITTER_M: f64 = 0.25;
+/// The largest printed AprilTag side, metres.
+const MAX_TAG_SIZE_M: f64 = 0.5;
+
+/// Checks every number of the file where it enters: finite, and in the range it can mean
+/// anything in (on the table, in reach, positive sizes and masses, tag ids of tag36h11).
+/// Returns the field and what is wrong.
+fn check_numbers(file: &ScenarioFile) -> Result<(), (String, String)> {
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    let t = &file.table;
+    if !(t.height_m.is_finite() && t.height_m.abs() <= REACH_M) {
+        return Err((
+            "table.height_m".into(),
+            format!(
+                "{} is not a table height: give a finite height within ±{REACH_M} m of the robot's base",
+                t.height_m
+            ),
+        ));
+    }
+    if !finite(&t.centre_xy) || t.centre_xy[0].hypot(t.centre_xy[1]) > REACH_M {
+        return Err((
+            "table.centre_xy".into(),
+            format!(
+                "{:?} is not a table centre: give finite coordinates within {REACH_M} m of the robot's base",
+                t.centre_xy
+            ),
+        ));
+    }
+    if !t
+        .size_m
+        .iter()
+        .all(|&v| v.is_finite() && v > 0.0 && v <= MAX_TABLE_SIDE_M)
+    {
+        return Err((
+            "table.size_m".into(),
+            format!(
+                "{:?} is not a table size: give two positive sides of at most {MAX_TABLE_SIDE_M} m",
+                t.size_m
+            ),
+        ));
+    }
+    if file.bodies.len() > MAX_BODIES {
+        return Err((
+            "bodies".into(),
+            format!(
+                "{} bodies; a scenario has at most {MAX_BODIES}",
+                file.bodies.len()
+            ),
+        ));
+    }
+    let on_table = |xy: [f64; 2]| {
+        (xy[0] - t.centre_xy[0]).abs() <= t.size_m[0] / 2.0
+            && (xy[1] - t.centre_xy[1]).abs() <= t.size_m[1] / 2.0
+    };
+    let check_at = |field: &str, name: &str, at: Option<[f64; 2]>| match at {
+        Some(xy) if !finite(&xy) => Err((
+            format!("{field}.at"),
+            format!("body '{name}': {xy:?} is not a position; give finite coordinates"),
+        )),
+        Some(xy) if !on_table(xy) => Err((
+            format!("{field}.at"),
+            format!(
+                "body '{name}' at {xy:?} is off the table (centre {:?}, size {:?}); put it on the table",
+                t.centre_xy, t.size_m
+            ),
+        )),
+        Some(xy) if xy[0].hypot(xy[1]) > REACH_M => Err((
+            format!("{field}.at"),
+            format!(
+                "body '{name}' at {xy:?} is {:.2} m from the robot's base, beyond its reach of {REACH_M} m",
+                xy[0].hypot(xy[1])
+            ),
+        )),
+        _ => Ok(()),
+    };
+    let check_offset = |field: &str, name: &str, offset: [f64; 2]| {
+        if finite(&offset) && offset.iter().all(|v| v.abs() <= MAX_TABLE_SIDE_M) {
+            Ok(())
+        } else {
+            Err((
+                format!("{field}.offset_xy"),
+                format!(
+                    "body '{name}': {offset:?} is not an offset; give finite values of at most {MAX_TABLE_SIDE_M} m"
+                ),
+            ))
+        }
+    };
+    for (k, b) in file.bodies.iter().enumerate() {
+        let field = format!("bodies[{k}]");
+        let name = &b.name;
+        let size = b.shape.footprint_half_m();
+        let extent = b.shape.height_m().max(2.0 * size[0]).max(2.0 * size[1]);
+        if b.shape.check().is_err() || extent > MAX_BODY_SIZE_M {
+            return Err((
+                format!("{field}.shape"),
+                format!(
+                    "body '{name}': every size must be positive, finite and at most {MAX_BODY_SIZE_M} m (walls thinner than the body)"
+                ),
+            ));
+        }
+        if !(b.mass_kg.is_finite() && b.mass_kg > 0.0 && b.mass_kg <= MAX_MASS_KG) {
+            return Err((
+                format!("{field}.mass_kg"),
+                format!(
+                    "body '{name}': {} is not a mass; give a positive mass of at most {MAX_MASS_KG} kg",
+                    b.mass_kg
+                ),
+            ));
+        }
+        check_at(&field, name, b.at)?;
+        check_offset(&field, name, b.offset_xy)?;
+        if !b.yaw_rad.is_finite() {
+            return Err((
+                format!("{field}.yaw_rad"),
+                format!(
+                    "body '{name}': {} is not an angle; give a finite yaw",
+                    b.yaw_rad
+                ),
+            ));
+        }
+        if !(b.jitter_m.is_finite() && (0.0..=MAX_JITTER_M).contains(&b.jitter_m)) {
+            return Err((
+                format!("{field}.jitter_m"),
+                format!(
+                    "body '{name}': {} is not a jitter; give a value from 0 to {MAX_JITTER_M} m",
+                    b.jitter_m
+                ),
+            ));
+        }
+        if let Some(tag) = b.apriltag {
+            if usize::from(tag.id) >= crate::tag36h11::CODE_COUNT {
+                return Err((
+                    format!("{field}.apriltag.id"),
+                    format!(
+                        "body '{name}': tag36h11 has ids 0 to {}, not {}",
+                        crate::tag36h11::CODE_COUNT - 1,
+                        tag.id
+                    ),
+                ));
+            }
+            if !(tag.size_m.is_finite() && tag.size_m > 0.0 && tag.size_m <= MAX_TAG_SIZE_M) {
+                return Err((
+                    format!("{field}.apriltag.size_m"),
+                    format!(
+                        "body '{name}': {} is not a tag size; give a positive size of at most {MAX_TAG_SIZE_M} m",
+                        tag.size_m
+                    ),
+                ));
+            }
+        }
+    }
+    for (k, c) in file.configurations.iter().enumerate() {
+        for (p_index, p) in c.placements.iter().enumerate() {
+            let field = format!("configurations[{k}].placements[{p_index}]");
+            check_at(&field, &p.body, p.at)?;
+            check_offset(&field, &p.body, p.offset_xy)?;
+        }
+    }
+    for (k, v) in file.vantage_points.iter().enumerate() {
+        if !finite(&v.camera_position) || !finite(&v.look_at) {
+            return Err((
+                format!("vantage_points[{k}]"),
+                format!(
+                    "vantage point '{}' needs finite `camera_position` and `look_at`",
+                    v.name
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Orders bodies so every body comes after the body it stands on or in (a configuration may put

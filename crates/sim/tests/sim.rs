@@ -692,3 +692,82 @@ fn a_reference_plan_breaking_the_rules_is_refused() {
         .expect_err("pick without coordinates");
     assert!(err.to_string().contains("reference_plan[1]"), "{err}");
 }
+
+/// Regression: `jitter_m = inf` panicked in the layout's random draw, and NaN positions, bodies
+/// off the table, a negative table and tag id 65535 passed validation.
+#[test]
+fn numbers_out_of_range_are_refused_with_the_field_named() {
+    let base = include_str!("../scenarios/exp1a.toml");
+    let apple_tag = "aliases = [\"red apple\"]\napriltag = { id = 65535, size_m = 0.04 }";
+    let cases: Vec<(String, &str)> = vec![
+        (
+            base.replacen("jitter_m = 0.03", "jitter_m = inf", 1),
+            "bodies[0].jitter_m",
+        ),
+        (
+            base.replacen("jitter_m = 0.03", "jitter_m = 1e308", 1),
+            "bodies[0].jitter_m",
+        ),
+        (
+            base.replacen("jitter_m = 0.03", "jitter_m = -0.01", 1),
+            "bodies[0].jitter_m",
+        ),
+        (
+            base.replacen("at = [-0.18, -0.72]", "at = [nan, -0.72]", 1),
+            "bodies[0].at",
+        ),
+        (
+            base.replacen("at = [-0.18, -0.72]", "at = [-0.18, inf]", 1),
+            "bodies[0].at",
+        ),
+        (
+            base.replacen("at = [-0.18, -0.72]", "at = [1e9, -0.72]", 1),
+            "bodies[0].at",
+        ),
+        (
+            base.replacen("at = [-0.18, -0.72]", "at = [0.0, 0.5]", 1),
+            "bodies[0].at",
+        ),
+        (
+            base.replacen("mass_kg = 0.18", "mass_kg = nan", 1),
+            "bodies[0].mass_kg",
+        ),
+        (
+            base.replacen("radius_m = 0.04", "radius_m = nan", 1),
+            "bodies[0].shape",
+        ),
+        (
+            base.replacen("radius_m = 0.04", "radius_m = 1e9", 1),
+            "bodies[0].shape",
+        ),
+        (
+            base.replacen("aliases = [\"red apple\"]", apple_tag, 1),
+            "bodies[0].apriltag.id",
+        ),
+        (
+            base.replacen(
+                "initial_graph",
+                "table = { size_m = [-1.4, 0.9] }\ninitial_graph",
+                1,
+            ),
+            "table.size_m",
+        ),
+        (
+            base.replacen(
+                "initial_graph",
+                "table = { height_m = nan }\ninitial_graph",
+                1,
+            ),
+            "table.height_m",
+        ),
+    ];
+    for (text, field) in cases {
+        let err = Scenario::from_toml_str(&text, "bad.toml")
+            .and_then(|s| s.validate())
+            .expect_err(field);
+        assert!(
+            matches!(&err, ScenarioError::Invalid { field: f, .. } if f == field),
+            "{field}: {err}"
+        );
+    }
+}
