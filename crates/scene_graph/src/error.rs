@@ -31,6 +31,14 @@ pub enum ValidationError {
     /// A node name is empty or only whitespace.
     #[error("a node has an empty name; give every node a non-empty name")]
     EmptyName,
+    /// A node name has characters that do not print as themselves, or is too long.
+    #[error("node \"{node}\": the name {reason}")]
+    InvalidName {
+        /// The name, with control characters escaped.
+        node: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// A node's value is not a JSON object of attributes.
     #[error("{node}: a node must be a JSON object of attributes, found {found}")]
     NodeNotAnObject {

@@ -153,6 +153,25 @@ impl SceneGraph {
         if nodes.keys().any(|name| name.trim().is_empty()) {
             errors.push(ValidationError::EmptyName);
         }
+        for (name, node) in &nodes {
+            if let Err(reason) = check_name(name) {
+                errors.push(ValidationError::InvalidName {
+                    node: name.escape_debug().to_string(),
+                    reason,
+                });
+            }
+            if let Some(xyz) = node.coordinates
+                && xyz.iter().any(|v| !v.is_finite())
+            {
+                errors.push(ValidationError::InvalidCoordinates {
+                    node: name.escape_debug().to_string(),
+                    reason: format!("found {xyz:?}"),
+                });
+            }
+        }
+        // "Did you mean" costs a pass over every name: offered for the first few unknown
+        // entries only, so a graph with thousands of them is still refused in linear time.
+        let mut suggestions_left = MAX_SUGGESTED_ENTRIES;
         let mut forest = Graph::<(), ()>::with_capacity(nodes.len(), nodes.len());
         for _ in 0..nodes.len() {
             forest.add_node(());
@@ -160,32 +179,39 @@ impl SceneGraph {
         // containers[i]: positions of the nodes listing node i in their `contains`.
         let mut containers: Vec<Vec<usize>> = vec![Vec::new(); nodes.len()];
         for (container_index, container) in nodes.values().enumerate() {
-            let mut seen = Vec::with_capacity(container.contains.len());
+            let mut seen = std::collections::HashSet::with_capacity(container.contains.len());
             // Edges are added last child first: petgraph iterates neighbours newest first, so
             // `neighbors` then yields children in `contains` order.
             let mut edges = Vec::new();
             for entry in &container.contains {
-                if seen.contains(&entry) {
+                if !seen.insert(entry) {
                     errors.push(ValidationError::DuplicateContainsEntry {
                         container: container.name.clone(),
                         entry: entry.clone(),
                     });
                     continue;
                 }
-                seen.push(entry);
                 match nodes.get_index_of(entry) {
                     Some(child) => {
                         containers[child].push(container_index);
                         edges.push(child);
                     }
-                    None => errors.push(ValidationError::UnknownContained {
-                        container: container.name.clone(),
-                        missing: entry.clone(),
-                        suggestions: closest(nodes.keys().map(String::as_str), entry, 2)
-                            .into_iter()
-                            .map(str::to_owned)
-                            .collect(),
-                    }),
+                    None => {
+                        let suggestions = if suggestions_left > 0 {
+                            suggestions_left -= 1;
+                            closest(nodes.keys().map(String::as_str), entry, 2)
+                                .into_iter()
+                                .map(str::to_owned)
+                                .collect()
+                        } else {
+                            Vec::new()
+                        };
+                        errors.push(ValidationError::UnknownContained {
+                            container: container.name.clone(),
+                            missing: entry.escape_debug().to_string(),
+                            suggestions,
+                        });
+                    }
                 }
             }
             for child in edges.into_iter().rev() {
@@ -417,19 +443,21 @@ impl SceneGraph {
 
 /// A cycle inside a strongly connected component, in containment order (each contains the next).
 fn cycle_through(scc: &[NodeIndex], containers: &[Vec<usize>], names: &[&String]) -> Vec<String> {
-    let members: Vec<usize> = scc.iter().map(|i| i.index()).collect();
+    let members: std::collections::HashSet<usize> = scc.iter().map(|i| i.index()).collect();
     // Walk container links inside the component from its first node until one repeats; every
     // member has a container inside the component, so the walk closes a cycle.
     let mut walk = vec![members.iter().copied().min().unwrap_or(0)];
+    let mut position_in_walk = std::collections::HashMap::from([(walk[0], 0)]);
     loop {
         let current = walk[walk.len() - 1];
         let Some(&up) = containers[current].iter().find(|c| members.contains(c)) else {
             break;
         };
-        if let Some(at) = walk.iter().position(|&w| w == up) {
+        if let Some(&at) = position_in_walk.get(&up) {
             walk.drain(..at);
             break;
         }
+        position_in_walk.insert(up, walk.len());
         walk.push(up);
     }
     walk.reverse();
@@ -441,6 +469,39 @@ fn cycle_through(scc: &[NodeIndex], containers: &[Vec<usize>], names: &[&String]
         .map_or(0, |(at, _)| at);
     walk.rotate_left(start);
     walk.into_iter().map(|i| names[i].clone()).collect()
+}
+
+/// How many unknown `contains` entries get "did you mean" suggestions.
+const MAX_SUGGESTED_ENTRIES: usize = 8;
+
+/// The longest node name, in characters.
+pub const MAX_NAME_CHARS: usize = 200;
+
+/// Checks that a node name can be printed on one line as it is: no control characters (NUL,
+/// line breaks, escapes) and no invisible formatting or direction marks, which would make a
+/// name read differently from what it is; at most [`MAX_NAME_CHARS`] characters.
+///
+/// # Errors
+/// What is wrong with the name, for [`ValidationError::InvalidName`].
+pub fn check_name(name: &str) -> Result<(), String> {
+    if name.chars().count() > MAX_NAME_CHARS {
+        return Err(format!("longer than {MAX_NAME_CHARS} characters"));
+    }
+    match name
+        .chars()
+        .find(|&c| c.is_control() || is_invisible_format(c))
+    {
+        Some(c) => Err(format!(
+            "contains the control or formatting character U+{:04X}; use printable characters only",
+            u32::from(c)
+        )),
+        None => Ok(()),
+    }
+}
+
+/// Zero-width characters, direction marks and embeddings, the byte-order mark.
+fn is_invisible_format(c: char) -> bool {
+    matches!(c, '\u{061C}' | '\u{200B}'..='\u{200F}' | '\u{202A}'..='\u{202E}' | '\u{2060}'..='\u{2069}' | '\u{FEFF}')
 }
 
 /// Folds case, spaces and dashes so that `Red Onion` matches `red_onion`.

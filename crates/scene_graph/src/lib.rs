@@ -54,13 +54,13 @@ mod render;
 mod strict_json;
 
 pub use diff::{Change, diff};
-pub use export::EdgesKey;
+pub use export::{EdgesKey, NETWORKX_ID_ATTRIBUTE};
 pub use journal::{Edit, JournalEntry, JournaledGraph, Origin};
 pub use render::COMPACT_LEGEND;
 
 pub use edit::{ADD_OBJECT_ARGUMENTS, DEFAULT_CONTAINER, NodeChange, Patch};
 pub use error::{SceneGraphError, ValidationError, ValidationErrors};
-pub use graph::{ROOT, SceneGraph};
+pub use graph::{MAX_NAME_CHARS, ROOT, SceneGraph, check_name};
 pub use node::{
     AFFORDANCE, CONTAINS, COORDINATES, Node, POSITION_IN_CARTESIAN_SPACE, STANDARD_ATTRIBUTES,
     THINGS_TO_KNOW,

@@ -23,7 +23,7 @@ impl SceneGraph {
         let mut out = String::from(COMPACT_LEGEND);
         out.push('\n');
         self.walk(|depth, node| {
-            out.push_str(&"  ".repeat(depth));
+            indent(&mut out, depth);
             out.push_str(&one_line(&node.name));
             let affordances: Vec<String> = node
                 .affordance
@@ -58,7 +58,7 @@ impl SceneGraph {
     pub fn to_tree_text(&self) -> String {
         let mut out = String::new();
         self.walk(|depth, node| {
-            out.push_str(&"  ".repeat(depth));
+            indent(&mut out, depth);
             out.push_str(&one_line(&node.name));
             match node.coordinates {
                 Some([x, y, z]) => {
@@ -84,6 +84,20 @@ impl SceneGraph {
                     .map(|child| (depth + 1, child)),
             );
         }
+    }
+}
+
+/// The deepest indentation written out; deeper nodes carry their depth as a number instead, so a
+/// line's length does not grow with the depth (a chain of 20,000 nodes would otherwise take
+/// 400 MB).
+const MAX_INDENT_LEVELS: usize = 16;
+
+/// Indentation of a node at `depth`: two spaces a level, up to [`MAX_INDENT_LEVELS`], then
+/// `[depth N] `.
+fn indent(out: &mut String, depth: usize) {
+    out.push_str(&"  ".repeat(depth.min(MAX_INDENT_LEVELS)));
+    if depth > MAX_INDENT_LEVELS {
+        let _ = write!(out, "[depth {depth}] ");
     }
 }
 

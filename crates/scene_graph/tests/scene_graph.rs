@@ -144,6 +144,81 @@ mod paper_graphs {
 mod validation {
     use super::*;
 
+    /// Regression: names with NUL, a line break or a right-to-left mark were accepted.
+    #[test]
+    fn node_names_that_do_not_print_as_themselves_are_refused() {
+        for bad in [
+            "app\u{0}le",
+            "apple\nbanana",
+            "\u{202E}elppa",
+            "a\u{200B}pple",
+            "\u{1b}[31mred",
+        ] {
+            let text =
+                json!({"workspace": node(&["table"]), "table": node(&[bad]), bad: node(&[])});
+            let errors = errors_of(&text.to_string());
+            assert!(
+                errors
+                    .iter()
+                    .any(|e| matches!(e, ValidationError::InvalidName { .. })),
+                "{bad:?}: {errors:?}"
+            );
+            let message = errors.iter().map(ToString::to_string).collect::<String>();
+            assert!(
+                !message.chars().any(|c| c.is_control()),
+                "the error prints the name escaped: {message:?}"
+            );
+        }
+        let long = "a".repeat(graspgraph_scene_graph::MAX_NAME_CHARS + 1);
+        let text = json!({"workspace": node(&["table"]), "table": node(&[&long]), long.clone(): node(&[])});
+        assert!(
+            errors_of(&text.to_string())
+                .iter()
+                .any(|e| matches!(e, ValidationError::InvalidName { .. }))
+        );
+    }
+
+    /// Regression: a graph built from nodes (as a scenario's is) took NaN coordinates and was
+    /// written with `null`s that its own reader refuses.
+    #[test]
+    fn non_finite_coordinates_are_refused_by_every_constructor() {
+        let mut nodes: Vec<_> = initial().nodes().cloned().collect();
+        nodes[2].coordinates = Some([f64::NAN, 0.0, 0.1]);
+        let name = nodes[2].name.clone();
+        match SceneGraph::from_nodes(nodes) {
+            Err(SceneGraphError::Invalid(errors)) => assert!(
+                errors.0.iter().any(
+                    |e| matches!(e, ValidationError::InvalidCoordinates { node, .. } if *node == name)
+                ),
+                "{errors:?}"
+            ),
+            other => panic!("NaN coordinates accepted: {other:?}"),
+        }
+    }
+
+    /// Regression: `graph show` of a 20,000-deep chain wrote 400 MB (indentation grows with depth).
+    #[test]
+    fn renderings_of_a_deep_chain_grow_linearly() {
+        let depth = 2000;
+        let mut nodes = vec![graspgraph_scene_graph::Node::new("workspace")];
+        for k in 0..depth {
+            nodes[k].contains = vec![format!("n{k}")];
+            nodes.push(graspgraph_scene_graph::Node::new(format!("n{k}")));
+        }
+        let graph = SceneGraph::from_nodes(nodes).expect("a chain is valid");
+        let tree = graph.to_tree_text();
+        let compact = graph.to_compact_text();
+        assert!(tree.lines().all(|l| l.len() < 120), "tree lines stay short");
+        assert!(
+            compact.lines().all(|l| l.len() < 400),
+            "compact lines stay short"
+        );
+        assert!(
+            tree.contains("[depth 2000] n1999"),
+            "the depth is written out"
+        );
+    }
+
     #[test]
     fn contains_entry_naming_no_node() {
         let text =
