@@ -60,7 +60,8 @@ impl SceneGraph {
 
     /// NetworkX node-link data of a `DiGraph`: `{"directed": true, "multigraph": false,
     /// "graph": {}, "nodes": [{"id": name, attributes...}], <edges key>: [{"source": container,
-    /// "target": contained}]}`.
+    /// "target": contained}]}`. A node attribute called `id` is written as
+    /// [`NETWORKX_ID_ATTRIBUTE`], so that `id` is always the node's name.
     pub fn to_networkx_json(&self, edges_key: EdgesKey) -> Value {
         let nodes: Vec<Value> = self
             .nodes()
@@ -68,7 +69,16 @@ impl SceneGraph {
                 let mut object = Map::new();
                 object.insert("id".into(), Value::from(node.name.clone()));
                 if let Value::Object(attributes) = node.to_json() {
-                    object.extend(attributes);
+                    for (key, value) in attributes {
+                        // NetworkX's node key is `id`: an attribute of that name would replace
+                        // the node's name, so it travels as `_id`.
+                        let key = if key == "id" {
+                            NETWORKX_ID_ATTRIBUTE.to_owned()
+                        } else {
+                            key
+                        };
+                        object.insert(key, value);
+                    }
                 }
                 Value::Object(object)
             })
@@ -90,6 +100,9 @@ impl SceneGraph {
         Value::Object(data)
     }
 }
+
+/// The name a node attribute called `id` is exported under in NetworkX node-link data.
+pub const NETWORKX_ID_ATTRIBUTE: &str = "_id";
 
 /// A DOT double-quoted string.
 fn quoted(text: &str) -> String {
@@ -153,5 +166,16 @@ mod tests {
             edges.contains(&json!({"source": "small_box", "target": "garlic"}))
         }));
         assert!(graph.to_networkx_json(EdgesKey::Links)["links"].is_array());
+    }
+
+    /// Regression: an attribute named `id` replaced the node's id in the export.
+    #[test]
+    fn an_attribute_named_id_does_not_replace_the_node_id() {
+        let mut nodes: Vec<_> = graph().nodes().cloned().collect();
+        nodes[2].extra.insert("id".into(), json!("workspace"));
+        let graph = SceneGraph::from_nodes(nodes).expect("valid");
+        let data = graph.to_networkx_json(EdgesKey::default());
+        assert_eq!(data["nodes"][2]["id"], "orange");
+        assert_eq!(data["nodes"][2][NETWORKX_ID_ATTRIBUTE], "workspace");
     }
 }
