@@ -29,7 +29,11 @@ pub struct AnnotationError {
     pub source: image::ImageError,
 }
 
-/// Writes numbered annotated images into one folder: `NNNN_<view>_<query kind>.png`.
+/// The most annotated images one folder (one run) receives; later ones are not written.
+pub const MAX_IMAGES_PER_FOLDER: usize = 1000;
+
+/// Writes numbered annotated images into one folder: `NNNN_<view>_<query kind>.png`, at most
+/// [`MAX_IMAGES_PER_FOLDER`].
 #[derive(Debug)]
 pub struct Annotator {
     dir: PathBuf,
@@ -60,7 +64,8 @@ impl Annotator {
         &self.dir
     }
 
-    /// Saves the frame's image as the VLM saw it for `query` in view `view`, with `marks` drawn.
+    /// Saves the frame's image as the VLM saw it for `query` in view `view`, with `marks` drawn;
+    /// `None` once the folder holds [`MAX_IMAGES_PER_FOLDER`] images (nothing is written).
     ///
     /// # Errors
     /// [`AnnotationError`] when the PNG cannot be written.
@@ -70,7 +75,10 @@ impl Annotator {
         view: &str,
         query: &VlmQuery,
         marks: &[Mark],
-    ) -> Result<PathBuf, AnnotationError> {
+    ) -> Result<Option<PathBuf>, AnnotationError> {
+        if self.next >= MAX_IMAGES_PER_FOLDER {
+            return Ok(None);
+        }
         let mut image = frame.rgb.clone();
         let thickness = (image.width() / 400).max(2);
         for mark in marks {
@@ -91,7 +99,7 @@ impl Annotator {
             path: path.clone(),
             source,
         })?;
-        Ok(path)
+        Ok(Some(path))
     }
 }
 
@@ -155,7 +163,8 @@ mod tests {
         ];
         let first = annotator
             .save(frame, "top view", &query, &marks)
-            .expect("saved");
+            .expect("saved")
+            .expect("under the cap");
         assert!(first.ends_with("0000_top_view_point.png"));
         let image = image::open(&first).expect("png").to_rgb8();
         assert_eq!(*image.get_pixel(10, 20), BOX_COLOUR);
@@ -165,7 +174,39 @@ mod tests {
         let second = Annotator::new(dir.path())
             .expect("dir")
             .save(frame, "top", &query, &[])
-            .expect("saved");
+            .expect("saved")
+            .expect("under the cap");
         assert!(second.ends_with("0001_top_point.png"));
+    }
+
+    /// Regression: one run wrote 803 images; a folder now takes at most the cap.
+    #[test]
+    fn no_image_is_written_past_the_cap() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let frame = &SynthScene::table_with(0.0, vec![]).frames(0.0, 1)[0];
+        let query = VlmQuery::Point {
+            request: "x".into(),
+        };
+        let mut annotator = Annotator::new(dir.path()).expect("dir");
+        annotator.next = MAX_IMAGES_PER_FOLDER - 1;
+        assert!(
+            annotator
+                .save(frame, "top", &query, &[])
+                .expect("saved")
+                .is_some()
+        );
+        assert!(
+            annotator
+                .save(frame, "top", &query, &[])
+                .expect("ok")
+                .is_none()
+        );
+        assert!(
+            annotator
+                .save(frame, "top", &query, &[])
+                .expect("ok")
+                .is_none()
+        );
+        assert_eq!(std::fs::read_dir(dir.path()).expect("dir").count(), 1);
     }
 }

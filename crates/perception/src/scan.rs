@@ -64,6 +64,16 @@ pub enum PerceptionError {
     /// No target names were given to scan.
     #[error("no targets to scan: name the objects whose coordinates you want")]
     NoTargets,
+    /// More distinct targets than one scan takes.
+    #[error(
+        "{count} distinct targets to scan; one scan takes at most {max}: scan the objects the task needs, in several scans if need be"
+    )]
+    TooManyTargets {
+        /// Distinct targets asked.
+        count: usize,
+        /// The most one scan takes.
+        max: usize,
+    },
     /// Capturing at a vantage point failed.
     #[error("capture at vantage point '{view}' failed: {source}")]
     Capture {
@@ -235,6 +245,28 @@ fn label_key(text: &str) -> String {
         .join(" ")
 }
 
+/// The most distinct targets one scan takes: each costs a VLM query per vantage point.
+pub const MAX_SCAN_TARGETS: usize = 16;
+
+/// The targets without repeats (by label: case, spaces and dashes ignored) or blank names, in
+/// the order asked, at most [`MAX_SCAN_TARGETS`] of them.
+fn distinct_targets(targets: &[String]) -> Result<Vec<String>, PerceptionError> {
+    let mut seen = std::collections::HashSet::new();
+    let distinct: Vec<String> = targets
+        .iter()
+        .filter(|t| !t.trim().is_empty() && seen.insert(label_key(t)))
+        .cloned()
+        .collect();
+    match distinct.len() {
+        0 => Err(PerceptionError::NoTargets),
+        count if count > MAX_SCAN_TARGETS => Err(PerceptionError::TooManyTargets {
+            count,
+            max: MAX_SCAN_TARGETS,
+        }),
+        _ => Ok(distinct),
+    }
+}
+
 /// Assigns parsed boxes to the asked targets by label; with a single target asked, an unlabelled
 /// or differently labelled single box is taken as that target's.
 fn assign_boxes(
@@ -302,9 +334,7 @@ pub fn scan(
     options: &PerceptionOptions,
 ) -> Result<ScanReport, PerceptionError> {
     ensure_camera_free(viewpoints)?;
-    if targets.is_empty() {
-        return Err(PerceptionError::NoTargets);
-    }
+    let targets = &distinct_targets(targets)?;
     let views = viewpoints.vantage_points();
     if views.is_empty() {
         return Err(PerceptionError::NoVantagePoints);
@@ -577,6 +607,34 @@ mod tests {
             ),
             5,
         )
+    }
+
+    /// Regression: a scan of `["orange"] x 200` made 800 VLM queries and 803 images.
+    #[test]
+    fn repeated_targets_are_scanned_once_and_too_many_are_refused() {
+        let repeated = vec!["orange".to_string(); 200];
+        assert_eq!(distinct_targets(&repeated).expect("one target"), ["orange"]);
+        let mixed = [
+            "Red Onion".to_string(),
+            "red_onion".into(),
+            " ".into(),
+            "lemon".into(),
+        ];
+        assert_eq!(
+            distinct_targets(&mixed).expect("two targets"),
+            ["Red Onion", "lemon"]
+        );
+        let many: Vec<String> = (0..=MAX_SCAN_TARGETS)
+            .map(|k| format!("thing_{k}"))
+            .collect();
+        assert!(matches!(
+            distinct_targets(&many),
+            Err(PerceptionError::TooManyTargets { count, .. }) if count == MAX_SCAN_TARGETS + 1
+        ));
+        assert!(matches!(
+            distinct_targets(&[" ".to_string()]),
+            Err(PerceptionError::NoTargets)
+        ));
     }
 
     #[test]
