@@ -17,6 +17,7 @@ use graspgraph_providers::{
 };
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 /// Which models serve the layers.
 #[derive(Debug, Clone, Default, clap::Args)]
@@ -210,6 +211,8 @@ pub struct Recording {
     pub transcript: Option<TranscriptWriter>,
     /// Usage totals per layer.
     pub usage: UsageTotals,
+    /// No model call goes on past it (the run's wall-clock budget).
+    pub deadline: Option<Instant>,
 }
 
 impl Recording {
@@ -228,7 +231,15 @@ impl Recording {
         Ok(Self {
             transcript,
             usage: UsageTotals::new(),
+            deadline: None,
         })
+    }
+
+    /// The same recording, with no model call going on past `deadline`.
+    #[must_use]
+    pub fn with_deadline(mut self, deadline: Instant) -> Self {
+        self.deadline = Some(deadline);
+        self
     }
 
     fn connect(
@@ -237,7 +248,7 @@ impl Recording {
         layer: &str,
     ) -> anyhow::Result<Recorded<Box<dyn ChatModel>>> {
         let model = config
-            .connect()
+            .connect_until(self.deadline)
             .with_context(|| format!("cannot start the {layer} model"))?;
         Ok(Recorded::new(
             model,

@@ -6,12 +6,13 @@ use crate::models::{ModelArgs, Recording};
 use anyhow::Context;
 use graspgraph_bench::episode::{Driver, EpisodeReport, EpisodeSpec, run_episode};
 use graspgraph_execution::ObstacleMode;
-use graspgraph_interaction::{AlwaysConfirm, Confirmer, User};
+use graspgraph_interaction::{AlwaysConfirm, Budgets, Confirmer, User};
 use graspgraph_sim::scenario::{InitialGraph, Scenario};
 use serde_json::json;
 use std::io::{BufRead, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::{Duration, Instant};
 
 /// Which bodies the motion planner avoids.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -75,8 +76,28 @@ pub struct EpisodeArgs {
     /// Where the initial scene graph comes from.
     #[arg(long, value_enum, default_value_t = InitialGraphChoice::Scenario)]
     initial_graph: InitialGraphChoice,
+    /// Wall-clock budget of the run in seconds, held during model calls too: a call still
+    /// running then is stopped and the run ends `budget_spent` (default: 900).
+    #[arg(long, value_name = "SECONDS", value_parser = parse_wall_secs)]
+    max_wall_s: Option<f64>,
     #[command(flatten)]
     models: ModelArgs,
+}
+
+/// The longest `--max-wall-s`: a day.
+const MAX_WALL_SECS: f64 = 86_400.0;
+
+fn parse_wall_secs(text: &str) -> Result<f64, String> {
+    let secs: f64 = text
+        .parse()
+        .map_err(|_| format!("'{text}' is not a number of seconds"))?;
+    if secs.is_finite() && secs > 0.0 && secs <= MAX_WALL_SECS {
+        Ok(secs)
+    } else {
+        Err(format!(
+            "{secs} is out of range: give seconds above 0 and at most {MAX_WALL_SECS}"
+        ))
+    }
 }
 
 /// `graspgraph run`.
@@ -146,7 +167,14 @@ fn episode(
         scenario.initial_graph = initial_graph;
     }
     let setup = args.models.resolve()?;
-    let recording = Recording::new(Some(&args.out))?;
+    let budgets = Budgets {
+        max_wall_s: args.max_wall_s.unwrap_or(Budgets::default().max_wall_s),
+        ..Budgets::default()
+    };
+    // The run's deadline reaches into every model call, so that one that never answers cannot
+    // hold the run past its budget.
+    let deadline = Instant::now() + Duration::from_secs_f64(budgets.max_wall_s);
+    let recording = Recording::new(Some(&args.out))?.with_deadline(deadline);
     let driver = Driver::Model {
         interaction: setup.interaction(&recording)?,
         planner: setup.planner(&recording)?,
@@ -159,6 +187,7 @@ fn episode(
     spec.confirmer = confirmer;
     spec.user = user;
     spec.out_dir = Some(args.out.clone());
+    spec.budgets = budgets;
     let report = run_episode(spec, driver)?;
     let usage = recording.usage.snapshot();
     let json = json!({
@@ -180,8 +209,8 @@ fn episode(
         "wall_s": report.wall_s,
     });
     let path = args.out.join("report.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&json)? + "\n")
-        .with_context(|| format!("cannot write {}", path.display()))?;
+    let text = serde_json::to_string_pretty(&json)? + "\n";
+    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
     eprintln!("wrote {}", path.display());
     Ok(report)
 }

@@ -244,3 +244,48 @@ fn graph_generate_has_the_model_write_the_graph_and_the_scan_measure_it() {
     let images = std::fs::read_dir(run_dir.join("images")).expect("annotated images");
     assert!(images.count() > 0);
 }
+
+/// Regression: a server that never answered held a run for 20 minutes (its budget was checked
+/// between model turns only). Now `--max-wall-s` holds during a call and the run writes its
+/// report.
+#[test]
+fn a_run_against_a_server_that_never_answers_ends_at_its_wall_budget_with_a_report() {
+    use graspgraph_providers::testing::{Fault, FaultServer};
+    for fault in [Fault::NoAnswer, Fault::Trickle] {
+        let server = FaultServer::new(fault);
+        let out = tempfile::tempdir().expect("temporary directory");
+        let started = std::time::Instant::now();
+        let output = graspgraph(&[
+            "run",
+            "Organize the table",
+            "--yes",
+            "--scenario",
+            "exp1c",
+            "--llm-url",
+            server.base_url(),
+            "--llm-model",
+            "m",
+            "--max-wall-s",
+            "3",
+            "--out",
+            path(out.path()),
+        ]);
+        let elapsed = started.elapsed().as_secs_f64();
+        assert!(elapsed < 3.0 + 5.0, "{fault:?}: took {elapsed:.1} s");
+        let report: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.path().join("report.json")).unwrap_or_else(|e| {
+                panic!(
+                    "{fault:?}: no report ({e}); stderr: {}",
+                    text(&output.stderr)
+                )
+            }),
+        )
+        .expect("the report is JSON");
+        assert_eq!(report["ending"], "budget_spent", "{fault:?}: {report}");
+        let message = report["final_message"].as_str().unwrap_or_default();
+        assert!(
+            message.contains(server.base_url()) || message.contains("wall time"),
+            "{fault:?}: {message}"
+        );
+    }
+}

@@ -133,6 +133,8 @@ pub fn run_session(
         };
         let response = match model.complete(&request) {
             Ok(r) => r,
+            // The run's deadline stopped the call: the budget is spent, the model did not fail.
+            Err(e) if e.is_run_deadline() => return end(Ending::BudgetSpent, e.to_string(), turns),
             Err(e) => return end(Ending::ModelFailed, e.to_string(), turns),
         };
         let message = response.message;

@@ -12,6 +12,7 @@
 //! ```
 
 use std::path::PathBuf;
+use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
@@ -85,13 +86,28 @@ impl ModelConfig {
     /// Connects to (or loads) the configured model.
     ///
     /// # Errors
+    /// [`ProviderError::InvalidConfig`] for an endpoint limit out of range;
     /// [`ProviderError::MissingApiKey`] for an endpoint whose key variable is unset;
     /// [`ProviderError::ModelFileMissing`] or [`ProviderError::Local`] when the local model cannot
     /// be loaded; [`ProviderError::Unsupported`] for a local model in a build without the `local`
     /// feature.
     pub fn connect(&self) -> Result<Box<dyn ChatModel>, ProviderError> {
+        self.connect_until(None)
+    }
+
+    /// As [`ModelConfig::connect`], with no endpoint call going on past `run_deadline` (the
+    /// local model stops between calls only).
+    ///
+    /// # Errors
+    /// As [`ModelConfig::connect`], and [`ProviderError::InvalidConfig`] for a limit out of range.
+    pub fn connect_until(
+        &self,
+        run_deadline: Option<Instant>,
+    ) -> Result<Box<dyn ChatModel>, ProviderError> {
         match self {
-            Self::Endpoint(endpoint) => Ok(Box::new(OpenAiClient::new(endpoint.clone())?)),
+            Self::Endpoint(endpoint) => Ok(Box::new(
+                OpenAiClient::new(endpoint.clone())?.with_run_deadline(run_deadline),
+            )),
             #[cfg(feature = "local")]
             Self::Local(local) => Ok(Box::new(crate::LocalModel::load(local.clone())?)),
             #[cfg(not(feature = "local"))]

@@ -63,7 +63,7 @@ pub enum ProviderError {
     },
     /// No answer within the timeout, after the retries allowed.
     #[error(
-        "{url} gave no answer for model {model} within {timeout_secs} s ({attempts} attempt(s))"
+        "{url} gave no answer for model {model} within timeout_secs = {timeout_secs} s ({attempts} attempt(s))"
     )]
     Timeout {
         /// The request URL.
@@ -74,6 +74,38 @@ pub enum ProviderError {
         timeout_secs: f64,
         /// How many attempts were made.
         attempts: u32,
+    },
+    /// A limit of the configuration or the run stopped the call: connecting or the first byte
+    /// took too long, the call's or the run's deadline passed, or the server asked to wait
+    /// longer than allowed.
+    #[error(
+        "{url} (model {model}): {what}; stopped by {limit} = {limit_secs:.1} s after {elapsed_secs:.1} s and {attempts} attempt(s)"
+    )]
+    Deadline {
+        /// The request URL.
+        url: String,
+        /// The model asked for.
+        model: String,
+        /// What happened.
+        what: String,
+        /// The limit: its configuration field, or the run's `--max-wall-s`.
+        limit: String,
+        /// The limit's value in seconds.
+        limit_secs: f64,
+        /// Seconds the call ran.
+        elapsed_secs: f64,
+        /// How many attempts were made.
+        attempts: u32,
+    },
+    /// A configuration value is out of range.
+    #[error("configuration of {url}, field `{field}`: {message}")]
+    InvalidConfig {
+        /// The endpoint's base URL.
+        url: String,
+        /// The field.
+        field: String,
+        /// What is wrong and what range it must lie in.
+        message: String,
     },
     /// The connection failed (refused, DNS, TLS), after the retries allowed.
     #[error("cannot reach {url} for model {model} ({attempts} attempt(s)): {message}")]
@@ -141,3 +173,14 @@ pub enum ProviderError {
         source: std::io::Error,
     },
 }
+
+impl ProviderError {
+    /// Whether the run's own deadline (`--max-wall-s`) stopped the call: the run's budget is
+    /// spent, the model did not fail.
+    pub fn is_run_deadline(&self) -> bool {
+        matches!(self, Self::Deadline { limit, .. } if limit == RUN_DEADLINE)
+    }
+}
+
+/// The name [`ProviderError::Deadline`] gives the run's deadline.
+pub(crate) const RUN_DEADLINE: &str = "the run's --max-wall-s";

@@ -3,9 +3,15 @@
 //! One client serves OpenAI (GPT-4.1), Gemini's OpenAI-compatible endpoint, OpenRouter, vLLM,
 //! Ollama and llama.cpp's server: they differ only in base URL, model name and key. The API key is
 //! read from the environment variable the configuration names, sent as a Bearer header, and kept
-//! out of `Debug` output, logs, errors and transcripts. Requests time out; 429, 5xx, timeouts and
-//! connection errors are retried a bounded number of times with exponential backoff and jitter,
-//! waiting what a `Retry-After` header asks for (capped at the configured maximum backoff).
+//! out of `Debug` output, logs, errors and transcripts.
+//!
+//! Every call has deadlines, all in the configuration and validated: connecting, the first byte
+//! of the answer, the whole answer of one attempt, the whole call (attempts and waits together),
+//! and the run's own deadline when one is given ([`OpenAiClient::with_run_deadline`]). 429, 5xx,
+//! timeouts and connection errors are retried a bounded number of times with exponential backoff
+//! and jitter, waiting what a `Retry-After` header asks for up to the maximum backoff (a longer
+//! request stops the call). An answer larger than the configured cap, or not UTF-8, is a protocol
+//! error and is not retried.
 //!
 //! Logging: this module logs URL, model and attempt only. ureq logs through the `log` crate and
 //! dumps raw wire bytes, headers included, at TRACE: keep `ureq` at DEBUG or below in any log
@@ -32,22 +38,47 @@ pub struct EndpointConfig {
     /// servers need). The key itself is never part of a configuration.
     #[serde(default)]
     pub api_key_env: Option<String>,
-    /// Per-attempt timeout in seconds (connection, request and response together).
+    /// Per-attempt timeout in seconds for the whole answer (connection, request and response
+    /// body together).
     #[serde(default = "default_timeout_secs")]
     pub timeout_secs: f64,
+    /// Per-attempt limit in seconds on setting up the connection (DNS, TCP, TLS).
+    #[serde(default = "default_connect_timeout_secs")]
+    pub connect_timeout_secs: f64,
+    /// Per-attempt limit in seconds from sending the request to the answer's headers.
+    #[serde(default = "default_first_byte_timeout_secs")]
+    pub first_byte_timeout_secs: f64,
+    /// Limit in seconds on one call: every attempt and every wait between attempts together.
+    #[serde(default = "default_call_deadline_secs")]
+    pub call_deadline_secs: f64,
+    /// The largest answer body in bytes; a larger one is a protocol error (not retried).
+    #[serde(default = "default_max_answer_bytes")]
+    pub max_answer_bytes: u64,
     /// Retries after the first attempt on 429, 5xx, timeouts and connection errors.
     #[serde(default = "default_max_retries")]
     pub max_retries: u32,
     /// Backoff before the first retry in seconds; it doubles per retry, with jitter.
     #[serde(default = "default_initial_backoff_secs")]
     pub initial_backoff_secs: f64,
-    /// Upper bound of one backoff in seconds (also caps `Retry-After`).
+    /// Upper bound of one backoff in seconds; a `Retry-After` asking for more stops the call.
     #[serde(default = "default_max_backoff_secs")]
     pub max_backoff_secs: f64,
 }
 
 fn default_timeout_secs() -> f64 {
     120.0
+}
+fn default_connect_timeout_secs() -> f64 {
+    10.0
+}
+fn default_first_byte_timeout_secs() -> f64 {
+    120.0
+}
+fn default_call_deadline_secs() -> f64 {
+    300.0
+}
+fn default_max_answer_bytes() -> u64 {
+    8 * 1024 * 1024
 }
 fn default_max_retries() -> u32 {
     4
@@ -67,6 +98,10 @@ impl EndpointConfig {
             model: model.into(),
             api_key_env: None,
             timeout_secs: default_timeout_secs(),
+            connect_timeout_secs: default_connect_timeout_secs(),
+            first_byte_timeout_secs: default_first_byte_timeout_secs(),
+            call_deadline_secs: default_call_deadline_secs(),
+            max_answer_bytes: default_max_answer_bytes(),
             max_retries: default_max_retries(),
             initial_backoff_secs: default_initial_backoff_secs(),
             max_backoff_secs: default_max_backoff_secs(),
@@ -104,11 +139,72 @@ impl EndpointConfig {
         Self::new("http://localhost:11434/v1", model)
     }
 
+    /// Checks the limits: every duration finite, positive and at most a day, the answer cap
+    /// between 1 KiB and 1 GiB, at most 20 retries.
+    ///
+    /// # Errors
+    /// [`ProviderError::InvalidConfig`] naming the field and the range it must lie in.
+    pub fn validate(&self) -> Result<(), ProviderError> {
+        let invalid = |field: &str, message: String| ProviderError::InvalidConfig {
+            url: self.base_url.clone(),
+            field: field.to_owned(),
+            message,
+        };
+        let durations = [
+            ("timeout_secs", self.timeout_secs),
+            ("connect_timeout_secs", self.connect_timeout_secs),
+            ("first_byte_timeout_secs", self.first_byte_timeout_secs),
+            ("call_deadline_secs", self.call_deadline_secs),
+            ("initial_backoff_secs", self.initial_backoff_secs),
+            ("max_backoff_secs", self.max_backoff_secs),
+        ];
+        for (field, secs) in durations {
+            if !(secs.is_finite() && secs > 0.0 && secs <= MAX_LIMIT_SECS) {
+                return Err(invalid(
+                    field,
+                    format!(
+                        "{secs} is not a duration: give seconds above 0 and at most {MAX_LIMIT_SECS}"
+                    ),
+                ));
+            }
+        }
+        if self.initial_backoff_secs > self.max_backoff_secs {
+            return Err(invalid(
+                "initial_backoff_secs",
+                format!(
+                    "{} s is more than max_backoff_secs ({} s)",
+                    self.initial_backoff_secs, self.max_backoff_secs
+                ),
+            ));
+        }
+        if !(1024..=1024 * 1024 * 1024).contains(&self.max_answer_bytes) {
+            return Err(invalid(
+                "max_answer_bytes",
+                format!(
+                    "{} is out of range: give 1024 to 1073741824 bytes",
+                    self.max_answer_bytes
+                ),
+            ));
+        }
+        if self.max_retries > MAX_RETRIES {
+            return Err(invalid(
+                "max_retries",
+                format!("{} retries; give at most {MAX_RETRIES}", self.max_retries),
+            ));
+        }
+        Ok(())
+    }
+
     /// The chat-completions URL.
     pub fn chat_completions_url(&self) -> String {
         format!("{}/chat/completions", self.base_url.trim_end_matches('/'))
     }
 }
+
+/// The longest any configured duration may be, seconds (a day).
+const MAX_LIMIT_SECS: f64 = 86_400.0;
+/// The most retries a configuration may ask for.
+const MAX_RETRIES: u32 = 20;
 
 /// An API key; its `Debug` output is redacted.
 struct ApiKey {
@@ -129,6 +225,8 @@ pub struct OpenAiClient {
     url: String,
     api_key: Option<ApiKey>,
     agent: AgentHandle,
+    /// The run's deadline: no call goes on past it.
+    run_deadline: Option<Instant>,
 }
 
 /// `ureq::Agent` with a short `Debug`.
@@ -147,37 +245,65 @@ enum Failure {
         body: String,
         retry_after_secs: Option<f64>,
     },
+    /// The whole answer took longer than `timeout_secs`.
     Timeout,
+    /// Another limit stopped the attempt: its configuration name and seconds.
+    Limit {
+        limit: &'static str,
+        limit_secs: f64,
+    },
     Connection(String),
+    /// The answer broke the protocol (too large, not UTF-8): retrying would not help.
+    Protocol(String),
 }
 
 impl Failure {
     fn retryable(&self) -> bool {
         match self {
             Self::Status { status, .. } => matches!(status, 408 | 409 | 425 | 429 | 500..=599),
-            Self::Timeout | Self::Connection(_) => true,
+            Self::Timeout | Self::Limit { .. } | Self::Connection(_) => true,
+            Self::Protocol(_) => false,
         }
     }
+}
+
+/// Which limit ends a call first.
+#[derive(Clone, Copy)]
+struct Deadline {
+    at: Instant,
+    limit: &'static str,
+    limit_secs: f64,
 }
 
 impl OpenAiClient {
     /// A client for `config`, reading the API key from the environment variable it names.
     ///
     /// # Errors
+    /// [`ProviderError::InvalidConfig`] when a limit is out of range;
     /// [`ProviderError::MissingApiKey`] when the named variable is unset or empty.
     pub fn new(config: EndpointConfig) -> Result<Self, ProviderError> {
         Self::with_env(config, |name| std::env::var(name).ok())
+    }
+
+    /// The same client, with no call going on past `deadline` (the run's wall-clock limit,
+    /// `--max-wall-s`): a call in flight then stops with [`ProviderError::Deadline`].
+    #[must_use]
+    pub fn with_run_deadline(mut self, deadline: Option<Instant>) -> Self {
+        self.run_deadline = deadline;
+        self
     }
 
     /// A client for `config` whose key variable is looked up with `env` instead of the process
     /// environment (tests, and hosts that keep their own environment map).
     ///
     /// # Errors
+    /// [`ProviderError::InvalidConfig`] when a limit is out of range;
     /// [`ProviderError::MissingApiKey`] when `env` has no non-empty value for the named variable.
     pub fn with_env(
         config: EndpointConfig,
         env: impl Fn(&str) -> Option<String>,
     ) -> Result<Self, ProviderError> {
+        config.validate()?;
         let api_key = match &config.api_key_env {
             None => None,
             Some(env_var) => match env(env_var) {
@@ -207,8 +333,9 @@ impl OpenAiClient {
             .build();
         let agent = ureq::Agent::config_builder()
             .http_status_as_error(false)
-            .timeout_global(Some(Duration::from_secs_f64(
-                config.timeout_secs.max(0.001),
+            .timeout_connect(Some(Duration::from_secs_f64(config.connect_timeout_secs)))
+            .timeout_recv_response(Some(Duration::from_secs_f64(
+                config.first_byte_timeout_secs,
             )))
             .tls_config(tls)
             .build()
@@ -218,6 +345,7 @@ impl OpenAiClient {
             config,
             api_key,
             agent: AgentHandle(agent),
+            run_deadline: None,
         })
     }
 
@@ -234,11 +362,15 @@ impl OpenAiClient {
         }
     }
 
-    fn attempt(&self, body: &str) -> Result<String, Failure> {
+    /// One attempt, given at most `budget_secs` for the whole answer.
+    fn attempt(&self, body: &str, budget_secs: f64) -> Result<String, Failure> {
         let mut request = self
             .agent
             .0
             .post(&self.url)
+            .config()
+            .timeout_global(Some(Duration::from_secs_f64(budget_secs)))
+            .build()
             .header("Content-Type", "application/json");
         if let Some(api_key) = &self.api_key {
             request = request.header("Authorization", format!("Bearer {}", api_key.key));
@@ -251,12 +383,24 @@ impl OpenAiClient {
             .and_then(|value| value.to_str().ok())
             .and_then(|value| value.trim().parse::<f64>().ok())
             .filter(|secs| secs.is_finite() && *secs >= 0.0);
-        let text = response
+        let bytes = response
             .body_mut()
             .with_config()
-            .limit(64 * 1024 * 1024)
-            .read_to_string()
-            .map_err(|error| self.failure(error))?;
+            .limit(self.config.max_answer_bytes)
+            .read_to_vec()
+            .map_err(|error| match error {
+                ureq::Error::BodyExceedsLimit(_) => Failure::Protocol(format!(
+                    "the answer is larger than max_answer_bytes = {} bytes",
+                    self.config.max_answer_bytes
+                )),
+                other => self.failure(other),
+            })?;
+        let text = String::from_utf8(bytes).map_err(|error| {
+            Failure::Protocol(format!(
+                "the answer is not UTF-8 (invalid byte at offset {})",
+                error.utf8_error().valid_up_to()
+            ))
+        })?;
         if (200..300).contains(&status) {
             Ok(text)
         } else {
@@ -270,16 +414,40 @@ impl OpenAiClient {
 
     fn failure(&self, error: ureq::Error) -> Failure {
         match error {
+            ureq::Error::Timeout(ureq::Timeout::Connect | ureq::Timeout::Resolve) => {
+                Failure::Limit {
+                    limit: "connect_timeout_secs",
+                    limit_secs: self.config.connect_timeout_secs,
+                }
+            }
+            ureq::Error::Timeout(ureq::Timeout::RecvResponse) => Failure::Limit {
+                limit: "first_byte_timeout_secs",
+                limit_secs: self.config.first_byte_timeout_secs,
+            },
             ureq::Error::Timeout(_) => Failure::Timeout,
             ureq::Error::Io(io) if io.kind() == std::io::ErrorKind::TimedOut => Failure::Timeout,
             other => Failure::Connection(self.scrub(&other.to_string())),
         }
     }
 
-    fn error(&self, failure: Failure, attempts: u32) -> ProviderError {
+    fn error(&self, failure: Failure, attempts: u32, started: Instant) -> ProviderError {
         let url = self.url.clone();
         let model = self.config.model.clone();
         match failure {
+            Failure::Limit { limit, limit_secs } => ProviderError::Deadline {
+                url,
+                model,
+                what: "no answer in time".to_owned(),
+                limit: limit.to_owned(),
+                limit_secs,
+                elapsed_secs: started.elapsed().as_secs_f64(),
+                attempts,
+            },
+            Failure::Protocol(message) => ProviderError::InvalidResponse {
+                url,
+                model,
+                message,
+            },
             Failure::Timeout => ProviderError::Timeout {
                 url,
                 model,
@@ -360,23 +528,98 @@ fn backoff_secs(
     exponential.min(max_secs) * (0.5 + 0.5 * jitter)
 }
 
+impl OpenAiClient {
+    /// The first of the call's deadline and the run's.
+    fn deadline(&self, started: Instant) -> Deadline {
+        let call = Deadline {
+            at: started + Duration::from_secs_f64(self.config.call_deadline_secs),
+            limit: "call_deadline_secs",
+            limit_secs: self.config.call_deadline_secs,
+        };
+        match self.run_deadline {
+            Some(run) if run < call.at => Deadline {
+                at: run,
+                limit: crate::error::RUN_DEADLINE,
+                limit_secs: run.saturating_duration_since(started).as_secs_f64(),
+            },
+            _ => call,
+        }
+    }
+
+    fn deadline_error(
+        &self,
+        deadline: Deadline,
+        what: String,
+        attempts: u32,
+        started: Instant,
+    ) -> ProviderError {
+        ProviderError::Deadline {
+            url: self.url.clone(),
+            model: self.config.model.clone(),
+            what,
+            limit: deadline.limit.to_owned(),
+            limit_secs: deadline.limit_secs,
+            elapsed_secs: started.elapsed().as_secs_f64(),
+            attempts,
+        }
+    }
+}
+
 impl ChatModel for OpenAiClient {
     fn complete(&mut self, request: &ChatRequest) -> Result<ChatResponse, ProviderError> {
         let body = wire::request_body(&self.config.model, request).to_string();
         let started = Instant::now();
+        let deadline = self.deadline(started);
         let mut attempts = 0;
         let text = loop {
+            let left_secs = deadline
+                .at
+                .saturating_duration_since(Instant::now())
+                .as_secs_f64();
+            if left_secs <= 0.0 {
+                return Err(self.deadline_error(
+                    deadline,
+                    "no answer in time".to_owned(),
+                    attempts,
+                    started,
+                ));
+            }
             attempts += 1;
             tracing::debug!(url = %self.url, model = %self.config.model, attempts, "chat completion");
-            match self.attempt(&body) {
+            let budget_secs = self.config.timeout_secs.min(left_secs);
+            match self.attempt(&body, budget_secs) {
                 Ok(text) => break text,
+                // The attempt was cut short by the call's or the run's deadline, not its own.
+                Err(Failure::Timeout) if budget_secs < self.config.timeout_secs => {
+                    return Err(self.deadline_error(
+                        deadline,
+                        "no answer in time".to_owned(),
+                        attempts,
+                        started,
+                    ));
+                }
                 Err(failure) if failure.retryable() && attempts <= self.config.max_retries => {
                     let retry_after = match &failure {
                         Failure::Status {
                             retry_after_secs, ..
                         } => *retry_after_secs,
-                        Failure::Timeout | Failure::Connection(_) => None,
+                        _ => None,
                     };
+                    // A server asking for a longer pause than we allow is not retried early
+                    // against its word: the call stops, naming what it asked.
+                    if let Some(asked) = retry_after
+                        && asked > self.config.max_backoff_secs
+                    {
+                        return Err(ProviderError::Deadline {
+                            url: self.url.clone(),
+                            model: self.config.model.clone(),
+                            what: format!("the server asked to retry after {asked} s"),
+                            limit: "max_backoff_secs".to_owned(),
+                            limit_secs: self.config.max_backoff_secs,
+                            elapsed_secs: started.elapsed().as_secs_f64(),
+                            attempts,
+                        });
+                    }
                     let wait_secs = backoff_secs(
                         attempts,
                         self.config.initial_backoff_secs,
@@ -384,10 +627,20 @@ impl ChatModel for OpenAiClient {
                         retry_after,
                         rand::random::<f64>(),
                     );
+                    let wait = Duration::from_secs_f64(wait_secs);
+                    if Instant::now() + wait >= deadline.at {
+                        let last = self.error(failure, attempts, started);
+                        return Err(self.deadline_error(
+                            deadline,
+                            format!("no retry fits before the deadline; last attempt: {last}"),
+                            attempts,
+                            started,
+                        ));
+                    }
                     tracing::warn!(url = %self.url, model = %self.config.model, attempts, wait_secs, "retrying chat completion");
-                    std::thread::sleep(Duration::from_secs_f64(wait_secs));
+                    std::thread::sleep(wait);
                 }
-                Err(failure) => return Err(self.error(failure, attempts)),
+                Err(failure) => return Err(self.error(failure, attempts, started)),
             }
         };
         let parsed =

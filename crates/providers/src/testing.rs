@@ -310,3 +310,232 @@ fn render(
         }
     }
 }
+
+/// A way for a server to misbehave, for [`FaultServer`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Fault {
+    /// Read the request and never answer (the connection stays open).
+    NoAnswer,
+    /// Send 200 and headers promising a body, then nothing.
+    HangAfterHeaders,
+    /// Send 200 and headers, then one byte of the body every 100 ms, forever.
+    Trickle,
+    /// Send 200 and a chunked body that never ends, as fast as the client reads.
+    EndlessStream,
+    /// Send 200 with a `Content-Length` of 1 GiB and stream it.
+    HugeBody,
+    /// Answer 429 with `Retry-After: 999999`.
+    HugeRetryAfter,
+    /// Read part of the request and close the connection (a reset, the request unread).
+    Reset,
+    /// Answer 200 with an HTML page (a proxy's error page).
+    Html,
+    /// Answer 200 with a body that is not UTF-8.
+    InvalidUtf8,
+}
+
+impl Fault {
+    /// Every fault, for a test that tries them all.
+    pub const ALL: [Fault; 9] = [
+        Fault::NoAnswer,
+        Fault::HangAfterHeaders,
+        Fault::Trickle,
+        Fault::EndlessStream,
+        Fault::HugeBody,
+        Fault::HugeRetryAfter,
+        Fault::Reset,
+        Fault::Html,
+        Fault::InvalidUtf8,
+    ];
+}
+
+/// A loopback server on raw TCP that misbehaves on every connection as its [`Fault`] says
+/// (tiny_http cannot send broken answers); stops accepting when dropped.
+pub struct FaultServer {
+    base_url: String,
+    connections: Arc<Mutex<usize>>,
+    stop: Arc<std::sync::atomic::AtomicBool>,
+    address: std::net::SocketAddr,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for FaultServer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FaultServer")
+            .field("base_url", &self.base_url)
+            .finish_non_exhaustive()
+    }
+}
+
+impl FaultServer {
+    /// A server answering every request with `fault`.
+    ///
+    /// # Panics
+    /// When no loopback port can be bound (a broken test machine).
+    pub fn new(fault: Fault) -> Self {
+        #[expect(
+            clippy::expect_used,
+            reason = "test utility: without a loopback socket no test can run"
+        )]
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind 127.0.0.1:0");
+        #[expect(clippy::expect_used, reason = "a bound socket has an address")]
+        let address = listener.local_addr().expect("bound address");
+        let connections = Arc::new(Mutex::new(0));
+        let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let thread = {
+            let connections = Arc::clone(&connections);
+            let stop = Arc::clone(&stop);
+            std::thread::spawn(move || {
+                for stream in listener.incoming() {
+                    if stop.load(std::sync::atomic::Ordering::SeqCst) {
+                        break;
+                    }
+                    let Ok(stream) = stream else { continue };
+                    *connections.lock().unwrap_or_else(PoisonError::into_inner) += 1;
+                    std::thread::spawn(move || misbehave(stream, fault));
+                }
+            })
+        };
+        Self {
+            base_url: format!("http://{address}/v1"),
+            connections,
+            stop,
+            address,
+            thread: Some(thread),
+        }
+    }
+
+    /// The base URL to configure a client with.
+    pub fn base_url(&self) -> &str {
+        &self.base_url
+    }
+
+    /// How many connections it accepted (one per attempt).
+    pub fn connections(&self) -> usize {
+        *self
+            .connections
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+impl Drop for FaultServer {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        // Wake the accepting thread so it sees the flag.
+        let _ = std::net::TcpStream::connect(self.address);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// Reads a request's head and body (by `Content-Length`); false when the client went away.
+fn read_request(stream: &mut std::net::TcpStream) -> bool {
+    use std::io::Read;
+    let mut data = Vec::new();
+    let mut buf = [0_u8; 4096];
+    let head_end = loop {
+        if let Some(i) = data.windows(4).position(|w| w == b"\r\n\r\n") {
+            break i + 4;
+        }
+        match stream.read(&mut buf) {
+            Ok(0) | Err(_) => return false,
+            Ok(n) => data.extend_from_slice(&buf[..n]),
+        }
+    };
+    let head = String::from_utf8_lossy(&data[..head_end]).to_lowercase();
+    let length: usize = head
+        .lines()
+        .find_map(|l| l.strip_prefix("content-length:"))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(0);
+    while data.len() < head_end + length {
+        match stream.read(&mut buf) {
+            Ok(0) | Err(_) => return false,
+            Ok(n) => data.extend_from_slice(&buf[..n]),
+        }
+    }
+    true
+}
+
+/// Waits until the client closes the connection.
+fn hold(stream: &mut std::net::TcpStream) {
+    use std::io::Read;
+    let mut buf = [0_u8; 1024];
+    while matches!(stream.read(&mut buf), Ok(n) if n > 0) {}
+}
+
+fn misbehave(mut stream: std::net::TcpStream, fault: Fault) {
+    use std::io::{Read, Write};
+    if fault == Fault::Reset {
+        // Closing with the request unread makes the kernel answer with a reset.
+        let mut first = [0_u8; 16];
+        let _ = stream.read(&mut first);
+        return;
+    }
+    if !read_request(&mut stream) {
+        return;
+    }
+    let simple = |status: &str, content_type: &str, extra: &str, body: &[u8]| {
+        let mut out = format!(
+            "HTTP/1.1 {status}\r\nContent-Type: {content_type}\r\nContent-Length: {}\r\n{extra}Connection: close\r\n\r\n",
+            body.len()
+        )
+        .into_bytes();
+        out.extend_from_slice(body);
+        out
+    };
+    let _ = match fault {
+        Fault::NoAnswer => {
+            hold(&mut stream);
+            Ok(())
+        }
+        Fault::HangAfterHeaders => stream
+            .write_all(b"HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: 1000\r\n\r\n{\"id\"")
+            .map(|()| hold(&mut stream)),
+        Fault::Trickle => stream
+            .write_all(b"HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: 100000\r\n\r\n")
+            .and_then(|()| loop {
+                stream.write_all(b" ")?;
+                std::thread::sleep(Duration::from_millis(100));
+            }),
+        Fault::EndlessStream => stream
+            .write_all(b"HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nTransfer-Encoding: chunked\r\n\r\n")
+            .and_then(|()| {
+                let data = "data: {\"choices\":[{\"delta\":{\"content\":\"more \"}}]}\n\n".repeat(200);
+                let chunk = format!("{:x}\r\n{data}\r\n", data.len());
+                loop {
+                    stream.write_all(chunk.as_bytes())?;
+                }
+            }),
+        Fault::HugeBody => stream
+            .write_all(b"HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: 1073741824\r\n\r\n")
+            .and_then(|()| {
+                let block = vec![b' '; 64 * 1024];
+                loop {
+                    stream.write_all(&block)?;
+                }
+            }),
+        Fault::HugeRetryAfter => stream.write_all(&simple(
+            "429 Too Many Requests",
+            "application/json",
+            "Retry-After: 999999\r\n",
+            br#"{"error":{"message":"rate limited"}}"#,
+        )),
+        Fault::Html => stream.write_all(&simple(
+            "200 OK",
+            "text/html",
+            "",
+            b"<html><body><h1>502 Bad Gateway</h1></body></html>",
+        )),
+        Fault::InvalidUtf8 => stream.write_all(&simple(
+            "200 OK",
+            "application/json",
+            "",
+            b"{\"choices\":[{\"message\":{\"role\":\"assistant\",\"content\":\"\xff\xfe\xc3\"}}]}",
+        )),
+        Fault::Reset => Ok(()),
+    };
+}

@@ -1,12 +1,13 @@
 //! Integration tests of the providers crate: the OpenAI-compatible client against the loopback
 //! test server (real HTTP), transcripts of real exchanges, and the embedded local model.
 
-use graspgraph_providers::testing::{Reply, TestServer};
+use graspgraph_providers::testing::{Fault, FaultServer, Reply, TestServer};
 use graspgraph_providers::{
     ChatModel, ChatRequest, EndpointConfig, Message, OpenAiClient, ProviderError, Recorded,
     ReplayModel, ToolChoice, ToolSpec, TranscriptWriter, UsageTotals,
 };
 use serde_json::json;
+use std::time::{Duration, Instant};
 
 const SECRET: &str = "sk-test-5f1b2c9e-this-must-never-leak";
 const KEY_VAR: &str = "GRASPGRAPH_TEST_API_KEY";
@@ -544,4 +545,188 @@ mod local {
             "{error}"
         );
     }
+}
+
+/// Limits small enough for tests: 1 s per attempt, a 3 s call, 64 KiB answers.
+fn fault_endpoint(base_url: &str) -> EndpointConfig {
+    EndpointConfig {
+        timeout_secs: 1.0,
+        connect_timeout_secs: 1.0,
+        first_byte_timeout_secs: 1.0,
+        call_deadline_secs: 3.0,
+        max_answer_bytes: 64 * 1024,
+        max_retries: 2,
+        initial_backoff_secs: 0.01,
+        max_backoff_secs: 0.05,
+        ..EndpointConfig::new(base_url, "m")
+    }
+}
+
+/// Regression: a server that never finished answering held a run for 20 minutes (one call could
+/// take 5 x 120 s), a non-UTF-8 body was retried as a connection error, and `Retry-After: 999999`
+/// held a call for minutes.
+#[test]
+fn every_server_fault_ends_within_its_deadline_with_a_clear_error() {
+    for fault in Fault::ALL {
+        let server = FaultServer::new(fault);
+        let endpoint = fault_endpoint(server.base_url());
+        let deadline_secs = endpoint.call_deadline_secs;
+        let mut client = OpenAiClient::new(endpoint).expect("no key needed");
+        let started = Instant::now();
+        let error = client
+            .complete(&ChatRequest::new(vec![Message::user("hi")]))
+            .expect_err("a broken server gives no answer");
+        let elapsed = started.elapsed().as_secs_f64();
+        assert!(
+            elapsed < deadline_secs + 5.0,
+            "{fault:?} took {elapsed:.1} s: {error}"
+        );
+        let message = error.to_string();
+        assert!(message.contains(server.base_url()), "{fault:?}: {message}");
+        let expected = match fault {
+            Fault::NoAnswer => matches!(&error, ProviderError::Deadline { limit, .. }
+                if limit == "first_byte_timeout_secs" || limit == "call_deadline_secs"),
+            Fault::HangAfterHeaders | Fault::Trickle | Fault::Reset => matches!(
+                &error,
+                ProviderError::Timeout { .. }
+                    | ProviderError::Deadline { .. }
+                    | ProviderError::Connection { .. }
+            ),
+            Fault::EndlessStream | Fault::HugeBody => {
+                matches!(&error, ProviderError::InvalidResponse { message, .. } if message.contains("max_answer_bytes"))
+            }
+            Fault::HugeRetryAfter => matches!(&error, ProviderError::Deadline { limit, what, .. }
+                if limit == "max_backoff_secs" && what.contains("999999")),
+            Fault::Html => matches!(&error, ProviderError::InvalidResponse { .. }),
+            Fault::InvalidUtf8 => {
+                matches!(&error, ProviderError::InvalidResponse { message, .. } if message.contains("UTF-8"))
+            }
+            _ => false,
+        };
+        assert!(expected, "{fault:?}: {error:?}");
+        if matches!(
+            fault,
+            Fault::EndlessStream
+                | Fault::HugeBody
+                | Fault::HugeRetryAfter
+                | Fault::Html
+                | Fault::InvalidUtf8
+        ) {
+            assert_eq!(server.connections(), 1, "{fault:?} is not retried");
+        }
+    }
+}
+
+#[test]
+fn the_run_deadline_stops_a_call_in_flight() {
+    let server = FaultServer::new(Fault::NoAnswer);
+    let endpoint = EndpointConfig {
+        first_byte_timeout_secs: 60.0,
+        timeout_secs: 60.0,
+        call_deadline_secs: 600.0,
+        ..fault_endpoint(server.base_url())
+    };
+    let started = Instant::now();
+    let mut client = OpenAiClient::new(endpoint)
+        .expect("no key needed")
+        .with_run_deadline(Some(started + Duration::from_secs(1)));
+    let error = client
+        .complete(&ChatRequest::new(vec![Message::user("hi")]))
+        .expect_err("nothing answers");
+    assert!(error.is_run_deadline(), "{error:?}");
+    assert!(error.to_string().contains("--max-wall-s"), "{error}");
+    assert!(started.elapsed() < Duration::from_secs(6));
+}
+
+/// Regression: `timeout_secs = inf` or a negative backoff panicked (`Duration::from_secs_f64`)
+/// and `nan` silently became 1 ms.
+#[test]
+fn limits_out_of_range_are_refused_with_the_field_named() {
+    let base = EndpointConfig::new("http://127.0.0.1:1/v1", "m");
+    let cases = [
+        (
+            EndpointConfig {
+                timeout_secs: f64::INFINITY,
+                ..base.clone()
+            },
+            "timeout_secs",
+        ),
+        (
+            EndpointConfig {
+                timeout_secs: 1e20,
+                ..base.clone()
+            },
+            "timeout_secs",
+        ),
+        (
+            EndpointConfig {
+                timeout_secs: f64::NAN,
+                ..base.clone()
+            },
+            "timeout_secs",
+        ),
+        (
+            EndpointConfig {
+                connect_timeout_secs: 0.0,
+                ..base.clone()
+            },
+            "connect_timeout_secs",
+        ),
+        (
+            EndpointConfig {
+                first_byte_timeout_secs: -1.0,
+                ..base.clone()
+            },
+            "first_byte_timeout_secs",
+        ),
+        (
+            EndpointConfig {
+                call_deadline_secs: f64::NAN,
+                ..base.clone()
+            },
+            "call_deadline_secs",
+        ),
+        (
+            EndpointConfig {
+                initial_backoff_secs: -1.0,
+                ..base.clone()
+            },
+            "initial_backoff_secs",
+        ),
+        (
+            EndpointConfig {
+                max_backoff_secs: f64::INFINITY,
+                ..base.clone()
+            },
+            "max_backoff_secs",
+        ),
+        (
+            EndpointConfig {
+                max_answer_bytes: 0,
+                ..base.clone()
+            },
+            "max_answer_bytes",
+        ),
+        (
+            EndpointConfig {
+                max_retries: 1000,
+                ..base.clone()
+            },
+            "max_retries",
+        ),
+    ];
+    for (config, field) in cases {
+        let error = OpenAiClient::new(config).expect_err(field);
+        assert!(
+            matches!(&error, ProviderError::InvalidConfig { field: f, .. } if f == field),
+            "{field}: {error:?}"
+        );
+    }
+    // From a configuration file, too.
+    let config: graspgraph_providers::ModelConfig = serde_json::from_str(
+        r#"{"kind": "endpoint", "base_url": "http://127.0.0.1:1/v1", "model": "m", "timeout_secs": 1e20}"#,
+    )
+    .expect("parses");
+    let error = config.connect().err().expect("refused");
+    assert!(error.to_string().contains("timeout_secs"), "{error}");
 }
