@@ -2,7 +2,10 @@
 //!
 //! [`Recorded`] wraps any [`ChatModel`] and appends every exchange to a `transcript.jsonl`
 //! (one [`TranscriptEntry`] per line, flushed per line; several layers may share one
-//! [`TranscriptWriter`]) and adds it to the [`UsageTotals`] of its layer. [`ReplayModel`] serves
+//! [`TranscriptWriter`]) and adds it to the [`UsageTotals`] of its layer. A line stores only the
+//! messages its request adds to the layer's previous request (`reused_messages` counts the
+//! leading messages taken from it), so a conversation's transcript grows linearly, not
+//! quadratically; [`read_transcript`] puts whole requests back together. [`ReplayModel`] serves
 //! a transcript's answers back in order for a deterministic re-run, and fails when this run's
 //! request differs from the recorded one or the transcript runs out.
 //!
@@ -19,7 +22,7 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 use serde::{Deserialize, Serialize};
 
 use crate::ChatModel;
-use crate::chat::{ChatRequest, ChatResponse, Usage};
+use crate::chat::{ChatRequest, ChatResponse, Message, Usage};
 use crate::error::ProviderError;
 
 /// One model exchange as stored in `transcript.jsonl`.
@@ -41,13 +44,28 @@ pub struct TranscriptEntry {
     pub response: Option<ChatResponse>,
     /// The error's message, when it failed.
     pub error: Option<String>,
+    /// In the file: how many leading messages of `request` are those of the same layer's
+    /// previous request, left out of this line. Zero in entries [`read_transcript`] returns.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub reused_messages: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
+/// The writer's file and each layer's last request messages, for the next line's delta.
+#[derive(Debug)]
+struct WriterState {
+    file: File,
+    last_messages: BTreeMap<String, Vec<Message>>,
 }
 
 /// An append-only `transcript.jsonl`, shareable between layers (clones write to the same file).
 #[derive(Debug, Clone)]
 pub struct TranscriptWriter {
     path: PathBuf,
-    file: Arc<Mutex<File>>,
+    state: Arc<Mutex<WriterState>>,
 }
 
 impl TranscriptWriter {
@@ -67,7 +85,10 @@ impl TranscriptWriter {
             })?;
         Ok(Self {
             path,
-            file: Arc::new(Mutex::new(file)),
+            state: Arc::new(Mutex::new(WriterState {
+                file,
+                last_messages: BTreeMap::new(),
+            })),
         })
     }
 
@@ -81,19 +102,41 @@ impl TranscriptWriter {
     /// # Errors
     /// [`ProviderError::Transcript`] when writing fails.
     pub fn write(&self, entry: &TranscriptEntry) -> Result<(), ProviderError> {
-        let mut line = serde_json::to_string(entry).map_err(|error| ProviderError::Transcript {
-            path: self.path.display().to_string(),
-            source: error.into(),
-        })?;
+        let mut state = self.state.lock().unwrap_or_else(PoisonError::into_inner);
+        let messages = &entry.request.messages;
+        let reused = state.last_messages.get(&entry.layer).map_or(0, |last| {
+            last.iter()
+                .zip(messages)
+                .take_while(|(a, b)| a == b)
+                .count()
+        });
+        let stored = TranscriptEntry {
+            request: ChatRequest {
+                messages: messages[reused..].to_vec(),
+                ..entry.request.clone()
+            },
+            reused_messages: reused,
+            ..entry.clone()
+        };
+        let mut line =
+            serde_json::to_string(&stored).map_err(|error| ProviderError::Transcript {
+                path: self.path.display().to_string(),
+                source: error.into(),
+            })?;
         line.push('\n');
-        let mut file = self.file.lock().unwrap_or_else(PoisonError::into_inner);
         // One write call per line keeps lines whole even with several writers.
-        file.write_all(line.as_bytes())
-            .and_then(|()| file.flush())
+        state
+            .file
+            .write_all(line.as_bytes())
+            .and_then(|()| state.file.flush())
             .map_err(|source| ProviderError::Transcript {
                 path: self.path.display().to_string(),
                 source,
-            })
+            })?;
+        state
+            .last_messages
+            .insert(entry.layer.clone(), messages.clone());
+        Ok(())
     }
 }
 
@@ -107,18 +150,42 @@ pub fn read_transcript(path: &Path) -> Result<Vec<TranscriptEntry>, ProviderErro
         source,
     };
     let file = File::open(path).map_err(transcript_error)?;
+    let invalid = |index: usize, message: String| {
+        transcript_error(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("line {}: {message}", index + 1),
+        ))
+    };
     let mut entries = Vec::new();
+    let mut last_messages: BTreeMap<String, Vec<Message>> = BTreeMap::new();
     for (index, line) in BufReader::new(file).lines().enumerate() {
         let line = line.map_err(transcript_error)?;
         if line.trim().is_empty() {
             continue;
         }
-        let entry = serde_json::from_str(&line).map_err(|error| {
-            transcript_error(std::io::Error::new(
-                std::io::ErrorKind::InvalidData,
-                format!("line {}: {error}", index + 1),
-            ))
-        })?;
+        let mut entry: TranscriptEntry =
+            serde_json::from_str(&line).map_err(|error| invalid(index, error.to_string()))?;
+        if entry.reused_messages > 0 {
+            let previous = last_messages
+                .get(&entry.layer)
+                .map_or(&[][..], Vec::as_slice);
+            let Some(reused) = previous.get(..entry.reused_messages) else {
+                return Err(invalid(
+                    index,
+                    format!(
+                        "reuses {} messages of layer '{}', whose previous request had {}",
+                        entry.reused_messages,
+                        entry.layer,
+                        previous.len()
+                    ),
+                ));
+            };
+            let mut messages = reused.to_vec();
+            messages.append(&mut entry.request.messages);
+            entry.request.messages = messages;
+            entry.reused_messages = 0;
+        }
+        last_messages.insert(entry.layer.clone(), entry.request.messages.clone());
         entries.push(entry);
     }
     Ok(entries)
@@ -225,6 +292,7 @@ impl<M: ChatModel> ChatModel for Recorded<M> {
                 request: request.clone(),
                 response: result.as_ref().ok().cloned(),
                 error: result.as_ref().err().map(ToString::to_string),
+                reused_messages: 0,
             })?;
         }
         result
@@ -418,6 +486,52 @@ mod tests {
             exhausted.to_string().contains("no more exchanges"),
             "{exhausted}"
         );
+    }
+
+    /// Regression: each line stored the whole conversation again, so a run with 2 MB answers
+    /// wrote 5.8 GB of transcript in 73 turns.
+    #[test]
+    fn a_conversation_is_stored_once_and_read_back_whole() {
+        let folder = TempFolder::new("delta");
+        let path = folder.0.join("transcript.jsonl");
+        let writer = TranscriptWriter::append(&path).expect("creates");
+        let mut model = Recorded::new(
+            Echo,
+            "interaction",
+            Some(writer.clone()),
+            UsageTotals::new(),
+        );
+        let mut other = Recorded::new(Echo, "planner", Some(writer), UsageTotals::new());
+        let big = "x".repeat(10_000);
+        let mut messages = vec![Message::system("be brief")];
+        let mut asked = Vec::new();
+        for turn in 0..30 {
+            messages.push(Message::user(format!("{turn} {big}")));
+            let request = ChatRequest::new(messages.clone());
+            let answer = model.complete(&request).expect("echo answers");
+            other.complete(&ask("plan")).expect("echo answers");
+            asked.push(request);
+            messages.push(answer.message);
+        }
+        let bytes = std::fs::metadata(&path).expect("written").len();
+        // Each turn adds a question and an answer of 10 kB: about 20 kB a turn, 600 kB in all
+        // (the whole history every time would be 9 MB).
+        assert!(bytes < 1_000_000, "{bytes} bytes");
+        let entries = read_transcript(&path).expect("reads");
+        let read: Vec<&ChatRequest> = entries
+            .iter()
+            .filter(|e| e.layer == "interaction")
+            .map(|e| &e.request)
+            .collect();
+        assert_eq!(read.len(), asked.len());
+        for (read, asked) in read.iter().zip(&asked) {
+            assert_eq!(*read, asked);
+        }
+        assert!(entries.iter().all(|e| e.reused_messages == 0));
+        let mut replay = ReplayModel::open(&path, Some("interaction")).expect("reads");
+        for request in &asked {
+            replay.complete(request).expect("replays whole requests");
+        }
     }
 
     #[test]
