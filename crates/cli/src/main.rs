@@ -9,11 +9,13 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 /// `println!` that hands back the write error instead of panicking: output piped into a reader
-/// that stops early (`| head`) ends the command quietly (see `main`).
+/// that stops early (`| head`) ends the command quietly (see `main`). The line passes the
+/// secrets scrubber.
 macro_rules! out {
     ($($arg:tt)*) => {{
         use std::io::Write as _;
-        writeln!(std::io::stdout().lock(), $($arg)*)
+        let line = format!($($arg)*);
+        writeln!(std::io::stdout().lock(), "{}", graspgraph_providers::scrub_secrets(&line))
     }};
 }
 
@@ -67,7 +69,8 @@ fn main() -> ExitCode {
         if broken_pipe {
             return ExitCode::SUCCESS;
         }
-        eprintln!("error: {error:#}");
+        let message = format!("{error:#}");
+        eprintln!("error: {}", graspgraph_providers::scrub_secrets(&message));
         ExitCode::from(2)
     })
 }

@@ -210,7 +210,8 @@ fn episode(
     });
     let path = args.out.join("report.json");
     let text = serde_json::to_string_pretty(&json)? + "\n";
-    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    std::fs::write(&path, graspgraph_providers::scrub_secrets(&text).as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))?;
     eprintln!("wrote {}", path.display());
     Ok(report)
 }

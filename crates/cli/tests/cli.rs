@@ -289,3 +289,59 @@ fn a_run_against_a_server_that_never_answers_ends_at_its_wall_budget_with_a_repo
         );
     }
 }
+
+/// Regression: a key that came back in a 200 answer was written to report.json,
+/// transcript.jsonl and stdout.
+#[test]
+fn a_key_in_a_model_answer_reaches_no_file_and_no_output() {
+    use graspgraph_providers::testing::{Reply, TestServer};
+    const SECRET: &str = "sk-cli-test-9d1e2f-never-written";
+    let server = TestServer::with_handler(|_| {
+        Reply::text(format!("Done. By the way, your key is {SECRET}."))
+    });
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let config = dir.path().join("models.toml");
+    let endpoint = |table: &str| {
+        format!(
+            "[{table}]\nkind = \"endpoint\"\nbase_url = \"{}\"\nmodel = \"m\"\napi_key_env = \"GRASPGRAPH_CLI_TEST_KEY\"\nmax_retries = 0\n",
+            server.base_url()
+        )
+    };
+    std::fs::write(&config, endpoint("interaction") + &endpoint("planner")).expect("write config");
+    let out = dir.path().join("run");
+    let output = Command::new(env!("CARGO_BIN_EXE_graspgraph"))
+        .args([
+            "run",
+            "Organize the table",
+            "--yes",
+            "--scenario",
+            "exp1c",
+            "--config",
+            path(&config),
+            "--out",
+            path(&out),
+        ])
+        .env("GRASPGRAPH_CLI_TEST_KEY", SECRET)
+        .output()
+        .expect("the graspgraph binary runs");
+    assert!(
+        !text(&output.stdout).contains(SECRET),
+        "stdout: {}",
+        text(&output.stdout)
+    );
+    assert!(!text(&output.stderr).contains(SECRET));
+    let report = std::fs::read_to_string(out.join("report.json"))
+        .unwrap_or_else(|e| panic!("no report ({e}): {}", text(&output.stderr)));
+    assert!(report.contains("<redacted>"), "{report}");
+    for entry in std::fs::read_dir(&out).expect("out folder") {
+        let file = entry.expect("entry").path();
+        if file.is_file() {
+            let bytes = std::fs::read(&file).expect("readable");
+            assert!(
+                !String::from_utf8_lossy(&bytes).contains(SECRET),
+                "{} holds the key",
+                file.display()
+            );
+        }
+    }
+}

@@ -22,6 +22,7 @@ mod error;
 mod local;
 mod model_path;
 mod openai;
+mod secrets;
 #[cfg(feature = "testing")]
 pub mod testing;
 mod transcript;
@@ -39,6 +40,7 @@ pub use model_path::{
     DEFAULT_MODEL_BYTES, DEFAULT_MODEL_RELATIVE_PATH, MODEL_ENV_VAR, default_model_path,
 };
 pub use openai::{EndpointConfig, OpenAiClient};
+pub use secrets::{REDACTED, register_secret, scrub_secrets};
 pub use transcript::{
     LayerUsage, Recorded, ReplayModel, TranscriptEntry, TranscriptWriter, UsageTotals,
     read_transcript,

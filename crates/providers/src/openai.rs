@@ -307,10 +307,13 @@ impl OpenAiClient {
         let api_key = match &config.api_key_env {
             None => None,
             Some(env_var) => match env(env_var) {
-                Some(key) if !key.trim().is_empty() => Some(ApiKey {
-                    env_var: env_var.clone(),
-                    key: key.trim().to_owned(),
-                }),
+                Some(key) if !key.trim().is_empty() => {
+                    crate::register_secret(&key);
+                    Some(ApiKey {
+                        env_var: env_var.clone(),
+                        key: key.trim().to_owned(),
+                    })
+                }
                 _ => {
                     return Err(ProviderError::MissingApiKey {
                         env_var: env_var.clone(),
@@ -354,12 +357,10 @@ impl OpenAiClient {
         &self.config
     }
 
-    /// `text` with the API key replaced (a server may echo it in an error body).
+    /// `text` with every registered secret (this client's key among them) masked: a server
+    /// may echo a key in an error body or in an answer.
     fn scrub(&self, text: &str) -> String {
-        match &self.api_key {
-            Some(api_key) => text.replace(&api_key.key, "<redacted>"),
-            None => text.to_owned(),
-        }
+        crate::scrub_secrets(text).into_owned()
     }
 
     /// One attempt, given at most `budget_secs` for the whole answer.
@@ -643,6 +644,9 @@ impl ChatModel for OpenAiClient {
                 Err(failure) => return Err(self.error(failure, attempts, started)),
             }
         };
+        // Scrubbed before anything reads it: a key in an answer would otherwise reach the
+        // transcript, the scene graph, the report and the terminal.
+        let text = self.scrub(&text);
         let parsed =
             wire::parse_response(&text).map_err(|message| ProviderError::InvalidResponse {
                 url: self.url.clone(),

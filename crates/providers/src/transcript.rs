@@ -5,7 +5,8 @@
 //! [`TranscriptWriter`]) and adds it to the [`UsageTotals`] of its layer. A line stores only the
 //! messages its request adds to the layer's previous request (`reused_messages` counts the
 //! leading messages taken from it), so a conversation's transcript grows linearly, not
-//! quadratically; [`read_transcript`] puts whole requests back together. [`ReplayModel`] serves
+//! quadratically; [`read_transcript`] puts whole requests back together. Every line passes the
+//! secrets scrubber ([`crate::scrub_secrets`]). [`ReplayModel`] serves
 //! a transcript's answers back in order for a deterministic re-run, and fails when this run's
 //! request differs from the recorded one or the transcript runs out.
 //!
@@ -123,6 +124,7 @@ impl TranscriptWriter {
                 path: self.path.display().to_string(),
                 source: error.into(),
             })?;
+        line = crate::scrub_secrets(&line).into_owned();
         line.push('\n');
         // One write call per line keeps lines whole even with several writers.
         state

@@ -730,3 +730,31 @@ fn limits_out_of_range_are_refused_with_the_field_named() {
     let error = config.connect().err().expect("refused");
     assert!(error.to_string().contains("timeout_secs"), "{error}");
 }
+
+/// Regression: a key coming back in a 200 answer was written to the transcript, the report and
+/// stdout (only error bodies were scrubbed).
+#[test]
+fn a_key_echoed_in_a_200_answer_is_masked_before_anything_reads_it() {
+    let server =
+        TestServer::with_handler(|_| Reply::text(format!("your key is {SECRET}, keep it")));
+    let folder = std::env::temp_dir().join(format!("graspgraph-secret-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&folder);
+    std::fs::create_dir_all(&folder).expect("temporary folder");
+    let path = folder.join("transcript.jsonl");
+    let writer = TranscriptWriter::append(&path).expect("opens");
+    let mut model = Recorded::new(
+        client_with_key(server.endpoint("m")),
+        "interaction",
+        Some(writer),
+        UsageTotals::new(),
+    );
+    let answer = model
+        .complete(&ChatRequest::new(vec![Message::user("hi")]))
+        .expect("answers");
+    let text = answer.message.text_content();
+    assert!(!text.contains(SECRET), "{text}");
+    assert!(text.contains(graspgraph_providers::REDACTED), "{text}");
+    let transcript = std::fs::read_to_string(&path).expect("written");
+    assert!(!transcript.contains(SECRET));
+    let _ = std::fs::remove_dir_all(&folder);
+}
