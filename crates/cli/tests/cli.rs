@@ -336,3 +336,104 @@ fn the_crates_depend_only_on_what_architecture_allows() {
         "dependencies ARCHITECTURE.md does not allow (change the code, or the table if the design changed): {broken:?}"
     );
 }
+
+/// Regression: a server that never answered held a run for 20 minutes (its budget was checked
+/// between model turns only). Now `--max-wall-s` holds during a call and the run writes its
+/// report.
+#[test]
+fn a_run_against_a_server_that_never_answers_ends_at_its_wall_budget_with_a_report() {
+    use graspgraph_providers::testing::{Fault, FaultServer};
+    for fault in [Fault::NoAnswer, Fault::Trickle] {
+        let server = FaultServer::new(fault);
+        let out = tempfile::tempdir().expect("temporary directory");
+        let started = std::time::Instant::now();
+        let output = graspgraph(&[
+            "run",
+            "Organize the table",
+            "--yes",
+            "--scenario",
+            "exp1c",
+            "--llm-url",
+            server.base_url(),
+            "--llm-model",
+            "m",
+            "--max-wall-s",
+            "3",
+            "--out",
+            path(out.path()),
+        ]);
+        let elapsed = started.elapsed().as_secs_f64();
+        assert!(elapsed < 3.0 + 5.0, "{fault:?}: took {elapsed:.1} s");
+        let report: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.path().join("report.json")).unwrap_or_else(|e| {
+                panic!(
+                    "{fault:?}: no report ({e}); stderr: {}",
+                    text(&output.stderr)
+                )
+            }),
+        )
+        .expect("the report is JSON");
+        assert_eq!(report["ending"], "budget_spent", "{fault:?}: {report}");
+        let message = report["final_message"].as_str().unwrap_or_default();
+        assert!(
+            message.contains(server.base_url()) || message.contains("wall time"),
+            "{fault:?}: {message}"
+        );
+    }
+}
+
+/// Regression: a key that came back in a 200 answer was written to report.json,
+/// transcript.jsonl and stdout.
+#[test]
+fn a_key_in_a_model_answer_reaches_no_file_and_no_output() {
+    use graspgraph_providers::testing::{Reply, TestServer};
+    const SECRET: &str = "sk-cli-test-9d1e2f-never-written";
+    let server = TestServer::with_handler(|_| {
+        Reply::text(format!("Done. By the way, your key is {SECRET}."))
+    });
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let config = dir.path().join("models.toml");
+    let endpoint = |table: &str| {
+        format!(
+            "[{table}]\nkind = \"endpoint\"\nbase_url = \"{}\"\nmodel = \"m\"\napi_key_env = \"GRASPGRAPH_CLI_TEST_KEY\"\nmax_retries = 0\n",
+            server.base_url()
+        )
+    };
+    std::fs::write(&config, endpoint("interaction") + &endpoint("planner")).expect("write config");
+    let out = dir.path().join("run");
+    let output = Command::new(env!("CARGO_BIN_EXE_graspgraph"))
+        .args([
+            "run",
+            "Organize the table",
+            "--yes",
+            "--scenario",
+            "exp1c",
+            "--config",
+            path(&config),
+            "--out",
+            path(&out),
+        ])
+        .env("GRASPGRAPH_CLI_TEST_KEY", SECRET)
+        .output()
+        .expect("the graspgraph binary runs");
+    assert!(
+        !text(&output.stdout).contains(SECRET),
+        "stdout: {}",
+        text(&output.stdout)
+    );
+    assert!(!text(&output.stderr).contains(SECRET));
+    let report = std::fs::read_to_string(out.join("report.json"))
+        .unwrap_or_else(|e| panic!("no report ({e}): {}", text(&output.stderr)));
+    assert!(report.contains("<redacted>"), "{report}");
+    for entry in std::fs::read_dir(&out).expect("out folder") {
+        let file = entry.expect("entry").path();
+        if file.is_file() {
+            let bytes = std::fs::read(&file).expect("readable");
+            assert!(
+                !String::from_utf8_lossy(&bytes).contains(SECRET),
+                "{} holds the key",
+                file.display()
+            );
+        }
+    }
+}

@@ -44,6 +44,16 @@ pub enum PerceptionError {
     /// No target names were given to scan.
     #[error("no targets to scan: name the objects whose coordinates you want")]
     NoTargets,
+    /// More distinct targets than one scan takes.
+    #[error(
+        "{count} distinct targets to scan; one scan takes at most {max}: scan the objects the task needs, in several scans if need be"
+    )]
+    TooManyTargets {
+        /// Distinct targets asked.
+        count: usize,
+        /// The most one scan takes.
+        max: usize,
+    },
     /// Capturing at a vantage point failed.
     #[error("capture at vantage point '{view}' failed: {source}")]
     Capture {
