@@ -14,7 +14,9 @@
 //! - [`verify`](mod@verify): a whole plan through the model, and the goal judged symbolically
 //!   ([`verify()`], [`VerifyReport`]) — the repair loop's check and the benchmark's Planning
 //!   Feasibility;
-//! - [`planner`]: the reasoning model asked for a plan and for repairs ([`Planner`]).
+//! - [`planner`]: the reasoning model asked for a plan and for repairs ([`Planner`]);
+//! - [`search`]: the symbolic planner: from a state and a goal, the fewest moves found by search
+//!   and written out as tool calls, proved by [`verify()`] ([`plan_to_goal`], [`GoalPlan`]).
 //!
 //! ```
 //! use graspgraph_cognitive::{SymbolicState, ToolSet, Violation, parse_plan, verify};
@@ -47,6 +49,7 @@ pub mod parse;
 pub mod plan;
 pub mod planner;
 pub mod prompt;
+pub mod search;
 pub mod symbolic;
 #[cfg(test)]
 mod test_support;
@@ -60,6 +63,10 @@ pub use planner::{
     Attempt, AttemptOutcome, PlanOutcome, PlanRequest, Planner, PlannerConfig, PlannerError,
 };
 pub use prompt::{GraphRendering, PlannerPrompt, PromptVariant};
+pub use search::{
+    Destination, GoalPlan, Move, SearchError, SearchOptions, apriltag_id, plan_to_goal,
+    plan_to_goal_with,
+};
 pub use symbolic::{CoordinateSource, Effects, Localisation, StepValue, SymbolicState};
 pub use tools::{ToolName, ToolSet, UnknownTool};
 pub use verify::{VerifyReport, verify};
