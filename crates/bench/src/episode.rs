@@ -1,5 +1,6 @@
-//! One episode: a scenario trial on the simulator, run by the interaction layer (a model, or the
-//! scenario's reference plan), then scored on the simulator's ground truth.
+//! One episode: a scenario trial on the simulator, run by the interaction layer (a model, the
+//! scenario's reference plan, or the symbolic planner's plans for a goal), then scored on the
+//! simulator's ground truth.
 //!
 //! `graspgraph run` runs one episode; `graspgraph bench paper` runs many.
 
@@ -7,9 +8,9 @@ use crate::score::{GraphScore, scene_graph_errors, score_generated};
 use graspgraph_cognitive::{Plan, Step, ToolName, ToolSet};
 use graspgraph_execution::{Executor, ObstacleMode, RobotModel};
 use graspgraph_interaction::{
-    AlwaysConfirm, Budgets, Confirmer, Ending, GenerateOptions, GoAheadUser, Localiser,
-    PerceptionScan, PlanRun, RobotCell, TaskPlanner, ToolCallRecord, Toolbox, ToolboxParts, User,
-    generate_scene_graph, run_plan, run_session,
+    AlwaysConfirm, Budgets, Confirmer, Ending, GenerateOptions, GoAheadUser, GoalPlanner,
+    Localiser, PerceptionScan, PlanRun, RobotCell, TaskPlanner, ToolCallRecord, Toolbox,
+    ToolboxParts, User, generate_scene_graph, run_plan, run_session,
 };
 use graspgraph_perception::Vlm;
 use graspgraph_perception::scan::{LocatedObject, PerceptionError, PerceptionOptions, ScanReport};
@@ -19,7 +20,9 @@ use graspgraph_scene_graph::{JournaledGraph, SceneGraph, SceneGraphError};
 use graspgraph_sim::robot::SimRobot;
 use graspgraph_sim::scenario::{InitialGraph, Scenario, ScenarioError, Trial};
 use graspgraph_sim::world::World;
+use graspgraph_types::Predicate;
 use serde::Serialize;
+use serde_json::json;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -35,6 +38,24 @@ pub enum Driver {
     },
     /// The scenario's reference plan, run through the same toolbox and rules.
     ReferencePlan,
+    /// The symbolic planner's plan for a goal, run by code through the same toolbox and rules
+    /// (no model chooses calls); after a failed step the objects involved are scanned again
+    /// (when the scan tool is offered and the gripper is empty) and the goal is planned again
+    /// from the toolbox's scene graph and held object, within the budget of plans.
+    Symbolic {
+        /// Where the goal comes from.
+        goal: GoalSource,
+    },
+}
+
+/// Where the symbolic planner's goal comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GoalSource {
+    /// The scenario's own goal (`--goal oracle`): planning judged apart from translating the
+    /// request.
+    Oracle,
+    /// A goal in the scene graph's node names, `for_all` expanded.
+    Given(Predicate),
 }
 
 /// What the scan tool localises with.
@@ -161,13 +182,16 @@ pub struct EpisodeReport {
     /// Every tool call.
     pub tool_calls: Vec<ToolCallRecord>,
     /// How the run ended (`finished`, `declined`, `budget_spent`, `model_failed`, `stuck`,
-    /// `graph_generation_failed`, or `plan_failed` / `plan_done` for a reference plan).
+    /// `graph_generation_failed`; `plan_failed` / `plan_done` for a reference plan or the
+    /// symbolic planner's plans, which also end `no_plan` when the planner finds none and
+    /// `goal_already_met` when nothing needed to move).
     pub ending: String,
     /// The model's last words, or the failed step's message.
     pub final_message: String,
     /// Wall-clock seconds.
     pub wall_s: f64,
-    /// The plans the planner made (the reference plan for [`Driver::ReferencePlan`]).
+    /// The plans the planner made (the reference plan for [`Driver::ReferencePlan`], the first
+    /// plan and the re-plans for [`Driver::Symbolic`]).
     #[serde(skip)]
     pub plans: Vec<Plan>,
     /// The initial scene graph the agent started from (given or generated).
@@ -279,6 +303,7 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         annotations: spec.out_dir.as_ref().map(|d| d.join("images")),
         ..PerceptionOptions::default()
     };
+    let by_goal = matches!(driver, Driver::Symbolic { .. });
     let (planner, mut interaction): (Box<dyn TaskPlanner>, Option<Box<dyn ChatModel>>) =
         match driver {
             Driver::Model {
@@ -286,9 +311,17 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
                 planner,
             } => (planner, Some(interaction)),
             Driver::ReferencePlan => (Box::new(FixedPlanner(reference_plan(&trial)?)), None),
+            Driver::Symbolic { goal } => {
+                let goal = match goal {
+                    GoalSource::Oracle => trial.goal.clone(),
+                    GoalSource::Given(goal) => goal,
+                };
+                (Box::new(GoalPlanner::new(goal)), None)
+            }
         };
     let mut confirmer = spec.confirmer;
-    // A reference plan names the scenario's nodes: it is always given the scenario's graph.
+    // A reference plan and the scenario's goal name the scenario's nodes: they are always given
+    // the scenario's graph.
     let start = match (trial.initial_graph, interaction.as_mut()) {
         (InitialGraph::Generated, Some(model)) => generate_start(
             &trial,
@@ -341,6 +374,10 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
                 outcome.final_message,
                 toolbox.plans().to_vec(),
             )
+        }
+        (None, None) if by_goal => {
+            let (ending, message) = run_goal_plans(&mut toolbox, &request);
+            (ending.to_string(), message, toolbox.plans().to_vec())
         }
         (None, None) => {
             let plan = reference_plan(&trial)?;
@@ -522,6 +559,111 @@ fn perception_note(tools: &ToolSet) -> &'static str {
     } else {
         "The camera's images are read by a VLM: it answers presence, boxes, points and simple questions."
     }
+}
+
+/// Runs the symbolic planner's plans through the toolbox (see [`Driver::Symbolic`]); returns
+/// the ending and the message for the report.
+fn run_goal_plans(toolbox: &mut Toolbox, request: &str) -> (&'static str, String) {
+    let arguments = json!({ "request_from_user": request }).to_string();
+    let mut failures: Vec<String> = Vec::new();
+    let retried = |failures: &[String]| {
+        if failures.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " after {} re-plan(s) (failed: {})",
+                failures.len(),
+                failures.join("; ")
+            )
+        }
+    };
+    loop {
+        toolbox.begin_turn();
+        let planned = toolbox.call(ToolName::PlanUsingAdvancedLlm.as_str(), &arguments);
+        let plan = match toolbox.plans().last() {
+            Some(plan) if planned.ok => plan.clone(),
+            _ if failures.is_empty() => return ("no_plan", planned.text),
+            _ => {
+                return (
+                    "plan_failed",
+                    format!("{}{}", planned.text, retried(&failures)),
+                );
+            }
+        };
+        if plan.steps.is_empty() {
+            return if failures.is_empty() {
+                ("goal_already_met", planned.text)
+            } else {
+                ("plan_done", format!("the goal holds{}", retried(&failures)))
+            };
+        }
+        let run = run_plan(toolbox, &plan);
+        let Some((step, text)) = run.failure else {
+            return (
+                "plan_done",
+                format!(
+                    "the plan ran to its end ({} steps){}",
+                    run.steps_total,
+                    retried(&failures)
+                ),
+            );
+        };
+        let tool = plan.steps.get(step - 1).map(|s| s.tool);
+        if toolbox.declined() {
+            return ("declined", format!("step {step}: {text}"));
+        }
+        failures.push(format!(
+            "step {step} ({}): {text}",
+            tool.map_or("?", ToolName::as_str)
+        ));
+        reobserve(toolbox, &plan, step);
+    }
+}
+
+/// After step `failed` (1-based) of `plan` failed, scans the objects it named again, and for a
+/// place the object being placed (when the scan tool is offered and the gripper is empty), so
+/// that the re-plan starts from where they are now.
+fn reobserve(toolbox: &mut Toolbox, plan: &Plan, failed: usize) {
+    let scan = ToolName::ScanAndUpdateCoordinatesInSceneGraph;
+    if !toolbox.tools().contains(scan) || toolbox.cell().robot().held_object().is_some() {
+        return;
+    }
+    let Some(step) = failed.checked_sub(1).and_then(|i| plan.steps.get(i)) else {
+        return;
+    };
+    let mut involved = vec![step];
+    if step.tool == ToolName::PlaceObject
+        && let Some(pick) = plan.steps[..failed - 1]
+            .iter()
+            .rev()
+            .find(|s| s.tool == ToolName::PickObject)
+    {
+        involved.push(pick);
+    }
+    let state = graspgraph_cognitive::SymbolicState::new(toolbox.graph().clone());
+    let mut names: Vec<String> = Vec::new();
+    let node_arguments = ["object_name", "place_position_name", "targets_to_scan"];
+    for value in involved
+        .iter()
+        .flat_map(|s| node_arguments.iter().filter_map(|a| s.arguments.get(*a)))
+    {
+        let mentioned = graspgraph_scene_graph::coerce::string_list(value).unwrap_or_default();
+        for name in mentioned {
+            let object = toolbox.graph().object_names().any(|n| n == name);
+            if object && !state.is_location(&name) && !names.contains(&name) {
+                names.push(name);
+            }
+        }
+    }
+    if names.is_empty() {
+        return;
+    }
+    toolbox.begin_turn();
+    // What the scan found (or not) is in the toolbox's graph and records; the re-plan reads it.
+    toolbox.call(
+        scan.as_str(),
+        &json!({ "targets_to_scan": names }).to_string(),
+    );
 }
 
 /// A planner that always returns the same plan (the reference plan).

@@ -9,5 +9,6 @@ pub mod episode;
 pub mod motion;
 pub mod paper;
 pub mod perception;
+pub mod planner;
 pub mod render;
 pub mod score;

@@ -16,7 +16,7 @@
 
 use crate::episode::GenerationReport;
 use crate::episode::{
-    Driver, EpisodeReport, EpisodeSpec, PerceptionMode, offered_tools, run_episode,
+    Driver, EpisodeReport, EpisodeSpec, GoalSource, PerceptionMode, offered_tools, run_episode,
 };
 use crate::score::{GraphScore, NodeMatch};
 use graspgraph_cognitive::{SymbolicState, verify};
@@ -149,20 +149,45 @@ pub struct TrialModels {
     pub usage: Option<UsageTotals>,
 }
 
-/// Who plans: the scenario's reference plan (`oracle`), or models made per trial (`llm`).
+/// Who plans: the scenario's reference plan (`oracle`), models made per trial (`llm`), or the
+/// symbolic planner for a goal (`symbolic`).
 pub enum Planning<'a> {
     /// The reference plan through the interaction layer's toolbox and rules.
     Oracle,
     /// Models made for each trial; an error is recorded as that trial's failure.
     Models(&'a (dyn Fn(&TrialKey) -> Result<TrialModels, String> + Sync)),
+    /// The symbolic planner's plans, run by code (see [`Driver::Symbolic`]).
+    Symbolic {
+        /// Where each trial's goal comes from.
+        goal: GoalMode,
+    },
+}
+
+/// Where the symbolic planner's goals come from in a suite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum GoalMode {
+    /// Each trial's own goal from its scenario: planning judged apart from translation.
+    Oracle,
 }
 
 impl Planning<'_> {
-    /// `oracle` or `llm`.
+    /// `oracle`, `llm` or `symbolic`.
     pub fn name(&self) -> &'static str {
         match self {
             Planning::Oracle => "oracle",
             Planning::Models(_) => "llm",
+            Planning::Symbolic { .. } => "symbolic",
+        }
+    }
+
+    /// Where the goals come from (`oracle`), for the symbolic planner only.
+    pub fn goal_name(&self) -> Option<&'static str> {
+        match self {
+            Planning::Symbolic {
+                goal: GoalMode::Oracle,
+            } => Some("oracle"),
+            _ => None,
         }
     }
 }
@@ -230,8 +255,10 @@ pub struct ExperimentResult {
 /// A whole suite's results.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SuiteResults {
-    /// `oracle` or `llm`.
+    /// `oracle`, `llm` or `symbolic`.
     pub planner: String,
+    /// Where the symbolic planner's goals came from (`oracle`); `None` for the other planners.
+    pub goal: Option<String>,
     /// `dynamic` or `static`.
     pub obstacles: String,
     /// `vlm` or `oracle`.
@@ -375,6 +402,7 @@ pub fn run_suite(
         .collect();
     Ok(SuiteResults {
         planner: planning.name().to_string(),
+        goal: planning.goal_name().map(str::to_string),
         obstacles: match settings.obstacles {
             ObstacleMode::StaticOnly => "static".to_string(),
             _ => "dynamic".to_string(),
@@ -473,6 +501,15 @@ fn run_trial(
     let models = match planning {
         Planning::Oracle => TrialModels {
             driver: Driver::ReferencePlan,
+            vlm: None,
+            usage: None,
+        },
+        Planning::Symbolic {
+            goal: GoalMode::Oracle,
+        } => TrialModels {
+            driver: Driver::Symbolic {
+                goal: GoalSource::Oracle,
+            },
             vlm: None,
             usage: None,
         },
@@ -693,7 +730,7 @@ pub fn table_markdown(results: &SuiteResults) -> String {
     let mut out = format!(
         "# Table I: ours (paper)\n\nPlanner {}, perception {}, obstacles {}, initial graphs {}, seed {}; \
          PF, TCR, SGH in percent, each cell ours (paper). Trials: {}.\n\n",
-        results.planner,
+        planner_label(results),
         results.perception,
         results.obstacles,
         results.initial_graph,
@@ -763,6 +800,14 @@ pub fn table_markdown(results: &SuiteResults) -> String {
     out
 }
 
+/// The planner as Table I's header names it: `symbolic (goal oracle)`, `llm`, `oracle`.
+fn planner_label(results: &SuiteResults) -> String {
+    match &results.goal {
+        Some(goal) => format!("{} (goal {goal})", results.planner),
+        None => results.planner.clone(),
+    }
+}
+
 /// Chart size in pixels.
 const CHART_W: u32 = 1200;
 const CHART_H: u32 = 960;
@@ -796,7 +841,9 @@ fn draw_panels(
     root.fill(&WHITE)?;
     let title = format!(
         "Table I: ours (planner {}, perception {}, obstacles {}) vs. the paper",
-        results.planner, results.perception, results.obstacles
+        planner_label(results),
+        results.perception,
+        results.obstacles
     );
     let root = root.titled(&title, ("sans-serif", 26))?;
     let labels: Vec<String> = results

@@ -252,3 +252,111 @@ fn declining_the_look_around_the_table_ends_the_episode_with_nothing_done() {
     assert!(r.tool_calls.is_empty() && r.plans.is_empty());
     assert!(!r.goal_met);
 }
+
+#[test]
+fn the_symbolic_planner_plans_every_paper_scene_with_a_verified_plan() {
+    use graspgraph_cognitive::{SymbolicState, plan_to_goal, verify};
+    let mut failures = Vec::new();
+    for id in graspgraph_sim::scenario::EMBEDDED_IDS {
+        let scenario = Scenario::embedded(id).expect("embedded scenario");
+        for configuration in 0..scenario.configurations.len().max(1) {
+            let trial = scenario.trial(configuration, 3).expect("lays out");
+            let tools = graspgraph_bench::episode::offered_tools(&trial).expect("paper tools");
+            let state = SymbolicState::new(trial.scene_graph.clone());
+            match plan_to_goal(&state, &trial.goal, &tools) {
+                Ok(found) => {
+                    let report = verify(&found.plan, &state, &tools, Some(&trial.goal));
+                    if !report.planning_feasible() || found.motions() == 0 {
+                        failures.push(format!(
+                            "{id}/{}: {}",
+                            trial.configuration,
+                            report.feedback()
+                        ));
+                    }
+                }
+                Err(e) => failures.push(format!("{id}/{}: {e}", trial.configuration)),
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+fn symbolic_run(
+    id: &str,
+    seed: u64,
+    goal: graspgraph_bench::episode::GoalSource,
+) -> graspgraph_bench::episode::EpisodeReport {
+    let scenario = Scenario::embedded(id).expect("embedded scenario");
+    run_episode(EpisodeSpec::new(scenario, seed), Driver::Symbolic { goal }).expect("episode runs")
+}
+
+#[test]
+fn the_symbolic_driver_with_the_oracle_goal_sorts_and_closes_exp3b() {
+    let r = symbolic_run("exp3b", 1, graspgraph_bench::episode::GoalSource::Oracle);
+    for c in &r.tool_calls {
+        eprintln!(
+            "DEBUG {} {} {} -> {}",
+            c.name,
+            c.arguments,
+            c.ok,
+            c.result.chars().take(200).collect::<String>()
+        );
+    }
+    assert_eq!(
+        r.completed,
+        Some(true),
+        "ending {} ({}); unmet {:?}",
+        r.ending,
+        r.final_message,
+        r.unmet
+    );
+    assert!(r.scene_graph_correct, "{:?}", r.scene_graph_errors);
+    assert_eq!(r.ending, "plan_done");
+    assert!(!r.plans.is_empty());
+    // No model chose a call: the first call is the planner, then the plan's own steps.
+    assert_eq!(r.tool_calls[0].name, "plan_using_advanced_llm");
+    let picks = r
+        .tool_calls
+        .iter()
+        .filter(|c| c.name == "pick_object" && c.ok)
+        .count();
+    assert_eq!(picks, 7, "five objects, two lids");
+}
+
+#[test]
+fn a_goal_naming_a_missing_node_ends_without_a_motion() {
+    let goal = graspgraph_types::Predicate::Inside {
+        object: "unicorn".into(),
+        container: "container".into(),
+    };
+    let r = symbolic_run(
+        "exp1c",
+        1,
+        graspgraph_bench::episode::GoalSource::Given(goal),
+    );
+    assert_eq!(r.ending, "no_plan");
+    assert!(r.final_message.contains("`unicorn`"), "{}", r.final_message);
+    assert!(r.tool_calls.iter().all(|c| c.name != "pick_object"));
+}
+
+#[test]
+fn a_goal_already_met_moves_nothing_and_says_so() {
+    let goal = graspgraph_types::Predicate::Not {
+        predicate: Box::new(graspgraph_types::Predicate::Inside {
+            object: "apple".into(),
+            container: "container".into(),
+        }),
+    };
+    let r = symbolic_run(
+        "exp1c",
+        1,
+        graspgraph_bench::episode::GoalSource::Given(goal),
+    );
+    assert_eq!(r.ending, "goal_already_met");
+    assert!(
+        r.final_message.contains("already holds"),
+        "{}",
+        r.final_message
+    );
+    assert_eq!(r.tool_calls.len(), 1, "only the planner was called");
+}

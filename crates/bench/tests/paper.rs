@@ -149,6 +149,7 @@ fn rates_are_fractions_of_trials_and_tables_show_ours_beside_the_paper() {
     assert_eq!(e.label, "III-B");
     let results = SuiteResults {
         planner: "llm".into(),
+        goal: None,
         obstacles: "static".into(),
         perception: "vlm".into(),
         initial_graph: "scenario".into(),

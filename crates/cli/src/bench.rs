@@ -4,8 +4,8 @@ use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
 use graspgraph_bench::episode::PerceptionMode;
-use graspgraph_bench::paper::{self, Planning, SuiteSettings, TrialModels};
-use graspgraph_bench::{motion, perception, render};
+use graspgraph_bench::paper::{self, GoalMode, Planning, SuiteSettings, TrialModels};
+use graspgraph_bench::{motion, perception, planner, render};
 use graspgraph_interaction::Budgets;
 
 /// Arguments of `graspgraph bench`.
@@ -47,6 +47,15 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = render::FRAMES)]
         frames: usize,
     },
+    /// Symbolic planner: every paper scene and a generated 15-object sort-into-boxes scene,
+    /// planned from the scenario's goal on one thread (plan length, motions, time per scene;
+    /// budgets: 100 ms per paper scene, 1 s for the sort).
+    Planner {
+        /// Print one JSON object: scenes [{scene, planned, steps, motions, expansions, ms,
+        /// error}], paper_max_ms, sort_ms.
+        #[arg(long)]
+        json: bool,
+    },
     /// The paper's Table I: every experiment over seeded trials, scored with PF, TCR and SGH;
     /// writes results.json, results.csv, table.md and table.png into --out.
     Paper(Box<PaperArgs>),
@@ -85,6 +94,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 }
             }
         }
+        BenchCommand::Planner { json } => {
+            let figures = planner::measure()?;
+            if json {
+                out!("{}", serde_json::to_string(&figures)?)?;
+            } else {
+                for line in planner::summary(&figures) {
+                    out!("{line}")?;
+                }
+            }
+        }
         BenchCommand::Paper(args) => run_paper(&args)?,
     }
     Ok(ExitCode::SUCCESS)
@@ -97,6 +116,16 @@ pub enum PlannerChoice {
     Llm,
     /// The scenario's reference plan through the same toolbox and rules: measures the execution
     /// and perception layers alone.
+    Oracle,
+    /// The symbolic planner from a goal (see --goal), its plans run by code through the same
+    /// toolbox and rules, re-planned after a failed step.
+    Symbolic,
+}
+
+/// Where the symbolic planner's goal comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum GoalChoice {
+    /// The scenario's own goal: judges planning apart from translating the request.
     Oracle,
 }
 
@@ -128,6 +157,9 @@ pub struct PaperArgs {
     /// Who plans.
     #[arg(long, value_enum, default_value_t = PlannerChoice::Llm)]
     planner: PlannerChoice,
+    /// Where the symbolic planner's goal comes from (needed with --planner symbolic).
+    #[arg(long, value_enum)]
+    goal: Option<GoalChoice>,
     /// Which bodies the motion planner avoids (static: as the paper's planner did).
     #[arg(long, value_enum, default_value_t = crate::run::Obstacles::Dynamic)]
     obstacles: crate::run::Obstacles,
@@ -197,9 +229,16 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
         };
         models().map_err(|e| format!("{e:#}"))
     };
-    let planning = match args.planner {
-        PlannerChoice::Oracle => Planning::Oracle,
-        PlannerChoice::Llm => Planning::Models(&make),
+    let planning = match (args.planner, args.goal) {
+        (PlannerChoice::Symbolic, Some(GoalChoice::Oracle)) => Planning::Symbolic {
+            goal: GoalMode::Oracle,
+        },
+        (PlannerChoice::Symbolic, None) => anyhow::bail!(
+            "--planner symbolic needs a goal: add --goal oracle (the scenario's own goal)"
+        ),
+        (_, Some(_)) => anyhow::bail!("--goal applies to --planner symbolic only"),
+        (PlannerChoice::Oracle, None) => Planning::Oracle,
+        (PlannerChoice::Llm, None) => Planning::Models(&make),
     };
     let results = paper::run_suite(&settings, &planning)?;
     paper::write_outputs(&results, &args.out)?;

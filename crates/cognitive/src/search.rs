@@ -11,7 +11,7 @@
 //! container it belongs to. Then every move is expanded into tool calls, on a copy of the state
 //! that checks each call as it is written: localisation of whatever is picked or placed onto and
 //! is not fresh (one scan for every object the plan still needs that the camera can see now; a
-//! point query at a lid's knob for a lid shutting its container; an AprilTag reading with an
+//! point query at the knob of a lid; an AprilTag reading with an
 //! `edit_scenegraph` of `{{step_N.tag_K}}` per node where that is the offered way; a point query
 //! on the object where only points are offered), a point query and `add_object_to_scenegraph` for
 //! each new spot, then the pick and the place. The whole plan is finally run through
@@ -369,6 +369,9 @@ struct Domain {
     lid_owner: Vec<Option<usize>>,
     /// Tower-of-Hanoi size rank (0 smallest) of a disc under a Hanoi rule.
     rank: Vec<Option<usize>>,
+    /// Whether the node's coordinates are fresh in the starting state: an object held at the
+    /// start can only go where the camera need not look first.
+    fresh_at_start: Vec<bool>,
     goal: Goal,
     /// Bodies the goal names: putting something into or onto another body costs a little more,
     /// so that of equally short plans the one that leaves the rest of the scene alone wins.
@@ -426,6 +429,10 @@ impl Domain {
         }
         let named: BTreeSet<&str> = goal.bodies().into_iter().collect();
         let mentioned = names.iter().map(|n| named.contains(n.as_str())).collect();
+        let fresh_at_start = names
+            .iter()
+            .map(|n| matches!(state.localisation(n), Some(Localisation::Fresh(_))))
+            .collect();
         let table = index.get(DEFAULT_CONTAINER).copied().unwrap_or(0);
         let root = index.get(ROOT).copied().unwrap_or(0);
         let mut domain = Self {
@@ -439,6 +446,7 @@ impl Domain {
             support,
             lid_owner,
             rank,
+            fresh_at_start,
             goal: Goal::Rule,
             mentioned,
             conjuncts: Vec::new(),
@@ -660,8 +668,12 @@ impl Domain {
         let mut out = Vec::new();
         for x in objects {
             let from = a.on[x];
+            let in_hand = from == HAND;
             for d in 0..self.names.len() {
                 if d == x || from as usize == d || self.inside(a, d, x) {
+                    continue;
+                }
+                if in_hand && !self.fresh_at_start[d] {
                     continue;
                 }
                 if self.shut_in(a, d).is_some() {
@@ -679,7 +691,8 @@ impl Domain {
                     out.push((x, Dest::Body(d)));
                 }
             }
-            if !self.point_tool {
+            // A new spot needs the camera, which a held object blocks.
+            if !self.point_tool || in_hand {
                 continue;
             }
             for (s, spot) in self.spots.iter().enumerate() {
@@ -792,6 +805,16 @@ impl Domain {
 
     /// What stands in the way once every arrangement reachable from `start` was tried.
     fn why_unreachable(&self, start: &Arrangement) -> SearchError {
+        if let Some(held) = start.on.iter().position(|&p| p == HAND)
+            && self.moves(start).is_empty()
+        {
+            return SearchError::CannotMove {
+                object: self.names[held].clone(),
+                reason: "it is held, and no place with up-to-date coordinates can take it (the \
+                         camera cannot look while it is held)"
+                    .to_owned(),
+            };
+        }
         for part in self.conjuncts.iter().filter(|p| !self.holds(p, start)) {
             let Some(object) = subject(part) else {
                 continue;
@@ -1075,7 +1098,7 @@ pub fn apriltag_id(node: &Node) -> Option<u32> {
 enum Localise {
     Scan,
     Tag(u32),
-    /// A point query at the knob (a lid on its container) or on top of the object.
+    /// A point query at the knob (a lid) or on top of the object.
     Point {
         knob: bool,
     },
@@ -1134,14 +1157,6 @@ impl<'a> Writer<'a> {
         true
     }
 
-    /// A lid resting on the container it closes.
-    fn closes_something(&self, name: &str) -> bool {
-        self.state
-            .resting_on(name)
-            .and_then(|parent| self.state.closing_lid(parent))
-            == Some(name)
-    }
-
     fn method(&self, name: &str) -> Result<Localise, SearchError> {
         let scan = self
             .tools
@@ -1152,8 +1167,9 @@ impl<'a> Writer<'a> {
         let tags = self
             .tools
             .contains(ToolName::GetCurrentPositionOfVisibleApriltags);
-        // A lid lying on its box shows as part of the box: point at its knob instead.
-        let knob = self.closes_something(name);
+        // A lid is grasped by its knob, and on its box it shows as part of the box: point at
+        // the knob instead of scanning the lid's centroid.
+        let knob = self.domain.lid[self.domain.at(name)];
         if knob && point {
             return Ok(Localise::Point { knob: true });
         }
@@ -1312,13 +1328,11 @@ impl<'a> Writer<'a> {
         if !held {
             self.push(
                 Step::new(ToolName::PickObject, json!({ "object_name": object_name })).because(
-                    format!(
-                        "{}",
-                        Move {
-                            object: object_name.clone(),
-                            to: to.clone()
-                        }
-                    ),
+                    Move {
+                        object: object_name.clone(),
+                        to: to.clone(),
+                    }
+                    .to_string(),
                 ),
             )?;
         }
@@ -1348,7 +1362,11 @@ impl<'a> Writer<'a> {
         let (stem, prompt, about) = match &self.domain.spots[s].kind {
             SpotKind::Free => (
                 format!("free_spot_for_{object}"),
-                "a free spot on the table, away from the other objects".to_owned(),
+                // The size matters: a lid laid over another object topples.
+                format!(
+                    "a free spot with room for the {}, on the table away from the other objects",
+                    spoken(object)
+                ),
                 format!("a free spot on the table for the {}", spoken(object)),
             ),
             SpotKind::Between(a, b) => {
@@ -1807,6 +1825,15 @@ mod tests {
         let state = exp3a().with_holding("orange");
         let found = solve(&state, &inside("orange", "large_box"), &ToolSet::vlm());
         assert_eq!(tools_of(&found.plan), vec![ToolName::PlaceObject]);
+        // A spot needs the camera, which the held orange blocks: it is put down first.
+        let between = Predicate::Between {
+            object: "orange".into(),
+            a: "apple".into(),
+            b: "lemon".into(),
+        };
+        let found = solve(&state, &between, &ToolSet::vlm());
+        assert_eq!(found.motions(), 2);
+        assert_eq!(found.plan.steps[0].tool, ToolName::PlaceObject);
     }
 
     #[test]

@@ -20,6 +20,7 @@ mod toolbox;
 pub use cell::{RobotBackend, RobotCell};
 pub use generate::{GenerateError, GenerateOptions, GeneratedGraph, generate_scene_graph};
 pub use plan_runner::{PlanRun, run_plan};
+pub use planner::GoalPlanner;
 pub use prompt::system_prompt;
 pub use session::{Ending, GoAheadUser, REPEATED_FAILURES, SessionOutcome, User, run_session};
 pub use toolbox::{

@@ -1,10 +1,14 @@
 //! The cognitive layer behind `plan_using_advanced_llm`: the reasoning model's plan, checked by
-//! the symbolic tool model, shown to the interaction model with what the check still found.
+//! the symbolic tool model, shown to the interaction model with what the check still found; or
+//! the symbolic planner's proved plan for a goal ([`GoalPlanner`]).
 
 use crate::toolbox::{PlannedTask, TaskPlanner};
-use graspgraph_cognitive::{PlanRequest, Planner, SymbolicState, ToolSet};
+use graspgraph_cognitive::{
+    PlanRequest, Planner, SearchOptions, SymbolicState, ToolSet, plan_to_goal_with,
+};
 use graspgraph_providers::ChatModel;
 use graspgraph_scene_graph::SceneGraph;
+use graspgraph_types::Predicate;
 
 impl<M: ChatModel> TaskPlanner for Planner<M> {
     fn plan(
@@ -41,6 +45,62 @@ impl<M: ChatModel> TaskPlanner for Planner<M> {
         }
         Ok(PlannedTask {
             plan: outcome.plan,
+            text,
+        })
+    }
+}
+
+/// The symbolic planner behind `plan_using_advanced_llm`: plans a fixed goal from the scene
+/// graph as it is now (the request's words are not read: the goal stands for them), with the
+/// object in the gripper, and shows the moves and the proved plan.
+#[derive(Debug, Clone)]
+pub struct GoalPlanner {
+    goal: Predicate,
+    options: SearchOptions,
+}
+
+impl GoalPlanner {
+    /// A planner for `goal` (names as the scene graph's nodes, `for_all` expanded).
+    pub fn new(goal: Predicate) -> Self {
+        Self {
+            goal,
+            options: SearchOptions::default(),
+        }
+    }
+
+    /// The goal it plans for.
+    pub fn goal(&self) -> &Predicate {
+        &self.goal
+    }
+}
+
+impl TaskPlanner for GoalPlanner {
+    fn plan(
+        &mut self,
+        _request: &str,
+        graph: &SceneGraph,
+        tools: &ToolSet,
+        holding: Option<&str>,
+    ) -> Result<PlannedTask, String> {
+        let mut state = SymbolicState::new(graph.clone());
+        if let Some(held) = holding {
+            state = state.with_holding(held);
+        }
+        let found = plan_to_goal_with(&state, &self.goal, tools, &self.options)
+            .map_err(|e| format!("no plan: {e}. Nothing was moved"))?;
+        let text = if found.already_reached() {
+            found.summary()
+        } else {
+            format!(
+                "Moves ({}):\n{}\n\nPlan ({} steps, checked symbolically):\n{}",
+                found.motions(),
+                found.summary(),
+                found.plan.steps.len(),
+                found.plan.to_lines()
+            )
+        };
+        Ok(PlannedTask {
+            plan: found.plan,
             text,
         })
     }

@@ -18,6 +18,10 @@
 //!     farthest from anything else;
 //!   - "free spot on the table" (or any request with free/empty/clear/space and no object): the
 //!     table pixel farthest from every object and from the table's edge;
+//!   - "... room for A" / "space for A" / "enough for A" with a free spot asked for: the free
+//!     table spot nearest the image centre that leaves A's half size (from its box in the
+//!     image) plus a margin to every object; in "between" and "near" requests, the same
+//!     clearance instead of the default;
 //!   - "the knob (or handle) on/of A": the visible pixel of A's highest point;
 //!   - "on top of A" / "on A": the centre of A's visible pixels;
 //!
@@ -65,7 +69,21 @@ impl BodyView {
         let n = self.pixels.max(1) as f64;
         [self.sum_uv[0] / n, self.sum_uv[1] / n]
     }
+
+    /// Half the larger side of the body's box in the image, in metres at the depth of its
+    /// centre: the room it needs on the table.
+    fn radius_m(&self, frame: &Frame) -> f64 {
+        let [u0, v0, u1, v1] = self.bbox;
+        let side_px = f64::from(u1.saturating_sub(u0).max(v1.saturating_sub(v0)));
+        let [u, v] = self.centre();
+        // The centre pixel lies in the image: its coordinates are below width and height.
+        let depth = frame.depth.get(u as u32, v as u32).map_or(0.0, f64::from);
+        side_px * depth / frame.intrinsics.fx.max(1e-9) / 2.0
+    }
 }
+
+/// Clearance kept around an object a free spot is asked "room for", beyond its half size.
+const ROOM_MARGIN_M: f64 = 0.03;
 
 /// Lower case, `_`/`-` as spaces, single spaces, leading articles dropped.
 fn normalise(text: &str) -> String {
@@ -104,6 +122,9 @@ static BETWEEN: LazyLock<Regex> = LazyLock::new(|| {
 });
 static NEAR: LazyLock<Regex> = LazyLock::new(|| {
     Regex::new(r"(?i)\b(?:near|next to|beside|close to|by)\s+(.+)").expect("constant regex")
+});
+static ROOM: LazyLock<Regex> = LazyLock::new(|| {
+    Regex::new(r"(?i)\b(?:room|space|enough)\s+for\s+(.+)").expect("constant regex")
 });
 static INSIDE: LazyLock<Regex> =
     LazyLock::new(|| Regex::new(r"(?i)\b(?:in|inside|into)\s+(.+)").expect("constant regex"));
@@ -314,15 +335,20 @@ impl SimulatorVlm {
     ) -> String {
         let grid = FreeGrid::new(frame, gt, self, FREE_GRID_STEP);
         let lower = request.to_lowercase();
+        // "room for the lid": a free spot must keep the clearance that object needs.
+        let room = ROOM
+            .captures(&lower)
+            .and_then(|c| self.mentioned(views, &c[1]))
+            .map(|view| view.radius_m(frame));
+        let clearance_m = room.map_or(self.clearance_m, |r| {
+            self.clearance_m.max(r + ROOM_MARGIN_M)
+        });
         let pixel = if let Some(c) = BETWEEN.captures(&lower) {
             let a = self.mentioned(views, &c[1]);
             let b = self.mentioned(views, &c[2]);
             a.zip(b).and_then(|(a, b)| {
                 let (ca, cb) = (a.centre(), b.centre());
-                grid.free_nearest(
-                    [(ca[0] + cb[0]) / 2.0, (ca[1] + cb[1]) / 2.0],
-                    self.clearance_m,
-                )
+                grid.free_nearest([(ca[0] + cb[0]) / 2.0, (ca[1] + cb[1]) / 2.0], clearance_m)
             })
         } else if let Some(c) = NEAR.captures(&lower) {
             let group: Vec<[f64; 2]> = views
@@ -339,7 +365,13 @@ impl SimulatorVlm {
                         .fold([0.0, 0.0], |a, c| [a[0] + c[0], a[1] + c[1]]);
                     [sum[0] / n, sum[1] / n]
                 })
-                .and_then(|centre| grid.free_nearest(centre, self.clearance_m))
+                .and_then(|centre| grid.free_nearest(centre, clearance_m))
+        } else if room.is_some() && FREE.is_match(&lower) {
+            let centre = [
+                f64::from(frame.depth.width) / 2.0,
+                f64::from(frame.depth.height) / 2.0,
+            ];
+            grid.free_nearest(centre, clearance_m)
         } else if let Some(container) = INSIDE
             .captures(&lower)
             .and_then(|c| self.mentioned(views, &c[1]))
