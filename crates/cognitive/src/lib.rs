@@ -15,7 +15,9 @@
 //! - [`verify`](mod@verify): a whole plan through the model, and the goal judged symbolically
 //!   ([`verify()`], [`VerifyReport`]) — the repair loop's check and the benchmark's Planning
 //!   Feasibility;
-//! - [`planner`]: the reasoning model asked for a plan and for repairs ([`Planner`]).
+//! - [`planner`]: the reasoning model asked for a plan and for repairs ([`Planner`]);
+//! - [`search`]: the symbolic planner: from a state and a goal, the fewest moves found by search
+//!   and written out as tool calls, proved by [`verify()`] ([`plan_to_goal`], [`GoalPlan`]).
 //!
 //! ```
 //! use graspgraph_cognitive::{SymbolicState, ToolSet, Violation, parse_plan, verify};
@@ -49,6 +51,7 @@ pub mod plan;
 pub mod planner;
 pub mod prompt;
 pub mod rules;
+pub mod search;
 #[cfg(test)]
 mod test_support;
 pub mod tools;
@@ -63,5 +66,9 @@ pub use planner::{
 };
 pub use prompt::{GraphRendering, PlannerPrompt, PromptVariant};
 pub use rules::{CoordinateSource, Effects, Localisation, Observed, StepValue, SymbolicState};
+pub use search::{
+    Destination, GoalPlan, Move, SearchError, SearchOptions, apriltag_id, plan_to_goal,
+    plan_to_goal_with,
+};
 pub use verify::{VerifyReport, verify};
 pub use violation::{Violation, ViolationList};
