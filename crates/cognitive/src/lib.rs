@@ -14,7 +14,9 @@
 //! - [`verify`](mod@verify): a whole plan through the model, and the goal judged symbolically
 //!   ([`verify()`], [`VerifyReport`]) — the repair loop's check and the benchmark's Planning
 //!   Feasibility;
-//! - [`planner`]: the reasoning model asked for a plan and for repairs ([`Planner`]).
+//! - [`planner`]: the reasoning model asked for a plan and for repairs ([`Planner`]);
+//! - [`goal`]: a request translated into a goal predicate over the graph's node names, with
+//!   the small questions it rests on ([`goal::translate`]).
 //!
 //! ```
 //! use graspgraph_cognitive::{SymbolicState, ToolSet, Violation, parse_plan, verify};
@@ -43,6 +45,7 @@
 //! # Ok::<(), graspgraph_cognitive::PlanParseError>(())
 //! ```
 
+pub mod goal;
 pub mod parse;
 pub mod plan;
 pub mod planner;

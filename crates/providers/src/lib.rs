@@ -58,6 +58,26 @@ pub trait ChatModel: Send {
     fn name(&self) -> String;
 }
 
+/// A model that scores given continuations of a plain-text prompt by their likelihood: how a
+/// small base model answers a multiple-choice question (compare the options' scores, calibrate
+/// them against a neutral prompt) where greedy decoding would not discriminate.
+pub trait OptionScorer: Send {
+    /// The log-likelihood (natural log, summed over the option's tokens) of each option as the
+    /// text that follows `prompt`, in the order given. The prompt is raw text, not a chat turn;
+    /// options usually start with a space (`" fruit"`).
+    ///
+    /// # Errors
+    /// A [`ProviderError`] when the model cannot run, or an option has no tokens.
+    fn score_options(
+        &mut self,
+        prompt: &str,
+        options: &[String],
+    ) -> Result<Vec<f64>, ProviderError>;
+
+    /// A short name of the model and where it runs, for logs and reports.
+    fn scorer_name(&self) -> String;
+}
+
 impl<M: ChatModel + ?Sized> ChatModel for Box<M> {
     fn complete(&mut self, request: &ChatRequest) -> Result<ChatResponse, ProviderError> {
         (**self).complete(request)

@@ -22,20 +22,22 @@ use std::path::Path;
 use std::sync::{Arc, Mutex, OnceLock, PoisonError};
 use std::time::Instant;
 
+use llama_cpp_2::context::LlamaContext;
 use llama_cpp_2::context::params::LlamaContextParams;
 use llama_cpp_2::llama_backend::LlamaBackend;
 use llama_cpp_2::llama_batch::LlamaBatch;
 use llama_cpp_2::model::LlamaModel;
 use llama_cpp_2::model::params::LlamaModelParams;
 use llama_cpp_2::sampling::LlamaSampler;
+use llama_cpp_2::token::LlamaToken;
 use serde_json::{Value, json};
 
-use crate::ChatModel;
 use crate::chat::{
     ChatRequest, ChatResponse, ContentPart, Message, Role, ToolCallRequest, ToolChoice, Usage,
 };
 use crate::config::LocalModelConfig;
 use crate::error::ProviderError;
+use crate::{ChatModel, OptionScorer};
 
 /// llama.cpp's process-wide backend, initialised once.
 fn backend() -> Result<&'static LlamaBackend, String> {
@@ -178,7 +180,6 @@ impl LocalModel {
     ) -> Result<(String, Usage), ProviderError> {
         let model = &self.loaded.model;
         let vocab = model.vocab();
-        let backend = backend().map_err(|message| self.error(message))?;
         // Gemma gives garbage without its BOS token; add it explicitly, once.
         let mut tokens = vec![vocab.bos()];
         tokens.extend(vocab.tokenize(prompt.as_bytes(), false, true));
@@ -193,44 +194,10 @@ impl LocalModel {
             )));
         }
         let max_tokens = usize::try_from(max_tokens).unwrap_or(usize::MAX).min(room);
-        let threads = self.config.threads.map_or_else(
-            || std::thread::available_parallelism().map_or(2, std::num::NonZero::get),
-            |threads| usize::try_from(threads).unwrap_or(1),
-        );
-        let threads = i32::try_from(threads.max(1)).unwrap_or(1);
-        let batch_tokens = 512_usize;
-        let params = LlamaContextParams::default()
-            .with_n_ctx(NonZeroU32::new(context_tokens))
-            .with_n_batch(u32::try_from(batch_tokens).unwrap_or(512))
-            .with_n_threads(threads)
-            .with_n_threads_batch(threads);
-        let mut context = {
-            let _creating = self
-                .loaded
-                .context_creation
-                .lock()
-                .unwrap_or_else(PoisonError::into_inner);
-            model
-                .new_context(backend, params)
-                .map_err(|error| self.error(format!("cannot create a context: {error}")))?
-        };
+        let mut context = self.new_context()?;
 
-        let mut batch = LlamaBatch::new(batch_tokens, 1);
         let to_position = |index: usize| i32::try_from(index).unwrap_or(i32::MAX);
-        for (chunk_index, chunk) in tokens.chunks(batch_tokens).enumerate() {
-            batch.clear();
-            for (offset, token) in chunk.iter().enumerate() {
-                let index = chunk_index * batch_tokens + offset;
-                // Logits are needed for the prompt's last token only.
-                let last = index + 1 == prompt_tokens;
-                batch
-                    .add(*token, to_position(index), &[0], last)
-                    .map_err(|error| self.error(format!("batch: {error}")))?;
-            }
-            context
-                .decode(&mut batch)
-                .map_err(|error| self.error(format!("decoding the prompt failed: {error}")))?;
-        }
+        let mut batch = self.feed(&mut context, &tokens, 0, false)?;
 
         let mut samplers = Vec::new();
         if let Some(schema) = constraint {
@@ -274,6 +241,57 @@ impl LocalModel {
             completion_tokens,
         };
         Ok((String::from_utf8_lossy(&bytes).into_owned(), usage))
+    }
+
+    /// A fresh llama.cpp context over the loaded model, sized by the configuration.
+    fn new_context(&self) -> Result<LlamaContext<'_>, ProviderError> {
+        let backend = backend().map_err(|message| self.error(message))?;
+        let threads = self.config.threads.map_or_else(
+            || std::thread::available_parallelism().map_or(2, std::num::NonZero::get),
+            |threads| usize::try_from(threads).unwrap_or(1),
+        );
+        let threads = i32::try_from(threads.max(1)).unwrap_or(1);
+        let params = LlamaContextParams::default()
+            .with_n_ctx(NonZeroU32::new(self.config.context_tokens.max(64)))
+            .with_n_batch(u32::try_from(BATCH_TOKENS).unwrap_or(512))
+            .with_n_threads(threads)
+            .with_n_threads_batch(threads);
+        let _creating = self
+            .loaded
+            .context_creation
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner);
+        self.loaded
+            .model
+            .new_context(backend, params)
+            .map_err(|error| self.error(format!("cannot create a context: {error}")))
+    }
+
+    /// Decodes `tokens` at positions `start..` of sequence 0, in batches; returns the last batch.
+    /// Logits are kept for the last token only, or for every token when `all_logits`.
+    fn feed(
+        &self,
+        context: &mut LlamaContext<'_>,
+        tokens: &[LlamaToken],
+        start: usize,
+        all_logits: bool,
+    ) -> Result<LlamaBatch<'static>, ProviderError> {
+        let mut batch = LlamaBatch::new(BATCH_TOKENS, 1);
+        for (chunk_index, chunk) in tokens.chunks(BATCH_TOKENS).enumerate() {
+            batch.clear();
+            for (offset, token) in chunk.iter().enumerate() {
+                let index = chunk_index * BATCH_TOKENS + offset;
+                let logits = all_logits || index + 1 == tokens.len();
+                let position = i32::try_from(start + index).unwrap_or(i32::MAX);
+                batch
+                    .add(*token, position, &[0], logits)
+                    .map_err(|error| self.error(format!("batch: {error}")))?;
+            }
+            context
+                .decode(&mut batch)
+                .map_err(|error| self.error(format!("decoding the prompt failed: {error}")))?;
+        }
+        Ok(batch)
     }
 
     fn answer_message(&mut self, shape: &Shape, text: String) -> Message {
@@ -471,6 +489,9 @@ pub(crate) fn render_prompt(request: &ChatRequest) -> String {
     prompt
 }
 
+/// Tokens per llama.cpp batch.
+const BATCH_TOKENS: usize = 512;
+
 /// A cycle is looked for every this many answer tokens.
 const LOOP_CHECK_EVERY: usize = 16;
 /// The shortest cycle length looked for, in tokens (a shorter cycle repeats at a multiple of it).
@@ -536,6 +557,79 @@ impl ChatModel for LocalModel {
     fn name(&self) -> String {
         format!("{} (local llama.cpp)", self.name)
     }
+}
+
+impl OptionScorer for LocalModel {
+    /// Decodes BOS and the prompt once, then each option after it (its tokens removed from the
+    /// cache again before the next), summing the log-softmax of each option token.
+    fn score_options(
+        &mut self,
+        prompt: &str,
+        options: &[String],
+    ) -> Result<Vec<f64>, ProviderError> {
+        let vocab = self.loaded.model.vocab();
+        // Gemma gives garbage without its BOS token; add it explicitly, once.
+        let mut tokens = vec![vocab.bos()];
+        tokens.extend(vocab.tokenize(prompt.as_bytes(), false, false));
+        let encoded: Vec<Vec<LlamaToken>> = options
+            .iter()
+            .map(|option| vocab.tokenize(option.as_bytes(), false, false))
+            .collect();
+        if let Some(empty) = options.iter().zip(&encoded).find(|(_, t)| t.is_empty()) {
+            return Err(self.error(format!("option {:?} has no tokens", empty.0)));
+        }
+        let longest = encoded.iter().map(Vec::len).max().unwrap_or(0);
+        let context_tokens = usize::try_from(self.config.context_tokens.max(64)).unwrap_or(64);
+        if tokens.len() + longest > context_tokens {
+            return Err(self.error(format!(
+                "the prompt and an option have {} tokens, more than the context window of {context_tokens} allows: shorten the prompt or raise context_tokens",
+                tokens.len() + longest
+            )));
+        }
+        let mut context = self.new_context()?;
+        let batch = self.feed(&mut context, &tokens, 0, false)?;
+        let last_row = batch.n_tokens() - 1;
+        let cache_end = u32::try_from(tokens.len()).unwrap_or(u32::MAX);
+        let mut scores = Vec::with_capacity(options.len());
+        for option in &encoded {
+            let mut score = log_probability(context.get_logits_ith(last_row), option[0]);
+            if option.len() > 1 {
+                // Logits of every option token but the last predict the next one.
+                let batch = self.feed(
+                    &mut context,
+                    &option[..option.len() - 1],
+                    tokens.len(),
+                    true,
+                )?;
+                for (index, next) in option[1..].iter().enumerate() {
+                    let row = i32::try_from(index).unwrap_or(i32::MAX);
+                    score += log_probability(context.get_logits_ith(row), *next);
+                }
+                drop(batch);
+                context
+                    .clear_kv_cache_seq(Some(0), Some(cache_end), None)
+                    .map_err(|error| self.error(format!("cannot clear the cache: {error}")))?;
+            }
+            scores.push(score);
+        }
+        Ok(scores)
+    }
+
+    fn scorer_name(&self) -> String {
+        self.name()
+    }
+}
+
+/// The natural-log probability of `token` under the softmax of `logits`.
+fn log_probability(logits: &[f32], token: LlamaToken) -> f64 {
+    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let sum: f64 = logits.iter().map(|l| f64::from(l - max).exp()).sum();
+    let logit = usize::try_from(token.0)
+        .ok()
+        .and_then(|index| logits.get(index))
+        .copied()
+        .unwrap_or(f32::NEG_INFINITY);
+    f64::from(logit - max) - sum.ln()
 }
 
 #[cfg(test)]
