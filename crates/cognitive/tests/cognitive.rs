@@ -361,3 +361,230 @@ fn a_reference_plan_in_tool_calls_reaches_its_goal() {
     assert_eq!(report.goal_reached_symbolically, Some(true));
     assert!(!report.planning_feasible());
 }
+
+/// Goals from requests: an endpoint over the loopback server, and the embedded model for real.
+mod goal {
+    use std::sync::OnceLock;
+
+    use graspgraph_cognitive::goal::{
+        AnswerError, ChatAnswerer, GoalError, LikelihoodAnswerer, QuestionAnswerer, kind_question,
+        kinds, member_question, translate,
+    };
+    use graspgraph_providers::testing::{Reply, TestServer};
+    use graspgraph_providers::{LocalModel, LocalModelConfig, OpenAiClient, default_model_path};
+    use graspgraph_scene_graph::SceneGraph;
+    use graspgraph_types::Predicate;
+    use serde_json::{Value, json};
+
+    /// A desk: a pencil box and a lunch box, a ruler, a sandwich and an eraser (no affordance or
+    /// note says which belongs where).
+    fn desk() -> SceneGraph {
+        let node = |affordance: &[&str], notes: &str, contains: &[&str]| json!({"affordance": affordance, "contains": contains, "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": notes, "coordinates": []});
+        SceneGraph::from_json_value(&json!({
+            "workspace": {"affordance": ["None"], "contains": ["table"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []},
+            "table": {"affordance": ["fixed in space"], "contains": ["pencil_box", "lunchbox", "ruler", "sandwich", "eraser"], "position_in_cartesian_space": "irrelevant", "things_to_know": "None", "coordinates": []},
+            "pencil_box": node(&["pickable"], "A zipped case for pens.", &[]),
+            "lunchbox": node(&["pickable"], "A plastic box for lunch.", &[]),
+            "ruler": node(&["pickable"], "A wooden ruler.", &[]),
+            "sandwich": node(&["pickable"], "A cheese sandwich.", &[]),
+            "eraser": node(&["pickable"], "A rubber eraser.", &[]),
+        }))
+        .expect("a valid graph")
+    }
+
+    /// The answer a request of the endpoint asks for: the schema's enum, and the question.
+    fn asked(request: &graspgraph_providers::testing::ReceivedRequest) -> (Vec<String>, String) {
+        let chat = request.chat.as_ref().expect("a chat request");
+        let format = chat.response_format.as_ref().expect("a response_format");
+        let options = format.schema["properties"]["answer"]["enum"]
+            .as_array()
+            .expect("an enum of options")
+            .iter()
+            .filter_map(Value::as_str)
+            .map(str::to_owned)
+            .collect();
+        let question = chat
+            .messages
+            .last()
+            .map(|m| m.text_content())
+            .unwrap_or_default();
+        (options, question)
+    }
+
+    #[test]
+    fn an_endpoint_answers_under_an_enum_schema_and_gets_one_repair_round() {
+        // The ruler and the eraser are not stated: the endpoint is asked where each belongs;
+        // its first answer for the eraser is no option and is repaired.
+        let server = TestServer::with_handler(move |request| {
+            let (options, question) = asked(request);
+            assert_eq!(options, ["pencil box", "lunchbox"]);
+            let answer = if question.contains("is not one of the options") {
+                "pencil box"
+            } else if question.contains("eraser") {
+                "the drawer"
+            } else if question.contains("sandwich") {
+                "lunchbox"
+            } else {
+                "pencil box"
+            };
+            Reply::text(json!({ "answer": answer }).to_string())
+        });
+        let client = OpenAiClient::new(server.endpoint("test-model")).expect("no key needed");
+        let mut answerer = ChatAnswerer::new(client);
+        let translation = translate("Tidy the desk", &desk(), &mut answerer).expect("a goal");
+        let inside = |o: &str, c: &str| Predicate::Inside {
+            object: o.into(),
+            container: c.into(),
+        };
+        assert_eq!(
+            translation.goal,
+            Predicate::All {
+                predicates: vec![
+                    inside("ruler", "pencil_box"),
+                    inside("sandwich", "lunchbox"),
+                    inside("eraser", "pencil_box"),
+                ]
+            }
+        );
+        // Three questions, the eraser's twice.
+        assert_eq!(server.received().len(), 4);
+        assert!(
+            translation
+                .plain
+                .contains("): ruler pencil box, sandwich lunchbox, eraser pencil box"),
+            "{}",
+            translation.plain
+        );
+    }
+
+    #[test]
+    fn an_endpoint_answering_outside_the_options_twice_forms_no_goal() {
+        let server = TestServer::with_handler(|_| Reply::text(r#"{"answer": "the shelf"}"#));
+        let client = OpenAiClient::new(server.endpoint("test-model")).expect("no key needed");
+        let mut answerer = ChatAnswerer::new(client);
+        let error = translate("Tidy the desk", &desk(), &mut answerer).expect_err("no option");
+        assert!(
+            matches!(
+                error,
+                GoalError::Unanswered {
+                    source: AnswerError::OutsideOptions { .. },
+                    ..
+                }
+            ),
+            "{error}"
+        );
+        assert!(error.to_string().contains("the shelf"), "{error}");
+        assert_eq!(server.received().len(), 2, "one question, one repair round");
+    }
+
+    /// The embedded model, loaded once; None (with a message) when the file is absent.
+    fn model() -> Option<LocalModel> {
+        static MODEL: OnceLock<Option<LocalModel>> = OnceLock::new();
+        MODEL
+            .get_or_init(|| {
+                let path = default_model_path();
+                if !path.is_file() {
+                    eprintln!(
+                        "SKIPPED: no local model at {}: run scripts/setup-local-model.sh (./dev test does)",
+                        path.display()
+                    );
+                    return None;
+                }
+                let config = LocalModelConfig {
+                    context_tokens: 1024,
+                    ..LocalModelConfig::new(path)
+                };
+                Some(LocalModel::load(config).expect("the model file loads"))
+            })
+            .clone()
+    }
+
+    /// Objects of our own choosing with their kind, none of them a few-shot example.
+    const KINDS: [(&str, &str); 24] = [
+        ("mango", "fruit"),
+        ("pear", "fruit"),
+        ("cherry", "fruit"),
+        ("pineapple", "fruit"),
+        ("cabbage", "vegetable"),
+        ("cucumber", "vegetable"),
+        ("spinach", "vegetable"),
+        ("lettuce", "vegetable"),
+        ("saw", "tool"),
+        ("drill", "tool"),
+        ("chisel", "tool"),
+        ("screwdriver", "tool"),
+        ("doll", "toy"),
+        ("kite", "toy"),
+        ("rubber duck", "toy"),
+        ("glove", "clothing"),
+        ("shirt", "clothing"),
+        ("hat", "clothing"),
+        ("stapler", "stationery"),
+        ("notebook", "stationery"),
+        ("ruler", "stationery"),
+        ("whisk", "kitchenware"),
+        ("spatula", "kitchenware"),
+        ("saucepan", "kitchenware"),
+    ];
+
+    #[test]
+    fn the_embedded_models_calibrated_choices_beat_chance_on_kinds_and_membership() {
+        let Some(model) = model() else { return };
+        let mut answerer = LikelihoodAnswerer::new(model);
+        let mut right = 0;
+        let mut wrong = Vec::new();
+        for (object, kind) in KINDS {
+            let answer = answerer
+                .answer(&kind_question(object, kinds()))
+                .expect("the model answers");
+            if answer == kind {
+                right += 1;
+            } else {
+                wrong.push(format!("{object}: {answer} (is {kind})"));
+            }
+        }
+        let kind_rate = f64::from(right) / KINDS.len() as f64;
+        // Membership: every object asked whether it is one of the fruits and one of the tools.
+        let mut member_right = 0;
+        let mut member_total = 0;
+        for (object, kind) in KINDS {
+            for group in ["fruit", "tool"] {
+                let answer = answerer
+                    .answer(&member_question(object, &format!("{group}s")))
+                    .expect("the model answers");
+                member_total += 1;
+                if (answer == "yes") == (kind == group) {
+                    member_right += 1;
+                }
+            }
+        }
+        let member_rate = f64::from(member_right) / f64::from(member_total);
+        eprintln!(
+            "embedded model, calibrated likelihoods: kind right for {right}/{} ({kind_rate:.2}; chance 0.125), wrong: {}; fruit/tool membership right for {member_right}/{member_total} ({member_rate:.2})",
+            KINDS.len(),
+            wrong.join(", ")
+        );
+        assert!(kind_rate > 0.25, "kinds no better than chance: {kind_rate}");
+        assert!(
+            member_rate > 0.5,
+            "membership no better than chance: {member_rate}"
+        );
+    }
+
+    #[test]
+    fn the_embedded_model_sorts_a_desk_it_is_asked_about() {
+        let Some(model) = model() else { return };
+        let mut answerer = LikelihoodAnswerer::new(model);
+        let translation = translate("Please put the desk in order", &desk(), &mut answerer)
+            .expect("the model's answers are options and the goal is valid");
+        let Predicate::All { predicates } = &translation.goal else {
+            panic!("{:?}", translation.goal)
+        };
+        assert_eq!(
+            predicates.len(),
+            3,
+            "one place for each of the three objects"
+        );
+        eprintln!("{}", translation.plain);
+    }
+}

@@ -250,20 +250,7 @@ impl<'a> Reader<'a> {
                 (!edible || food) && (!inedible || !food)
             })
             .collect();
-        let examples = CATEGORIES
-            .iter()
-            .flat_map(|(c, members)| members.iter().map(move |m| format!("{m} is a kind of {c}")))
-            .collect();
-        let question = Question {
-            topic: "kind".into(),
-            subject: object.to_owned(),
-            text: format!("What kind of thing is the {}?", spoken(object)),
-            options: options.clone(),
-            examples,
-            prompt_line: format!("{} is a kind of", spoken(object)),
-            neutral_line: "N/A is a kind of".into(),
-            visual: false,
-        };
+        let question = kind_question(object, options.clone());
         let stated: Vec<&String> = options.iter().filter(|o| notes.contains(o)).collect();
         if let [only] = stated.as_slice() {
             let answer = (*only).clone();
@@ -283,25 +270,7 @@ impl<'a> Reader<'a> {
                 || FOOD_CATEGORIES.contains(&w.as_str())
                 || ["edible", "dish", "meal", "cook", "eat", "recipe"].contains(&w.as_str())
         });
-        let question = Question {
-            topic: format!("{what}?"),
-            subject: object.to_owned(),
-            text: format!("Is the {} one of the {what}?", spoken(object)),
-            options: vec!["yes".into(), "no".into()],
-            examples: vec![
-                "fruits: banana? yes".into(),
-                "fruits: carrot? no".into(),
-                "tools: pliers? yes".into(),
-                "tools: sock? no".into(),
-                "ingredients for pancakes: flour? yes".into(),
-                "ingredients for pancakes: hammer? no".into(),
-                "vegetables: broccoli? yes".into(),
-                "vegetables: grape? no".into(),
-            ],
-            prompt_line: format!("{what}: {}?", spoken(object)),
-            neutral_line: format!("{what}: N/A?"),
-            visual: false,
-        };
+        let question = member_question(object, what);
         if about_food
             && node.is_some_and(|n| {
                 is_said_inedible(n)
@@ -1273,6 +1242,53 @@ fn single_out_by(kinds: &[String]) -> Option<usize> {
         rest.next().is_some_and(|k0| rest.all(|k| k == k0))
     };
     single_out(&flags).filter(|i| others_agree(*i))
+}
+
+/// "What kind of thing is the X?" among `options` (a subset of the coarse categories), with
+/// few-shot lines naming well-known members of every category.
+pub fn kind_question(object: &str, options: Vec<String>) -> Question {
+    Question {
+        topic: "kind".into(),
+        subject: object.to_owned(),
+        text: format!("What kind of thing is the {}?", spoken(object)),
+        options,
+        examples: CATEGORIES
+            .iter()
+            .flat_map(|(c, members)| members.iter().map(move |m| format!("{m} is a kind of {c}")))
+            .collect(),
+        prompt_line: format!("{} is a kind of", spoken(object)),
+        neutral_line: "N/A is a kind of".into(),
+        visual: false,
+    }
+}
+
+/// The coarse categories a thing may be sorted into.
+pub fn kinds() -> Vec<String> {
+    CATEGORIES.iter().map(|(c, _)| (*c).to_owned()).collect()
+}
+
+/// "Is the X one of the `what`?" (yes / no), `what` a plural description such as "fruits" or
+/// "ingredients for fried rice".
+pub fn member_question(object: &str, what: &str) -> Question {
+    Question {
+        topic: format!("{what}?"),
+        subject: object.to_owned(),
+        text: format!("Is the {} one of the {what}?", spoken(object)),
+        options: vec!["yes".into(), "no".into()],
+        examples: vec![
+            "fruits: banana? yes".into(),
+            "fruits: carrot? no".into(),
+            "tools: pliers? yes".into(),
+            "tools: sock? no".into(),
+            "ingredients for pancakes: flour? yes".into(),
+            "ingredients for pancakes: hammer? no".into(),
+            "vegetables: broccoli? yes".into(),
+            "vegetables: grape? no".into(),
+        ],
+        prompt_line: format!("{what}: {}?", spoken(object)),
+        neutral_line: format!("{what}: N/A?"),
+        visual: false,
+    }
 }
 
 fn edibility_question(object: &str) -> Question {

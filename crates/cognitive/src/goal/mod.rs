@@ -54,6 +54,7 @@ use graspgraph_scene_graph::SceneGraph;
 use graspgraph_types::Predicate;
 
 pub use ask::{AnswerError, ChatAnswerer, LikelihoodAnswerer, Question, QuestionAnswerer};
+pub use families::{kind_question, kinds, member_question};
 pub use plain::{describe, describe_answers};
 pub use validate::{GoalInvalid, validate};
 
