@@ -16,6 +16,8 @@
 //!   ([`verify()`], [`VerifyReport`]) — the repair loop's check and the benchmark's Planning
 //!   Feasibility;
 //! - [`planner`]: the reasoning model asked for a plan and for repairs ([`Planner`]);
+//! - [`goal`]: a request translated into a goal predicate over the graph's node names, with
+//!   the small questions it rests on ([`goal::translate`]).
 //! - [`search`]: the symbolic planner: from a state and a goal, the fewest moves found by search
 //!   and written out as tool calls, proved by [`verify()`] ([`plan_to_goal`], [`GoalPlan`]).
 //!
@@ -46,6 +48,7 @@
 //! # Ok::<(), graspgraph_cognitive::PlanParseError>(())
 //! ```
 
+pub mod goal;
 pub mod parse;
 pub mod plan;
 pub mod planner;
