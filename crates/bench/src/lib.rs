@@ -6,6 +6,7 @@
 //! ```
 
 pub mod episode;
+pub mod goals;
 pub mod motion;
 pub mod paper;
 pub mod perception;

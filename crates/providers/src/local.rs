@@ -588,11 +588,12 @@ impl OptionScorer for LocalModel {
         }
         let mut context = self.new_context()?;
         let batch = self.feed(&mut context, &tokens, 0, false)?;
-        let last_row = batch.n_tokens() - 1;
+        // Copied: decoding an option replaces the context's logits.
+        let after_prompt = context.get_logits_ith(batch.n_tokens() - 1).to_vec();
         let cache_end = u32::try_from(tokens.len()).unwrap_or(u32::MAX);
         let mut scores = Vec::with_capacity(options.len());
         for option in &encoded {
-            let mut score = log_probability(context.get_logits_ith(last_row), option[0]);
+            let mut score = log_probability(&after_prompt, option[0]);
             if option.len() > 1 {
                 // Logits of every option token but the last predict the next one.
                 let batch = self.feed(

@@ -96,6 +96,8 @@ pub trait QuestionAnswerer {
 /// Answers by comparing the options' calibrated log-likelihoods under a base model.
 pub struct LikelihoodAnswerer<S: OptionScorer> {
     scorer: S,
+    /// How much of the neutral line's score is subtracted (1: all of it).
+    calibration: f64,
     /// Neutral-line scores by (prompt, options): the same for every subject of a question kind.
     neutral: HashMap<(String, Vec<String>), Vec<f64>>,
 }
@@ -109,16 +111,28 @@ impl<S: OptionScorer> std::fmt::Debug for LikelihoodAnswerer<S> {
 }
 
 impl<S: OptionScorer> LikelihoodAnswerer<S> {
-    /// An answerer over `scorer`.
+    /// An answerer over `scorer`, subtracting [`Self::DEFAULT_CALIBRATION`] of the neutral
+    /// line's score.
     pub fn new(scorer: S) -> Self {
+        Self::with_calibration(scorer, Self::DEFAULT_CALIBRATION)
+    }
+
+    /// How much of the neutral score is subtracted by default: all of it (on the embedded
+    /// model's choice of kind, all of it did better than half or none).
+    pub const DEFAULT_CALIBRATION: f64 = 1.0;
+
+    /// An answerer subtracting `calibration` times each option's score after the neutral line
+    /// (0: raw likelihoods).
+    pub fn with_calibration(scorer: S, calibration: f64) -> Self {
         Self {
             scorer,
+            calibration,
             neutral: HashMap::new(),
         }
     }
 
     /// The calibrated score of every option (log-likelihood after the question's line minus
-    /// after its neutral line), in the options' order.
+    /// the calibration weight times that after its neutral line), in the options' order.
     ///
     /// # Errors
     /// [`AnswerError::Provider`] when the model cannot run.
@@ -148,7 +162,11 @@ impl<S: OptionScorer> LikelihoodAnswerer<S> {
                 scores
             }
         };
-        Ok(scores.iter().zip(&neutral).map(|(s, n)| s - n).collect())
+        Ok(scores
+            .iter()
+            .zip(&neutral)
+            .map(|(s, n)| s - self.calibration * n)
+            .collect())
     }
 }
 

@@ -300,6 +300,10 @@ impl<'a> Reader<'a> {
                 return Ok(false);
             }
         }
+        if what_stems.len() == 1 && CATEGORIES.iter().any(|(c, _)| *c == category) {
+            // A category of our own: the choice among all kinds discriminates better than yes/no.
+            return Ok(self.category(object)? == category);
+        }
         Ok(self.ask(question)? == "yes")
     }
 
@@ -729,6 +733,7 @@ impl<'a> Reader<'a> {
             || self.has_phrase("where they belong")
             || self.has_phrase("put away")
             || self.has_phrase("similar things together")
+            || self.has_phrase("in order")
     }
 
     fn sort(&mut self) -> Result<Predicate, GoalError> {
@@ -1245,16 +1250,21 @@ fn single_out_by(kinds: &[String]) -> Option<usize> {
 }
 
 /// "What kind of thing is the X?" among `options` (a subset of the coarse categories), with
-/// few-shot lines naming well-known members of every category.
+/// few-shot lines naming well-known members of every category, one of each in turn.
 pub fn kind_question(object: &str, options: Vec<String>) -> Question {
     Question {
         topic: "kind".into(),
         subject: object.to_owned(),
         text: format!("What kind of thing is the {}?", spoken(object)),
         options,
-        examples: CATEGORIES
-            .iter()
-            .flat_map(|(c, members)| members.iter().map(move |m| format!("{m} is a kind of {c}")))
+        // Round robin over the categories: a base model leans to the answer of the last lines,
+        // so no category may hold them all.
+        examples: (0..2)
+            .flat_map(|round| {
+                CATEGORIES.iter().filter_map(move |(c, members)| {
+                    members.get(round).map(|m| format!("{m} is a kind of {c}"))
+                })
+            })
             .collect(),
         prompt_line: format!("{} is a kind of", spoken(object)),
         neutral_line: "N/A is a kind of".into(),

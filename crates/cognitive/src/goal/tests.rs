@@ -546,7 +546,7 @@ fn the_lone_member_goes_near_the_rest_of_its_group() {
             Some([0.25, -0.8, 0.0]),
         ),
     ]);
-    let mut model = Scripted::new(&[("fig", "yes"), ("cherry", "yes")]);
+    let mut model = Scripted::new(&[("fig", "fruit"), ("cherry", "fruit")]);
     let t = translate(
         "a single fruit sits away from the others: bring it back to them",
         &graph,
