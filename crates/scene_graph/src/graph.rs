@@ -240,7 +240,9 @@ impl SceneGraph {
                 errors.push(ValidationError::Uncontained { node: name.clone() });
             }
         }
-        let mut cycles: Vec<Vec<String>> = petgraph::algo::tarjan_scc(&forest)
+        // Kosaraju's search is iterative; petgraph's Tarjan recurses once per level and
+        // overflows the stack on a chain some ten thousand nodes deep.
+        let mut cycles: Vec<Vec<String>> = petgraph::algo::kosaraju_scc(&forest)
             .into_iter()
             .filter(|scc| scc.len() > 1 || forest.contains_edge(scc[0], scc[0]))
             .map(|scc| cycle_through(&scc, &containers, &names))

@@ -196,6 +196,28 @@ mod validation {
         }
     }
 
+    /// Regression: cycle detection recursed once per level (petgraph's Tarjan) and overflowed
+    /// the stack on a chain 100,000 nodes deep.
+    #[test]
+    fn a_chain_a_hundred_thousand_deep_validates_without_overflowing_the_stack() {
+        let depth = 100_000;
+        let mut nodes = vec![graspgraph_scene_graph::Node::new("workspace")];
+        for k in 0..depth {
+            nodes[k].contains = vec![format!("n{k}")];
+            nodes.push(graspgraph_scene_graph::Node::new(format!("n{k}")));
+        }
+        let mut cyclic = nodes.clone();
+        let graph = SceneGraph::from_nodes(nodes).expect("a chain is valid");
+        assert_eq!(graph.depth("n99999"), Some(depth));
+        cyclic[depth].contains = vec!["n0".into()];
+        match SceneGraph::from_nodes(cyclic) {
+            Err(SceneGraphError::Invalid(errors)) => assert!(errors.0.iter().any(|e| {
+                matches!(e, ValidationError::ContainmentCycle { cycle } if cycle.len() == depth)
+            })),
+            other => panic!("a cycle through the whole chain was accepted: {other:?}"),
+        }
+    }
+
     /// Regression: `graph show` of a 20,000-deep chain wrote 400 MB (indentation grows with depth).
     #[test]
     fn renderings_of_a_deep_chain_grow_linearly() {
