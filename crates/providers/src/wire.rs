@@ -431,4 +431,51 @@ mod tests {
             .expect("no choices");
         assert!(error.contains("overloaded"), "{error}");
     }
+
+    /// Generated and mutated answer bodies (seeded, 20,000 of each): parsing ends in a value or
+    /// an error, never a panic; every body the server side writes parses back to its message.
+    #[test]
+    fn parsing_generated_and_mutated_bodies_never_panics() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(15);
+        let nasty = [
+            "nan", "1e999", "-1", "null", "\"", "{", "}", "[", "]", ",", ":", "\\u0000", "\\ud800",
+            "\u{202e}", "data: ", "[DONE]",
+        ];
+        for case in 0..20_000 {
+            let text: String = (0..rng.random_range(0..40))
+                .map(|_| char::from(rng.random_range(32u8..127)))
+                .collect();
+            let message = if case % 2 == 0 {
+                Message::assistant(text)
+            } else {
+                Message::assistant_tool_calls(vec![ToolCallRequest {
+                    id: format!("call_{case}"),
+                    name: "pick_object".into(),
+                    arguments: text,
+                }])
+            };
+            let body = response_body("m", &message, Usage::default()).to_string();
+            let parsed = parse_response(&body).expect("our own bodies parse");
+            // An empty text comes back as no content: compare what the message says.
+            assert_eq!(parsed.message.text_content(), message.text_content());
+            assert_eq!(parsed.message.tool_calls, message.tool_calls);
+            let mut chars: Vec<char> = body.chars().collect();
+            for _ in 0..rng.random_range(1..5) {
+                let at = rng.random_range(0..=chars.len());
+                match rng.random_range(0..3) {
+                    0 if at < chars.len() => {
+                        chars.remove(at);
+                    }
+                    1 => {
+                        let token = nasty[rng.random_range(0..nasty.len())];
+                        chars.splice(at..at, token.chars());
+                    }
+                    _ => chars.truncate(at),
+                }
+            }
+            let mutated: String = chars.into_iter().collect();
+            let _ = parse_response(&mutated);
+        }
+    }
 }

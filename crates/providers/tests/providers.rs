@@ -758,3 +758,60 @@ fn a_key_echoed_in_a_200_answer_is_masked_before_anything_reads_it() {
     assert!(!transcript.contains(SECRET));
     let _ = std::fs::remove_dir_all(&folder);
 }
+
+/// Generated endpoint configurations (seeded, 5,000): every value either connects or is refused
+/// with the field named, never a panic (`Duration::from_secs_f64` panicked on inf and negatives).
+#[test]
+fn generated_configurations_connect_or_are_refused_never_panic() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(15);
+    let numbers = [
+        "0",
+        "-0",
+        "-1",
+        "1e-320",
+        "0.001",
+        "1",
+        "30",
+        "1e20",
+        "1e308",
+        "1e999",
+        "-1e999",
+        "NaN",
+        "null",
+        "\"5\"",
+        "18446744073709551615",
+        "99999999999999999999",
+    ];
+    let fields = [
+        "timeout_secs",
+        "connect_timeout_secs",
+        "first_byte_timeout_secs",
+        "call_deadline_secs",
+        "initial_backoff_secs",
+        "max_backoff_secs",
+        "max_answer_bytes",
+        "max_retries",
+    ];
+    for _ in 0..5_000 {
+        let mut text = String::from(
+            r#"{"kind": "endpoint", "base_url": "http://127.0.0.1:1/v1", "model": "m""#,
+        );
+        for field in fields {
+            if rng.random_bool(0.4) {
+                let value = numbers[rng.random_range(0..numbers.len())];
+                text.push_str(&format!(r#", "{field}": {value}"#));
+            }
+        }
+        text.push('}');
+        let Ok(config) = serde_json::from_str::<graspgraph_providers::ModelConfig>(&text) else {
+            continue;
+        };
+        if let Err(error) = config.connect() {
+            assert!(
+                matches!(error, ProviderError::InvalidConfig { .. }),
+                "{text}: {error:?}"
+            );
+        }
+    }
+}

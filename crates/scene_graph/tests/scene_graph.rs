@@ -826,6 +826,43 @@ mod properties {
     use graspgraph_scene_graph::journal::replay;
     use graspgraph_scene_graph::{JournaledGraph, Origin};
     use proptest::prelude::*;
+    /// Tokens a mutation splices in: numbers out of range, broken syntax, control characters.
+    const NASTY: [&str; 16] = [
+        "nan", "inf", "-inf", "1e308", "-1e308", "1e-320", "-0", "65535", "\"", "{", "}", "[", "]",
+        ",", "\u{0}", "\u{202e}",
+    ];
+
+    /// `text` with each edit applied: at a position (a fraction of the length), delete a few
+    /// characters, insert a nasty token, or replace a number-like run with one.
+    fn mutate(text: &str, edits: &[(f64, u8, usize)]) -> String {
+        let mut chars: Vec<char> = text.chars().collect();
+        for &(at, op, token) in edits {
+            let i = ((chars.len() as f64) * at) as usize;
+            let i = i.min(chars.len());
+            let nasty: Vec<char> = NASTY[token % NASTY.len()].chars().collect();
+            match op % 3 {
+                0 => {
+                    let end = (i + 1 + token % 4).min(chars.len());
+                    chars.drain(i..end);
+                }
+                1 => {
+                    chars.splice(i..i, nasty);
+                }
+                _ => {
+                    let end = chars[i..]
+                        .iter()
+                        .position(|c| !(c.is_ascii_digit() || *c == '.' || *c == '-'))
+                        .map_or(chars.len(), |n| i + n.max(1));
+                    chars.splice(i..end.min(chars.len()), nasty);
+                }
+            }
+        }
+        chars.into_iter().collect()
+    }
+
+    fn edits() -> impl Strategy<Value = Vec<(f64, u8, usize)>> {
+        proptest::collection::vec((0.0..1.0f64, any::<u8>(), any::<usize>()), 1..6)
+    }
 
     /// Values of the forms models send, good and bad.
     fn model_value() -> impl Strategy<Value = serde_json::Value> {
@@ -944,6 +981,19 @@ mod properties {
         #[test]
         fn loading_arbitrary_text_never_panics(text in "\\PC{0,200}") {
             let _ = SceneGraph::from_json_str(&text);
+        }
+
+        /// Mutations of the paper's graphs: never a panic, and whatever loads is valid (it
+        /// writes and loads back as itself).
+        #[test]
+        fn mutated_paper_graphs_load_or_are_refused_never_panic(edits in edits(), which in any::<bool>()) {
+            let text = mutate(if which { INITIAL } else { FINAL }, &edits);
+            if let Ok(graph) = SceneGraph::from_json_str(&text) {
+                let again = SceneGraph::from_json_str(&graph.to_json_pretty());
+                prop_assert_eq!(again.as_ref().ok(), Some(&graph));
+                let _ = graph.to_tree_text();
+                let _ = graph.to_networkx_json(graspgraph_scene_graph::EdgesKey::Edges);
+            }
         }
 
         #[test]

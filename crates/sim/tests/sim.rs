@@ -750,3 +750,76 @@ fn numbers_out_of_range_are_refused_with_the_field_named() {
         );
     }
 }
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Tokens a mutation splices in: numbers out of range, broken syntax, control characters.
+    const NASTY: [&str; 16] = [
+        "nan", "inf", "-inf", "1e308", "-1e308", "1e-320", "-0", "65535", "\"", "{", "}", "[", "]",
+        ",", "\u{0}", "\u{202e}",
+    ];
+
+    /// `text` with each edit applied: at a position (a fraction of the length), delete a few
+    /// characters, insert a nasty token, or replace a number-like run with one.
+    fn mutate(text: &str, edits: &[(f64, u8, usize)]) -> String {
+        let mut chars: Vec<char> = text.chars().collect();
+        for &(at, op, token) in edits {
+            let i = ((chars.len() as f64) * at) as usize;
+            let i = i.min(chars.len());
+            let nasty: Vec<char> = NASTY[token % NASTY.len()].chars().collect();
+            match op % 3 {
+                0 => {
+                    let end = (i + 1 + token % 4).min(chars.len());
+                    chars.drain(i..end);
+                }
+                1 => {
+                    chars.splice(i..i, nasty);
+                }
+                _ => {
+                    let end = chars[i..]
+                        .iter()
+                        .position(|c| !(c.is_ascii_digit() || *c == '.' || *c == '-'))
+                        .map_or(chars.len(), |n| i + n.max(1));
+                    chars.splice(i..end.min(chars.len()), nasty);
+                }
+            }
+        }
+        chars.into_iter().collect()
+    }
+
+    fn edits() -> impl Strategy<Value = Vec<(f64, u8, usize)>> {
+        proptest::collection::vec((0.0..1.0f64, any::<u8>(), any::<usize>()), 1..6)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+        /// Mutations of the embedded scenario files: parsing, validating and laying out a trial
+        /// end in a value or an error, never a panic.
+        #[test]
+        fn mutated_scenarios_are_refused_or_laid_out_never_panic(edits in edits(), which in 0usize..10) {
+            let id = EMBEDDED_IDS[which];
+            let text = match id {
+                "exp1a" => include_str!("../scenarios/exp1a.toml"),
+                "exp1b1" => include_str!("../scenarios/exp1b1.toml"),
+                "exp1b2" => include_str!("../scenarios/exp1b2.toml"),
+                "exp1c" => include_str!("../scenarios/exp1c.toml"),
+                "exp1d" => include_str!("../scenarios/exp1d.toml"),
+                "exp2a" => include_str!("../scenarios/exp2a.toml"),
+                "exp2b" => include_str!("../scenarios/exp2b.toml"),
+                "exp3a" => include_str!("../scenarios/exp3a.toml"),
+                "exp3b" => include_str!("../scenarios/exp3b.toml"),
+                _ => include_str!("../scenarios/exp3c.toml"),
+            };
+            let mutated = mutate(text, &edits);
+            if let Ok(scenario) = Scenario::from_toml_str(&mutated, "mutated.toml")
+                && scenario.validate().is_ok()
+            {
+                let trial = scenario.trial(0, 1);
+                prop_assert!(trial.is_ok(), "validated but no trial: {:?}", trial.err());
+            }
+        }
+    }
+}
