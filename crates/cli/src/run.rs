@@ -10,7 +10,7 @@ use graspgraph_interaction::{AlwaysConfirm, Budgets, Confirmer, User};
 use graspgraph_sim::scenario::{InitialGraph, Scenario};
 use serde_json::json;
 use std::io::{BufRead, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -80,8 +80,59 @@ pub struct EpisodeArgs {
     /// running then is stopped and the run ends `budget_spent` (default: 900).
     #[arg(long, value_name = "SECONDS", value_parser = parse_wall_secs)]
     max_wall_s: Option<f64>,
+    /// Clear an out folder left by an earlier run instead of refusing it.
+    #[arg(long)]
+    force: bool,
     #[command(flatten)]
     models: ModelArgs,
+}
+
+/// Files only a run writes: a folder holding one of them is an earlier run's out folder.
+const RUN_FILES: [&str; 4] = [
+    "report.json",
+    "transcript.jsonl",
+    "scene_graph.json",
+    "initial_scene_graph.json",
+];
+
+/// Makes sure `out` is empty: a new run never mixes its files with an earlier one's. With
+/// `force`, an earlier run's folder is cleared; a non-empty folder that holds no run's file is
+/// refused even then (it is not ours to delete).
+fn prepare_out_dir(out: &Path, force: bool) -> anyhow::Result<()> {
+    let Ok(mut entries) = std::fs::read_dir(out) else {
+        return Ok(());
+    };
+    if entries.next().is_none() {
+        return Ok(());
+    }
+    let is_run_folder = RUN_FILES.iter().any(|f| out.join(f).exists());
+    if !force {
+        anyhow::bail!(
+            "the out folder {} is not empty: give another --out, or --force to clear an earlier run's folder",
+            out.display()
+        );
+    }
+    if !is_run_folder {
+        anyhow::bail!(
+            "the out folder {} is not empty and holds no earlier run's files (report.json, transcript.jsonl, scene_graph.json): --force clears only a run's folder; give another --out",
+            out.display()
+        );
+    }
+    std::fs::remove_dir_all(out).with_context(|| format!("cannot clear {}", out.display()))?;
+    Ok(())
+}
+
+/// Writes `bytes` to `path` through a temporary file renamed over it, so that a crash or a full
+/// disk leaves the old file or the new one, never half of one; the temporary is removed on failure.
+fn write_atomically(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let mut temporary = path.as_os_str().to_owned();
+    temporary.push(".tmp");
+    let temporary = PathBuf::from(temporary);
+    let result = std::fs::write(&temporary, bytes).and_then(|()| std::fs::rename(&temporary, path));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&temporary);
+    }
+    result.with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// The longest `--max-wall-s`: a day.
@@ -167,6 +218,7 @@ fn episode(
         scenario.initial_graph = initial_graph;
     }
     let setup = args.models.resolve()?;
+    prepare_out_dir(&args.out, args.force)?;
     let budgets = Budgets {
         max_wall_s: args.max_wall_s.unwrap_or(Budgets::default().max_wall_s),
         ..Budgets::default()
@@ -210,8 +262,7 @@ fn episode(
     });
     let path = args.out.join("report.json");
     let text = serde_json::to_string_pretty(&json)? + "\n";
-    std::fs::write(&path, graspgraph_providers::scrub_secrets(&text).as_bytes())
-        .with_context(|| format!("cannot write {}", path.display()))?;
+    write_atomically(&path, graspgraph_providers::scrub_secrets(&text).as_bytes())?;
     eprintln!("wrote {}", path.display());
     Ok(report)
 }

@@ -437,3 +437,69 @@ fn a_key_in_a_model_answer_reaches_no_file_and_no_output() {
         }
     }
 }
+
+/// Regression: a second run into the same out folder appended to the first's transcript and left
+/// its report beside the new journal.
+#[test]
+fn a_run_refuses_an_earlier_runs_out_folder_unless_forced() {
+    use graspgraph_providers::testing::{Fault, FaultServer};
+    let server = FaultServer::new(Fault::Html);
+    let out = tempfile::tempdir().expect("temporary directory");
+    std::fs::write(out.path().join("report.json"), "{\"old\": true}").expect("write");
+    let run = |force: bool| {
+        let mut args = vec![
+            "run",
+            "Organize the table",
+            "--yes",
+            "--scenario",
+            "exp1c",
+            "--llm-url",
+            server.base_url(),
+            "--llm-model",
+            "m",
+            "--max-wall-s",
+            "20",
+            "--out",
+            path(out.path()),
+        ];
+        if force {
+            args.push("--force");
+        }
+        graspgraph(&args)
+    };
+    let refused = run(false);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(
+        text(&refused.stderr).contains("--force"),
+        "{}",
+        text(&refused.stderr)
+    );
+    assert!(
+        std::fs::read_to_string(out.path().join("report.json"))
+            .expect("kept")
+            .contains("old")
+    );
+    let forced = run(true);
+    let report = std::fs::read_to_string(out.path().join("report.json"))
+        .unwrap_or_else(|e| panic!("no report ({e}): {}", text(&forced.stderr)));
+    assert!(!report.contains("\"old\""), "{report}");
+    assert!(!out.path().join("report.json.tmp").exists());
+
+    let foreign = tempfile::tempdir().expect("temporary directory");
+    std::fs::write(foreign.path().join("notes.txt"), "mine").expect("write");
+    let output = graspgraph(&[
+        "run",
+        "x",
+        "--yes",
+        "--scenario",
+        "exp1c",
+        "--force",
+        "--out",
+        path(foreign.path()),
+    ]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(
+        foreign.path().join("notes.txt").exists(),
+        "a folder that is not a run's is kept"
+    );
+}
