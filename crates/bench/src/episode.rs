@@ -9,8 +9,8 @@ use graspgraph_cognitive::{Plan, SymbolicState, ToolName, ToolSet, verify};
 use graspgraph_execution::{Executor, ObstacleMode, RobotModel};
 use graspgraph_interaction::{
     AlwaysConfirm, Budgets, Confirmer, Ending, GenerateOptions, GoAheadUser, GoalPlanner,
-    Localiser, PerceptionScan, PlanRun, RobotCell, TaskPlanner, ToolCallRecord, Toolbox,
-    ToolboxParts, User, generate_scene_graph, run_plan, run_session,
+    Localiser, NoProgress, PerceptionScan, PlanRun, Progress, RobotCell, TaskPlanner,
+    ToolCallRecord, Toolbox, ToolboxParts, User, generate_scene_graph, run_plan, run_session,
 };
 use graspgraph_perception::PerceptionError;
 use graspgraph_perception::Vlm;
@@ -25,6 +25,7 @@ use graspgraph_types::Predicate;
 use serde::Serialize;
 use serde_json::json;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Who drives the episode.
@@ -131,6 +132,8 @@ pub struct EpisodeSpec {
     pub out_dir: Option<PathBuf>,
     /// Budgets of the run.
     pub budgets: Budgets,
+    /// Where the run reports its tool calls as they happen.
+    pub progress: Arc<dyn Progress>,
 }
 
 impl EpisodeSpec {
@@ -148,6 +151,7 @@ impl EpisodeSpec {
             user: Box::new(GoAheadUser::default()),
             out_dir: None,
             budgets: Budgets::default(),
+            progress: Arc::new(NoProgress),
         }
     }
 }
@@ -385,7 +389,14 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         (Some((ending, why)), _) => (ending.to_string(), why, Vec::new()),
         (None, Some(mut model)) => {
             let note = perception_note(&tools);
-            let outcome = run_session(model.as_mut(), &mut toolbox, user.as_mut(), &request, note);
+            let outcome = run_session(
+                model.as_mut(),
+                &mut toolbox,
+                user.as_mut(),
+                &request,
+                note,
+                spec.progress.as_ref(),
+            );
             (
                 ending_name(&outcome.ending).to_string(),
                 outcome.final_message,
@@ -393,12 +404,12 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
             )
         }
         (None, None) if by_goal => {
-            let (ending, message) = run_goal_plans(&mut toolbox, &request);
+            let (ending, message) = run_goal_plans(&mut toolbox, &request, spec.progress.as_ref());
             (ending.to_string(), message, toolbox.plans().to_vec())
         }
         (None, None) => {
             let plan = reference_plan(&trial);
-            let run: PlanRun = run_plan(&mut toolbox, &plan);
+            let run: PlanRun = run_plan(&mut toolbox, &plan, spec.progress.as_ref());
             match run.failure {
                 Some((step, text)) => (
                     "plan_failed".to_string(),
@@ -580,7 +591,11 @@ fn perception_note(tools: &ToolSet) -> &'static str {
 
 /// Runs the symbolic planner's plans through the toolbox (see [`Driver::Symbolic`]); returns
 /// the ending and the message for the report.
-fn run_goal_plans(toolbox: &mut Toolbox, request: &str) -> (&'static str, String) {
+fn run_goal_plans(
+    toolbox: &mut Toolbox,
+    request: &str,
+    progress: &dyn Progress,
+) -> (&'static str, String) {
     let arguments = json!({ "request_from_user": request }).to_string();
     let mut failures: Vec<String> = Vec::new();
     let retried = |failures: &[String]| {
@@ -614,7 +629,7 @@ fn run_goal_plans(toolbox: &mut Toolbox, request: &str) -> (&'static str, String
                 ("plan_done", format!("the goal holds{}", retried(&failures)))
             };
         }
-        let run = run_plan(toolbox, &plan);
+        let run = run_plan(toolbox, &plan, progress);
         let Some((step, text)) = run.failure else {
             return (
                 "plan_done",

@@ -20,6 +20,7 @@ pub struct BenchArgs {
 pub enum BenchCommand {
     /// Motion planning: 500 seeded tabletop pick-and-place problems in clutter (success rate and
     /// plan time including time parameterisation; also the paper's static mode without --json).
+    #[command(after_help = "Example:\n  graspgraph bench motion --json")]
     Motion {
         /// Print one JSON object: problems, success_rate, plan_ms {median, p95, max}, threads.
         #[arg(long)]
@@ -27,6 +28,7 @@ pub enum BenchCommand {
     },
     /// Perception: the scan pipeline on a seeded Exp. III-A scene at Zivid 2 resolution (time
     /// per view and per stage, centroid error against ground truth).
+    #[command(after_help = "Example:\n  graspgraph bench perception --export-ply out/clouds")]
     Perception {
         /// Print one JSON object: points_per_view, views, ms_per_view {median}, stages_ms,
         /// centroid_error_mm {mean, max}.
@@ -38,6 +40,7 @@ pub enum BenchCommand {
     },
     /// Rendering: RGB + depth + segmentation frames at Zivid 2 resolution (1944×1200) of a
     /// 20-body tabletop scene (ms per frame; the bar is 30 ms in a release build).
+    #[command(after_help = "Example:\n  graspgraph bench render --frames 20 --json")]
     Render {
         /// Print one JSON object: bodies, width, height, frames, threads, ms_per_frame
         /// {median, min, max}.
@@ -58,6 +61,9 @@ pub enum BenchCommand {
     },
     /// The paper's Table I: every experiment over seeded trials, scored with PF, TCR and SGH;
     /// writes results.json, results.csv, table.md and table.png into --out.
+    #[command(
+        after_help = "Example:\n  graspgraph bench paper --planner oracle --trials 2 --out out/paper"
+    )]
     Paper(Box<PaperArgs>),
 }
 
@@ -245,8 +251,8 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
     if args.json {
         out!("{}", paper::summary_json(&results))?;
     } else {
-        print!("{}", paper::table_markdown(&results));
+        out_text!(paper::table_markdown(&results))?;
     }
-    eprintln!("wrote {}", args.out.display());
+    note!("wrote {}", args.out.display());
     Ok(())
 }

@@ -21,6 +21,7 @@ use graspgraph_scene_graph::{EdgesKey, SceneGraph, SceneGraphError, diff};
 use graspgraph_sim::scenario::{Scenario, Trial};
 
 use crate::models::{ModelArgs, Recording};
+use crate::progress::Status;
 
 /// Arguments of `graspgraph graph`.
 #[derive(Debug, Args)]
@@ -32,11 +33,17 @@ pub struct GraphArgs {
 #[derive(Debug, Subcommand)]
 enum GraphCommand {
     /// Check a scene graph file; prints every problem, one per line, naming the node.
+    #[command(
+        after_help = "Example:\n  graspgraph graph validate crates/scene_graph/tests/fixtures/exp_3a_initial.json"
+    )]
     Validate {
         /// Scene graph in the paper's JSON format.
         file: PathBuf,
     },
     /// Print the containment tree with coordinates (metres, robot base frame).
+    #[command(
+        after_help = "Example:\n  graspgraph graph show --compact crates/scene_graph/tests/fixtures/exp_3a_final.json"
+    )]
     Show {
         /// Scene graph in the paper's JSON format.
         file: PathBuf,
@@ -45,6 +52,9 @@ enum GraphCommand {
         compact: bool,
     },
     /// Print the changes from graph A to graph B, one per line (`orange: table -> large_box`).
+    #[command(
+        after_help = "Example:\n  graspgraph graph diff crates/scene_graph/tests/fixtures/exp_3a_initial.json crates/scene_graph/tests/fixtures/exp_3a_final.json"
+    )]
     Diff {
         /// The graph before.
         a: PathBuf,
@@ -55,14 +65,23 @@ enum GraphCommand {
         tolerance_m: f64,
     },
     /// Print the graph as Graphviz DOT (`| dot -Tsvg > graph.svg`).
+    #[command(
+        after_help = "Example:\n  graspgraph graph dot crates/scene_graph/tests/fixtures/exp_3a_initial.json | dot -Tsvg > graph.svg"
+    )]
     Dot {
         /// Scene graph in the paper's JSON format.
         file: PathBuf,
     },
     /// Let the models write a scenario's initial scene graph: the VLM lists what the camera sees
     /// from the top view, the LLM writes the nodes, a scan measures the coordinates.
+    #[command(
+        after_help = "Example:\n  graspgraph graph generate --scenario exp1a --out out/generated.json --run-dir out/generate"
+    )]
     Generate(Box<GenerateArgs>),
     /// Print NetworkX node-link JSON (`networkx.node_link_graph(json.load(f))`).
+    #[command(
+        after_help = "Example:\n  graspgraph graph networkx --links crates/scene_graph/tests/fixtures/exp_3a_initial.json > graph.json"
+    )]
     Networkx {
         /// Scene graph in the paper's JSON format.
         file: PathBuf,
@@ -100,9 +119,9 @@ pub fn run(args: GraphArgs) -> anyhow::Result<ExitCode> {
         GraphCommand::Show { file, compact } => {
             let graph = load(&file)?;
             if compact {
-                print!("{}", graph.to_compact_text());
+                out_text!(graph.to_compact_text())?;
             } else {
-                print!("{}", graph.to_tree_text());
+                out_text!(graph.to_tree_text())?;
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -118,7 +137,7 @@ pub fn run(args: GraphArgs) -> anyhow::Result<ExitCode> {
         }
         GraphCommand::Generate(args) => generate(&args),
         GraphCommand::Dot { file } => {
-            print!("{}", load(&file)?.to_dot());
+            out_text!(load(&file)?.to_dot())?;
             Ok(ExitCode::SUCCESS)
         }
         GraphCommand::Networkx { file, links } => {
@@ -145,12 +164,12 @@ fn validate(file: &Path) -> anyhow::Result<ExitCode> {
         }
         Err(SceneGraphError::Invalid(errors)) => {
             for error in &errors.0 {
-                eprintln!("{error}");
+                note!("{error}");
             }
             Ok(ExitCode::from(1))
         }
         Err(other) => {
-            eprintln!("{other}");
+            note!("{other}");
             Ok(ExitCode::from(1))
         }
     }
@@ -161,7 +180,7 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
     let scenario = Scenario::resolve(&args.scenario)?;
     let trial = scenario.trial(0, args.seed)?;
     let setup = args.models.resolve()?;
-    let recording = Recording::new(args.run_dir.as_deref())?;
+    let recording = Recording::new(args.run_dir.as_deref())?.reporting_to(Status::new());
     let mut model = setup.interaction(&recording)?;
     let mut vlm = setup
         .vlm(&recording)?
@@ -182,14 +201,14 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
             defects,
             answer,
         }) => {
-            eprintln!(
+            note!(
                 "the model ({}) gave no valid scene graph in {attempts} answer(s); its last answer:\n{answer}\nits problems:",
                 model.name()
             );
             for defect in &defects {
-                eprintln!("  {defect}");
+                note!("  {defect}");
             }
-            eprintln!("{:.1} s", started.elapsed().as_secs_f64());
+            note!("{:.1} s", started.elapsed().as_secs_f64());
             return Ok(ExitCode::from(1));
         }
         Err(other) => return Err(other.into()),

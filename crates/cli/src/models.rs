@@ -8,7 +8,7 @@
 
 use anyhow::{Context, bail};
 use graspgraph_cognitive::{Planner, PlannerConfig};
-use graspgraph_interaction::TaskPlanner;
+use graspgraph_interaction::{NoProgress, Progress, ReportedModel, TaskPlanner};
 use graspgraph_perception::endpoint::EndpointVlm;
 use graspgraph_perception::{ModelProfile, Vlm};
 use graspgraph_providers::{
@@ -17,6 +17,7 @@ use graspgraph_providers::{
 };
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Which models serve the layers.
@@ -213,6 +214,8 @@ pub struct Recording {
     pub usage: UsageTotals,
     /// No model call goes on past it (the run's wall-clock budget).
     pub deadline: Option<Instant>,
+    /// Who is told of each model call as it starts and ends.
+    progress: Arc<dyn Progress>,
 }
 
 impl Recording {
@@ -232,6 +235,7 @@ impl Recording {
             transcript,
             usage: UsageTotals::new(),
             deadline: None,
+            progress: Arc::new(NoProgress),
         })
     }
 
@@ -242,19 +246,24 @@ impl Recording {
         self
     }
 
+    /// Reports every model call to `progress` as well.
+    #[must_use]
+    pub fn reporting_to(self, progress: Arc<dyn Progress>) -> Self {
+        Self { progress, ..self }
+    }
+
     fn connect(
         &self,
         config: &ModelConfig,
         layer: &str,
-    ) -> anyhow::Result<Recorded<Box<dyn ChatModel>>> {
+    ) -> anyhow::Result<ReportedModel<Recorded<Box<dyn ChatModel>>>> {
         let model = config
             .connect_until(self.deadline)
             .with_context(|| format!("cannot start the {layer} model"))?;
-        Ok(Recorded::new(
-            model,
+        Ok(ReportedModel::new(
+            Recorded::new(model, layer, self.transcript.clone(), self.usage.clone()),
             layer,
-            self.transcript.clone(),
-            self.usage.clone(),
+            Arc::clone(&self.progress),
         ))
     }
 }

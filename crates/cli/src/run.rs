@@ -3,15 +3,17 @@
 //! written to the out folder.
 
 use crate::models::{ModelArgs, Recording};
+use crate::progress::Status;
 use anyhow::Context;
 use graspgraph_bench::episode::{Driver, EpisodeReport, EpisodeSpec, run_episode};
 use graspgraph_execution::ObstacleMode;
 use graspgraph_interaction::{AlwaysConfirm, Budgets, Confirmer, User};
 use graspgraph_sim::scenario::{InitialGraph, Scenario};
 use serde_json::json;
-use std::io::{BufRead, Write};
+use std::io::BufRead;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Which bodies the motion planner avoids.
@@ -124,16 +126,18 @@ pub struct ChatArgs {
 /// # Errors
 /// Bad flags, an unknown scenario, a model that cannot be started, an unwritable out folder.
 pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
+    let status = Status::new();
     let confirmer: Box<dyn Confirmer> = if args.yes {
         Box::new(AlwaysConfirm)
     } else {
-        Box::new(TerminalConfirmer)
+        Box::new(TerminalConfirmer(Arc::clone(&status)))
     };
     let report = episode(
         &args.episode,
         Some(args.request),
         confirmer,
         Box::new(graspgraph_interaction::GoAheadUser::default()),
+        status,
     )?;
     Ok(summarise(&report)?)
 }
@@ -147,11 +151,13 @@ pub fn chat(args: ChatArgs) -> anyhow::Result<ExitCode> {
     let Some(request) = read_line("you: ")? else {
         return Ok(ExitCode::SUCCESS);
     };
+    let status = Status::new();
     let report = episode(
         &args.episode,
         Some(request),
-        Box::new(TerminalConfirmer),
-        Box::new(TerminalUser),
+        Box::new(TerminalConfirmer(Arc::clone(&status))),
+        Box::new(TerminalUser(Arc::clone(&status))),
+        status,
     )?;
     Ok(summarise(&report)?)
 }
@@ -161,6 +167,7 @@ fn episode(
     request: Option<String>,
     confirmer: Box<dyn Confirmer>,
     user: Box<dyn User>,
+    status: Arc<Status>,
 ) -> anyhow::Result<EpisodeReport> {
     let mut scenario = Scenario::resolve(&args.scenario)?;
     if let Some(initial_graph) = args.initial_graph.override_of_scenario() {
@@ -174,7 +181,9 @@ fn episode(
     // The run's deadline reaches into every model call, so that one that never answers cannot
     // hold the run past its budget.
     let deadline = Instant::now() + Duration::from_secs_f64(budgets.max_wall_s);
-    let recording = Recording::new(Some(&args.out))?.with_deadline(deadline);
+    let recording = Recording::new(Some(&args.out))?
+        .with_deadline(deadline)
+        .reporting_to(status.clone());
     let driver = Driver::Model {
         interaction: setup.interaction(&recording)?,
         planner: setup.planner(&recording)?,
@@ -188,6 +197,7 @@ fn episode(
     spec.user = user;
     spec.out_dir = Some(args.out.clone());
     spec.budgets = budgets;
+    spec.progress = status;
     let report = run_episode(spec, driver)?;
     let usage = recording.usage.snapshot();
     let json = json!({
@@ -212,7 +222,7 @@ fn episode(
     let text = serde_json::to_string_pretty(&json)? + "\n";
     std::fs::write(&path, graspgraph_providers::scrub_secrets(&text).as_bytes())
         .with_context(|| format!("cannot write {}", path.display()))?;
-    eprintln!("wrote {}", path.display());
+    note!("wrote {}", path.display());
     Ok(report)
 }
 
@@ -251,8 +261,7 @@ fn summarise(report: &EpisodeReport) -> std::io::Result<ExitCode> {
 }
 
 fn read_line(prompt: &str) -> anyhow::Result<Option<String>> {
-    print!("{prompt}");
-    std::io::stdout().flush()?;
+    out_text!(prompt)?;
     let mut line = String::new();
     let n = std::io::stdin().lock().read_line(&mut line)?;
     Ok((n > 0)
@@ -261,24 +270,28 @@ fn read_line(prompt: &str) -> anyhow::Result<Option<String>> {
 }
 
 /// Shows the plan and asks y/N on the terminal; no answer (end of input) declines.
-struct TerminalConfirmer;
+struct TerminalConfirmer(Arc<Status>);
 
 impl Confirmer for TerminalConfirmer {
     fn confirm(&mut self, plan: &str) -> bool {
-        // A closed terminal declines, as end of input does.
-        if out!("robot: this is the plan:\n{plan}").is_err() {
-            return false;
-        }
-        matches!(read_line("execute it? [y/N] "), Ok(Some(a)) if a.eq_ignore_ascii_case("y") || a.eq_ignore_ascii_case("yes"))
+        self.0.suspend(|| {
+            // A closed terminal declines, as end of input does.
+            if out!("robot: this is the plan:\n{plan}").is_err() {
+                return false;
+            }
+            matches!(read_line("execute it? [y/N] "), Ok(Some(a)) if a.eq_ignore_ascii_case("y") || a.eq_ignore_ascii_case("yes"))
+        })
     }
 }
 
 /// A person at the terminal.
-struct TerminalUser;
+struct TerminalUser(Arc<Status>);
 
 impl User for TerminalUser {
     fn reply(&mut self, assistant_text: &str) -> Option<String> {
-        out!("robot: {assistant_text}").ok()?;
-        read_line("you: ").ok().flatten()
+        self.0.suspend(|| {
+            out!("robot: {assistant_text}").ok()?;
+            read_line("you: ").ok().flatten()
+        })
     }
 }

@@ -19,9 +19,11 @@ pub struct ScenarioArgs {
 #[derive(Debug, Subcommand)]
 enum ScenarioCommand {
     /// One line per embedded scenario: its id and title.
+    #[command(after_help = "Example:\n  graspgraph scenario list | head -3")]
     List,
     /// Everything a scenario holds: tools, requests, goal, bodies, vantage points, reference plan
     /// and the initial scene graph of one trial.
+    #[command(after_help = "Example:\n  graspgraph scenario show exp3b --seed 1")]
     Show {
         /// An embedded id (exp1a ... exp3c) or a path to a scenario file.
         scenario: String,
@@ -33,6 +35,9 @@ enum ScenarioCommand {
         seed: Option<u64>,
     },
     /// Checks a scenario file (or an embedded id) completely; exit status 1 when it is invalid.
+    #[command(
+        after_help = "Example:\n  graspgraph scenario validate crates/sim/scenarios/exp1a.toml"
+    )]
     Validate {
         /// Path to a scenario file, or an embedded id.
         file: PathBuf,
@@ -134,7 +139,7 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<ExitCode> {
                     if s.configurations.len() == 1 { "" } else { "s" }
                 )?,
                 Err(error) => {
-                    eprintln!("invalid: {error}");
+                    note!("invalid: {error}");
                     return Ok(ExitCode::from(1));
                 }
             }

@@ -25,6 +25,9 @@ pub struct SimArgs {
 #[derive(Debug, Subcommand)]
 enum SimCommand {
     /// Renders a scenario's initial scene from a vantage point.
+    #[command(
+        after_help = "Example:\n  graspgraph sim render --scenario exp3a --view top --zivid --out out/render"
+    )]
     Render {
         /// An embedded id (exp1a ... exp3c) or a path to a scenario file.
         #[arg(long)]

@@ -2,7 +2,7 @@
 //! a loopback OpenAI-compatible server.
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
 
 fn fixture(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -118,43 +118,92 @@ fn exports_are_well_formed() {
     assert_eq!(data["directed"], true);
 }
 
+/// The subcommands a `--help` text lists under "Commands:" (clap's own `help` left out).
+fn subcommands(help: &str) -> Vec<String> {
+    help.lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|name| *name != "help")
+        .map(str::to_string)
+        .collect()
+}
+
 #[test]
-fn every_command_has_help() {
-    for args in [
-        vec!["--help"],
-        vec!["graph", "--help"],
-        vec!["graph", "validate", "--help"],
-        vec!["graph", "show", "--help"],
-        vec!["graph", "diff", "--help"],
-        vec!["graph", "dot", "--help"],
-        vec!["graph", "networkx", "--help"],
-    ] {
+fn every_command_has_help_with_an_example() {
+    let mut pending = vec![Vec::<String>::new()];
+    let mut checked = 0;
+    while let Some(path) = pending.pop() {
+        let mut args: Vec<&str> = path.iter().map(String::as_str).collect();
+        args.push("--help");
         let output = graspgraph(&args);
+        let help = text(&output.stdout);
         assert!(output.status.success(), "{args:?}");
-        assert!(text(&output.stdout).contains("Usage:"), "{args:?}");
+        assert!(help.contains("Usage:"), "{args:?}");
+        assert!(
+            help.contains("Example:\n  graspgraph "),
+            "{args:?} shows no example:\n{help}"
+        );
+        for sub in subcommands(&help) {
+            let mut sub_path = path.clone();
+            sub_path.push(sub);
+            pending.push(sub_path);
+        }
+        checked += 1;
+    }
+    // graspgraph, its six groups and commands, and the groups' own commands.
+    assert!(checked > 20, "only {checked} commands found");
+}
+
+/// Runs graspgraph with its stdout (or stderr) a pipe whose reader is already gone, as in
+/// `graspgraph scenario list | head -1` once head has exited: every write fails with EPIPE.
+fn with_closed_pipe(args: &[&str], closed: Stream) -> Output {
+    let (reader, writer) = std::io::pipe().expect("a pipe");
+    drop(reader);
+    let mut command = Command::new(env!("CARGO_BIN_EXE_graspgraph"));
+    command.args(args);
+    match closed {
+        Stream::Stdout => command.stdout(writer).stderr(Stdio::piped()),
+        Stream::Stderr => command.stderr(writer).stdout(Stdio::piped()),
+    };
+    command.output().expect("the graspgraph binary runs")
+}
+
+enum Stream {
+    Stdout,
+    Stderr,
+}
+
+#[test]
+fn output_into_a_reader_that_went_away_ends_quietly() {
+    let fixture = fixture("exp_3a_initial.json");
+    let file = path(&fixture);
+    for args in [
+        vec!["scenario", "list"],
+        vec!["scenario", "show", "exp3b"],
+        vec!["graph", "show", file],
+        vec!["graph", "show", "--compact", file],
+        vec!["graph", "dot", file],
+        vec!["graph", "networkx", file],
+        vec!["graph", "validate", file],
+        vec!["--help"],
+    ] {
+        let output = with_closed_pipe(&args, Stream::Stdout);
+        let stderr = text(&output.stderr);
+        assert_eq!(output.status.code(), Some(0), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
     }
 }
 
 #[test]
-fn output_into_a_reader_that_stops_early_ends_quietly() {
-    use std::io::Read;
-    let mut child = Command::new(env!("CARGO_BIN_EXE_graspgraph"))
-        .args(["scenario", "show", "exp3b"])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("the graspgraph binary runs");
-    let mut first = [0u8; 16];
-    child
-        .stdout
-        .take()
-        .expect("piped")
-        .read_exact(&mut first)
-        .expect("some output");
-    // The reader is gone (dropped above), as with `| head -c 16`.
-    let output = child.wait_with_output().expect("it ends");
-    assert!(output.status.success(), "{}", text(&output.stderr));
-    assert!(!text(&output.stderr).contains("panicked"));
+fn messages_into_a_closed_stderr_do_not_panic() {
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let file = dir.path().join("bad.json");
+    std::fs::write(&file, r#"{"workspace": {"contains": ["ghost"]}}"#).expect("write");
+    // The problems go to stderr, which nobody reads: still exit 1 (invalid), not 101 (panic).
+    let output = with_closed_pipe(&["graph", "validate", path(&file)], Stream::Stderr);
+    assert_eq!(output.status.code(), Some(1));
 }
 
 #[test]
@@ -436,4 +485,144 @@ fn a_key_in_a_model_answer_reaches_no_file_and_no_output() {
             );
         }
     }
+}
+
+/// Lines a running graspgraph wrote so far, for a test server's handler to wait on.
+#[derive(Clone, Default)]
+struct SeenLines(std::sync::Arc<(std::sync::Mutex<Vec<String>>, std::sync::Condvar)>);
+
+impl SeenLines {
+    fn push(&self, line: String) {
+        let (lines, changed) = &*self.0;
+        lines.lock().expect("lines").push(line);
+        changed.notify_all();
+    }
+
+    /// Waits until a line containing `pattern` was written; false if none came in a minute
+    /// (a safety net so a broken build fails instead of hanging: no speed is asserted).
+    fn wait_for(&self, pattern: &str) -> bool {
+        let (lines, changed) = &*self.0;
+        let guard = lines.lock().expect("lines");
+        let (guard, _) = changed
+            .wait_timeout_while(guard, std::time::Duration::from_secs(60), |lines| {
+                !lines.iter().any(|l| l.contains(pattern))
+            })
+            .expect("lines");
+        guard.iter().any(|l| l.contains(pattern))
+    }
+
+    fn all(&self) -> Vec<String> {
+        self.0.0.lock().expect("lines").clone()
+    }
+}
+
+#[test]
+fn run_shows_the_plan_and_each_tool_call_and_result_while_it_runs() {
+    use graspgraph_providers::testing::{Reply, TestServer};
+    use std::io::BufRead;
+    let seen = SeenLines::default();
+    // What the run had not shown when the model was asked for its next step.
+    let missing = std::sync::Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let plan = serde_json::json!({"steps": [
+        {"tool": "scan_and_update_coordinates_in_scene_graph",
+         "arguments": {"targets_to_scan": ["orange"]}, "why": "fresh coordinates"},
+        {"tool": "pick_object", "arguments": {"object_name": "orange"}, "why": "grasp it"},
+    ]})
+    .to_string();
+    let server = {
+        let seen = seen.clone();
+        let missing = std::sync::Arc::clone(&missing);
+        let mut interaction_calls = 0;
+        // The server answers the model's next step only once the run has shown the last one:
+        // output held back until the end would leave these waits unmet.
+        // After one wait is missed the others are not waited for: the test fails either way.
+        let shown = move |pattern: &str| {
+            let mut missing = missing.lock().expect("missing");
+            if missing.is_empty() && !seen.wait_for(pattern) {
+                missing.push(pattern.to_string());
+            }
+        };
+        TestServer::with_handler(move |request| {
+            let interaction = request.chat.as_ref().is_some_and(|c| !c.tools.is_empty());
+            if !interaction {
+                return Reply::text(plan.clone());
+            }
+            interaction_calls += 1;
+            match interaction_calls {
+                1 => {
+                    shown("planner model answered in");
+                    shown("Plan (2 steps)");
+                    shown("1. scan_and_update_coordinates_in_scene_graph");
+                    Reply::tool_call(
+                        "scan_and_update_coordinates_in_scene_graph",
+                        r#"{"targets_to_scan": ["orange"]}"#,
+                    )
+                }
+                2 => {
+                    shown("scan_and_update_coordinates_in_scene_graph {\"targets_to_scan\"");
+                    shown("scan_and_update_coordinates_in_scene_graph: ok in");
+                    shown("interaction model answered in");
+                    Reply::text("The orange is located; that is all for now.")
+                }
+                _ => Reply::text("Done."),
+            }
+        })
+    };
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_graspgraph"))
+        .args([
+            "run",
+            "Move the orange between the apple and yarn",
+            "--scenario",
+            "exp1a",
+            "--initial-graph",
+            "given",
+            "--yes",
+            "--out",
+            path(dir.path()),
+            "--llm-url",
+            server.base_url(),
+            "--llm-model",
+            "test-model",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the graspgraph binary runs");
+    let stderr = child.stderr.take().expect("piped");
+    let reader = {
+        let seen = seen.clone();
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(stderr).lines() {
+                seen.push(line.expect("UTF-8 status lines"));
+            }
+        })
+    };
+    let output = child.wait_with_output().expect("it ends");
+    reader.join().expect("the reader ends");
+    let lines = seen.all();
+    let missing = missing.lock().expect("missing").clone();
+    assert!(
+        missing.is_empty(),
+        "not shown while the run went on: {missing:?}\n{}",
+        lines.join("\n")
+    );
+    // The report follows on stdout after the status lines.
+    assert!(
+        text(&output.stdout).contains("tool calls"),
+        "{}",
+        text(&output.stdout)
+    );
+    // In order: the plan, the call, its result.
+    let position = |pattern: &str| {
+        lines
+            .iter()
+            .position(|l| l.contains(pattern))
+            .unwrap_or_else(|| panic!("no line with {pattern:?} in\n{}", lines.join("\n")))
+    };
+    assert!(position("Plan (2 steps)") < position("scan_and_update_coordinates_in_scene_graph {"));
+    assert!(
+        position("scan_and_update_coordinates_in_scene_graph {")
+            < position("scan_and_update_coordinates_in_scene_graph: ok in")
+    );
 }

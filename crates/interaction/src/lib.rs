@@ -15,6 +15,7 @@ mod consent;
 pub mod generate;
 mod plan_runner;
 mod planner;
+mod progress;
 mod prompt;
 mod session;
 mod toolbox;
@@ -23,6 +24,7 @@ pub use cell::{RobotBackend, RobotCell};
 pub use generate::{GenerateError, GenerateOptions, GeneratedGraph, generate_scene_graph};
 pub use plan_runner::{PlanRun, run_plan};
 pub use planner::GoalPlanner;
+pub use progress::{Event, NoProgress, Progress, ReportedModel};
 pub use prompt::system_prompt;
 pub use session::{Ending, GoAheadUser, REPEATED_FAILURES, SessionOutcome, User, run_session};
 pub use toolbox::{

@@ -2,6 +2,7 @@
 //! the same toolbox and rules as a model's calls, one step per turn, resolving `{{step_N}}`
 //! placeholders from earlier results.
 
+use crate::progress::{Progress, call_tool};
 use crate::toolbox::Toolbox;
 use graspgraph_cognitive::{Plan, resolve_placeholders};
 use serde::Serialize;
@@ -19,8 +20,8 @@ pub struct PlanRun {
 }
 
 /// Proposes `plan` for confirmation (asked before its first motion) and executes it step by
-/// step; stops at the first failed step.
-pub fn run_plan(toolbox: &mut Toolbox, plan: &Plan) -> PlanRun {
+/// step, reporting each call to `progress`; stops at the first failed step.
+pub fn run_plan(toolbox: &mut Toolbox, plan: &Plan, progress: &dyn Progress) -> PlanRun {
     toolbox.propose(plan.clone());
     let mut results: Vec<Value> = Vec::with_capacity(plan.steps.len());
     let steps_total = plan.steps.len();
@@ -38,7 +39,12 @@ pub fn run_plan(toolbox: &mut Toolbox, plan: &Plan) -> PlanRun {
             Err(e) => return fail(e.to_string()),
         };
         toolbox.begin_turn();
-        let outcome = toolbox.call(step.tool.as_str(), &arguments.to_string());
+        let outcome = call_tool(
+            toolbox,
+            progress,
+            step.tool.as_str(),
+            &arguments.to_string(),
+        );
         if !outcome.ok {
             return fail(outcome.text);
         }

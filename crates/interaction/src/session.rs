@@ -1,6 +1,7 @@
 //! The interaction loop: the model gets the request, calls tools, reads every result, and ends
 //! with a report to the user, within the run's budgets.
 
+use crate::progress::{Progress, call_tool};
 use crate::prompt::system_prompt;
 use crate::toolbox::{ToolOutcome, Toolbox};
 use graspgraph_cognitive::ToolName;
@@ -64,13 +65,15 @@ impl User for GoAheadUser {
     }
 }
 
-/// Runs the interaction loop for `request` until the model finishes or a budget runs out.
+/// Runs the interaction loop for `request` until the model finishes or a budget runs out,
+/// reporting each tool call to `progress` as it happens.
 pub fn run_session(
     model: &mut dyn ChatModel,
     toolbox: &mut Toolbox,
     user: &mut dyn User,
     request: &str,
     perception_note: &str,
+    progress: &dyn Progress,
 ) -> SessionOutcome {
     let started = Instant::now();
     let budgets = toolbox.budgets();
@@ -87,7 +90,7 @@ pub fn run_session(
             arguments: serde_json::json!({ "request_from_user": request }).to_string(),
         };
         toolbox.begin_turn();
-        let outcome = toolbox.call(&call.name, &call.arguments);
+        let outcome = call_tool(toolbox, progress, &call.name, &call.arguments);
         messages.push(Message::assistant_tool_calls(vec![call.clone()]));
         messages.push(Message::tool_result(call.id, result_text(outcome)));
     }
@@ -151,7 +154,7 @@ pub fn run_session(
             continue;
         }
         for call in &message.tool_calls {
-            let outcome = toolbox.call(&call.name, &call.arguments);
+            let outcome = call_tool(toolbox, progress, &call.name, &call.arguments);
             let key = Some((call.name.clone(), call.arguments.clone()));
             if outcome.ok {
                 repeated = (None, 0);
