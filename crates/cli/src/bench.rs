@@ -53,6 +53,7 @@ pub enum BenchCommand {
     /// Symbolic planner: every paper scene and a generated 15-object sort-into-boxes scene,
     /// planned from the scenario's goal on one thread (plan length, motions, time per scene;
     /// budgets: 100 ms per paper scene, 1 s for the sort).
+    #[command(after_help = "Example:\n  graspgraph bench planner --json")]
     Planner {
         /// Print one JSON object: scenes [{scene, planned, steps, motions, expansions, ms,
         /// error}], paper_max_ms, sort_ms.
