@@ -378,6 +378,8 @@ struct Domain {
     mentioned: Vec<bool>,
     /// The goal's top-level conjuncts, for the heuristic.
     conjuncts: Vec<Goal>,
+    /// Containers the goal's conjuncts want closed.
+    closed_goal: BTreeSet<usize>,
     spots: Vec<SpotDef>,
     point_tool: bool,
 }
@@ -450,6 +452,7 @@ impl Domain {
             goal: Goal::Rule,
             mentioned,
             conjuncts: Vec::new(),
+            closed_goal: BTreeSet::new(),
             spots: vec![SpotDef {
                 kind: SpotKind::Free,
                 object: None,
@@ -462,6 +465,14 @@ impl Domain {
             Goal::All(parts) => flatten(parts),
             other => vec![other.clone()],
         };
+        domain.closed_goal = domain
+            .conjuncts
+            .iter()
+            .filter_map(|p| match p {
+                Goal::Closed(c) => Some(*c),
+                _ => None,
+            })
+            .collect();
         Ok(domain)
     }
 
@@ -582,10 +593,13 @@ impl Domain {
         !a.on.contains(&HAND) && self.holds(&self.goal, a)
     }
 
-    /// Distinct objects that must still move for an unmet conjunct (an unmet conjunct with no
-    /// single object, e.g. "not all of these on the table", counts one).
+    /// A lower bound on the moves left: the distinct objects that must still move for an unmet
+    /// conjunct (an unmet conjunct with no single object, e.g. "not all of these on the table",
+    /// counts one), plus a lid move for every closed container that something must go into or
+    /// come out of, and one more to put the lid back where the goal wants it closed.
     fn heuristic(&self, a: &Arrangement) -> usize {
         let mut subjects: BTreeSet<usize> = BTreeSet::new();
+        let mut to_open: BTreeSet<usize> = BTreeSet::new();
         let mut other = false;
         for part in self.conjuncts.iter().filter(|p| !self.holds(p, a)) {
             match subject(part) {
@@ -594,8 +608,22 @@ impl Domain {
                 }
                 None => other = true,
             }
+            if let Goal::Inside(_, c) | Goal::On(_, c) = part
+                && self.closing_lid(a, *c).is_some()
+            {
+                to_open.insert(*c);
+            }
+            if let Some(o) = subject(part).filter(|&o| o < self.names.len())
+                && let Some((c, _)) = self.shut_in(a, o)
+            {
+                to_open.insert(c);
+            }
         }
-        subjects.len() + usize::from(other && subjects.is_empty())
+        let lid_moves: usize = to_open
+            .iter()
+            .map(|c| 1 + usize::from(self.closed_goal.contains(c)))
+            .sum();
+        subjects.len() + lid_moves + usize::from(other && subjects.is_empty())
     }
 
     fn spot_at(&self, a: &Arrangement, object: usize) -> Option<&SpotDef> {
