@@ -18,10 +18,11 @@
 //!     farthest from anything else;
 //!   - "free spot on the table" (or any request with free/empty/clear/space and no object): the
 //!     table pixel farthest from every object and from the table's edge;
-//!   - "... room for A" / "space for A" / "enough for A" with a free spot asked for: the free
-//!     table spot nearest the image centre that leaves A's half size (from its box in the
-//!     image) plus a margin to every object; in "between" and "near" requests, the same
-//!     clearance instead of the default;
+//!   - "... room for A" / "space for A" / "enough for A" with a free spot asked for: the table
+//!     spot nearest the image centre that leaves A's half size (from its box in the image) plus
+//!     a margin to every other body and lies a little inside the table's edge (else the table
+//!     spot farthest from the bodies); in "between" and "near" requests, that clearance instead
+//!     of the default;
 //!   - "the knob (or handle) on/of A": the visible pixel of A's highest point;
 //!   - "on top of A" / "on A": the centre of A's visible pixels;
 //!
@@ -84,6 +85,8 @@ impl BodyView {
 
 /// Clearance kept around an object a free spot is asked "room for", beyond its half size.
 const ROOM_MARGIN_M: f64 = 0.03;
+/// How far inside the table's edge a spot asked "room for" lies at least.
+const EDGE_MARGIN_M: f64 = 0.06;
 
 /// Lower case, `_`/`-` as spaces, single spaces, leading articles dropped.
 fn normalise(text: &str) -> String {
@@ -371,7 +374,7 @@ impl SimulatorVlm {
                 f64::from(frame.depth.width) / 2.0,
                 f64::from(frame.depth.height) / 2.0,
             ];
-            grid.free_nearest(centre, clearance_m)
+            grid.roomy_nearest(centre, clearance_m)
         } else if let Some(container) = INSIDE
             .captures(&lower)
             .and_then(|c| self.mentioned(views, &c[1]))
@@ -583,17 +586,29 @@ impl<'a> FreeGrid<'a> {
 
     /// Chamfer distance (cells) from every cell to the nearest cell not of `body`.
     fn distance_within(&self, body: &str) -> Vec<f64> {
+        // Image borders count as "not body".
+        self.distance_from(|c| c != Some(body), 0.0)
+    }
+
+    /// Chamfer distance (cells) from every cell to the nearest cell of a body other than the
+    /// table; past the image's border nothing is assumed.
+    fn distance_to_bodies(&self) -> Vec<f64> {
+        self.distance_from(|c| c.is_some_and(|b| b != TABLE), f64::INFINITY)
+    }
+
+    /// Chamfer distance (cells) from every cell to the nearest cell where `obstacle` holds;
+    /// `border` is the distance of cells outside the image.
+    fn distance_from(&self, obstacle: impl Fn(Option<&str>) -> bool, border: f64) -> Vec<f64> {
         let (cols, rows) = (self.cols, self.rows);
         let mut d: Vec<f64> = self
             .cells
             .iter()
-            .map(|c| if *c == Some(body) { f64::INFINITY } else { 0.0 })
+            .map(|c| if obstacle(*c) { 0.0 } else { f64::INFINITY })
             .collect();
         let diag = std::f64::consts::SQRT_2;
-        // Image borders count as "not body".
         let at = |d: &Vec<f64>, r: isize, c: isize| {
             if r < 0 || c < 0 || r >= rows as isize || c >= cols as isize {
-                0.0
+                border
             } else {
                 d[r as usize * cols + c as usize]
             }
@@ -662,6 +677,34 @@ impl<'a> FreeGrid<'a> {
                     (d[a] - distance_to(a) / step * 0.1)
                         .total_cmp(&(d[b] - distance_to(b) / step * 0.1))
                 })
+            })
+            .map(|i| self.pixel(i))
+    }
+
+    /// The table cell nearest `target` with `clearance_m` to every other body and at least
+    /// [`EDGE_MARGIN_M`] to the table's edge (an object may overhang the edge a little, not lie
+    /// on another); when none has, the table cell farthest from the bodies.
+    fn roomy_nearest(&self, target: [f64; 2], clearance_m: f64) -> Option<[f64; 2]> {
+        let bodies = self.distance_to_bodies();
+        let edge = self.distance_within(TABLE);
+        let step = f64::from(self.step);
+        let metres = |cells: f64, i: usize| cells * step * f64::from(self.depth[i]) / self.fx;
+        let on_table = |i: usize| {
+            self.cells[i] == Some(TABLE)
+                && self.depth[i] > 0.0
+                && metres(edge[i], i) >= EDGE_MARGIN_M
+        };
+        let distance_to = |i: usize| {
+            let p = self.pixel(i);
+            (p[0] - target[0]).hypot(p[1] - target[1])
+        };
+        (0..self.cells.len())
+            .filter(|&i| on_table(i) && metres(bodies[i], i) >= clearance_m)
+            .min_by(|&a, &b| distance_to(a).total_cmp(&distance_to(b)))
+            .or_else(|| {
+                (0..self.cells.len())
+                    .filter(|&i| on_table(i) && bodies[i].is_finite())
+                    .max_by(|&a, &b| bodies[a].total_cmp(&bodies[b]))
             })
             .map(|i| self.pixel(i))
     }
