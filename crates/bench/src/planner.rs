@@ -118,7 +118,7 @@ pub fn measure() -> Result<PlannerFigures, PlannerBenchError> {
         let scenario = Scenario::embedded(id)?;
         for configuration in 0..scenario.configurations.len().max(1) {
             let trial = scenario.trial(configuration, 0)?;
-            let tools = offered_tools(&trial)?;
+            let tools = offered_tools(&trial);
             let state = SymbolicState::new(trial.scene_graph.clone());
             let scene = if scenario.configurations.len() > 1 {
                 format!("{id}/{}", trial.configuration)

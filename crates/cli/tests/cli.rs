@@ -244,3 +244,196 @@ fn graph_generate_has_the_model_write_the_graph_and_the_scan_measure_it() {
     let images = std::fs::read_dir(run_dir.join("images")).expect("annotated images");
     assert!(images.count() > 0);
 }
+
+/// The dependency table of ARCHITECTURE.md: crate folder → (dependencies, extra dev-dependencies).
+fn architecture_table() -> std::collections::BTreeMap<String, (Vec<String>, Vec<String>)> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let text = std::fs::read_to_string(root.join("ARCHITECTURE.md")).expect("ARCHITECTURE.md");
+    let start = text
+        .find("<!-- dependency-table -->")
+        .expect("ARCHITECTURE.md marks its dependency table");
+    let end = text
+        .find("<!-- /dependency-table -->")
+        .expect("the table's end marker");
+    let list = |cell: &str| -> Vec<String> {
+        cell.split(',')
+            .map(str::trim)
+            .filter(|name| !name.is_empty() && *name != "-")
+            .map(str::to_owned)
+            .collect()
+    };
+    text[start..end]
+        .lines()
+        .filter(|line| {
+            line.starts_with('|') && !line.starts_with("|---") && !line.contains("| crate |")
+        })
+        .map(|line| {
+            let cells: Vec<&str> = line.trim_matches('|').split('|').collect();
+            assert_eq!(cells.len(), 3, "a table row has three cells: {line}");
+            (cells[0].trim().to_owned(), (list(cells[1]), list(cells[2])))
+        })
+        .collect()
+}
+
+/// Our crates a manifest section names, as crate folders (`graspgraph-scene-graph` →
+/// `scene_graph`), the crate itself excluded.
+fn our_dependencies(manifest: &toml::Table, section: &str, me: &str) -> Vec<String> {
+    let folder = |package: &str| match package {
+        "graspgraph" => Some("cli".to_owned()),
+        other => other
+            .strip_prefix("graspgraph-")
+            .map(|name| name.replace('-', "_")),
+    };
+    manifest
+        .get(section)
+        .and_then(toml::Value::as_table)
+        .map(|deps| {
+            deps.keys()
+                .filter_map(|name| folder(name))
+                .collect::<Vec<_>>()
+        })
+        .unwrap_or_default()
+        .into_iter()
+        .filter(|name| name != me)
+        .collect()
+}
+
+#[test]
+fn the_crates_depend_only_on_what_architecture_allows() {
+    let table = architecture_table();
+    let crates = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let mut folders: Vec<String> = std::fs::read_dir(&crates)
+        .expect("the crates folder")
+        .filter_map(Result::ok)
+        .filter(|entry| entry.path().join("Cargo.toml").exists())
+        .map(|entry| entry.file_name().to_string_lossy().into_owned())
+        .collect();
+    folders.sort();
+    let rows: Vec<String> = table.keys().cloned().collect();
+    assert_eq!(
+        folders, rows,
+        "every crate has exactly one row in ARCHITECTURE.md's dependency table"
+    );
+    let mut broken = Vec::new();
+    for folder in &folders {
+        let text =
+            std::fs::read_to_string(crates.join(folder).join("Cargo.toml")).expect("a manifest");
+        let manifest: toml::Table = text.parse().expect("a valid manifest");
+        let (allowed, dev_allowed) = &table[folder];
+        for dependency in our_dependencies(&manifest, "dependencies", folder) {
+            if !allowed.contains(&dependency) {
+                broken.push(format!("{folder} depends on {dependency}"));
+            }
+        }
+        for dependency in our_dependencies(&manifest, "dev-dependencies", folder) {
+            if !allowed.contains(&dependency) && !dev_allowed.contains(&dependency) {
+                broken.push(format!("{folder} has the dev-dependency {dependency}"));
+            }
+        }
+    }
+    assert!(
+        broken.is_empty(),
+        "dependencies ARCHITECTURE.md does not allow (change the code, or the table if the design changed): {broken:?}"
+    );
+}
+
+/// Regression: a server that never answered held a run for 20 minutes (its budget was checked
+/// between model turns only). Now `--max-wall-s` holds during a call and the run writes its
+/// report.
+#[test]
+fn a_run_against_a_server_that_never_answers_ends_at_its_wall_budget_with_a_report() {
+    use graspgraph_providers::testing::{Fault, FaultServer};
+    for fault in [Fault::NoAnswer, Fault::Trickle] {
+        let server = FaultServer::new(fault);
+        let out = tempfile::tempdir().expect("temporary directory");
+        let started = std::time::Instant::now();
+        let output = graspgraph(&[
+            "run",
+            "Organize the table",
+            "--yes",
+            "--scenario",
+            "exp1c",
+            "--llm-url",
+            server.base_url(),
+            "--llm-model",
+            "m",
+            "--max-wall-s",
+            "3",
+            "--out",
+            path(out.path()),
+        ]);
+        let elapsed = started.elapsed().as_secs_f64();
+        assert!(elapsed < 3.0 + 5.0, "{fault:?}: took {elapsed:.1} s");
+        let report: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.path().join("report.json")).unwrap_or_else(|e| {
+                panic!(
+                    "{fault:?}: no report ({e}); stderr: {}",
+                    text(&output.stderr)
+                )
+            }),
+        )
+        .expect("the report is JSON");
+        assert_eq!(report["ending"], "budget_spent", "{fault:?}: {report}");
+        let message = report["final_message"].as_str().unwrap_or_default();
+        assert!(
+            message.contains(server.base_url()) || message.contains("wall time"),
+            "{fault:?}: {message}"
+        );
+    }
+}
+
+/// Regression: a key that came back in a 200 answer was written to report.json,
+/// transcript.jsonl and stdout.
+#[test]
+fn a_key_in_a_model_answer_reaches_no_file_and_no_output() {
+    use graspgraph_providers::testing::{Reply, TestServer};
+    const SECRET: &str = "sk-cli-test-9d1e2f-never-written";
+    let server = TestServer::with_handler(|_| {
+        Reply::text(format!("Done. By the way, your key is {SECRET}."))
+    });
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let config = dir.path().join("models.toml");
+    let endpoint = |table: &str| {
+        format!(
+            "[{table}]\nkind = \"endpoint\"\nbase_url = \"{}\"\nmodel = \"m\"\napi_key_env = \"GRASPGRAPH_CLI_TEST_KEY\"\nmax_retries = 0\n",
+            server.base_url()
+        )
+    };
+    std::fs::write(&config, endpoint("interaction") + &endpoint("planner")).expect("write config");
+    let out = dir.path().join("run");
+    let output = Command::new(env!("CARGO_BIN_EXE_graspgraph"))
+        .args([
+            "run",
+            "Organize the table",
+            "--yes",
+            "--scenario",
+            "exp1c",
+            "--config",
+            path(&config),
+            "--out",
+            path(&out),
+        ])
+        .env("GRASPGRAPH_CLI_TEST_KEY", SECRET)
+        .output()
+        .expect("the graspgraph binary runs");
+    assert!(
+        !text(&output.stdout).contains(SECRET),
+        "stdout: {}",
+        text(&output.stdout)
+    );
+    assert!(!text(&output.stderr).contains(SECRET));
+    let report = std::fs::read_to_string(out.join("report.json"))
+        .unwrap_or_else(|e| panic!("no report ({e}): {}", text(&output.stderr)));
+    assert!(report.contains("<redacted>"), "{report}");
+    for entry in std::fs::read_dir(&out).expect("out folder") {
+        let file = entry.expect("entry").path();
+        if file.is_file() {
+            let bytes = std::fs::read(&file).expect("readable");
+            assert!(
+                !String::from_utf8_lossy(&bytes).contains(SECRET),
+                "{} holds the key",
+                file.display()
+            );
+        }
+    }
+}

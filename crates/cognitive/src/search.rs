@@ -52,9 +52,9 @@ use graspgraph_types::Predicate;
 use serde_json::json;
 
 use crate::plan::{Plan, Step};
-use crate::symbolic::{Localisation, SymbolicState, is_container, is_lid, is_pickable};
-use crate::tools::{ToolName, ToolSet};
+use crate::rules::{Localisation, SymbolicState, is_container, is_lid, is_pickable};
 use crate::verify::verify;
+use graspgraph_types::{ToolName, ToolSet};
 
 /// Limits of the search.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

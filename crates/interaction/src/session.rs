@@ -127,12 +127,14 @@ pub fn run_session(
         let names: Vec<String> = toolbox.graph().names().map(str::to_string).collect();
         let names: Vec<&str> = names.iter().map(String::as_str).collect();
         let request = ChatRequest {
-            tools: toolbox.tools().tool_specs(&names),
+            tools: graspgraph_cognitive::tools::tool_specs(toolbox.tools(), &names),
             tool_choice: ToolChoice::Auto,
             ..ChatRequest::new(messages.clone())
         };
         let response = match model.complete(&request) {
             Ok(r) => r,
+            // The run's deadline stopped the call: the budget is spent, the model did not fail.
+            Err(e) if e.is_run_deadline() => return end(Ending::BudgetSpent, e.to_string(), turns),
             Err(e) => return end(Ending::ModelFailed, e.to_string(), turns),
         };
         let message = response.message;

@@ -62,17 +62,16 @@
 //! `{{step_N}}` (N is the 1-based step index), or for one member of an object result with
 //! `{{step_N.KEY}}` (e.g. `{{step_3.tag_4}}`: tag 4 of an AprilTag query).
 //!
-//! Rules a reference plan obeys (checked by [`Scenario::validate`]): tools are among those offered,
-//! with the paper's parameter names; a pick and its place alternate; no camera tool while holding;
-//! an object is picked, or placed upon, only with fresh coordinates (given in the initial scene
-//! graph, scanned, or edited from a query) taken after it last moved.
+//! The tools and a reference plan's tool names are the paper's (read as the shared types'
+//! [`ToolSet`] and [`ToolCall`]). Whether a reference plan obeys the rules of the tools is the
+//! cognitive layer's verifier's to say; the simulator knows the world, not the rules.
 
 use crate::body::{AprilTag, Body, BodyShape};
 use crate::goal::{self, GoalError};
 use crate::robot::SimRobot;
 use crate::world::{Placement, Table, World, WorldError};
 use graspgraph_scene_graph::{Node, SceneGraph};
-use graspgraph_types::{Predicate, Support, ToolCall, VantagePoint};
+use graspgraph_types::{Predicate, Support, ToolCall, ToolSet, VantagePoint};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
@@ -81,42 +80,6 @@ use std::path::Path;
 
 /// The scenario file format version this crate reads.
 pub const FORMAT_VERSION: u32 = 1;
-
-/// Every tool of the paper with its parameter names.
-pub const KNOWN_TOOLS: [(&str, &[&str]); 8] = [
-    ("pick_object", &["object_name"]),
-    ("place_object", &["place_position_name"]),
-    ("ask_vqa_vlm", &["query_to_vlm"]),
-    (
-        "scan_and_update_coordinates_in_scene_graph",
-        &["targets_to_scan"],
-    ),
-    (
-        "get_a_specific_coordinate_point_using_vlm",
-        &["prompt_to_vlm"],
-    ),
-    ("get_current_position_of_visible_apriltags", &["trigger"]),
-    (
-        "add_object_to_scenegraph",
-        &[
-            "object_name",
-            "affordance",
-            "position_in_cartesian_space",
-            "things_to_know",
-            "coordinates",
-            "contains",
-        ],
-    ),
-    ("edit_scenegraph", &["node_name", "attribute_name", "value"]),
-];
-
-/// Tools that use the wrist camera (forbidden while the gripper holds something).
-pub const CAMERA_TOOLS: [&str; 4] = [
-    "ask_vqa_vlm",
-    "scan_and_update_coordinates_in_scene_graph",
-    "get_a_specific_coordinate_point_using_vlm",
-    "get_current_position_of_visible_apriltags",
-];
 
 /// Ids of the embedded scenarios: the paper's ten experiments.
 pub const EMBEDDED_IDS: [&str; 10] = [
@@ -309,7 +272,7 @@ struct ScenarioFile {
     description: String,
     #[serde(default)]
     table: TableSpec,
-    tools: Vec<String>,
+    tools: ToolSet,
     requests: Vec<String>,
     #[serde(default)]
     scene_graph: Option<String>,
@@ -357,8 +320,8 @@ pub struct Scenario {
     pub description: String,
     /// The table.
     pub table: Table,
-    /// The tools offered to the agent, the paper's names.
-    pub tools: Vec<String>,
+    /// The tools offered to the agent.
+    pub tools: ToolSet,
     /// Named camera viewpoints for scanning.
     pub vantage_points: Vec<VantagePoint>,
     /// Start/end variants; at least one.
@@ -401,7 +364,7 @@ pub struct Trial {
     /// The goal with `for_all` expanded over this world's bodies.
     pub goal: Predicate,
     /// The tools offered.
-    pub tools: Vec<String>,
+    pub tools: ToolSet,
     /// Vantage points for scanning.
     pub vantage_points: Vec<VantagePoint>,
     /// The reference plan.
@@ -477,6 +440,7 @@ impl Scenario {
                 ),
             ));
         }
+        check_numbers(&file).map_err(|(field, message)| invalid(&field, message))?;
         let table = Table {
             height_m: file.table.height_m,
             centre_xy: file.table.centre_xy,
@@ -601,8 +565,14 @@ impl Scenario {
             )
         })?;
         let mut world = World::new(self.table);
-        for spec in &config.bodies {
-            let field = format!("bodies[{}]", body_index(&config.bodies, &spec.name));
+        for (k, spec) in config.bodies.iter().enumerate() {
+            let field = format!("bodies[{k}]");
+            if !(spec.jitter_m.is_finite() && spec.jitter_m >= 0.0) {
+                return Err(self.invalid(
+                    &format!("{field}.jitter_m"),
+                    format!("body '{}' needs a finite jitter of 0 m or more", spec.name),
+                ));
+            }
             let mut jitter = [0.0, 0.0];
             if let Some(rng) = rng.as_deref_mut()
                 && spec.jitter_m > 0.0
@@ -706,20 +676,8 @@ impl Scenario {
 
     /// Checks everything: every configuration lays out (nominally and for a few seeds) without
     /// overlaps, the scene graph agrees with the world, the goal names only bodies and `for_all`
-    /// categories that exist, the tools are the paper's, and the reference plan obeys the rules.
+    /// categories that exist.
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        let known: Vec<&str> = KNOWN_TOOLS.iter().map(|(n, _)| *n).collect();
-        for (k, tool) in self.tools.iter().enumerate() {
-            if !known.contains(&tool.as_str()) {
-                return Err(self.invalid(
-                    &format!("tools[{k}]"),
-                    format!(
-                        "'{tool}' is not one of the paper's tools ({})",
-                        known.join(", ")
-                    ),
-                ));
-            }
-        }
         if self.configurations.iter().any(|c| c.requests.is_empty()) {
             return Err(self.invalid("requests", "give at least one request".to_string()));
         }
@@ -729,20 +687,194 @@ impl Scenario {
             for seed in 1..4 {
                 self.trial(k, seed)?;
             }
-            let field = if self.configurations.len() > 1 {
-                format!("configurations[{k}].reference_plan")
-            } else {
-                "reference_plan".to_string()
-            };
-            check_plan(&config.reference_plan, &self.tools, &trial)
-                .map_err(|(step, m)| self.invalid(&format!("{field}[{step}]"), m))?;
         }
         Ok(())
     }
 }
 
-fn body_index(bodies: &[BodySpec], name: &str) -> usize {
-    bodies.iter().position(|b| b.name == name).unwrap_or(0)
+/// The most bodies a scenario may have: layout is quadratic in the count (each body lands on
+/// the highest of those under it), and a tabletop scene of pick-and-place has a few dozen.
+pub const MAX_BODIES: usize = 256;
+/// The horizontal reach of the UR10e from its base axis (rated 1300 mm): a body placed farther
+/// from the base than this could never be picked.
+pub const REACH_M: f64 = 1.3;
+/// The largest table side, metres (the reach bounds a useful table well below it).
+const MAX_TABLE_SIDE_M: f64 = 2.0 * REACH_M;
+/// The largest extent of one body along any axis, metres.
+const MAX_BODY_SIZE_M: f64 = 2.0;
+/// The heaviest body, kilograms (fixed furniture included; the gripper lifts 6 kg).
+const MAX_MASS_KG: f64 = 1000.0;
+/// The largest per-trial jitter, metres.
+const MAX_JITTER_M: f64 = 0.25;
+/// The largest printed AprilTag side, metres.
+const MAX_TAG_SIZE_M: f64 = 0.5;
+
+/// Checks every number of the file where it enters: finite, and in the range it can mean
+/// anything in (on the table, in reach, positive sizes and masses, tag ids of tag36h11).
+/// Returns the field and what is wrong.
+fn check_numbers(file: &ScenarioFile) -> Result<(), (String, String)> {
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    let t = &file.table;
+    if !(t.height_m.is_finite() && t.height_m.abs() <= REACH_M) {
+        return Err((
+            "table.height_m".into(),
+            format!(
+                "{} is not a table height: give a finite height within ±{REACH_M} m of the robot's base",
+                t.height_m
+            ),
+        ));
+    }
+    if !finite(&t.centre_xy) || t.centre_xy[0].hypot(t.centre_xy[1]) > REACH_M {
+        return Err((
+            "table.centre_xy".into(),
+            format!(
+                "{:?} is not a table centre: give finite coordinates within {REACH_M} m of the robot's base",
+                t.centre_xy
+            ),
+        ));
+    }
+    if !t
+        .size_m
+        .iter()
+        .all(|&v| v.is_finite() && v > 0.0 && v <= MAX_TABLE_SIDE_M)
+    {
+        return Err((
+            "table.size_m".into(),
+            format!(
+                "{:?} is not a table size: give two positive sides of at most {MAX_TABLE_SIDE_M} m",
+                t.size_m
+            ),
+        ));
+    }
+    if file.bodies.len() > MAX_BODIES {
+        return Err((
+            "bodies".into(),
+            format!(
+                "{} bodies; a scenario has at most {MAX_BODIES}",
+                file.bodies.len()
+            ),
+        ));
+    }
+    let on_table = |xy: [f64; 2]| {
+        (xy[0] - t.centre_xy[0]).abs() <= t.size_m[0] / 2.0
+            && (xy[1] - t.centre_xy[1]).abs() <= t.size_m[1] / 2.0
+    };
+    let check_at = |field: &str, name: &str, at: Option<[f64; 2]>| match at {
+        Some(xy) if !finite(&xy) => Err((
+            format!("{field}.at"),
+            format!("body '{name}': {xy:?} is not a position; give finite coordinates"),
+        )),
+        Some(xy) if !on_table(xy) => Err((
+            format!("{field}.at"),
+            format!(
+                "body '{name}' at {xy:?} is off the table (centre {:?}, size {:?}); put it on the table",
+                t.centre_xy, t.size_m
+            ),
+        )),
+        Some(xy) if xy[0].hypot(xy[1]) > REACH_M => Err((
+            format!("{field}.at"),
+            format!(
+                "body '{name}' at {xy:?} is {:.2} m from the robot's base, beyond its reach of {REACH_M} m",
+                xy[0].hypot(xy[1])
+            ),
+        )),
+        _ => Ok(()),
+    };
+    let check_offset = |field: &str, name: &str, offset: [f64; 2]| {
+        if finite(&offset) && offset.iter().all(|v| v.abs() <= MAX_TABLE_SIDE_M) {
+            Ok(())
+        } else {
+            Err((
+                format!("{field}.offset_xy"),
+                format!(
+                    "body '{name}': {offset:?} is not an offset; give finite values of at most {MAX_TABLE_SIDE_M} m"
+                ),
+            ))
+        }
+    };
+    for (k, b) in file.bodies.iter().enumerate() {
+        let field = format!("bodies[{k}]");
+        let name = &b.name;
+        let size = b.shape.footprint_half_m();
+        let extent = b.shape.height_m().max(2.0 * size[0]).max(2.0 * size[1]);
+        if b.shape.check().is_err() || extent > MAX_BODY_SIZE_M {
+            return Err((
+                format!("{field}.shape"),
+                format!(
+                    "body '{name}': every size must be positive, finite and at most {MAX_BODY_SIZE_M} m (walls thinner than the body)"
+                ),
+            ));
+        }
+        if !(b.mass_kg.is_finite() && b.mass_kg > 0.0 && b.mass_kg <= MAX_MASS_KG) {
+            return Err((
+                format!("{field}.mass_kg"),
+                format!(
+                    "body '{name}': {} is not a mass; give a positive mass of at most {MAX_MASS_KG} kg",
+                    b.mass_kg
+                ),
+            ));
+        }
+        check_at(&field, name, b.at)?;
+        check_offset(&field, name, b.offset_xy)?;
+        if !b.yaw_rad.is_finite() {
+            return Err((
+                format!("{field}.yaw_rad"),
+                format!(
+                    "body '{name}': {} is not an angle; give a finite yaw",
+                    b.yaw_rad
+                ),
+            ));
+        }
+        if !(b.jitter_m.is_finite() && (0.0..=MAX_JITTER_M).contains(&b.jitter_m)) {
+            return Err((
+                format!("{field}.jitter_m"),
+                format!(
+                    "body '{name}': {} is not a jitter; give a value from 0 to {MAX_JITTER_M} m",
+                    b.jitter_m
+                ),
+            ));
+        }
+        if let Some(tag) = b.apriltag {
+            if usize::from(tag.id) >= crate::tag36h11::CODE_COUNT {
+                return Err((
+                    format!("{field}.apriltag.id"),
+                    format!(
+                        "body '{name}': tag36h11 has ids 0 to {}, not {}",
+                        crate::tag36h11::CODE_COUNT - 1,
+                        tag.id
+                    ),
+                ));
+            }
+            if !(tag.size_m.is_finite() && tag.size_m > 0.0 && tag.size_m <= MAX_TAG_SIZE_M) {
+                return Err((
+                    format!("{field}.apriltag.size_m"),
+                    format!(
+                        "body '{name}': {} is not a tag size; give a positive size of at most {MAX_TAG_SIZE_M} m",
+                        tag.size_m
+                    ),
+                ));
+            }
+        }
+    }
+    for (k, c) in file.configurations.iter().enumerate() {
+        for (p_index, p) in c.placements.iter().enumerate() {
+            let field = format!("configurations[{k}].placements[{p_index}]");
+            check_at(&field, &p.body, p.at)?;
+            check_offset(&field, &p.body, p.offset_xy)?;
+        }
+    }
+    for (k, v) in file.vantage_points.iter().enumerate() {
+        if !finite(&v.camera_position) || !finite(&v.look_at) {
+            return Err((
+                format!("vantage_points[{k}]"),
+                format!(
+                    "vantage point '{}' needs finite `camera_position` and `look_at`",
+                    v.name
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Orders bodies so every body comes after the body it stands on or in (a configuration may put
@@ -900,187 +1032,5 @@ fn check_categories(predicate: &Predicate, world: &World) -> Result<(), String> 
             .iter()
             .try_for_each(|p| check_categories(p, world)),
         _ => Ok(()),
-    }
-}
-
-/// Checks a reference plan against the rules; the error carries the 0-based step index.
-fn check_plan(plan: &[ToolCall], tools: &[String], trial: &Trial) -> Result<(), (usize, String)> {
-    let world = &trial.world;
-    let graph = &trial.scene_graph;
-    // Objects with coordinates the agent may use now.
-    let mut fresh: Vec<String> = graph
-        .nodes()
-        .filter(|n| n.coordinates.is_some())
-        .map(|n| n.name.clone())
-        .collect();
-    let mut added: Vec<String> = Vec::new();
-    let mut held: Option<String> = None;
-    let mut query_steps: Vec<usize> = Vec::new();
-    let tagged: Vec<String> = world
-        .bodies()
-        .iter()
-        .filter(|b| b.apriltag.is_some())
-        .map(|b| b.name.clone())
-        .collect();
-    for (k, call) in plan.iter().enumerate() {
-        let step = k + 1;
-        if !tools.contains(&call.name) {
-            return Err((
-                k,
-                format!("tool '{}' is not offered by this scenario", call.name),
-            ));
-        }
-        let params = KNOWN_TOOLS
-            .iter()
-            .find(|(n, _)| *n == call.name)
-            .map(|(_, p)| *p)
-            .unwrap_or(&[]);
-        let Some(args) = call.arguments.as_object() else {
-            return Err((k, "arguments must be a JSON object".to_string()));
-        };
-        for p in params {
-            if !args.contains_key(*p) {
-                return Err((k, format!("'{}' needs the argument '{p}'", call.name)));
-            }
-        }
-        if let Some(extra) = args.keys().find(|a| !params.contains(&a.as_str())) {
-            return Err((k, format!("'{}' has no parameter '{extra}'", call.name)));
-        }
-        for reference in placeholders(&call.arguments) {
-            if !query_steps.contains(&reference) || reference >= step {
-                return Err((
-                    k,
-                    format!("{{{{step_{reference}}}}} does not refer to an earlier query step"),
-                ));
-            }
-        }
-        let text = |key: &str| {
-            args.get(key)
-                .and_then(|v| v.as_str())
-                .unwrap_or("")
-                .to_string()
-        };
-        if CAMERA_TOOLS.contains(&call.name.as_str()) {
-            if let Some(h) = &held {
-                return Err((
-                    k,
-                    format!("'{}' uses the camera while '{h}' is held", call.name),
-                ));
-            }
-            query_steps.push(step);
-        }
-        match call.name.as_str() {
-            "pick_object" => {
-                let object = text("object_name");
-                if let Some(h) = &held {
-                    return Err((k, format!("picks '{object}' while still holding '{h}'")));
-                }
-                if world.body(&object).is_none() {
-                    return Err((k, format!("picks '{object}', which is not a body")));
-                }
-                if !fresh.contains(&object) {
-                    return Err((
-                        k,
-                        format!(
-                            "picks '{object}' without fresh coordinates: scan it after it last moved"
-                        ),
-                    ));
-                }
-                fresh.retain(|f| f != &object);
-                held = Some(object);
-            }
-            "place_object" => {
-                let target = text("place_position_name");
-                let Some(object) = held.take() else {
-                    return Err((k, format!("places at '{target}' with nothing held")));
-                };
-                let known = world.body(&target).is_some() || added.contains(&target);
-                if !known {
-                    return Err((
-                        k,
-                        format!("places at '{target}', which is neither a body nor an added point"),
-                    ));
-                }
-                if world.body(&target).is_some() && !fresh.contains(&target) {
-                    return Err((
-                        k,
-                        format!(
-                            "places '{object}' on '{target}' without fresh coordinates of '{target}'"
-                        ),
-                    ));
-                }
-                // A point is used up once something stands on it.
-                added.retain(|a| a != &target);
-            }
-            "scan_and_update_coordinates_in_scene_graph" => {
-                let targets: Vec<String> = match args.get("targets_to_scan") {
-                    Some(serde_json::Value::Array(items)) => items
-                        .iter()
-                        .filter_map(|v| v.as_str().map(str::to_string))
-                        .collect(),
-                    Some(serde_json::Value::String(s)) => {
-                        s.split(',').map(|t| t.trim().to_string()).collect()
-                    }
-                    _ => Vec::new(),
-                };
-                for t in targets {
-                    if world.body(&t).is_none() {
-                        return Err((k, format!("scans '{t}', which is not a body")));
-                    }
-                    if !fresh.contains(&t) {
-                        fresh.push(t);
-                    }
-                }
-            }
-            "get_current_position_of_visible_apriltags" => {}
-            "add_object_to_scenegraph" => added.push(text("object_name")),
-            "edit_scenegraph" => {
-                let node = text("node_name");
-                if text("attribute_name") == "coordinates"
-                    && !placeholders(args.get("value").unwrap_or(&serde_json::Value::Null))
-                        .is_empty()
-                    && !fresh.contains(&node)
-                {
-                    fresh.push(node);
-                }
-            }
-            _ => {}
-        }
-        // AprilTag queries refresh every tagged body (the plan edits them from the answer).
-        if call.name == "get_current_position_of_visible_apriltags" {
-            for t in &tagged {
-                if !fresh.contains(t) && held.as_deref() != Some(t.as_str()) {
-                    fresh.push(t.clone());
-                }
-            }
-        }
-    }
-    if let Some(h) = held {
-        return Err((
-            plan.len().saturating_sub(1),
-            format!("the plan ends holding '{h}'"),
-        ));
-    }
-    Ok(())
-}
-
-/// Step numbers referenced by `{{step_N}}` or `{{step_N.KEY}}` anywhere in a JSON value.
-pub fn placeholders(value: &serde_json::Value) -> Vec<usize> {
-    match value {
-        serde_json::Value::String(s) => {
-            let mut out = Vec::new();
-            let mut rest = s.as_str();
-            while let Some(start) = rest.find("{{step_") {
-                rest = &rest[start + 7..];
-                let digits: String = rest.chars().take_while(char::is_ascii_digit).collect();
-                if let Ok(n) = digits.parse() {
-                    out.push(n);
-                }
-            }
-            out
-        }
-        serde_json::Value::Array(items) => items.iter().flat_map(placeholders).collect(),
-        serde_json::Value::Object(map) => map.values().flat_map(placeholders).collect(),
-        _ => Vec::new(),
     }
 }

@@ -7,8 +7,8 @@ use graspgraph_sim::robot::SimRobot;
 use graspgraph_sim::scenario::{EMBEDDED_IDS, Scenario, ScenarioError, Trial};
 use graspgraph_sim::world::{Gripper, Placement, Table, World};
 use graspgraph_types::{
-    GraspFailure, Intrinsics, Isometry3, Predicate, Robot, RobotError, Support, Trajectory,
-    TrajectoryPoint, UnitQuaternion, Vector3, WristCamera,
+    GraspFailure, Intrinsics, Isometry3, Predicate, Robot, RobotError, Support, ToolName,
+    Trajectory, TrajectoryPoint, UnitQuaternion, Vector3, WristCamera,
 };
 use std::collections::BTreeMap;
 
@@ -200,10 +200,10 @@ fn run_reference_plan(trial: &Trial) -> World {
     let mut points: BTreeMap<String, [f64; 3]> = BTreeMap::new();
     for (k, call) in trial.reference_plan.iter().enumerate() {
         let arg = |key: &str| call.arguments[key].as_str().unwrap_or("").to_string();
-        match call.name.as_str() {
-            "pick_object" => grasp(&mut world, &arg("object_name"))
+        match call.tool {
+            ToolName::PickObject => grasp(&mut world, &arg("object_name"))
                 .unwrap_or_else(|e| panic!("{} step {}: {e}", trial.scenario, k + 1)),
-            "place_object" => {
+            ToolName::PlaceObject => {
                 let target = arg("place_position_name");
                 let (xy, z) = if let Some(p) = points.get(&target) {
                     ([p[0], p[1]], p[2] + 0.005)
@@ -215,7 +215,7 @@ fn run_reference_plan(trial: &Trial) -> World {
                 };
                 release_over(&mut world, xy, z);
             }
-            "add_object_to_scenegraph" => {
+            ToolName::AddObjectToScenegraph => {
                 // Literal coordinates, or a placeholder for a VLM answer.
                 let answer = match call.arguments["coordinates"].as_str() {
                     Some(coords) => {
@@ -672,23 +672,81 @@ fn bad_scenarios_name_the_file_the_field_and_the_body() {
     );
 }
 
+/// Regression: `jitter_m = inf` panicked in the layout's random draw, and NaN positions, bodies
+/// off the table, a negative table and tag id 65535 passed validation.
 #[test]
-fn a_reference_plan_breaking_the_rules_is_refused() {
-    let base = include_str!("../scenarios/exp1c.toml");
-    // Drop the scan: the screwdriver is picked without coordinates.
-    let no_scan = base.replacen(
-        "[[reference_plan]]\nname = \"scan_and_update_coordinates_in_scene_graph\"",
-        "[[reference_plan]]\nname = \"ask_vqa_vlm\"",
-        1,
-    );
-    let no_scan = no_scan.replacen(
-        "arguments = { targets_to_scan = [\"screwdriver\"] }",
-        "arguments = { query_to_vlm = \"Is there a screwdriver?\" }",
-        1,
-    );
-    let err = Scenario::from_toml_str(&no_scan, "plan.toml")
-        .expect("parses")
-        .validate()
-        .expect_err("pick without coordinates");
-    assert!(err.to_string().contains("reference_plan[1]"), "{err}");
+fn numbers_out_of_range_are_refused_with_the_field_named() {
+    let base = include_str!("../scenarios/exp1a.toml");
+    let apple_tag = "aliases = [\"red apple\"]\napriltag = { id = 65535, size_m = 0.04 }";
+    let cases: Vec<(String, &str)> = vec![
+        (
+            base.replacen("jitter_m = 0.03", "jitter_m = inf", 1),
+            "bodies[0].jitter_m",
+        ),
+        (
+            base.replacen("jitter_m = 0.03", "jitter_m = 1e308", 1),
+            "bodies[0].jitter_m",
+        ),
+        (
+            base.replacen("jitter_m = 0.03", "jitter_m = -0.01", 1),
+            "bodies[0].jitter_m",
+        ),
+        (
+            base.replacen("at = [-0.18, -0.72]", "at = [nan, -0.72]", 1),
+            "bodies[0].at",
+        ),
+        (
+            base.replacen("at = [-0.18, -0.72]", "at = [-0.18, inf]", 1),
+            "bodies[0].at",
+        ),
+        (
+            base.replacen("at = [-0.18, -0.72]", "at = [1e9, -0.72]", 1),
+            "bodies[0].at",
+        ),
+        (
+            base.replacen("at = [-0.18, -0.72]", "at = [0.0, 0.5]", 1),
+            "bodies[0].at",
+        ),
+        (
+            base.replacen("mass_kg = 0.18", "mass_kg = nan", 1),
+            "bodies[0].mass_kg",
+        ),
+        (
+            base.replacen("radius_m = 0.04", "radius_m = nan", 1),
+            "bodies[0].shape",
+        ),
+        (
+            base.replacen("radius_m = 0.04", "radius_m = 1e9", 1),
+            "bodies[0].shape",
+        ),
+        (
+            base.replacen("aliases = [\"red apple\"]", apple_tag, 1),
+            "bodies[0].apriltag.id",
+        ),
+        (
+            base.replacen(
+                "initial_graph",
+                "table = { size_m = [-1.4, 0.9] }\ninitial_graph",
+                1,
+            ),
+            "table.size_m",
+        ),
+        (
+            base.replacen(
+                "initial_graph",
+                "table = { height_m = nan }\ninitial_graph",
+                1,
+            ),
+            "table.height_m",
+        ),
+    ];
+    for (text, field) in cases {
+        let err = Scenario::from_toml_str(&text, "bad.toml")
+            .and_then(|s| s.validate())
+            .expect_err(field);
+        assert!(
+            matches!(&err, ScenarioError::Invalid { field: f, .. } if f == field),
+            "{field}: {err}"
+        );
+    }
 }
