@@ -5,6 +5,7 @@
 //! `graspgraph run` runs one episode; `graspgraph bench paper` runs many.
 
 use crate::score::{GraphScore, scene_graph_errors, score_generated};
+use graspgraph_cognitive::goal::{self, QuestionAnswerer};
 use graspgraph_cognitive::{Plan, SymbolicState, ToolName, ToolSet, verify};
 use graspgraph_execution::{Executor, ObstacleMode, RobotModel};
 use graspgraph_interaction::{
@@ -51,13 +52,22 @@ pub enum Driver {
 }
 
 /// Where the symbolic planner's goal comes from.
-#[derive(Debug, Clone, PartialEq)]
 pub enum GoalSource {
     /// The scenario's own goal (`--goal oracle`): planning judged apart from translating the
     /// request.
     Oracle,
     /// A goal in the scene graph's node names, `for_all` expanded.
     Given(Predicate),
+    /// The request, translated into a goal on the episode's start graph
+    /// ([`graspgraph_cognitive::goal::translate`]); what the graph does not state is asked of
+    /// `answerer`. Where the scenario has the models write the initial graph, `writer` writes it
+    /// (without one, the scenario's graph is given).
+    Request {
+        /// Answers the translation's questions.
+        answerer: Box<dyn QuestionAnswerer>,
+        /// Writes the initial scene graph from the camera, where the scenario asks for that.
+        writer: Option<Box<dyn ChatModel>>,
+    },
 }
 
 /// What the scan tool localises with.
@@ -186,6 +196,9 @@ pub struct EpisodeReport {
     pub scene_graph_errors: Vec<String>,
     /// Every tool call.
     pub tool_calls: Vec<ToolCallRecord>,
+    /// The goal the request was read as, in plain words with the answers it rests on (the
+    /// symbolic route from a request only).
+    pub goal: Option<String>,
     /// How the run ended (`finished`, `declined`, `budget_spent`, `model_failed`, `stuck`,
     /// `graph_generation_failed`; `plan_failed` / `plan_done` for a reference plan or the
     /// symbolic planner's plans, which also end `no_plan` when the planner finds none and
@@ -295,6 +308,14 @@ pub fn simulator_vlm(world: &World) -> SimulatorVlm {
     SimulatorVlm::new(world.aliases())
 }
 
+/// A driver taken apart: the planner (unless it waits for the request's goal), the model that
+/// talks or writes the initial graph, and who answers the goal translation's questions.
+type DriverParts = (
+    Option<Box<dyn TaskPlanner>>,
+    Option<Box<dyn ChatModel>>,
+    Option<Box<dyn QuestionAnswerer>>,
+);
+
 /// Runs one episode and scores it.
 ///
 /// # Errors
@@ -325,21 +346,27 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         ..PerceptionOptions::default()
     };
     let by_goal = matches!(driver, Driver::Symbolic { .. });
-    let (planner, mut interaction): (Box<dyn TaskPlanner>, Option<Box<dyn ChatModel>>) =
-        match driver {
-            Driver::Model {
-                interaction,
-                planner,
-            } => (planner, Some(interaction)),
-            Driver::ReferencePlan => (Box::new(FixedPlanner(reference_plan(&trial))), None),
-            Driver::Symbolic { goal } => {
-                let goal = match goal {
-                    GoalSource::Oracle => trial.goal.clone(),
-                    GoalSource::Given(goal) => goal,
-                };
-                (Box::new(GoalPlanner::new(goal)), None)
-            }
-        };
+    // The planner, unless it waits for the request's goal on the start graph (`answerer`).
+    let (planner, mut interaction, answerer): DriverParts = match driver {
+        Driver::Model {
+            interaction,
+            planner,
+        } => (Some(planner), Some(interaction), None),
+        Driver::ReferencePlan => (
+            Some(Box::new(FixedPlanner(reference_plan(&trial)))),
+            None,
+            None,
+        ),
+        Driver::Symbolic { goal } => match goal {
+            GoalSource::Oracle => (
+                Some(Box::new(GoalPlanner::new(trial.goal.clone()))),
+                None,
+                None,
+            ),
+            GoalSource::Given(goal) => (Some(Box::new(GoalPlanner::new(goal))), None, None),
+            GoalSource::Request { answerer, writer } => (None, writer, Some(answerer)),
+        },
+    };
     let mut confirmer = spec.confirmer;
     // A reference plan and the scenario's goal name the scenario's nodes: they are always given
     // the scenario's graph.
@@ -358,8 +385,32 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         graph: start_graph,
         initial_graph,
         generation: graph_generation,
-        stop,
+        mut stop,
     } = start;
+    let mut goal_words = None;
+    let planner: Box<dyn TaskPlanner> = match (planner, answerer) {
+        (Some(planner), _) => planner,
+        (None, Some(mut answerer)) if stop.is_none() => {
+            let translated: Result<Box<dyn TaskPlanner>, _> =
+                goal::translate(&request, &start_graph, answerer.as_mut()).map(|translation| {
+                    goal_words = Some(translation.plain.clone());
+                    Box::new(GoalPlanner::new(translation.goal).described(translation.plain))
+                        as Box<dyn TaskPlanner>
+                });
+            match translated {
+                Ok(planner) => planner,
+                Err(e) => {
+                    stop = Some((
+                        "goal_failed",
+                        format!("no goal could be read from the request: {e}. Nothing was moved"),
+                    ));
+                    Box::new(FixedPlanner(Plan::default()))
+                }
+            }
+        }
+        // Stopped before planning: the planner is never asked.
+        (None, _) => Box::new(FixedPlanner(Plan::default())),
+    };
     let graph = match &spec.out_dir {
         Some(dir) => {
             std::fs::create_dir_all(dir).map_err(|source| SceneGraphError::Io {
@@ -387,6 +438,10 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
     let mut user = spec.user;
     let (ending, final_message, plans) = match (stop, interaction) {
         (Some((ending, why)), _) => (ending.to_string(), why, Vec::new()),
+        (None, _) if by_goal => {
+            let (ending, message) = run_goal_plans(&mut toolbox, &request, spec.progress.as_ref());
+            (ending.to_string(), message, toolbox.plans().to_vec())
+        }
         (None, Some(mut model)) => {
             let note = perception_note(&tools);
             let outcome = run_session(
@@ -398,14 +453,10 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
                 spec.progress.as_ref(),
             );
             (
-                ending_name(&outcome.ending).to_string(),
+                ending_name(&outcome.ending),
                 outcome.final_message,
                 toolbox.plans().to_vec(),
             )
-        }
-        (None, None) if by_goal => {
-            let (ending, message) = run_goal_plans(&mut toolbox, &request, spec.progress.as_ref());
-            (ending.to_string(), message, toolbox.plans().to_vec())
         }
         (None, None) => {
             let plan = reference_plan(&trial);
@@ -454,6 +505,7 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         configuration: trial.configuration.clone(),
         seed: spec.seed,
         request,
+        goal: goal_words,
         goal_met: unmet.is_empty(),
         completed,
         unmet,
@@ -570,14 +622,12 @@ fn cell_world<'c>(cell: &'c RobotCell, trial: &Trial) -> Result<&'c World, Episo
     })
 }
 
-fn ending_name(ending: &Ending) -> &'static str {
-    match ending {
-        Ending::Finished => "finished",
-        Ending::Declined => "declined",
-        Ending::BudgetSpent => "budget_spent",
-        Ending::ModelFailed => "model_failed",
-        Ending::Stuck => "stuck",
-    }
+/// The ending as the session's report spells it (its serde name, `budget_spent`).
+fn ending_name(ending: &Ending) -> String {
+    serde_json::to_value(ending)
+        .ok()
+        .and_then(|name| name.as_str().map(str::to_owned))
+        .unwrap_or_default()
 }
 
 /// The line that ends the interaction model's system prompt, from the scenario's tools.

@@ -161,6 +161,10 @@ pub enum Planning<'a> {
         /// Where each trial's goal comes from.
         goal: GoalMode,
     },
+    /// The symbolic planner for the goal each trial's request is read as
+    /// ([`GoalSource::Request`]), run by code; the translation's answerer and the writer of
+    /// generated graphs are made per trial.
+    Requests(&'a (dyn Fn(&TrialKey) -> Result<TrialModels, String> + Sync)),
 }
 
 /// Where the symbolic planner's goals come from in a suite.
@@ -177,7 +181,7 @@ impl Planning<'_> {
         match self {
             Planning::Oracle => "oracle",
             Planning::Models(_) => "llm",
-            Planning::Symbolic { .. } => "symbolic",
+            Planning::Symbolic { .. } | Planning::Requests(_) => "symbolic",
         }
     }
 
@@ -187,6 +191,7 @@ impl Planning<'_> {
             Planning::Symbolic {
                 goal: GoalMode::Oracle,
             } => Some("oracle"),
+            Planning::Requests(_) => Some("request"),
             _ => None,
         }
     }
@@ -513,7 +518,7 @@ fn run_trial(
             vlm: None,
             usage: None,
         },
-        Planning::Models(make) => match make(&key) {
+        Planning::Models(make) | Planning::Requests(make) => match make(&key) {
             Ok(m) => m,
             Err(e) => {
                 return failed(

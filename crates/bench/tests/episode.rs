@@ -564,3 +564,61 @@ fn a_goal_already_met_moves_nothing_and_says_so() {
     );
     assert_eq!(r.tool_calls.len(), 1, "only the planner was called");
 }
+
+/// Answers no question: every request below states everything by itself.
+struct NoQuestions;
+
+impl graspgraph_cognitive::goal::QuestionAnswerer for NoQuestions {
+    fn answer(
+        &mut self,
+        question: &graspgraph_cognitive::goal::Question,
+    ) -> Result<String, graspgraph_cognitive::goal::AnswerError> {
+        panic!("asked {}", question.text)
+    }
+
+    fn name(&self) -> String {
+        "no questions".into()
+    }
+}
+
+fn request_run(id: &str, request: &str) -> EpisodeReport {
+    let mut spec = EpisodeSpec::new(given(id), 2);
+    spec.request = Some(request.into());
+    let driver = Driver::Symbolic {
+        goal: graspgraph_bench::episode::GoalSource::Request {
+            answerer: Box::new(NoQuestions),
+            writer: None,
+        },
+    };
+    run_episode(spec, driver).expect("episode runs")
+}
+
+#[test]
+fn a_request_read_as_a_goal_is_planned_and_run_by_code() {
+    // A phrasing of our own: the goal route reads it, plans it and runs it.
+    let r = request_run(
+        "exp1a",
+        "Could you set the orange down between the yarn and the apple?",
+    );
+    assert!(
+        r.goal_met,
+        "{} ({}); unmet {:?}",
+        r.ending, r.final_message, r.unmet
+    );
+    assert_eq!(r.ending, "plan_done", "{}", r.final_message);
+    let words = r.goal.expect("the goal in words");
+    assert!(words.contains("orange between"), "{words}");
+    assert!(r.scene_graph_correct, "{:?}", r.scene_graph_errors);
+}
+
+#[test]
+fn a_request_naming_nothing_in_the_scene_moves_nothing() {
+    let r = request_run("exp1c", "Put the unicorn into the container");
+    assert_eq!(r.ending, "goal_failed", "{}", r.final_message);
+    assert!(
+        r.final_message.contains("Nothing was moved"),
+        "{}",
+        r.final_message
+    );
+    assert!(r.tool_calls.is_empty(), "{:?}", r.tool_calls);
+}

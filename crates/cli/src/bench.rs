@@ -161,10 +161,11 @@ pub struct PaperArgs {
     /// Trials run at once (default: the number of CPUs); results do not depend on it.
     #[arg(long)]
     jobs: Option<usize>,
-    /// Who plans.
-    #[arg(long, value_enum, default_value_t = PlannerChoice::Llm)]
-    planner: PlannerChoice,
-    /// Where the symbolic planner's goal comes from (needed with --planner symbolic).
+    /// Who plans (default: symbolic with the embedded local model, llm with endpoint models).
+    #[arg(long, value_enum)]
+    planner: Option<PlannerChoice>,
+    /// Where the symbolic planner's goal comes from (default: each trial's request, read as a
+    /// goal with the planner model's help).
     #[arg(long, value_enum)]
     goal: Option<GoalChoice>,
     /// Which bodies the motion planner avoids (static: as the paper's planner did).
@@ -236,13 +237,36 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
         };
         models().map_err(|e| format!("{e:#}"))
     };
-    let planning = match (args.planner, args.goal) {
+    let make_goal_route = |key: &paper::TrialKey| -> Result<TrialModels, String> {
+        let dir = args
+            .out
+            .join("trials")
+            .join(format!("{}-{:02}", key.experiment, key.index));
+        let models = || -> anyhow::Result<TrialModels> {
+            let recording = crate::models::Recording::new(Some(&dir))?;
+            Ok(TrialModels {
+                driver: graspgraph_bench::episode::Driver::Symbolic {
+                    goal: graspgraph_bench::episode::GoalSource::Request {
+                        answerer: setup.answerer(&recording)?,
+                        writer: Some(setup.interaction(&recording)?),
+                    },
+                },
+                vlm: setup.vlm(&recording)?,
+                usage: Some(recording.usage.clone()),
+            })
+        };
+        models().map_err(|e| format!("{e:#}"))
+    };
+    let planner = args.planner.unwrap_or(if setup.planner_is_local() {
+        PlannerChoice::Symbolic
+    } else {
+        PlannerChoice::Llm
+    });
+    let planning = match (planner, args.goal) {
         (PlannerChoice::Symbolic, Some(GoalChoice::Oracle)) => Planning::Symbolic {
             goal: GoalMode::Oracle,
         },
-        (PlannerChoice::Symbolic, None) => anyhow::bail!(
-            "--planner symbolic needs a goal: add --goal oracle (the scenario's own goal)"
-        ),
+        (PlannerChoice::Symbolic, None) => Planning::Requests(&make_goal_route),
         (_, Some(_)) => anyhow::bail!("--goal applies to --planner symbolic only"),
         (PlannerChoice::Oracle, None) => Planning::Oracle,
         (PlannerChoice::Llm, None) => Planning::Models(&make),

@@ -7,13 +7,14 @@
 //! variable itself (`api_key_env`).
 
 use anyhow::{Context, bail};
+use graspgraph_cognitive::goal::{ChatAnswerer, LikelihoodAnswerer, QuestionAnswerer};
 use graspgraph_cognitive::{Planner, PlannerConfig};
 use graspgraph_interaction::{NoProgress, Progress, ReportedModel, TaskPlanner};
 use graspgraph_perception::endpoint::EndpointVlm;
 use graspgraph_perception::{ModelProfile, Vlm};
 use graspgraph_providers::{
-    ChatModel, EndpointConfig, LocalModelConfig, ModelConfig, Recorded, TranscriptWriter,
-    UsageTotals,
+    ChatModel, EndpointConfig, LocalModel, LocalModelConfig, ModelConfig, Recorded,
+    TranscriptWriter, UsageTotals,
 };
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -296,6 +297,26 @@ impl ModelSetup {
             ..PlannerConfig::default()
         };
         Ok(Box::new(Planner::new(model, config)))
+    }
+
+    /// Whether the planner layer is the in-process local model.
+    pub fn planner_is_local(&self) -> bool {
+        matches!(self.planner, ModelConfig::Local(_))
+    }
+
+    /// Who answers the goal translation's small questions: the planner's model. The local model
+    /// compares the options' calibrated likelihoods (its greedy answers do not discriminate); an
+    /// endpoint answers under a JSON schema listing the options, recorded like every call.
+    ///
+    /// # Errors
+    /// As [`ModelSetup::interaction`].
+    pub fn answerer(&self, recording: &Recording) -> anyhow::Result<Box<dyn QuestionAnswerer>> {
+        Ok(match &self.planner {
+            ModelConfig::Local(local) => Box::new(LikelihoodAnswerer::new(
+                LocalModel::load(local.clone()).context("cannot start the planner model")?,
+            )),
+            endpoint => Box::new(ChatAnswerer::new(recording.connect(endpoint, "planner")?)),
+        })
     }
 
     /// The VLM, recorded; `None` means the simulator's stand-in.

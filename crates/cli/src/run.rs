@@ -5,11 +5,10 @@
 use crate::models::{ModelArgs, Recording};
 use crate::progress::Status;
 use anyhow::Context;
-use graspgraph_bench::episode::{Driver, EpisodeReport, EpisodeSpec, run_episode};
+use graspgraph_bench::episode::{Driver, EpisodeReport, EpisodeSpec, GoalSource, run_episode};
 use graspgraph_execution::ObstacleMode;
 use graspgraph_interaction::{AlwaysConfirm, Budgets, Confirmer, User};
 use graspgraph_sim::scenario::{InitialGraph, Scenario};
-use serde_json::json;
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -57,6 +56,18 @@ impl InitialGraphChoice {
     }
 }
 
+/// Who works out the steps of the request.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RunPlanner {
+    /// The paper's route: the planner model writes the tool sequence and the interaction model
+    /// executes it tool call by tool call.
+    Llm,
+    /// The goal route: the request is read as a goal over the scene graph (the model answers
+    /// only small questions with listed answers), the symbolic planner works out a proved plan,
+    /// and code runs it through the same rules.
+    Symbolic,
+}
+
 /// Settings shared by `run` and `chat`.
 #[derive(Debug, clap::Args)]
 pub struct EpisodeArgs {
@@ -85,6 +96,10 @@ pub struct EpisodeArgs {
     /// Clear an out folder left by an earlier run instead of refusing it.
     #[arg(long)]
     force: bool,
+    /// Who works out the steps (default: symbolic with the embedded local model, which cannot
+    /// write long tool plans; llm with an endpoint model).
+    #[arg(long, value_enum)]
+    planner: Option<RunPlanner>,
     #[command(flatten)]
     models: ModelArgs,
 }
@@ -213,6 +228,14 @@ pub fn chat(args: ChatArgs) -> anyhow::Result<ExitCode> {
     Ok(summarise(&report)?)
 }
 
+/// `report.json`: the episode's report and the models' token usage.
+#[derive(serde::Serialize)]
+struct RunReport<'a> {
+    #[serde(flatten)]
+    episode: &'a EpisodeReport,
+    usage: std::collections::BTreeMap<String, graspgraph_providers::LayerUsage>,
+}
+
 fn episode(
     args: &EpisodeArgs,
     request: Option<String>,
@@ -236,9 +259,22 @@ fn episode(
     let recording = Recording::new(Some(&args.out))?
         .with_deadline(deadline)
         .reporting_to(status.clone());
-    let driver = Driver::Model {
-        interaction: setup.interaction(&recording)?,
-        planner: setup.planner(&recording)?,
+    let symbolic = match args.planner {
+        Some(planner) => planner == RunPlanner::Symbolic,
+        None => setup.planner_is_local(),
+    };
+    let driver = if symbolic {
+        Driver::Symbolic {
+            goal: GoalSource::Request {
+                answerer: setup.answerer(&recording)?,
+                writer: Some(setup.interaction(&recording)?),
+            },
+        }
+    } else {
+        Driver::Model {
+            interaction: setup.interaction(&recording)?,
+            planner: setup.planner(&recording)?,
+        }
     };
     let mut spec = EpisodeSpec::new(scenario, args.seed);
     spec.configuration = args.configuration;
@@ -251,25 +287,10 @@ fn episode(
     spec.budgets = budgets;
     spec.progress = status;
     let report = run_episode(spec, driver)?;
-    let usage = recording.usage.snapshot();
-    let json = json!({
-        "scenario": report.scenario,
-        "configuration": report.configuration,
-        "seed": report.seed,
-        "request": report.request,
-        "completed": report.completed,
-        "goal_met": report.goal_met,
-        "unmet": report.unmet,
-        "initial_graph": report.initial_graph,
-        "graph_generation": report.graph_generation,
-        "scene_graph_correct": report.scene_graph_correct,
-        "scene_graph_errors": report.scene_graph_errors,
-        "ending": report.ending,
-        "final_message": report.final_message,
-        "tool_calls": report.tool_calls,
-        "usage": usage,
-        "wall_s": report.wall_s,
-    });
+    let json = RunReport {
+        episode: &report,
+        usage: recording.usage.snapshot(),
+    };
     let path = args.out.join("report.json");
     let text = serde_json::to_string_pretty(&json)? + "\n";
     write_atomically(&path, graspgraph_providers::scrub_secrets(&text).as_bytes())?;

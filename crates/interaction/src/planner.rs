@@ -56,6 +56,8 @@ impl<M: ChatModel> TaskPlanner for Planner<M> {
 #[derive(Debug, Clone)]
 pub struct GoalPlanner {
     goal: Predicate,
+    /// The goal in words, shown above the plan.
+    words: Option<String>,
     options: SearchOptions,
 }
 
@@ -64,7 +66,17 @@ impl GoalPlanner {
     pub fn new(goal: Predicate) -> Self {
         Self {
             goal,
+            words: None,
             options: SearchOptions::default(),
+        }
+    }
+
+    /// The same planner showing `words` (the goal as the user should read it, with what it
+    /// rests on) above every plan, for the user to confirm.
+    pub fn described(self, words: impl Into<String>) -> Self {
+        Self {
+            words: Some(words.into()),
+            ..self
         }
     }
 
@@ -98,6 +110,10 @@ impl TaskPlanner for GoalPlanner {
                 found.plan.steps.len(),
                 found.plan.to_lines()
             )
+        };
+        let text = match &self.words {
+            Some(words) => format!("Goal: {words}\n\n{text}"),
+            None => text,
         };
         Ok(PlannedTask {
             plan: found.plan,

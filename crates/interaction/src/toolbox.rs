@@ -248,8 +248,11 @@ impl Toolbox {
     /// Proposes `plan` for confirmation, as a plan the code (not a model) will run: the user is
     /// asked before its first motion, and only its steps are admitted after.
     pub fn propose(&mut self, plan: Plan) {
-        self.consent.propose(plan.to_lines(), plan.clone());
-        self.plans.push(plan);
+        // The planner tool's answer is proposed already, with the text the user reads.
+        if self.plans.last() != Some(&plan) {
+            self.consent.propose(plan.to_lines(), plan.clone());
+            self.plans.push(plan);
+        }
     }
 
     /// The scene graph now.
