@@ -219,7 +219,11 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
         progress: std::io::stderr().is_terminal(),
     };
     let setup = args.models.resolve()?;
-    let make = |key: &paper::TrialKey| -> Result<TrialModels, String> {
+    use graspgraph_bench::episode::{Driver, GoalSource};
+    // One trial's models, recorded into its own folder, driving the episode as `driver` says.
+    let trial_models = |key: &paper::TrialKey,
+                        driver: &dyn Fn(&crate::models::Recording) -> anyhow::Result<Driver>|
+     -> Result<TrialModels, String> {
         let dir = args
             .out
             .join("trials")
@@ -227,35 +231,30 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
         let models = || -> anyhow::Result<TrialModels> {
             let recording = crate::models::Recording::new(Some(&dir))?;
             Ok(TrialModels {
-                driver: graspgraph_bench::episode::Driver::Model {
-                    interaction: setup.interaction(&recording)?,
-                    planner: setup.planner(&recording)?,
-                },
+                driver: driver(&recording)?,
                 vlm: setup.vlm(&recording)?,
                 usage: Some(recording.usage.clone()),
             })
         };
         models().map_err(|e| format!("{e:#}"))
     };
-    let make_goal_route = |key: &paper::TrialKey| -> Result<TrialModels, String> {
-        let dir = args
-            .out
-            .join("trials")
-            .join(format!("{}-{:02}", key.experiment, key.index));
-        let models = || -> anyhow::Result<TrialModels> {
-            let recording = crate::models::Recording::new(Some(&dir))?;
-            Ok(TrialModels {
-                driver: graspgraph_bench::episode::Driver::Symbolic {
-                    goal: graspgraph_bench::episode::GoalSource::Request {
-                        answerer: setup.answerer(&recording)?,
-                        writer: Some(setup.interaction(&recording)?),
-                    },
-                },
-                vlm: setup.vlm(&recording)?,
-                usage: Some(recording.usage.clone()),
+    let make = |key: &paper::TrialKey| {
+        trial_models(key, &|recording| {
+            Ok(Driver::Model {
+                interaction: setup.interaction(recording)?,
+                planner: setup.planner(recording)?,
             })
-        };
-        models().map_err(|e| format!("{e:#}"))
+        })
+    };
+    let make_goal_route = |key: &paper::TrialKey| {
+        trial_models(key, &|recording| {
+            Ok(Driver::Symbolic {
+                goal: GoalSource::Request {
+                    answerer: setup.answerer(recording)?,
+                    writer: Some(setup.interaction(recording)?),
+                },
+            })
+        })
     };
     let planner = args.planner.unwrap_or(if setup.planner_is_local() {
         PlannerChoice::Symbolic

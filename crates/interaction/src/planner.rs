@@ -18,10 +18,7 @@ impl<M: ChatModel> TaskPlanner for Planner<M> {
         tools: &ToolSet,
         holding: Option<&str>,
     ) -> Result<PlannedTask, String> {
-        let mut state = SymbolicState::new(graph.clone());
-        if let Some(held) = holding {
-            state = state.with_holding(held);
-        }
+        let state = start_state(graph, holding);
         let outcome = Planner::plan(
             self,
             &PlanRequest {
@@ -94,10 +91,7 @@ impl TaskPlanner for GoalPlanner {
         tools: &ToolSet,
         holding: Option<&str>,
     ) -> Result<PlannedTask, String> {
-        let mut state = SymbolicState::new(graph.clone());
-        if let Some(held) = holding {
-            state = state.with_holding(held);
-        }
+        let state = start_state(graph, holding);
         let found = plan_to_goal_with(&state, &self.goal, tools, &self.options)
             .map_err(|e| format!("no plan: {e}. Nothing was moved"))?;
         let text = if found.already_reached() {
@@ -119,5 +113,14 @@ impl TaskPlanner for GoalPlanner {
             plan: found.plan,
             text,
         })
+    }
+}
+
+/// The state a plan starts from: the graph as it is, `holding` in the gripper.
+fn start_state(graph: &SceneGraph, holding: Option<&str>) -> SymbolicState {
+    let state = SymbolicState::new(graph.clone());
+    match holding {
+        Some(held) => state.with_holding(held),
+        None => state,
     }
 }
