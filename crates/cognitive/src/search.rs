@@ -402,13 +402,18 @@ impl Domain {
             .collect();
         let surface = |i: usize| names[i] == DEFAULT_CONTAINER || names[i] == ROOT;
         let goal_supports: BTreeSet<String> = on_supports(goal);
+        // A graph that marks nothing as carrying things (a model-written one often says only
+        // "pickable") lets every pickable body carry one, as the rules of place do.
+        let marked = (0..names.len()).any(|i| node(i).is_some_and(carries_things));
         let support: Vec<bool> = (0..names.len())
             .map(|i| {
                 !surface(i)
                     && !lid[i]
                     && !container[i]
                     && !state.is_location(&names[i])
-                    && (node(i).is_some_and(carries_things) || goal_supports.contains(&names[i]))
+                    && (node(i).is_some_and(carries_things)
+                        || goal_supports.contains(&names[i])
+                        || (!marked && node(i).is_some_and(is_pickable)))
             })
             .collect();
         let pickable = (0..names.len())
@@ -1730,6 +1735,36 @@ mod tests {
                 &json!(["blue"])
             ]
         );
+    }
+
+    #[test]
+    fn a_graph_marking_no_support_lets_pickable_bodies_carry_a_tower() {
+        // A model-written graph calls the blocks only "pickable".
+        let json = blocks()
+            .graph()
+            .to_json_pretty()
+            .replace(r#""stackable""#, r#""wooden""#);
+        let state = SymbolicState::new(SceneGraph::from_json_str(&json).expect("a valid graph"));
+        let off = |name: &str| {
+            not(Predicate::OnTable {
+                object: name.into(),
+            })
+        };
+        let goal = all(vec![
+            Predicate::OnTable {
+                object: "white".into(),
+            },
+            off("red"),
+            off("blue"),
+            off("green"),
+        ]);
+        let found = solve(&state, &goal, &ToolSet::vlm());
+        assert_eq!(found.motions(), 3);
+        let end = final_state(&state, &found.plan, &ToolSet::vlm());
+        assert_eq!(end.resting_on("white"), Some("table"));
+        for block in ["red", "blue", "green"] {
+            assert_ne!(end.resting_on(block), Some("table"), "{block}");
+        }
     }
 
     #[test]
