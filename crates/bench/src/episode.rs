@@ -722,7 +722,8 @@ fn reobserve(toolbox: &mut Toolbox, plan: &Plan, failed: usize) {
     {
         involved.push(pick);
     }
-    let state = graspgraph_cognitive::SymbolicState::new(toolbox.graph().clone());
+    // The toolbox's live rules state knows the points the run added.
+    let state = toolbox.rules();
     let mut names: Vec<String> = Vec::new();
     let node_arguments = ["object_name", "place_position_name", "targets_to_scan"];
     for value in involved
