@@ -5,11 +5,9 @@
 //! assert_eq!(set.len(), 1);
 //! ```
 
-pub mod episode;
 pub mod goals;
 pub mod motion;
 pub mod paper;
 pub mod perception;
 pub mod planner;
 pub mod render;
-pub mod score;

@@ -7,20 +7,20 @@
 //! - **Task Completion Rate** (TCR): the goal holds on the simulator's ground truth at the end
 //!   (the Hanoi rule of Exp. II-B is part of its goal, judged over the whole episode).
 //! - **Scene Graph Handling** (SGH): the final scene graph agrees with ground truth
-//!   ([`crate::episode::scene_graph_errors`]).
+//!   ([`graspgraph_harness::episode::scene_graph_errors`]).
 //!
 //! Trial `i` of experiment `e` is seeded from `(seed, e, i)` alone and results are put back in
 //! trial order, so a suite gives the same results whatever the number of jobs.
 //! [`write_outputs`] writes `results.json`, `results.csv`, `table.md` (laid out like the paper's
 //! Table I, the paper's numbers beside ours) and `table.png` (ours against the paper's).
 
-use crate::episode::GenerationReport;
-use crate::episode::{
-    Driver, EpisodeReport, EpisodeSpec, GoalSource, PerceptionMode, offered_tools, run_episode,
-};
-use crate::score::{GraphScore, NodeMatch};
 use graspgraph_cognitive::{SymbolicState, verify};
 use graspgraph_execution::ObstacleMode;
+use graspgraph_harness::episode::GenerationReport;
+use graspgraph_harness::episode::{
+    Driver, EpisodeReport, EpisodeSpec, GoalSource, PerceptionMode, offered_tools, run_episode,
+};
+use graspgraph_harness::score::{GraphScore, NodeMatch};
 use graspgraph_interaction::Budgets;
 use graspgraph_perception::Vlm;
 use graspgraph_providers::{LayerUsage, UsageTotals};

@@ -6,8 +6,8 @@
 //! Every plan is proved by the verifier before the planner returns it; a scene it cannot plan is
 //! reported with the planner's reason.
 
-use crate::episode::{EpisodeError, offered_tools};
 use graspgraph_cognitive::{SymbolicState, ToolSet, plan_to_goal};
+use graspgraph_harness::episode::{EpisodeError, offered_tools};
 use graspgraph_scene_graph::{SceneGraph, SceneGraphError};
 use graspgraph_sim::scenario::{EMBEDDED_IDS, Scenario, ScenarioError};
 use graspgraph_types::Predicate;

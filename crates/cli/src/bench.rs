@@ -3,9 +3,9 @@
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
-use graspgraph_bench::episode::PerceptionMode;
 use graspgraph_bench::paper::{self, GoalMode, Planning, SuiteSettings, TrialModels};
 use graspgraph_bench::{motion, perception, planner, render};
+use graspgraph_harness::episode::PerceptionMode;
 use graspgraph_interaction::Budgets;
 
 /// Arguments of `graspgraph bench`.
@@ -219,7 +219,7 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
         progress: std::io::stderr().is_terminal(),
     };
     let setup = args.models.resolve()?;
-    use graspgraph_bench::episode::{Driver, GoalSource};
+    use graspgraph_harness::episode::{Driver, GoalSource};
     // One trial's models, recorded into its own folder, driving the episode as `driver` says.
     let trial_models = |key: &paper::TrialKey,
                         driver: &dyn Fn(&crate::models::Recording) -> anyhow::Result<Driver>|

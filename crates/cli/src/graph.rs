@@ -11,9 +11,9 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use clap::{Args, Subcommand};
-use graspgraph_bench::episode::simulator_vlm;
-use graspgraph_bench::score::score_generated;
 use graspgraph_execution::{Executor, RobotModel};
+use graspgraph_harness::episode::simulator_vlm;
+use graspgraph_harness::score::score_generated;
 use graspgraph_interaction::{
     GenerateError, GenerateOptions, GeneratedGraph, RobotCell, generate_scene_graph,
 };

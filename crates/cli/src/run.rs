@@ -5,8 +5,8 @@
 use crate::models::{ModelArgs, Recording};
 use crate::progress::Status;
 use anyhow::Context;
-use graspgraph_bench::episode::{Driver, EpisodeReport, EpisodeSpec, GoalSource, run_episode};
 use graspgraph_execution::ObstacleMode;
+use graspgraph_harness::episode::{Driver, EpisodeReport, EpisodeSpec, GoalSource, run_episode};
 use graspgraph_interaction::{AlwaysConfirm, Budgets, Confirmer, User};
 use graspgraph_sim::scenario::{InitialGraph, Scenario};
 use std::io::BufRead;

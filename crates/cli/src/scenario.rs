@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
-use graspgraph_bench::episode::check_reference_plans;
+use graspgraph_harness::episode::check_reference_plans;
 use graspgraph_sim::scenario::{InitialGraph, Scenario};
 
 /// Arguments of `graspgraph scenario`.

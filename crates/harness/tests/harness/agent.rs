@@ -11,8 +11,10 @@
 //! rule violations) or make the server fail (HTTP 500, a reply past the client's timeout), and
 //! judge the episode on the simulator's ground truth.
 
-use graspgraph_bench::episode::{Driver, EpisodeReport, EpisodeSpec, reference_plan, run_episode};
 use graspgraph_cognitive::{Planner, PlannerConfig, parse_plan, resolve_placeholders};
+use graspgraph_harness::episode::{
+    Driver, EpisodeReport, EpisodeSpec, reference_plan, run_episode,
+};
 use graspgraph_interaction::ToolCallRecord;
 use graspgraph_providers::testing::{ReceivedRequest, Reply, TestServer};
 use graspgraph_providers::{

@@ -1,7 +1,7 @@
 //! Episodes on the simulator: every scenario's reference plan, run through the interaction
 //! layer's toolbox, completes its goal and leaves a correct scene graph.
 
-use graspgraph_bench::episode::{Driver, EpisodeReport, EpisodeSpec, run_episode};
+use graspgraph_harness::episode::{Driver, EpisodeReport, EpisodeSpec, run_episode};
 use graspgraph_sim::scenario::{InitialGraph, Scenario};
 
 /// An embedded scenario with its own initial graph given, whatever the file asks.
@@ -11,7 +11,7 @@ fn given(id: &str) -> Scenario {
     scenario
 }
 
-fn reference_run(id: &str, seed: u64) -> graspgraph_bench::episode::EpisodeReport {
+fn reference_run(id: &str, seed: u64) -> graspgraph_harness::episode::EpisodeReport {
     let scenario = Scenario::embedded(id).expect("embedded scenario");
     run_episode(EpisodeSpec::new(scenario, seed), Driver::ReferencePlan).expect("episode runs")
 }
@@ -137,7 +137,7 @@ fn asking_the_planner_again_with_nothing_changed_is_refused_and_the_planner_is_a
     let request = trial.requests[1 % trial.requests.len()].clone();
     let calls = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let planner = CountingPlanner {
-        plan: graspgraph_bench::episode::reference_plan(&trial),
+        plan: graspgraph_harness::episode::reference_plan(&trial),
         calls: calls.clone(),
     };
     let arguments = serde_json::json!({ "request_from_user": request }).to_string();
@@ -174,7 +174,7 @@ fn oracle_scan_of(targets: &str) -> EpisodeReport {
         planner: Box::new(NoPlanner),
     };
     let mut spec = EpisodeSpec::new(scenario, 1);
-    spec.perception = graspgraph_bench::episode::PerceptionMode::Oracle;
+    spec.perception = graspgraph_harness::episode::PerceptionMode::Oracle;
     run_episode(spec, driver).expect("episode runs")
 }
 
@@ -270,7 +270,7 @@ fn declining_the_look_around_the_table_ends_the_episode_with_nothing_done() {
 #[test]
 fn every_embedded_reference_plan_passes_the_cognitive_verifier() {
     for scenario in Scenario::all_embedded().expect("embedded scenarios") {
-        graspgraph_bench::episode::check_reference_plans(&scenario)
+        graspgraph_harness::episode::check_reference_plans(&scenario)
             .unwrap_or_else(|e| panic!("{e}"));
     }
 }
@@ -285,7 +285,7 @@ fn a_reference_plan_breaking_the_rules_is_refused_naming_the_step() {
     );
     let scenario = Scenario::from_toml_str(&text, "plan.toml").expect("parses");
     scenario.validate().expect("the world is fine");
-    let error = graspgraph_bench::episode::check_reference_plans(&scenario)
+    let error = graspgraph_harness::episode::check_reference_plans(&scenario)
         .expect_err("a pick without coordinates");
     assert!(
         error.contains("reference_plan[1]") && error.contains("screwdriver"),
@@ -403,7 +403,7 @@ fn the_gate_on_the_simulator_refuses_exactly_what_the_verifier_refuses() {
         let scenario = given(id);
         for seed in 0..4_u64 {
             let trial = scenario.trial(0, seed).expect("lays out");
-            let tools = graspgraph_bench::episode::offered_tools(&trial);
+            let tools = graspgraph_harness::episode::offered_tools(&trial);
             let names: Vec<String> = trial.scene_graph.names().map(str::to_owned).collect();
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed * 7 + 1);
             let mut steps: Vec<graspgraph_cognitive::Step> = Vec::new();
@@ -426,7 +426,7 @@ fn the_gate_on_the_simulator_refuses_exactly_what_the_verifier_refuses() {
                 planner: Box::new(NoPlanner),
             };
             let mut spec = EpisodeSpec::new(scenario.clone(), seed);
-            spec.perception = graspgraph_bench::episode::PerceptionMode::Oracle;
+            spec.perception = graspgraph_harness::episode::PerceptionMode::Oracle;
             let report = run_episode(spec, driver).expect("episode runs");
             // The opening plan call (this planner refuses) comes first.
             let records = &report.tool_calls[1..];
@@ -474,7 +474,7 @@ fn the_symbolic_planner_plans_every_paper_scene_with_a_verified_plan() {
         let scenario = Scenario::embedded(id).expect("embedded scenario");
         for configuration in 0..scenario.configurations.len().max(1) {
             let trial = scenario.trial(configuration, 3).expect("lays out");
-            let tools = graspgraph_bench::episode::offered_tools(&trial);
+            let tools = graspgraph_harness::episode::offered_tools(&trial);
             let state = SymbolicState::new(trial.scene_graph.clone());
             match plan_to_goal(&state, &trial.goal, &tools) {
                 Ok(found) => {
@@ -497,15 +497,15 @@ fn the_symbolic_planner_plans_every_paper_scene_with_a_verified_plan() {
 fn symbolic_run(
     id: &str,
     seed: u64,
-    goal: graspgraph_bench::episode::GoalSource,
-) -> graspgraph_bench::episode::EpisodeReport {
+    goal: graspgraph_harness::episode::GoalSource,
+) -> graspgraph_harness::episode::EpisodeReport {
     let scenario = Scenario::embedded(id).expect("embedded scenario");
     run_episode(EpisodeSpec::new(scenario, seed), Driver::Symbolic { goal }).expect("episode runs")
 }
 
 #[test]
 fn the_symbolic_driver_with_the_oracle_goal_sorts_and_closes_exp3b() {
-    let r = symbolic_run("exp3b", 1, graspgraph_bench::episode::GoalSource::Oracle);
+    let r = symbolic_run("exp3b", 1, graspgraph_harness::episode::GoalSource::Oracle);
     assert_eq!(
         r.completed,
         Some(true),
@@ -536,7 +536,7 @@ fn a_goal_naming_a_missing_node_ends_without_a_motion() {
     let r = symbolic_run(
         "exp1c",
         1,
-        graspgraph_bench::episode::GoalSource::Given(goal),
+        graspgraph_harness::episode::GoalSource::Given(goal),
     );
     assert_eq!(r.ending, "no_plan");
     assert!(r.final_message.contains("`unicorn`"), "{}", r.final_message);
@@ -554,7 +554,7 @@ fn a_goal_already_met_moves_nothing_and_says_so() {
     let r = symbolic_run(
         "exp1c",
         1,
-        graspgraph_bench::episode::GoalSource::Given(goal),
+        graspgraph_harness::episode::GoalSource::Given(goal),
     );
     assert_eq!(r.ending, "goal_already_met");
     assert!(
@@ -585,7 +585,7 @@ fn request_run(id: &str, request: &str) -> EpisodeReport {
     let mut spec = EpisodeSpec::new(given(id), 2);
     spec.request = Some(request.into());
     let driver = Driver::Symbolic {
-        goal: graspgraph_bench::episode::GoalSource::Request {
+        goal: graspgraph_harness::episode::GoalSource::Request {
             answerer: Box::new(NoQuestions),
             writer: None,
         },

@@ -177,7 +177,7 @@ fn an_oracle_perception_suite_completes() {
     let settings = SuiteSettings {
         experiments: vec!["exp1a".into(), "exp3c".into()],
         trials: Some(1),
-        perception: graspgraph_bench::episode::PerceptionMode::Oracle,
+        perception: graspgraph_harness::episode::PerceptionMode::Oracle,
         ..SuiteSettings::paper()
     };
     let results = run_suite(&settings, &Planning::Oracle).expect("suite runs");

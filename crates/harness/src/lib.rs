@@ -1,0 +1,7 @@
+//! Where the simulator meets the agent: `episode` lays out a scenario trial, builds the robot
+//! cell, the toolbox and the models, runs the interaction layer (or a reference or symbolic plan)
+//! and reports; `score` judges the result on the simulator's ground truth. `graspgraph run` and
+//! the benchmarks both use it.
+
+pub mod episode;
+pub mod score;
