@@ -142,6 +142,12 @@ impl TranscriptWriter {
     }
 }
 
+/// The most messages [`read_transcript`] copies from earlier lines to rebuild whole requests.
+/// A run's transcript needs a few hundred thousand at most (150 turns of some hundred messages
+/// per layer); a line may reuse every message before it, so a made-up file of a few megabytes
+/// would otherwise rebuild to billions of messages (quadratic in its lines).
+const MAX_REBUILT_MESSAGES: usize = 2_000_000;
+
 /// Reads every entry of a transcript file.
 ///
 /// # Errors
@@ -160,6 +166,7 @@ pub fn read_transcript(path: &Path) -> Result<Vec<TranscriptEntry>, ProviderErro
     };
     let mut entries = Vec::new();
     let mut last_messages: BTreeMap<String, Vec<Message>> = BTreeMap::new();
+    let mut rebuilt = 0usize;
     for (index, line) in BufReader::new(file).lines().enumerate() {
         let line = line.map_err(transcript_error)?;
         if line.trim().is_empty() {
@@ -182,6 +189,15 @@ pub fn read_transcript(path: &Path) -> Result<Vec<TranscriptEntry>, ProviderErro
                     ),
                 ));
             };
+            rebuilt += reused.len();
+            if rebuilt > MAX_REBUILT_MESSAGES {
+                return Err(invalid(
+                    index,
+                    format!(
+                        "its whole requests would hold more than {MAX_REBUILT_MESSAGES} messages; a run writes far fewer (is the file made up?)"
+                    ),
+                ));
+            }
             let mut messages = reused.to_vec();
             messages.append(&mut entry.request.messages);
             entry.request.messages = messages;
@@ -550,5 +566,102 @@ mod tests {
         let entry: TranscriptEntry = serde_json::from_str(lines[1]).expect("a whole entry");
         assert_eq!(entry.layer, "vlm");
         assert_eq!(entry.request.messages[0].text_content(), "two");
+    }
+
+    /// Regression: each line may reuse all the messages of the line before, and reading puts
+    /// whole requests back together: 20,000 lines of one new message each (4 MB) rebuilt to 200
+    /// million messages, tens of gigabytes. Reading stops at a bound far above any run's, naming
+    /// the line.
+    #[test]
+    fn a_transcript_reusing_ever_more_messages_is_refused_past_a_bound() {
+        let folder = TempFolder::new("reuse");
+        let path = folder.0.join("transcript.jsonl");
+        let line = |reused: usize| {
+            let entry = TranscriptEntry {
+                layer: "interaction".into(),
+                provider: "p".into(),
+                started_unix_s: 0.0,
+                latency_s: 0.0,
+                usage: Usage::default(),
+                request: ask("one more"),
+                response: None,
+                error: Some("e".into()),
+                reused_messages: reused,
+            };
+            serde_json::to_string(&entry).expect("serialises") + "\n"
+        };
+        let text: String = (0..20_000).map(line).collect();
+        std::fs::write(&path, text).expect("written");
+        let error = read_transcript(&path).expect_err("refused");
+        assert!(
+            error.to_string().contains("more than 2000000 messages"),
+            "{error}"
+        );
+        assert!(error.to_string().contains("line 2001:"), "{error}");
+    }
+
+    /// A transcript file as a run writes it, fuzzed (`graspgraph_fuzz`): reading ends in
+    /// whole entries (none reusing messages) or an error naming the line; what was read
+    /// replays. `./dev fuzz` runs it a million times.
+    #[test]
+    fn fuzz_transcript_lines() {
+        use graspgraph_fuzz::Target;
+        let folder = TempFolder::new("fuzz-seed");
+        let path = folder.0.join("transcript.jsonl");
+        let writer = TranscriptWriter::append(&path).expect("creates");
+        let mut model = Recorded::new(
+            Echo,
+            "interaction",
+            Some(writer.clone()),
+            UsageTotals::new(),
+        );
+        let mut planner = Recorded::new(Echo, "planner", Some(writer), UsageTotals::new());
+        let mut messages = vec![Message::system("be brief")];
+        for turn in 0..4 {
+            messages.push(Message::user(format!("turn {turn}")));
+            let answer = model
+                .complete(&ChatRequest::new(messages.clone()))
+                .expect("echo answers");
+            planner.complete(&ask("plan")).expect("echo answers");
+            messages.push(answer.message);
+        }
+        let seed = std::fs::read_to_string(&path).expect("written");
+        // Written in memory where the system has a tmpfs: one file per input.
+        let scratch = if std::path::Path::new("/dev/shm").is_dir() {
+            std::path::PathBuf::from(format!(
+                "/dev/shm/graspgraph-transcript-fuzz-{}",
+                std::process::id()
+            ))
+        } else {
+            folder.0.join("fuzzed.jsonl")
+        };
+        Target::new("transcript_lines", env!("CARGO_MANIFEST_DIR"))
+            .seeds([seed])
+            .words([
+                "\"reused_messages\": ",
+                "\"layer\": \"interaction\"",
+                "\"messages\": []",
+                "\"response\": null",
+            ])
+            .cases(400)
+            .run(|input| {
+                std::fs::write(&scratch, input).expect("the scratch file is writable");
+                match read_transcript(&scratch) {
+                    Ok(entries) => {
+                        assert!(entries.iter().all(|e| e.reused_messages == 0));
+                        let mut replay = ReplayModel::from_entries("fuzzed", entries.clone());
+                        for entry in &entries {
+                            let replayed = replay.complete(&entry.request);
+                            assert_eq!(replayed.is_ok(), entry.response.is_some(), "{replayed:?}");
+                        }
+                    }
+                    Err(error) => assert!(
+                        error.to_string().contains("graspgraph-transcript-fuzz")
+                            || error.to_string().contains("fuzzed.jsonl"),
+                        "{error}"
+                    ),
+                }
+            });
+        let _ = std::fs::remove_file(&scratch);
     }
 }

@@ -109,14 +109,21 @@ pub(crate) struct WireResponse {
     pub(crate) model: Option<String>,
 }
 
-/// Parses a response body; the error says what is missing.
+/// Parses a response body; the error says what is missing, quoting at most 500 characters of
+/// the body (an error is written to transcripts and reports: a huge answer must not make a huge
+/// error).
 pub(crate) fn parse_response(body: &str) -> Result<WireResponse, String> {
     let value: Value = serde_json::from_str(body)
         .map_err(|error| format!("not JSON ({error}): {}", clip(body)))?;
     let message = value
         .pointer("/choices/0/message")
         .ok_or_else(|| format!("no choices[0].message in {}", clip(body)))?;
-    let message = message_from_wire(message, Role::Assistant)?;
+    // The answer is the assistant's whatever role the body claims: a server's text must not
+    // enter the conversation as a system or user message.
+    let message = Message {
+        role: Role::Assistant,
+        ..message_from_wire(message, Role::Assistant)?
+    };
     let usage = Usage {
         prompt_tokens: value
             .pointer("/usage/prompt_tokens")
@@ -144,7 +151,7 @@ fn parse_role(name: &str) -> Result<Role, String> {
         "user" => Ok(Role::User),
         "assistant" => Ok(Role::Assistant),
         "tool" => Ok(Role::Tool),
-        other => Err(format!("unknown role {other:?}")),
+        other => Err(format!("unknown role {}", clip(&format!("{other:?}")))),
     }
 }
 
@@ -161,7 +168,8 @@ fn message_from_wire(wire: &Value, default_role: Role) -> Result<Message, String
         Some(Value::Array(parts)) => parts.iter().map(part_from_wire).collect::<Result<_, _>>()?,
         Some(other) => {
             return Err(format!(
-                "content is neither text nor a list of parts: {other}"
+                "content is neither text nor a list of parts: {}",
+                clip(&other.to_string())
             ));
         }
     };
@@ -206,7 +214,10 @@ fn part_from_wire(part: &Value) -> Result<ContentPart, String> {
                 .map(ContentPart::ImagePng)
                 .map_err(|error| format!("image data URL is not base64: {error}"))
         }
-        other => Err(format!("unknown content part type {other:?}")),
+        other => Err(format!(
+            "unknown content part type {}",
+            clip(&format!("{other:?}"))
+        )),
     }
 }
 
@@ -432,50 +443,94 @@ mod tests {
         assert!(error.contains("overloaded"), "{error}");
     }
 
-    /// Generated and mutated answer bodies (seeded, 20,000 of each): parsing ends in a value or
-    /// an error, never a panic; every body the server side writes parses back to its message.
+    /// Answer bodies (the HTTP body of a 200, as the client hands it over), fuzzed
+    /// (`graspgraph_fuzz`): generated bodies of every message shape the server side writes
+    /// parse back to their message, mutations of real bodies and of SSE streams (the client asks
+    /// for no stream, but a server may send one) end in a message or an error quoting the body
+    /// shortened. A message read is the assistant's, whatever role the body claims.
+    /// `./dev fuzz` runs it a million times.
     #[test]
-    fn parsing_generated_and_mutated_bodies_never_panics() {
-        use rand::{Rng, SeedableRng};
-        let mut rng = rand::rngs::StdRng::seed_from_u64(15);
-        let nasty = [
-            "nan", "1e999", "-1", "null", "\"", "{", "}", "[", "]", ",", ":", "\\u0000", "\\ud800",
-            "\u{202e}", "data: ", "[DONE]",
+    fn fuzz_response_body() {
+        use graspgraph_fuzz::{Target, text};
+        use proptest::prelude::*;
+        let message = prop_oneof![
+            "\\PC{0,40}".prop_map(Message::assistant),
+            (
+                "[a-z_]{0,20}",
+                "\\PC{0,60}",
+                proptest::option::of("[a-z0-9_]{1,8}")
+            )
+                .prop_map(|(name, arguments, id)| Message::assistant_tool_calls(vec![
+                    ToolCallRequest {
+                        id: id.unwrap_or_else(|| "call_0".into()),
+                        name,
+                        arguments,
+                    }
+                ])),
         ];
-        for case in 0..20_000 {
-            let text: String = (0..rng.random_range(0..40))
-                .map(|_| char::from(rng.random_range(32u8..127)))
-                .collect();
-            let message = if case % 2 == 0 {
-                Message::assistant(text)
-            } else {
-                Message::assistant_tool_calls(vec![ToolCallRequest {
-                    id: format!("call_{case}"),
+        let generated = message.prop_map(|message| {
+            response_body("m", &message, Usage::default())
+                .to_string()
+                .into_bytes()
+        });
+        let body = |message: &Message| {
+            response_body(
+                "gpt-4.1",
+                message,
+                Usage {
+                    prompt_tokens: 12,
+                    completion_tokens: 5,
+                },
+            )
+            .to_string()
+        };
+        Target::new("response_body", env!("CARGO_MANIFEST_DIR"))
+            .seeds([
+                body(&Message::assistant("Here is the plan: 1. pick_object(object_name=\"orange\")")),
+                body(&Message::assistant_tool_calls(vec![ToolCallRequest {
+                    id: "call_7".into(),
                     name: "pick_object".into(),
-                    arguments: text,
-                }])
-            };
-            let body = response_body("m", &message, Usage::default()).to_string();
-            let parsed = parse_response(&body).expect("our own bodies parse");
-            // An empty text comes back as no content: compare what the message says.
-            assert_eq!(parsed.message.text_content(), message.text_content());
-            assert_eq!(parsed.message.tool_calls, message.tool_calls);
-            let mut chars: Vec<char> = body.chars().collect();
-            for _ in 0..rng.random_range(1..5) {
-                let at = rng.random_range(0..=chars.len());
-                match rng.random_range(0..3) {
-                    0 if at < chars.len() => {
-                        chars.remove(at);
+                    arguments: "{\"object_name\": \"orange\"}".into(),
+                }])),
+                r#"{"model":"llama","choices":[{"message":{"role":"assistant","content":null,
+            "tool_calls":[{"function":{"name":"pick_object","arguments":{"object_name":"cup"}}}]}}],
+            "usage":{"prompt_tokens":12,"completion_tokens":5}}"#.to_owned(),
+                r#"{"choices":[{"message":{"content":[{"type":"text","text":"a"},{"type":"image_url","image_url":{"url":"data:image/png;base64,AQID"}}]}}]}"#.to_owned(),
+                r#"{"error":{"message":"overloaded","type":"server_error"}}"#.to_owned(),
+                "data: {\"choices\":[{\"delta\":{\"content\":\"more \"}}]}\n\ndata: {\"choices\":[{\"delta\":{\"content\":\"text\"}}]}\n\ndata: [DONE]\n\n".to_owned(),
+                "<html><body>502 Bad Gateway</body></html>".to_owned(),
+            ])
+            .words([
+                "\"choices\"",
+                "\"message\"",
+                "\"role\": \"system\"",
+                "\"role\": \"tool\"",
+                "\"content\"",
+                "\"tool_calls\"",
+                "\"function\"",
+                "\"arguments\"",
+                "\"usage\"",
+                "data:image/png;base64,",
+            ])
+            .generate(generated)
+            .cases(2000)
+            .run(|input| {
+                let body = text(input);
+                match parse_response(&body) {
+                    Ok(parsed) => {
+                        assert_eq!(parsed.message.role, Role::Assistant, "{body}");
+                        // Our own bodies parse back to the message they carry.
+                        if let Ok(value) = serde_json::from_str::<Value>(&body)
+                            && value.get("id") == Some(&json!("chatcmpl-test"))
+                        {
+                            let again = response_body("m", &parsed.message, Usage::default());
+                            let back = parse_response(&again.to_string()).expect("our own bodies parse");
+                            assert_eq!(back.message.text_content(), parsed.message.text_content());
+                            assert_eq!(back.message.tool_calls, parsed.message.tool_calls);
+                        }
                     }
-                    1 => {
-                        let token = nasty[rng.random_range(0..nasty.len())];
-                        chars.splice(at..at, token.chars());
-                    }
-                    _ => chars.truncate(at),
+                    Err(message) => assert!(message.chars().count() <= 1200, "{message}"),
                 }
-            }
-            let mutated: String = chars.into_iter().collect();
-            let _ = parse_response(&mutated);
-        }
+            });
     }
 }
