@@ -8,6 +8,8 @@
 //! replaced by the result's text. The planner writes plans in this format, scenarios write their
 //! reference plans in it, and [`crate::parse_plan`] reads it from what models send.
 
+use std::collections::HashSet;
+
 use graspgraph_providers::ResponseFormat;
 use graspgraph_types::ToolCall;
 use serde::{Deserialize, Serialize};
@@ -62,9 +64,9 @@ impl Step {
 
     /// The earlier steps (1-based) this step's arguments refer to, in order of first mention.
     pub fn step_references(&self) -> Vec<usize> {
-        let mut out = Vec::new();
+        let (mut seen, mut out) = (HashSet::new(), Vec::new());
         for value in self.arguments.values() {
-            collect_references(value, &mut out);
+            collect_references(value, &mut seen, &mut out);
         }
         out
     }
@@ -183,13 +185,25 @@ pub(crate) struct PlaceholderSpan {
 pub(crate) fn placeholder_spans(text: &str) -> Vec<PlaceholderSpan> {
     let mut spans = Vec::new();
     let mut from = 0;
+    // The first `}}` after the last opening tried: every later opening before it closes there
+    // too, so the text is searched once, not once per opening (linear on `{{{{...}}`).
+    let mut next_close: Option<usize> = None;
     while let Some(offset) = text[from..].find("{{") {
         let start = from + offset;
-        let Some(close) = text[start..].find("}}") else {
-            break;
+        let close = match next_close {
+            Some(close) if close >= start + 2 => close,
+            _ => match text[start + 2..].find("}}") {
+                Some(close) => start + 2 + close,
+                None => break,
+            },
         };
-        let end = start + close + 2;
-        match parse_placeholder(&text[start + 2..end - 2]) {
+        next_close = Some(close);
+        let end = close + 2;
+        if close - (start + 2) > MAX_PLACEHOLDER_BYTES {
+            from = start + 2;
+            continue;
+        }
+        match parse_placeholder(&text[start + 2..close]) {
             Some((step, path)) => {
                 spans.push(PlaceholderSpan {
                     start,
@@ -204,6 +218,10 @@ pub(crate) fn placeholder_spans(text: &str) -> Vec<PlaceholderSpan> {
     }
     spans
 }
+
+/// The longest text between `{{` and `}}` read as a placeholder (`step_12.tag_3.position` is
+/// 22 bytes): longer text is prose or data, and is not parsed for each opening inside it.
+const MAX_PLACEHOLDER_BYTES: usize = 128;
 
 /// `step_7.tag_3` → `(7, ["tag_3"])`.
 fn parse_placeholder(inner: &str) -> Option<(usize, Vec<String>)> {
@@ -232,17 +250,17 @@ fn parse_placeholder(inner: &str) -> Option<(usize, Vec<String>)> {
     fields.iter().all(valid).then_some((step, fields))
 }
 
-fn collect_references(value: &Value, out: &mut Vec<usize>) {
+fn collect_references(value: &Value, seen: &mut HashSet<usize>, out: &mut Vec<usize>) {
     match value {
         Value::String(text) => {
             for span in placeholder_spans(text) {
-                if !out.contains(&span.step) {
+                if seen.insert(span.step) {
                     out.push(span.step);
                 }
             }
         }
-        Value::Array(items) => items.iter().for_each(|v| collect_references(v, out)),
-        Value::Object(map) => map.values().for_each(|v| collect_references(v, out)),
+        Value::Array(items) => items.iter().for_each(|v| collect_references(v, seen, out)),
+        Value::Object(map) => map.values().for_each(|v| collect_references(v, seen, out)),
         _ => {}
     }
 }
@@ -250,7 +268,7 @@ fn collect_references(value: &Value, out: &mut Vec<usize>) {
 /// The steps (1-based) that placeholders anywhere in `value` refer to, in order of first mention.
 pub fn step_references(value: &Value) -> Vec<usize> {
     let mut out = Vec::new();
-    collect_references(value, &mut out);
+    collect_references(value, &mut HashSet::new(), &mut out);
     out
 }
 
@@ -377,6 +395,22 @@ fn resolve_text(text: &str, results: &[Value]) -> Result<Value, PlaceholderError
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Regression (fuzzing): every `{{` searched the rest of the text for its `}}`, and every
+    /// step a value named was looked up in a list: quadratic, 10^12 bytes scanned for a model's
+    /// argument of a million openings before one close, 2·10^10 comparisons for 200,000
+    /// placeholders. Both are one pass now.
+    #[test]
+    fn many_openings_and_many_placeholders_are_read_in_one_pass() {
+        let openings = format!("{}step_1}}}}", "{{".repeat(1_000_000));
+        let spans = placeholder_spans(&openings);
+        assert_eq!(spans.len(), 1);
+        assert_eq!((spans[0].step, spans[0].end), (1, openings.len()));
+        let fields = format!("{}}}}}", "{{step_1.a".repeat(200_000));
+        assert_eq!(placeholder_spans(&fields).len(), 1);
+        let many: String = (1..=200_000).map(|n| format!("{{{{step_{n}}}}}")).collect();
+        assert_eq!(step_references(&json!([many])).len(), 200_000);
+    }
 
     #[test]
     fn a_lone_placeholder_becomes_the_result_itself() {

@@ -596,3 +596,288 @@ mod goal {
         eprintln!("{}", translation.plain);
     }
 }
+
+/// The cognitive layer's parsers of model text, fuzzed (`graspgraph_fuzz`): plans, tool
+/// arguments as the rules read them, goals as JSON, requests read as goals. `./dev fuzz` runs
+/// each a million times.
+mod fuzz {
+    use super::*;
+    use graspgraph_cognitive::goal::{
+        AnswerError, ChatAnswerer, Question, QuestionAnswerer, describe, translate, validate,
+    };
+    use graspgraph_cognitive::{SearchOptions, Step, plan_to_goal_with, resolve_placeholders};
+    use graspgraph_fuzz::{Target, join, split, text};
+
+    fn fixtures() -> [SymbolicState; 3] {
+        let state = |json: &str| {
+            SymbolicState::new(SceneGraph::from_json_str(json).expect("a valid fixture"))
+        };
+        [
+            exp3a(),
+            state(include_str!("fixtures/hanoi.json")),
+            state(include_str!("fixtures/closed_toolbox.json")),
+        ]
+    }
+
+    /// Results earlier steps may have produced, for `{{step_N}}` placeholders.
+    fn results() -> Vec<serde_json::Value> {
+        vec![
+            json!([0.1, -0.6, 0.1]),
+            json!("a free spot"),
+            json!({"orange": [0.2, -0.7, 0.05], "apple": null}),
+            json!([{"id": 586, "position": [0.1, -0.5, 0.0]}]),
+        ]
+    }
+
+    const TOOLS: [&str; 9] = [
+        "pick_object",
+        "place_object",
+        "ask_vqa_vlm",
+        "scan_and_update_coordinates_in_scene_graph",
+        "get_a_specific_coordinate_point_using_vlm",
+        "get_current_position_of_visible_apriltags",
+        "add_object_to_scenegraph",
+        "edit_scenegraph",
+        "plan_using_advanced_llm",
+    ];
+
+    /// A plan as models write it: read whole or refused with a reason for the model; a plan
+    /// read writes out and reads back as itself, and the rules check every step of it on each
+    /// fixture without a panic.
+    #[test]
+    fn plan_text() {
+        let states = fixtures();
+        let tools = ToolSet::all();
+        Target::new("plan_text", env!("CARGO_MANIFEST_DIR"))
+            .seeds([
+                FLAWED,
+                REPAIRED,
+                WORSE,
+                "```json\n[{'tool': 'scan_and_update_coordinates_in_scene_graph', 'args': {'targets_to_scan': ['orange',],},},]\n```",
+                r#"{"plan": {"steps": [{"function": {"name": "pick_object", "arguments": "{\"object_name\": \"orange\"}"}, "why": "first"}]}}"#,
+                "Step 1: get_a_specific_coordinate_point_using_vlm(prompt_to_vlm='a free spot', ) -- find room\nStep 2: add_object_to_scenegraph(object_name=spot, coordinates={{step_1}}, affordance=[placeable], contains=[])\n3) place_object(place_position_name: \"spot\")",
+                r#"[{"pick_object": {"object_name": "orange"}}, {"place_object": ["large_box"]}, "ask_vqa_vlm(question=None)"]"#,
+                r#"{"steps": [{"tool": "edit_scenegraph", "arguments": {"node_name": "{{step_2.orange}}", "attribute_name": "coordinates", "value": "{{step_1}}"}}]}"#,
+            ])
+            .words(TOOLS.iter().copied().chain([
+                "\"steps\"",
+                "\"tool\"",
+                "\"arguments\"",
+                "{{step_",
+                "}}",
+                "True",
+                "None",
+                "object_name=",
+            ]))
+            .cases(800)
+            .run(|input| {
+                let Ok(plan) = parse_plan(&text(input)) else {
+                    return;
+                };
+                assert!(!plan.steps.is_empty());
+                assert_eq!(parse_plan(&plan.to_json_pretty()).as_ref(), Ok(&plan));
+                let _ = plan.to_lines();
+                for state in &states {
+                    let report = verify(&plan, state, &tools, None);
+                    assert!(report.violations.iter().all(|(_, v)| !v.to_string().is_empty()));
+                }
+                let results = results();
+                for step in &plan.steps {
+                    let arguments = serde_json::Value::Object(step.arguments.clone());
+                    let _ = resolve_placeholders(&arguments, &results);
+                    let _ = step.step_references();
+                }
+            });
+    }
+
+    /// A tool call's name and argument text (joined by the separator), as the rules read it
+    /// for the toolbox and the verifier: resolved and checked without a panic; a refusal names
+    /// the rule in words.
+    #[test]
+    fn tool_arguments() {
+        let states = fixtures();
+        let tools = ToolSet::all();
+        Target::new("tool_arguments", env!("CARGO_MANIFEST_DIR"))
+            .seeds([
+                join(["pick_object", r#"{"object_name": "Orange "}"#]),
+                join(["place_object", r#"{"place_position_name": "large box"}"#]),
+                join(["scan_and_update_coordinates_in_scene_graph", r#"{"targets_to_scan": ["orange", "apple", "orange", "{{step_1}}"]}"#]),
+                join(["get_a_specific_coordinate_point_using_vlm", r#"{"prompt_to_vlm": "a free spot between the apple and the lemon"}"#]),
+                join(["add_object_to_scenegraph", r#"{"object_name": "spot", "coordinates": "{{step_1}}", "contains": [], "affordance": ["placeable"]}"#]),
+                join(["edit_scenegraph", r#"{"node_name": "small_box", "attribute_name": "contains", "value": ["garlic"]}"#]),
+                join(["ask_vqa_vlm", r#"{"question": "How many fruits?"}"#]),
+                join(["get_current_position_of_visible_apriltags", "{}"]),
+                join(["plan_using_advanced_llm", r#"{"prompt_to_llm": "Organize the table"}"#]),
+            ])
+            .words(TOOLS)
+            .cases(1500)
+            .run(|input| {
+                let [name, arguments] = split(input, 2)[..] else {
+                    unreachable!("split gives two parts")
+                };
+                let Ok(tool) = text(name).trim().parse::<ToolName>() else {
+                    return;
+                };
+                let arguments = match serde_json::from_str(&text(arguments)) {
+                    Ok(serde_json::Value::Object(arguments)) => arguments,
+                    _ => return,
+                };
+                let step = Step::new(tool, serde_json::Value::Object(arguments));
+                for state in &states {
+                    let resolved = state.resolve_names(&step);
+                    if let Err(violation) = state.check(&resolved) {
+                        assert!(!violation.to_string().is_empty());
+                    }
+                    let report = verify(&Plan::new(vec![resolved]), state, &tools, None);
+                    assert!(report.violations.iter().all(|(_, v)| !v.to_string().is_empty()));
+                }
+            });
+    }
+
+    /// A goal predicate as JSON (how a model or a file writes one): it deserialises and
+    /// serialises back as itself, validates over each fixture or is refused with a reason, and
+    /// a valid goal is planned for (a small search) with a plan the verifier proves.
+    #[test]
+    fn goal_json() {
+        let states = fixtures();
+        let tools = ToolSet::all();
+        let options = SearchOptions {
+            max_expansions: 300,
+        };
+        Target::new("goal_json", env!("CARGO_MANIFEST_DIR"))
+            .seeds([
+                r#"{"op": "all", "predicates": [{"op": "inside", "object": "orange", "container": "large_box"}, {"op": "not", "predicate": {"op": "on_table", "object": "_"}}]}"#,
+                r#"{"op": "between", "object": "orange", "a": "apple", "b": "lemon"}"#,
+                r#"{"op": "near", "object": "garlic", "target": "red_onion", "within_m": 0.1}"#,
+                r#"{"op": "on", "object": "disc_1", "support": "base_3"}"#,
+                r#"{"op": "hanoi_rule", "discs": ["disc_1", "disc_2", "disc_3"]}"#,
+                r#"{"op": "closed", "container": "food_box"}"#,
+                r#"{"op": "for_all", "category": "fruit", "predicate": {"op": "inside", "object": "_", "container": "large_box"}}"#,
+                r#"{"op": "all", "predicates": [{"op": "on", "object": "disc_1", "support": "disc_2"}, {"op": "on", "object": "disc_2", "support": "disc_3"}, {"op": "on", "object": "disc_3", "support": "disc_1"}]}"#,
+            ])
+            .words([
+                "{\"op\": \"on\", \"object\": \"disc_1\", \"support\": \"disc_2\"}, ",
+                "{\"op\": \"not\", \"predicate\": ",
+                "\"op\"",
+                "\"all\"",
+                "\"predicates\"",
+                "\"within_m\": ",
+                "\"orange\"",
+                "\"large_box\"",
+                "\"_\"",
+            ])
+            .cases(500)
+            .run(|input| {
+                let Ok(goal) = serde_json::from_str::<Predicate>(&text(input)) else {
+                    return;
+                };
+                let written = serde_json::to_string(&goal).expect("a goal serialises");
+                assert_eq!(serde_json::from_str::<Predicate>(&written).ok().as_ref(), Some(&goal));
+                let _ = describe(&goal);
+                for state in &states {
+                    match validate(&goal, state.graph()) {
+                        Ok(()) => {
+                            if let Ok(found) = plan_to_goal_with(state, &goal, &tools, &options) {
+                                let report = verify(&found.plan, state, &tools, Some(&goal));
+                                assert!(report.is_feasible(), "{:?}", report.violations);
+                            }
+                        }
+                        Err(invalid) => assert!(!invalid.to_string().is_empty()),
+                    }
+                }
+            });
+    }
+
+    /// Answers every question with the fuzzed text (an endpoint under the schema, or not).
+    struct Answers(String);
+
+    impl ChatModel for Answers {
+        fn complete(&mut self, _: &ChatRequest) -> Result<ChatResponse, ProviderError> {
+            Ok(ChatResponse {
+                message: Message::assistant(self.0.clone()),
+                usage: Usage::default(),
+                latency_s: 0.0,
+                model: "fuzzed".into(),
+            })
+        }
+
+        fn name(&self) -> String {
+            "fuzzed".into()
+        }
+    }
+
+    /// Answers with the first option, so that the translation gets past its questions.
+    struct FirstOption;
+
+    impl QuestionAnswerer for FirstOption {
+        fn answer(&mut self, question: &Question) -> Result<String, AnswerError> {
+            Ok(question.options.first().cloned().unwrap_or_default())
+        }
+
+        fn name(&self) -> String {
+            "first option".into()
+        }
+    }
+
+    /// A user's request and a model's answer to the questions (joined by the separator): the
+    /// translation ends in a goal or an error, and a goal it forms is valid over the graph.
+    #[test]
+    fn goal_request() {
+        let states = fixtures();
+        Target::new("goal_request", env!("CARGO_MANIFEST_DIR"))
+            .seeds([
+                join([
+                    "Move the orange between the apple and the lemon",
+                    "{\"answer\": \"fruit\"}",
+                ]),
+                join(["Organize the table", "{\"answer\": \"large_box\"}"]),
+                join([
+                    "Put all the fruits into the large box and close the small box",
+                    "vegetable",
+                ]),
+                join([
+                    "Move the lone isolated fruit near the other fruits",
+                    "{\"answer\": 7}",
+                ]),
+                join([
+                    "Stack the discs on base 3, never a larger one on a smaller one",
+                    "",
+                ]),
+                join(["Put the lemon in the toolbox", "{\"answer\": \"yes\"}"]),
+                join([
+                    "Transfer the mismatched item from the table to the container",
+                    "no",
+                ]),
+            ])
+            .words([
+                "the ",
+                " and ",
+                "between ",
+                "into ",
+                "next to ",
+                "all ",
+                "fruits",
+                "orange",
+                "large box",
+            ])
+            .max_len(8192)
+            .cases(300)
+            .run(|input| {
+                let [request, answer] = split(input, 2)[..] else {
+                    unreachable!("split gives two parts")
+                };
+                let request = text(request);
+                for state in &states {
+                    let graph = state.graph();
+                    let mut model = ChatAnswerer::new(Answers(text(answer).into_owned()));
+                    let mut first = FirstOption;
+                    for answerer in [&mut model as &mut dyn QuestionAnswerer, &mut first] {
+                        if let Ok(translation) = translate(&request, graph, answerer) {
+                            assert_eq!(validate(&translation.goal, graph), Ok(()));
+                            assert!(!translation.plain.is_empty());
+                        }
+                    }
+                }
+            });
+    }
+}

@@ -938,8 +938,10 @@ impl<'a> Reader<'a> {
     /// Each clause's relation between the things it mentions.
     fn clauses(&mut self) -> Result<Predicate, GoalError> {
         let mut predicates = Vec::new();
+        // Read once for the whole request, not once per `from` of each clause.
+        let removing = self.has_prefix(&["remov", "take"]);
         for (from, to) in self.clause_spans() {
-            predicates.extend(self.clause(from, to)?);
+            predicates.extend(self.clause(from, to, removing)?);
         }
         match predicates.len() {
             0 => Err(self
@@ -971,18 +973,30 @@ impl<'a> Reader<'a> {
         spans
     }
 
-    fn clause(&mut self, from: usize, to: usize) -> Result<Vec<Predicate>, GoalError> {
-        let clause: Vec<Mention> = self
-            .mentions
+    fn clause(
+        &mut self,
+        from: usize,
+        to: usize,
+        removing: bool,
+    ) -> Result<Vec<Predicate>, GoalError> {
+        // Mentions come in order and do not overlap: a clause's mentions are one run of them,
+        // found by a binary search, and the one a word may lie in is the next not yet passed
+        // (a long request is read in linear time, not words × mentions).
+        let first = self.mentions.partition_point(|m| m.start < from);
+        let clause: Vec<Mention> = self.mentions[first..]
             .iter()
-            .filter(|m| m.start >= from && m.end <= to)
+            .take_while(|m| m.end <= to)
             .cloned()
             .collect();
         let text = |i: usize| self.words.get(i).map_or("", |w| w.text.as_str());
         // The relation word: the first one after the first word, "between" first.
         let mut relation = None;
+        let mut next = 0;
         for i in from..to {
-            let inside_mention = clause.iter().any(|m| m.start <= i && i < m.end);
+            while clause.get(next).is_some_and(|m| m.end <= i) {
+                next += 1;
+            }
+            let inside_mention = clause.get(next).is_some_and(|m| m.start <= i);
             if inside_mention {
                 continue;
             }
@@ -994,7 +1008,7 @@ impl<'a> Reader<'a> {
                 "next" if text(i + 1) == "to" => Some(Relation::Near),
                 "close" if text(i + 1) == "to" => Some(Relation::Near),
                 "out" if text(i + 1) == "of" => Some(Relation::OutOf),
-                "from" if self.has_prefix(&["remov", "take"]) => Some(Relation::OutOf),
+                "from" if removing => Some(Relation::OutOf),
                 "to" => Some(Relation::To),
                 _ => None,
             };

@@ -699,3 +699,52 @@ fn a_request_with_no_relation_says_what_is_missing() {
     let error = translate("the mug please", &graph, &mut none).expect_err("no relation");
     assert!(matches!(error, GoalError::Missing { .. }), "{error}");
 }
+
+/// Regression (fuzzing): the check for a cycle of `on` walked the whole chain from every object
+/// and looked each step up in the chain so far (cubic in its length), and each literal was
+/// compared with every earlier one: some 10^12 steps for a goal stacking 20,000 blocks. Both
+/// are linear now, and the cycle is still reported from its first object.
+#[test]
+fn a_goal_of_a_long_chain_of_on_validates_in_one_pass() {
+    let n = 20_000;
+    let name = |i: usize| format!("block_{i}");
+    let mut workspace = Node::new("workspace");
+    workspace.contains = vec!["table".into()];
+    let mut table = Node::new("table");
+    table.affordance = vec!["fixed in space".into()];
+    table.contains = (0..n).map(name).collect();
+    let blocks = (0..n).map(|i| {
+        let mut block = Node::new(name(i));
+        block.affordance = vec!["pickable".into()];
+        block
+    });
+    let graph = SceneGraph::from_nodes([workspace, table].into_iter().chain(blocks))
+        .expect("a valid graph");
+    let on = |i: usize, j: usize| Predicate::On {
+        object: name(i),
+        support: name(j),
+    };
+    let mut predicates: Vec<Predicate> = (0..n - 1).map(|i| on(i, i + 1)).collect();
+    let chain = Predicate::All {
+        predicates: predicates.clone(),
+    };
+    assert_eq!(validate(&chain, &graph), Ok(()));
+    predicates.push(on(n - 1, 0));
+    let error = validate(&Predicate::All { predicates }, &graph).expect_err("a cycle");
+    assert!(
+        matches!(&error, GoalInvalid::Cycle { cycle } if cycle.starts_with("block 0, block 1, block 2,")),
+        "{}",
+        &error.to_string()[..200]
+    );
+}
+
+/// Regression (fuzzing): each clause looked at every mention for every word, and at every word
+/// for each `from`: quadratic (a request of 512 kB took 7.2 s, four times as long as one of
+/// 256 kB; this one is 1 MB). It is read in one pass now, and still refused for want of a
+/// relation.
+#[test]
+fn a_request_of_many_words_is_read_in_one_pass() {
+    let request = "the mug and the teapot then the spoon from ".repeat(25_000);
+    let error = translate(&request, &kitchen(), &mut Scripted::new(&[])).expect_err("no relation");
+    assert!(matches!(error, GoalError::Missing { .. }), "{error}");
+}

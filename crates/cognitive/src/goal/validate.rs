@@ -1,7 +1,7 @@
 //! Checks a goal against the scene graph before anyone plans for it: every name is a node, each
 //! role is taken by the right kind of node, and the goal is satisfiable at face value.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 use graspgraph_scene_graph::{DEFAULT_CONTAINER, SceneGraph};
 use graspgraph_types::Predicate;
@@ -208,14 +208,16 @@ fn check_consistency(
             second,
         }
     };
-    // A literal and its negation.
-    for (index, (a, positive)) in literals.iter().enumerate() {
-        if let Some((b, _)) = literals[..index]
-            .iter()
-            .find(|(b, other)| b == a && other != positive)
-        {
+    // A literal and its negation: each literal looked up among the earlier ones by its written
+    // form (a goal of many literals is checked in linear time). Literals that compare equal
+    // write the same: a NaN distance, the one value that would not, was refused above.
+    let mut earlier: HashMap<String, [Option<&Predicate>; 2]> = HashMap::new();
+    for (a, positive) in literals {
+        let seen = earlier.entry(format!("{a:?}")).or_default();
+        if let Some(b) = seen[usize::from(!*positive)] {
             return Err(contradiction(b, a, *positive));
         }
+        seen[usize::from(*positive)].get_or_insert(a);
     }
     // Where each object must rest: one container (or nested containers), one support.
     let mut inside: BTreeMap<&str, &Predicate> = BTreeMap::new();
@@ -265,23 +267,56 @@ fn check_consistency(
             return Err(contradiction(on, within, true));
         }
     }
-    // A cycle of `on`.
-    for start in resting.keys() {
-        let mut chain = vec![*start];
-        let mut at = *start;
-        while let Some((support, _)) = resting.get(at) {
-            if *support == *start {
-                let cycle: Vec<String> = chain.iter().map(|n| super::read::spoken(n)).collect();
-                return Err(GoalInvalid::Cycle {
-                    cycle: cycle.join(", "),
-                });
-            }
-            if chain.contains(support) {
-                break;
-            }
-            chain.push(support);
+    // A cycle of `on`, reported from its first object in name order.
+    if let Some(start) = first_on_cycle(&resting) {
+        let mut cycle = vec![super::read::spoken(start)];
+        let mut at = start;
+        while let Some((support, _)) = resting.get(at)
+            && *support != start
+        {
+            cycle.push(super::read::spoken(support));
             at = support;
         }
+        return Err(GoalInvalid::Cycle {
+            cycle: cycle.join(", "),
+        });
     }
     Ok(())
+}
+
+/// The first object in name order that stands on a cycle of supports, if any: each object is
+/// walked at most once (a walk stops where an earlier one went), so a goal with a long chain of
+/// `on` is checked in linear time.
+fn first_on_cycle<'a>(resting: &BTreeMap<&'a str, (&'a str, &Predicate)>) -> Option<&'a str> {
+    // The walk that first reached each object.
+    let mut walk_of: HashMap<&str, usize> = HashMap::new();
+    let mut on_cycle: Vec<&str> = Vec::new();
+    for (walk, start) in resting.keys().enumerate() {
+        let mut at = *start;
+        loop {
+            match walk_of.get(at) {
+                // Back on this walk: the objects from here round to here form a cycle.
+                Some(&w) if w == walk => {
+                    let first = at;
+                    loop {
+                        on_cycle.push(at);
+                        at = resting[at].0;
+                        if at == first {
+                            break;
+                        }
+                    }
+                    break;
+                }
+                Some(_) => break,
+                None => {
+                    walk_of.insert(at, walk);
+                    match resting.get(at) {
+                        Some((support, _)) => at = support,
+                        None => break,
+                    }
+                }
+            }
+        }
+    }
+    on_cycle.into_iter().min()
 }
