@@ -559,10 +559,12 @@ pub fn parse_object_list(answer: &str) -> Vec<String> {
             _ => lines.into_iter().map(str::to_string).collect(),
         }
     });
+    // A set beside the list: an answer of many lines is read in linear time.
+    let mut seen = std::collections::HashSet::new();
     let mut names = Vec::new();
     for item in items {
         if let Some(name) = clean_item(&item)
-            && !names.contains(&name)
+            && seen.insert(name.clone())
         {
             names.push(name);
         }
@@ -619,22 +621,20 @@ fn clean_item(item: &str) -> Option<String> {
             name.truncate(i);
         }
     }
-    let mut words: Vec<&str> = name
+    let words: Vec<&str> = name
         .split(|c: char| !(c.is_alphanumeric() || c == '_' || c == '-'))
         .filter(|w| !w.is_empty())
         .collect();
-    // Numbering ("1"), lead-ins ("i see", "there is") and articles.
-    while let Some(first) = words.first() {
-        let lead = first.chars().all(|c| c.is_ascii_digit())
+    // Numbering ("1"), lead-ins ("i see", "there is") and articles: skipped at once, so that a
+    // line of thousands of them costs one pass.
+    let lead = |word: &str| {
+        word.chars().all(|c| c.is_ascii_digit())
             || matches!(
-                *first,
+                word,
                 "a" | "an" | "the" | "one" | "some" | "i" | "see" | "can" | "there" | "is" | "are"
-            );
-        if !lead {
-            break;
-        }
-        words.remove(0);
-    }
+            )
+    };
+    let words = &words[words.iter().take_while(|w| lead(w)).count()..];
     let refusal = words.iter().any(|w| {
         matches!(
             *w,
@@ -1208,5 +1208,82 @@ mod tests {
                 .expect_err("no table")
                 .contains(&Defect::MissingTable)
         );
+    }
+
+    /// Regression (fuzzing): each name read was looked up in the list of names so far, and
+    /// each leading number or article was removed from the front of the word list one at a
+    /// time: quadratic, some 2·10^10 steps for an inventory of 200,000 lines or one line of
+    /// 200,000 articles. Both are one pass now.
+    #[test]
+    fn a_long_inventory_is_read_in_one_pass() {
+        let lines: String = (0..200_000).map(|i| format!("- object {i}x\n")).collect();
+        assert_eq!(parse_object_list(&lines).len(), 200_000);
+        let numbered = format!("{}lemon", "the ".repeat(200_000));
+        assert_eq!(parse_object_list(&numbered), words(&["lemon"]));
+    }
+
+    /// The readers of model answers in graph generation, fuzzed (`graspgraph_fuzz`); `./dev
+    /// fuzz` runs each a million times.
+    mod fuzz {
+        use super::*;
+        use graspgraph_fuzz::{Target, text};
+
+        /// A VLM's inventory answer: the names read are distinct, non-empty, short and no
+        /// refusal or table; their snake_case forms are node names.
+        #[test]
+        fn object_list() {
+            Target::new("object_list", env!("CARGO_MANIFEST_DIR"))
+                .seeds([
+                    "```json\n[\"apple\", \"ball of yarn\", \"Orange\"]\n```",
+                    "1. An apple: on the table\n2. A ball of yarn (purple)\n3) orange - on the table",
+                    "I can see an apple, a lemon and a red onion.",
+                    "- lemon: inside the grey box\n- grey box: on the table",
+                    r#"[{"bbox_2d": [1, 2, 3, 4], "label": "red onion"}, {"name": "garlic"}, {"object": 7}]"#,
+                    "I cannot tell.",
+                    "The table.\nNothing else.",
+                    "apple: on top of the large box\nlarge box: on the table\nsmall box: inside the large box",
+                ])
+                .words(["apple", "- ", "1. ", ": on the table", " and ", "[\"", "\"]", "the table"])
+                .cases(1500)
+                .run(|input| {
+                    let names = parse_object_list(&text(input));
+                    let mut seen = std::collections::HashSet::new();
+                    for name in &names {
+                        assert!(!name.is_empty() && name.trim() == name, "{name:?}");
+                        assert!(name.split(' ').count() <= 4, "{name:?}");
+                        assert!(!matches!(name.as_str(), "table" | "tabletop" | "workspace"));
+                        assert!(seen.insert(name), "{name:?} twice");
+                        let node = snake_case(name);
+                        assert_eq!(snake_case(&node), node);
+                    }
+                });
+        }
+
+        /// A model's scene graph: read as a graph that keeps the format's rules (a table under
+        /// the workspace holding everything else, snake_case names), or refused with every
+        /// defect named.
+        #[test]
+        fn model_graph() {
+            Target::new("model_graph", env!("CARGO_MANIFEST_DIR"))
+                .seeds(EXAMPLES.iter().map(|e| e.graph).chain([
+                    "Here is the graph:\n```json\n{\"workspace\": {\"affordance\": [\"None\"], \"contains\": [\"table\", \"Red Cup\"], \"position_in_cartesian_space\": \"irrelevant\", \"things_to_know\": \"None\", \"coordinates\": []}}\n```",
+                ]))
+                .words(["\"table\"", "\"workspace\"", "\"contains\": []", "\"Red Cup\""])
+                .cases(800)
+                .run(|input| match check_graph(&text(input)) {
+                    Ok(graph) => {
+                        assert_eq!(graph.children(ROOT), vec![TABLE]);
+                        for name in graph.names() {
+                            assert_eq!(snake_case(name), name);
+                        }
+                        let again = SceneGraph::from_json_str(&graph.to_json_pretty());
+                        assert_eq!(again.ok().as_ref(), Some(&graph));
+                    }
+                    Err(defects) => {
+                        assert!(!defects.is_empty());
+                        assert!(defects.iter().all(|d| !d.to_string().is_empty()));
+                    }
+                });
+        }
     }
 }

@@ -203,7 +203,10 @@ const GRAPH: &str = r#"{
 
 /// Where the fake world has each object (the lemon too, which the graph has not localised).
 fn position_of(name: &str) -> Option<[f64; 3]> {
-    let graph = SceneGraph::from_json_str(GRAPH).ok()?;
+    // Parsed once: the fuzz target builds a rig per input.
+    static PARSED: std::sync::LazyLock<Option<SceneGraph>> =
+        std::sync::LazyLock::new(|| SceneGraph::from_json_str(GRAPH).ok());
+    let graph = PARSED.as_ref()?;
     match name {
         "lemon" => Some([0.45, -0.5, 0.03]),
         _ => graph.node(name)?.coordinates,
@@ -595,4 +598,89 @@ fn confirmation_binds_to_the_plan() {
         json!({"node_name": "lemon", "attribute_name": "things_to_know", "value": "held"}),
     );
     assert!(edit.ok, "{}", edit.text);
+}
+
+mod fuzz {
+    use super::*;
+    use graspgraph_fuzz::{Target, join, split, text};
+
+    /// The toolbox's reading of a model's tool calls, fuzzed (`graspgraph_fuzz`): up to four calls
+    /// (name and argument text, joined by the separator) on a toolbox whose user declines every
+    /// plan. Whatever the model sends, nothing moves (not even the camera), a refused call leaves
+    /// the graph as it was, and the graph stays valid. `./dev fuzz` runs it a million times.
+    #[test]
+    fn tool_calls() {
+        let call =
+            |name: &str, arguments: serde_json::Value| [name.to_owned(), arguments.to_string()];
+        let seeds = [
+            [
+                call(
+                    "plan_using_advanced_llm",
+                    json!({"request_from_user": "the lemon"}),
+                ),
+                call(
+                    "scan_and_update_coordinates_in_scene_graph",
+                    json!({"targets_to_scan": ["lemon", "Lemon ", "{{step_1}}"]}),
+                ),
+            ],
+            [
+                call("pick_object", json!({"object_name": "apple"})),
+                call("place_object", json!({"place_position_name": "toolbox"})),
+            ],
+            [
+                call(
+                    "add_object_to_scenegraph",
+                    json!({"object_name": "spot", "coordinates": [0.2, -0.6, 0.0], "contains": []}),
+                ),
+                call(
+                    "edit_scenegraph",
+                    json!({"node_name": "red block", "attribute_name": "contains", "value": []}),
+                ),
+            ],
+            [
+                call("ask_vqa_vlm", json!({"question": "Is there a lemon?"})),
+                call(
+                    "get_a_specific_coordinate_point_using_vlm",
+                    json!({"prompt_to_vlm": "a free spot"}),
+                ),
+            ],
+            [
+                call("get_current_position_of_visible_apriltags", json!({})),
+                ["pick".to_owned(), "not json".to_owned()],
+            ],
+        ]
+        .map(|calls| join(calls.iter().flatten()));
+        let plan = Plan::new(vec![scan(&["lemon"]), pick("lemon")]);
+        Target::new("tool_calls", env!("CARGO_MANIFEST_DIR"))
+            .seeds(seeds)
+            .words(ToolName::ALL.iter().map(|tool| tool.as_str()))
+            .max_len(16 * 1024)
+            .cases(300)
+            .run(|input| {
+                let mut rig = Rig::new(plan.clone(), &[], &["lemon"], ToolSet::vlm());
+                let parts = split(input, 8);
+                for pair in parts.chunks(2) {
+                    let before = rig.toolbox.graph().clone();
+                    rig.toolbox.begin_turn();
+                    let outcome = rig.toolbox.call(&text(pair[0]), &text(pair[1]));
+                    assert!(!outcome.text.is_empty());
+                    if !outcome.ok {
+                        assert_eq!(rig.toolbox.graph(), &before, "{}", outcome.text);
+                    }
+                    let graph = rig.toolbox.graph();
+                    assert_eq!(
+                        SceneGraph::from_json_str(&graph.to_json_pretty())
+                            .ok()
+                            .as_ref(),
+                        Some(graph)
+                    );
+                    assert_eq!(rig.moves(), 0, "moved without confirmation");
+                    assert_eq!(
+                        rig.scans.load(Ordering::SeqCst),
+                        0,
+                        "scanned without confirmation"
+                    );
+                }
+            });
+    }
 }
