@@ -75,7 +75,7 @@ use graspgraph_types::{Predicate, Support, ToolCall, ToolSet, VantagePoint};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::Path;
 
 /// The scenario file format version this crate reads.
@@ -695,6 +695,12 @@ impl Scenario {
 /// The most bodies a scenario may have: layout is quadratic in the count (each body lands on
 /// the highest of those under it), and a tabletop scene of pick-and-place has a few dozen.
 pub const MAX_BODIES: usize = 256;
+/// The most configurations a scenario may have: each is a copy of the bodies with its own
+/// placements and is laid out several times by [`Scenario::validate`]; the paper's scenarios
+/// have at most three.
+pub const MAX_CONFIGURATIONS: usize = 64;
+/// The most vantage points a scenario may list (a scan visits every one).
+pub const MAX_VANTAGE_POINTS: usize = 64;
 /// The horizontal reach of the UR10e from its base axis (rated 1300 mm): a body placed farther
 /// from the base than this could never be picked.
 pub const REACH_M: f64 = 1.3;
@@ -752,6 +758,38 @@ fn check_numbers(file: &ScenarioFile) -> Result<(), (String, String)> {
             format!(
                 "{} bodies; a scenario has at most {MAX_BODIES}",
                 file.bodies.len()
+            ),
+        ));
+    }
+    if file.configurations.len() > MAX_CONFIGURATIONS {
+        return Err((
+            "configurations".into(),
+            format!(
+                "{} configurations; a scenario has at most {MAX_CONFIGURATIONS}",
+                file.configurations.len()
+            ),
+        ));
+    }
+    if let Some((k, c)) = file
+        .configurations
+        .iter()
+        .enumerate()
+        .find(|(_, c)| c.placements.len() > MAX_BODIES)
+    {
+        return Err((
+            format!("configurations[{k}].placements"),
+            format!(
+                "{} placements; a configuration places each of at most {MAX_BODIES} bodies once",
+                c.placements.len()
+            ),
+        ));
+    }
+    if file.vantage_points.len() > MAX_VANTAGE_POINTS {
+        return Err((
+            "vantage_points".into(),
+            format!(
+                "{} vantage points; a scenario has at most {MAX_VANTAGE_POINTS}",
+                file.vantage_points.len()
             ),
         ));
     }
@@ -880,16 +918,28 @@ fn check_numbers(file: &ScenarioFile) -> Result<(), (String, String)> {
 /// Orders bodies so every body comes after the body it stands on or in (a configuration may put
 /// a body on one defined later in the file).
 fn placement_order(mut bodies: Vec<BodySpec>) -> Vec<BodySpec> {
+    // How many bodies of each name are still to be placed, and the names placed: each check is
+    // a lookup, so ordering is quadratic in the count, not cubic.
+    let mut left: HashMap<String, usize> = HashMap::new();
+    for body in &bodies {
+        *left.entry(body.name.clone()).or_default() += 1;
+    }
+    let mut placed: HashSet<String> = HashSet::new();
     let mut out: Vec<BodySpec> = Vec::with_capacity(bodies.len());
     while !bodies.is_empty() {
         let ready = bodies.iter().position(|b| {
             let under = b.on.as_ref().or(b.inside.as_ref());
-            under.is_none_or(|u| {
-                out.iter().any(|o| &o.name == u) || !bodies.iter().any(|x| &x.name == u)
-            })
+            under.is_none_or(|u| placed.contains(u) || left.get(u).is_none_or(|n| *n == 0))
         });
         match ready {
-            Some(i) => out.push(bodies.remove(i)),
+            Some(i) => {
+                let body = bodies.remove(i);
+                if let Some(n) = left.get_mut(&body.name) {
+                    *n -= 1;
+                }
+                placed.insert(body.name.clone());
+                out.push(body);
+            }
             // A cycle: keep the file's order and let placement report the missing reference.
             None => out.append(&mut bodies),
         }

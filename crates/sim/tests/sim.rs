@@ -751,75 +751,133 @@ fn numbers_out_of_range_are_refused_with_the_field_named() {
     }
 }
 
-mod properties {
-    use super::*;
-    use proptest::prelude::*;
+/// Regression: configurations and vantage points were not counted, and every configuration is
+/// a copy of the bodies laid out four times by `validate`: a 3 MB file of 100,000 two-line
+/// configurations meant 400,000 layouts (with 256 bodies, 25 million body copies as well).
+/// Counts are checked where the file is read, naming the field, and ordering a
+/// configuration's 256 bodies is no longer cubic in their count.
+#[test]
+fn too_many_configurations_or_vantage_points_are_refused_where_the_file_is_read() {
+    let base = include_str!("../scenarios/exp1a.toml");
+    let configurations = format!(
+        "{base}\n{}",
+        "[[configurations]]\nname = \"c\"\n".repeat(100_000)
+    );
+    let views = format!(
+        "{base}\n{}",
+        "[[vantage_points]]\nname = \"v\"\ncamera_position = [0.0, -0.6, 0.8]\nlook_at = [0.0, -0.6, 0.0]\n"
+            .repeat(65)
+    );
+    for (text, field) in [
+        (configurations, "configurations"),
+        (views, "vantage_points"),
+    ] {
+        // Not `expect_err`: the scenario read by mistake would print as hundreds of megabytes.
+        let result = Scenario::from_toml_str(&text, "big.toml");
+        assert!(
+            matches!(&result, Err(ScenarioError::Invalid { field: f, .. }) if f == field),
+            "{field}: {:?}",
+            result.as_ref().err()
+        );
+    }
+    // 256 bodies, each on the one defined after it, in 64 configurations: read and ordered.
+    let mut stack = String::from(
+        "version = 1\nid = \"stack\"\ntitle = \"t\"\ntools = [\"pick_object\"]\nrequests = [\"r\"]\ngoal = { op = \"on_table\", object = \"b0\" }\n",
+    );
+    for i in 0..256 {
+        let place = if i == 255 {
+            "at = [0.0, -0.6]".to_owned()
+        } else {
+            format!("on = \"b{}\"", i + 1)
+        };
+        stack.push_str(&format!(
+            "[[bodies]]\nname = \"b{i}\"\nshape = {{ type = \"sphere\", radius_m = 0.01 }}\ncolour = [1, 2, 3]\ncategory = \"c\"\nmass_kg = 0.1\n{place}\nnode = {{ affordance = [], things_to_know = \"\", position_in_cartesian_space = \"\" }}\n"
+        ));
+    }
+    stack.push_str(&"[[configurations]]\nname = \"c\"\n".repeat(64));
+    let scenario = Scenario::from_toml_str(&stack, "stack.toml").expect("a valid file");
+    assert_eq!(scenario.configurations.len(), 64);
+    let order: Vec<&str> = scenario.configurations[0]
+        .bodies
+        .iter()
+        .map(|b| b.name.as_str())
+        .collect();
+    assert_eq!(order.first(), Some(&"b255"), "the base first");
+    assert_eq!(order.last(), Some(&"b0"), "the top last");
+}
 
-    /// Tokens a mutation splices in: numbers out of range, broken syntax, control characters.
-    const NASTY: [&str; 16] = [
-        "nan", "inf", "-inf", "1e308", "-1e308", "1e-320", "-0", "65535", "\"", "{", "}", "[", "]",
-        ",", "\u{0}", "\u{202e}",
+/// The scenario file parser, fuzzed (`graspgraph_fuzz`); `./dev fuzz` runs it a million times.
+mod fuzz {
+    use super::*;
+    use graspgraph_fuzz::{Target, text};
+
+    const SCENARIOS: [&str; 10] = [
+        include_str!("../scenarios/exp1a.toml"),
+        include_str!("../scenarios/exp1b1.toml"),
+        include_str!("../scenarios/exp1b2.toml"),
+        include_str!("../scenarios/exp1c.toml"),
+        include_str!("../scenarios/exp1d.toml"),
+        include_str!("../scenarios/exp2a.toml"),
+        include_str!("../scenarios/exp2b.toml"),
+        include_str!("../scenarios/exp3a.toml"),
+        include_str!("../scenarios/exp3b.toml"),
+        include_str!("../scenarios/exp3c.toml"),
     ];
 
-    /// `text` with each edit applied: at a position (a fraction of the length), delete a few
-    /// characters, insert a nasty token, or replace a number-like run with one.
-    fn mutate(text: &str, edits: &[(f64, u8, usize)]) -> String {
-        let mut chars: Vec<char> = text.chars().collect();
-        for &(at, op, token) in edits {
-            let i = ((chars.len() as f64) * at) as usize;
-            let i = i.min(chars.len());
-            let nasty: Vec<char> = NASTY[token % NASTY.len()].chars().collect();
-            match op % 3 {
-                0 => {
-                    let end = (i + 1 + token % 4).min(chars.len());
-                    chars.drain(i..end);
+    /// Mutations of the embedded scenario files: parsing, validating and laying out a trial end
+    /// in a value or an error naming its field, never a panic; a scenario that validates lays
+    /// out every configuration, with a valid scene graph and a goal over its bodies.
+    #[test]
+    fn scenario_toml() {
+        assert_eq!(SCENARIOS.len(), EMBEDDED_IDS.len());
+        Target::new("scenario_toml", env!("CARGO_MANIFEST_DIR"))
+            .seeds(SCENARIOS)
+            .words([
+                "[[bodies]]\n",
+                "[[configurations]]\nname = \"c\"\n",
+                "[[configurations.placements]]\n",
+                "[[reference_plan]]\n",
+                "[[vantage_points]]\n",
+                "[table]\n",
+                "jitter_m = ",
+                "at = [0.0, -0.6]",
+                "on = \"apple\"",
+                "inside = \"apple\"",
+                "apriltag = { id = 586, size_m = 0.04 }",
+                "shape = { type = \"sphere\", radius_m = 0.04 }",
+                "goal = { op = \"not\", predicate = { op = \"on_table\", object = \"_\" } }",
+                "{ op = \"for_all\", category = \"fruit\", predicate = ",
+                "scene_graph = \"{}\"",
+            ])
+            .max_len(32 * 1024)
+            .cases(150)
+            .run(|input| {
+                let scenario = match Scenario::from_toml_str(&text(input), "fuzzed.toml") {
+                    Ok(scenario) => scenario,
+                    Err(ScenarioError::Invalid { field, .. }) => {
+                        assert!(!field.is_empty(), "an invalid scenario names its field");
+                        return;
+                    }
+                    Err(_) => return,
+                };
+                match scenario.validate() {
+                    Ok(()) => {
+                        for k in 0..scenario.configurations.len() {
+                            let trial = scenario.trial(k, 1);
+                            let trial =
+                                trial.unwrap_or_else(|e| panic!("validated but no trial: {e}"));
+                            let graph = graspgraph_scene_graph::SceneGraph::from_json_str(
+                                &trial.scene_graph.to_json_pretty(),
+                            );
+                            assert_eq!(graph.ok().as_ref(), Some(&trial.scene_graph));
+                            for name in trial.goal.bodies() {
+                                assert!(trial.world.body(name).is_some(), "goal names {name}");
+                            }
+                        }
+                    }
+                    Err(ScenarioError::Invalid { field, .. }) => assert!(!field.is_empty()),
+                    Err(other) => panic!("validation failed otherwise: {other}"),
                 }
-                1 => {
-                    chars.splice(i..i, nasty);
-                }
-                _ => {
-                    let end = chars[i..]
-                        .iter()
-                        .position(|c| !(c.is_ascii_digit() || *c == '.' || *c == '-'))
-                        .map_or(chars.len(), |n| i + n.max(1));
-                    chars.splice(i..end.min(chars.len()), nasty);
-                }
-            }
-        }
-        chars.into_iter().collect()
-    }
-
-    fn edits() -> impl Strategy<Value = Vec<(f64, u8, usize)>> {
-        proptest::collection::vec((0.0..1.0f64, any::<u8>(), any::<usize>()), 1..6)
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
-
-        /// Mutations of the embedded scenario files: parsing, validating and laying out a trial
-        /// end in a value or an error, never a panic.
-        #[test]
-        fn mutated_scenarios_are_refused_or_laid_out_never_panic(edits in edits(), which in 0usize..10) {
-            let id = EMBEDDED_IDS[which];
-            let text = match id {
-                "exp1a" => include_str!("../scenarios/exp1a.toml"),
-                "exp1b1" => include_str!("../scenarios/exp1b1.toml"),
-                "exp1b2" => include_str!("../scenarios/exp1b2.toml"),
-                "exp1c" => include_str!("../scenarios/exp1c.toml"),
-                "exp1d" => include_str!("../scenarios/exp1d.toml"),
-                "exp2a" => include_str!("../scenarios/exp2a.toml"),
-                "exp2b" => include_str!("../scenarios/exp2b.toml"),
-                "exp3a" => include_str!("../scenarios/exp3a.toml"),
-                "exp3b" => include_str!("../scenarios/exp3b.toml"),
-                _ => include_str!("../scenarios/exp3c.toml"),
-            };
-            let mutated = mutate(text, &edits);
-            if let Ok(scenario) = Scenario::from_toml_str(&mutated, "mutated.toml")
-                && scenario.validate().is_ok()
-            {
-                let trial = scenario.trial(0, 1);
-                prop_assert!(trial.is_ok(), "validated but no trial: {:?}", trial.err());
-            }
-        }
+            });
     }
 }
