@@ -28,6 +28,14 @@ pub enum ModelError {
     /// The tip link is not in the file.
     #[error("the URDF has no link '{0}'; name the flange link as the tip")]
     UnknownLink(String),
+    /// Following joints from the tip back to the root comes round to a link again.
+    #[error(
+        "the joints from '{link}' towards the root form a loop; a URDF is a tree: give each link one parent joint"
+    )]
+    JointLoop {
+        /// The link reached twice.
+        link: String,
+    },
     /// A joint on the chain is of a kind the planner does not drive.
     #[error("joint '{joint}' is {kind}; only revolute, continuous and fixed joints are supported")]
     UnsupportedJoint {
@@ -76,6 +84,12 @@ impl RobotModel {
         let mut chain = Vec::new();
         let mut link = tip_link;
         while let Some(j) = by_child.get(link) {
+            // A tree's chain has each joint once: more steps than joints means a loop.
+            if chain.len() == by_child.len() {
+                return Err(ModelError::JointLoop {
+                    link: link.to_owned(),
+                });
+            }
             chain.push(*j);
             link = j.parent.link.as_str();
         }
@@ -340,6 +354,21 @@ mod tests {
         assert!(matches!(
             RobotModel::from_urdf_str("<robot", "flange", id, g),
             Err(ModelError::Parse(_))
+        ));
+    }
+
+    /// Regression: a joint whose child is a link above it on the chain made the walk from the
+    /// tip to the root go round for ever (a hang, memory growing).
+    #[test]
+    fn a_loop_of_joints_is_refused_not_followed_for_ever() {
+        let g = RobotModel::ur10e().gripper;
+        let looped = UR10E.replace(
+            "</robot>",
+            r#"<joint name="back" type="fixed"><parent link="flange"/><child link="base_link"/></joint></robot>"#,
+        );
+        assert!(matches!(
+            RobotModel::from_urdf_str(&looped, "flange", Isometry3::identity(), g),
+            Err(ModelError::JointLoop { .. })
         ));
     }
 }

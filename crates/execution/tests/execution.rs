@@ -781,3 +781,43 @@ fn move_to_vantage_puts_the_camera_at_the_view() {
     let r = exec.move_to_vantage(&mut robot, &mount, &bad);
     assert!(matches!(r, Err(MotionError::InvalidInput { .. })), "{r:?}");
 }
+
+/// The URDF reader (any 6-DoF arm from a file), fuzzed (`graspgraph_fuzz`): mutations of the
+/// UR10e's URDF are refused with a reason or give a model whose forward kinematics work at
+/// the home pose. `./dev fuzz` runs it a million times.
+mod fuzz {
+    use super::*;
+    use graspgraph_fuzz::{Target, text};
+
+    #[test]
+    fn urdf() {
+        let gripper = RobotModel::ur10e().gripper;
+        Target::new("urdf", env!("CARGO_MANIFEST_DIR"))
+            .seeds([include_str!("../robots/ur10e.urdf")])
+            .words([
+                "<joint name=\"j\" type=\"revolute\"><parent link=\"flange\"/><child link=\"base_link\"/></joint>",
+                "<link name=\"flange\"/>",
+                "type=\"continuous\"",
+                "type=\"fixed\"",
+                "<limit lower=\"nan\" upper=\"inf\" effort=\"1\" velocity=\"-1\"/>",
+                "<axis xyz=\"0 0 0\"/>",
+                "<origin xyz=\"1e308 0 0\" rpy=\"nan 0 0\"/>",
+                "<capsule radius=\"0.05\" length=\"0.1\"/>",
+                "<box size=\"0 0 0\"/>",
+            ])
+            .cases(300)
+            .run(|input| {
+                let text = text(input);
+                for tip in ["flange", "wrist_3_link", "base_link"] {
+                    if let Ok(model) =
+                        RobotModel::from_urdf_str(&text, tip, Isometry3::identity(), gripper)
+                    {
+                        let home = [0.0; DOF];
+                        let _ = model.within_limits(&home);
+                        let _ = model.base_from_tool(&home);
+                        let _ = model.link_capsules(&home);
+                    }
+                }
+            });
+    }
+}
