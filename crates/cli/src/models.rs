@@ -167,7 +167,13 @@ impl ModelArgs {
 fn read_config(path: &Path) -> anyhow::Result<ConfigFile> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read config file {}", path.display()))?;
-    toml::from_str(&text).with_context(|| format!("config file {}", path.display()))
+    parse_config(&text).with_context(|| format!("config file {}", path.display()))
+}
+
+/// The `--config` file's tables; an endpoint's limits are checked when it connects
+/// ([`EndpointConfig::validate`]).
+fn parse_config(text: &str) -> Result<ConfigFile, toml::de::Error> {
+    toml::from_str(text)
 }
 
 /// An endpoint from a URL and model flag pair; the key variable inferred from the host.
@@ -331,5 +337,117 @@ impl ModelSetup {
                 Ok(Box::new(EndpointVlm::new(model, profile.clone())) as Box<dyn Vlm + Send>)
             })
             .transpose()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use graspgraph_providers::OpenAiClient;
+
+    const README_CONFIG: &str = r#"
+[interaction]
+kind = "endpoint"
+base_url = "https://api.openai.com/v1"
+model = "gpt-4.1"
+api_key_env = "OPENAI_API_KEY"
+
+[planner]
+kind = "local"
+path = ".cache/models/gemma-3-270m-q4_k_m.gguf"
+
+[vlm]
+profile = "qwen2.5-vl"
+[vlm.model]
+kind = "endpoint"
+base_url = "http://localhost:8000/v1"   # vLLM, Ollama, llama.cpp server ...
+model = "Qwen/Qwen2.5-VL-7B-Instruct"
+"#;
+
+    /// The `--config` file, fuzzed (`graspgraph_fuzz`): it is read or refused, never a panic;
+    /// an endpoint's limits are accepted only when a client can be built with them (finite,
+    /// positive, bounded durations), a refusal names the field, and an accepted endpoint writes
+    /// out and reads back as itself. `./dev fuzz` runs it a million times.
+    #[test]
+    fn fuzz_config_toml() {
+        use graspgraph_fuzz::{Target, text};
+        let limits = r#"
+[interaction]
+kind = "endpoint"
+base_url = "http://127.0.0.1:8080/v1"
+model = "m"
+timeout_secs = 120.0
+connect_timeout_secs = 10
+first_byte_timeout_secs = 1e-3
+call_deadline_secs = 86400
+max_answer_bytes = 8388608
+max_retries = 20
+initial_backoff_secs = 0.5
+max_backoff_secs = 30.0
+
+[planner]
+kind = "local"
+path = "/models/x.gguf"
+context_tokens = 4096
+threads = 2
+seed = 7
+max_tokens = 2048
+"#;
+        let fields = [
+            "timeout_secs",
+            "connect_timeout_secs",
+            "first_byte_timeout_secs",
+            "call_deadline_secs",
+            "max_answer_bytes",
+            "max_retries",
+            "initial_backoff_secs",
+            "max_backoff_secs",
+        ];
+        Target::new("config_toml", env!("CARGO_MANIFEST_DIR"))
+            .seeds([README_CONFIG, limits])
+            .words(
+                fields.iter().map(|f| format!("{f} = ")).chain(
+                    [
+                        "nan",
+                        "inf",
+                        "-inf",
+                        "1e20",
+                        "[vlm]\n",
+                        "kind = \"endpoint\"\n",
+                        "profile = \"qwen3-vl\"\n",
+                    ]
+                    .map(str::to_owned),
+                ),
+            )
+            .cases(1000)
+            .run(|input| {
+                let Ok(file) = parse_config(&text(input)) else {
+                    return;
+                };
+                let models = [file.interaction, file.planner, file.vlm.map(|v| v.model)];
+                for model in models.into_iter().flatten() {
+                    let ModelConfig::Endpoint(endpoint) = &model else {
+                        continue;
+                    };
+                    match endpoint.validate() {
+                        Ok(()) => {
+                            let client = OpenAiClient::with_env(endpoint.clone(), |_| {
+                                Some("fuzz-key-0123456789".into())
+                            });
+                            assert!(client.is_ok(), "{client:?}");
+                            let written =
+                                toml::to_string(&model).expect("a valid config writes out");
+                            assert_eq!(
+                                toml::from_str::<ModelConfig>(&written).ok().as_ref(),
+                                Some(&model)
+                            );
+                        }
+                        Err(error) => {
+                            let message = error.to_string();
+                            assert!(fields.iter().any(|f| message.contains(f)), "{message}");
+                        }
+                    }
+                }
+            });
     }
 }

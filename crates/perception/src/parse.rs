@@ -422,20 +422,6 @@ mod tests {
 
     proptest! {
         #[test]
-        fn parsers_never_panic_on_any_text(text in ".{0,400}") {
-            let _ = parse_presence(&text);
-            let _ = parse_boxes(&text, &q25(), W, H);
-            let _ = parse_point(&text, &q25(), W, H);
-            let _ = parse_point(&text, &ModelProfile::qwen3_vl(), 1, 1);
-        }
-
-        #[test]
-        fn parsers_never_panic_on_json_shaped_text(text in r#"[\[\]{}",:0-9a-z_ <>=.\-]{0,300}"#) {
-            let _ = parse_boxes(&text, &q25(), W, H);
-            let _ = parse_point(&text, &q25(), W, H);
-        }
-
-        #[test]
         fn formatted_boxes_parse_back_inside_the_image(
             coords in proptest::collection::vec((0u32..1932, 0u32..1204, 0u32..1932, 0u32..1204), 1..6),
             cut in 0usize..400,
@@ -458,44 +444,6 @@ mod tests {
             let non_empty = coords.iter().filter(|(a, b, c, d)| a != c && b != d).count();
             if cut == 0 {
                 prop_assert_eq!(parse_boxes(&full, &q25(), W, H).map(|b| b.len()).unwrap_or(0), non_empty);
-            }
-        }
-
-        /// Well-formed answers with numbers and tokens spliced in (NaN, 1e308, negatives,
-        /// broken brackets): never a panic, and whatever parses lies inside the image.
-        #[test]
-        fn mutated_answers_parse_inside_the_image_or_are_refused(
-            x in 0u32..1932,
-            y in 0u32..1204,
-            edits in proptest::collection::vec((0.0..1.0f64, 0usize..12), 1..5),
-        ) {
-            let tokens = ["nan", "inf", "-1e308", "1e308", "-5", "\"", "[", "]", "{", "}", ",", "\u{0}"];
-            for answer in [
-                format!(r#"```json\n[{{"bbox_2d": [{x}, {y}, {}, {}], "label": "cup"}}]\n```"#, x + 40, y + 30),
-                format!(r#"<points x1="{x}" y1="{y}">spot</points>"#),
-                format!(r#"{{"point_2d": [{x}, {y}]}}"#),
-            ] {
-                let mut text = answer.clone();
-                for &(at, token) in &edits {
-                    let mut i = ((text.len() as f64) * at) as usize;
-                    while !text.is_char_boundary(i) {
-                        i -= 1;
-                    }
-                    text.insert_str(i, tokens[token]);
-                }
-                if let Ok(boxes) = parse_boxes(&text, &q25(), W, H) {
-                    for b in &boxes {
-                        prop_assert!(b.bbox_px.iter().all(|v| v.is_finite()), "{text}: {b:?}");
-                        let [x0, y0, x1, y1] = b.bbox_px;
-                        prop_assert!(0.0 <= x0 && x0 <= x1 && x1 <= f64::from(W), "{text}: {b:?}");
-                        prop_assert!(0.0 <= y0 && y0 <= y1 && y1 <= f64::from(H), "{text}: {b:?}");
-                    }
-                }
-                if let Ok([u, v]) = parse_point(&text, &q25(), W, H) {
-                    prop_assert!(u.is_finite() && v.is_finite(), "{text}: {u} {v}");
-                    prop_assert!((0.0..=f64::from(W)).contains(&u) && (0.0..=f64::from(H)).contains(&v), "{text}: {u} {v}");
-                }
-                let _ = parse_presence(&text);
             }
         }
 

@@ -472,3 +472,188 @@ fn a_screwdriver_in_an_open_container_or_across_its_wall_is_located() {
         assert_located_within(&views, &report, &targets, 0.01, 0.005);
     }
 }
+
+/// The readers of VLM answers in each coordinate profile, and the stand-in VLM's readers of
+/// requests, fuzzed (`graspgraph_fuzz`); `./dev fuzz` runs each a million times.
+mod fuzz {
+    use super::*;
+    use graspgraph_fuzz::{Target, text};
+    use graspgraph_perception::parse::{ParseError, parse_boxes, parse_point, parse_presence};
+    use graspgraph_perception::{ModelProfile, Vlm, VlmQuery};
+
+    /// Answers as models write them.
+    const ANSWERS: [&str; 12] = [
+        "1",
+        "Yes, there is a lemon on the left.",
+        "```\n0\n```",
+        "Sure! Here are the boxes:\n```json\n[\n  {\"bbox_2d\": [120, 300, 80, 200], \"label\": \"apple\"},\n  {\"bbox_2d\": [\"500\", 40, 560, 90], \"label\": \"lemon\"},\n  {\"bbox_2d\": [700, 700, 7",
+        "[{\"bbox_2d\": [0, 0, 1000, 500], \"label\": \"table\"}, {\"bbox\": [10, 20, 30, 40]}]",
+        "{\"box_2d\": [1, 2, 3, 4], \"label\": \"cup\"} and {\"box\": [5, 5, 5, 9]}",
+        "<points x1=\"412\" y1=\"300\" alt=\"free spot\">free spot</points>",
+        "<point x='10.5' y=20>lemon</point>",
+        "<points 120 340>lemon</points>",
+        "```json\n{\"point_2d\": [77, 88], \"label\": \"spot\"}\n```",
+        "The point is at (640, 480).",
+        "I cannot see any of those objects.",
+    ];
+    const WORDS: [&str; 10] = [
+        "\"bbox_2d\": ",
+        "\"point_2d\": ",
+        "\"label\": \"x\"",
+        "<points x1=\"",
+        "\" y1=\"",
+        "</points>",
+        "yes",
+        "no",
+        "[1, 2, 3, 4]",
+        "(5, 6)",
+    ];
+
+    fn profiles() -> [ModelProfile; 3] {
+        [
+            ModelProfile::qwen2_5_vl(),
+            ModelProfile::qwen2_vl(),
+            ModelProfile::qwen3_vl(),
+        ]
+    }
+
+    /// Image sizes: the Zivid's, the small camera's, degenerate ones.
+    const SIZES: [(u32, u32); 5] = [(1944, 1200), (486, 300), (1, 1), (0, 0), (u32::MAX, 7)];
+
+    /// An error quotes the answer shortened: a huge answer does not make a huge message.
+    fn assert_short(error: &ParseError) {
+        assert!(error.to_string().chars().count() <= 400, "{error}");
+    }
+
+    /// Every reader of VLM answers on the same inputs, in each profile, for the Zivid's image and
+    /// one more size (picked by the answer's length): never a panic; boxes are finite,
+    /// non-empty and inside the image; a point is a pixel of it.
+    fn check_answer(answer: &str) {
+        if let Err(error) = parse_presence(answer) {
+            assert_short(&error);
+        }
+        let sizes = [SIZES[0], SIZES[1 + answer.len() % (SIZES.len() - 1)]];
+        for profile in profiles() {
+            for (width, height) in sizes {
+                let (w, h) = (f64::from(width), f64::from(height));
+                match parse_boxes(answer, &profile, width, height) {
+                    Ok(boxes) => {
+                        assert!(!boxes.is_empty());
+                        for b in &boxes {
+                            let [x0, y0, x1, y1] = b.bbox_px;
+                            assert!(b.bbox_px.iter().all(|v| v.is_finite()), "{b:?}");
+                            assert!(0.0 <= x0 && x0 < x1 && x1 <= w, "{b:?} in {width}x{height}");
+                            assert!(0.0 <= y0 && y0 < y1 && y1 <= h, "{b:?} in {width}x{height}");
+                        }
+                    }
+                    Err(error) => assert_short(&error),
+                }
+                match parse_point(answer, &profile, width, height) {
+                    Ok([u, v]) => {
+                        assert!(u.is_finite() && v.is_finite());
+                        assert!((0.0..=(w - 1.0).max(0.0)).contains(&u), "{u} in {width}");
+                        assert!((0.0..=(h - 1.0).max(0.0)).contains(&v), "{v} in {height}");
+                    }
+                    Err(error) => assert_short(&error),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn vlm_answers() {
+        Target::new("vlm_answers", env!("CARGO_MANIFEST_DIR"))
+            .seeds(ANSWERS)
+            .words(WORDS)
+            .cases(600)
+            .run(|input| check_answer(&text(input)));
+    }
+
+    /// A small frame of exp3a seen from above, with ground truth, for the stand-in VLM.
+    fn small_frame() -> (SimulatorVlm, Frame) {
+        let views = SimViews::new("exp3a");
+        let intrinsics = Intrinsics {
+            width: 162,
+            height: 100,
+            fx: 115.8,
+            fy: 115.8,
+            cx: 81.0,
+            cy: 50.0,
+            distortion: [0.0; 5],
+        };
+        let top = &views.views[0];
+        let frame = render(
+            &views.world,
+            &look_at(top.camera_position, top.look_at),
+            &intrinsics,
+            &RenderOptions::default(),
+        );
+        (views.vlm(), frame)
+    }
+
+    /// The stand-in VLM reads the text of every query a model may send it (object names,
+    /// point requests, questions): never a panic, and its answers read back through the
+    /// parsers of a real model's answers (binary presence, boxes or none, a point in the image
+    /// or "I cannot tell").
+    #[test]
+    fn simulator_vlm_requests() {
+        let (vlm, frame) = small_frame();
+        let (width, height) = (frame.depth.width, frame.depth.height);
+        Target::new("simulator_vlm_requests", env!("CARGO_MANIFEST_DIR"))
+            .seeds([
+                "orange",
+                "a free spot between the apple and the lemon",
+                "the free spot next to the apple, the orange and the peach",
+                "an empty space inside the large box with room for the orange",
+                "the knob on the lid of the small box",
+                "on top of the small_box",
+                "How many fruits are on the table?",
+                "What colour is the lemon?",
+                "Is there a garlic?",
+                "List the objects you see.",
+            ])
+            .words([
+                "between ",
+                " and ",
+                "near ",
+                "room for ",
+                "inside ",
+                "knob ",
+                "on top of ",
+            ])
+            .max_len(4096)
+            .cases(300)
+            .run(|input| {
+                let text = text(input).into_owned();
+                let mut vlm = vlm.clone();
+                let profile = vlm.profile().clone();
+                let ask = |vlm: &mut SimulatorVlm, query: VlmQuery| {
+                    vlm.ask(&query, &frame).expect("a frame with ground truth")
+                };
+                let presence = ask(
+                    &mut vlm,
+                    VlmQuery::Presence {
+                        object: text.clone(),
+                    },
+                );
+                assert!(parse_presence(&presence).is_ok(), "{presence}");
+                let objects: Vec<String> = text.split(',').map(str::to_owned).collect();
+                let boxes = ask(&mut vlm, VlmQuery::Boxes { objects });
+                match parse_boxes(&boxes, &profile, width, height) {
+                    Ok(_) | Err(ParseError::NoBoxes { .. }) => {}
+                    Err(other) => panic!("{boxes}: {other}"),
+                }
+                let point = ask(
+                    &mut vlm,
+                    VlmQuery::Point {
+                        request: text.clone(),
+                    },
+                );
+                if point != "I cannot tell where that is." {
+                    let pixel = parse_point(&point, &profile, width, height);
+                    assert!(pixel.is_ok(), "{point}: {pixel:?}");
+                }
+                let _ = ask(&mut vlm, VlmQuery::Vqa { question: text });
+            });
+    }
+}

@@ -826,43 +826,6 @@ mod properties {
     use graspgraph_scene_graph::journal::replay;
     use graspgraph_scene_graph::{JournaledGraph, Origin};
     use proptest::prelude::*;
-    /// Tokens a mutation splices in: numbers out of range, broken syntax, control characters.
-    const NASTY: [&str; 16] = [
-        "nan", "inf", "-inf", "1e308", "-1e308", "1e-320", "-0", "65535", "\"", "{", "}", "[", "]",
-        ",", "\u{0}", "\u{202e}",
-    ];
-
-    /// `text` with each edit applied: at a position (a fraction of the length), delete a few
-    /// characters, insert a nasty token, or replace a number-like run with one.
-    fn mutate(text: &str, edits: &[(f64, u8, usize)]) -> String {
-        let mut chars: Vec<char> = text.chars().collect();
-        for &(at, op, token) in edits {
-            let i = ((chars.len() as f64) * at) as usize;
-            let i = i.min(chars.len());
-            let nasty: Vec<char> = NASTY[token % NASTY.len()].chars().collect();
-            match op % 3 {
-                0 => {
-                    let end = (i + 1 + token % 4).min(chars.len());
-                    chars.drain(i..end);
-                }
-                1 => {
-                    chars.splice(i..i, nasty);
-                }
-                _ => {
-                    let end = chars[i..]
-                        .iter()
-                        .position(|c| !(c.is_ascii_digit() || *c == '.' || *c == '-'))
-                        .map_or(chars.len(), |n| i + n.max(1));
-                    chars.splice(i..end.min(chars.len()), nasty);
-                }
-            }
-        }
-        chars.into_iter().collect()
-    }
-
-    fn edits() -> impl Strategy<Value = Vec<(f64, u8, usize)>> {
-        proptest::collection::vec((0.0..1.0f64, any::<u8>(), any::<usize>()), 1..6)
-    }
 
     /// Values of the forms models send, good and bad.
     fn model_value() -> impl Strategy<Value = serde_json::Value> {
@@ -979,38 +942,6 @@ mod properties {
         }
 
         #[test]
-        fn loading_arbitrary_text_never_panics(text in "\\PC{0,200}") {
-            let _ = SceneGraph::from_json_str(&text);
-        }
-
-        /// Mutations of the paper's graphs: never a panic, and whatever loads is valid (it
-        /// writes and loads back as itself).
-        #[test]
-        fn mutated_paper_graphs_load_or_are_refused_never_panic(edits in edits(), which in any::<bool>()) {
-            let text = mutate(if which { INITIAL } else { FINAL }, &edits);
-            if let Ok(graph) = SceneGraph::from_json_str(&text) {
-                let again = SceneGraph::from_json_str(&graph.to_json_pretty());
-                prop_assert_eq!(again.as_ref().ok(), Some(&graph));
-                let _ = graph.to_tree_text();
-                let _ = graph.to_networkx_json(graspgraph_scene_graph::EdgesKey::Edges);
-            }
-        }
-
-        #[test]
-        fn loading_a_damaged_fixture_never_panics(cuts in proptest::collection::vec((0usize..2700, "[\\[\\]{}\",:a-z0-9 ]{0,3}"), 1..4)) {
-            let mut text = INITIAL.to_owned();
-            for (at, insert) in cuts {
-                let at = at.min(text.len());
-                if text.is_char_boundary(at) {
-                    text.replace_range(at..(at + 1).min(text.len()), &insert);
-                }
-            }
-            if let Ok(graph) = SceneGraph::from_json_str(&text) {
-                prop_assert_eq!(SceneGraph::from_json_str(&graph.to_json_pretty()).ok(), Some(graph));
-            }
-        }
-
-        #[test]
         fn arbitrary_json_values_never_panic(value in arbitrary_json()) {
             let _ = SceneGraph::from_json_value(&value);
             let _ = SceneGraph::from_json_str(&value.to_string());
@@ -1099,5 +1030,242 @@ mod exports {
             String::from_utf8_lossy(&output.stdout).trim(),
             "DiGraph 9 8 ['apple', 'lemon', 'orange'] 0.19957663118839264"
         );
+    }
+}
+
+/// The parsers of outside text, fuzzed (`graspgraph_fuzz`): a graph file, a journal beside it,
+/// the scene-graph tools' arguments. `./dev fuzz` runs the same targets a million times each.
+mod fuzz {
+    use super::*;
+    use graspgraph_fuzz::{Target, join, split, text};
+    use graspgraph_scene_graph::journal::{journal_path_for, replay};
+    use graspgraph_scene_graph::{EdgesKey, JournaledGraph, Origin, check_name};
+    use proptest::prelude::*;
+
+    /// Names and keys of the format, for mutations to insert.
+    const WORDS: [&str; 12] = [
+        "\"workspace\"",
+        "\"table\"",
+        "\"affordance\"",
+        "\"contains\"",
+        "\"position_in_cartesian_space\"",
+        "\"things_to_know\"",
+        "\"coordinates\"",
+        "\"orange\": {}, ",
+        "[0.1, -0.6, 0.15]",
+        "[\"apple\", \"apple\"]",
+        "\"id\"",
+        "\"large_box\"",
+    ];
+
+    /// What must hold of any text loaded as a graph: a graph loads valid (printable names, and
+    /// it writes out and loads back as itself, every rendering works) or is refused with at
+    /// least one problem named.
+    fn check_graph_text(text: &str) {
+        match SceneGraph::from_json_str(text) {
+            Ok(graph) => check_graph(&graph),
+            Err(SceneGraphError::Invalid(errors)) => {
+                assert!(!errors.0.is_empty(), "refused without a reason");
+                assert!(errors.0.iter().all(|e| !e.to_string().is_empty()));
+            }
+            Err(SceneGraphError::Json { message, .. }) => assert!(!message.is_empty()),
+            Err(other) => panic!("loading text failed otherwise: {other}"),
+        }
+    }
+
+    fn check_graph(graph: &SceneGraph) {
+        for name in graph.names() {
+            assert!(check_name(name).is_ok(), "name {name:?} got through");
+        }
+        let again = SceneGraph::from_json_str(&graph.to_json_pretty());
+        assert_eq!(again.as_ref().ok(), Some(graph), "{again:?}");
+        let _ = (
+            graph.to_compact_text(),
+            graph.to_tree_text(),
+            graph.to_dot(),
+        );
+        let networkx = graph.to_networkx_json(EdgesKey::Edges);
+        let ids: Vec<&str> = networkx["nodes"]
+            .as_array()
+            .map(|nodes| nodes.iter().filter_map(|n| n["id"].as_str()).collect())
+            .unwrap_or_default();
+        assert_eq!(ids, graph.names().collect::<Vec<_>>(), "NetworkX ids");
+    }
+
+    /// A valid graph of up to 16 nodes: each node inside an earlier one, random attributes.
+    fn valid_graph() -> impl Strategy<Value = String> {
+        let node = (
+            any::<prop::sample::Index>(),
+            "[a-z][a-z0-9_ ]{0,10}",
+            proptest::collection::vec(
+                prop::sample::select(vec!["pickable", "edible", "container", "fixed in space"]),
+                0..3,
+            ),
+            "\\PC{0,24}",
+            proptest::option::of(proptest::array::uniform3(-2.0f64..2.0)),
+        );
+        proptest::collection::vec(node, 0..16).prop_map(|nodes| {
+            let mut names = vec![ROOT_NAME.to_owned()];
+            let mut contains: Vec<Vec<String>> = vec![Vec::new()];
+            for (index, (parent, name, ..)) in nodes.iter().enumerate() {
+                let name = format!("{name}_{index}");
+                contains[parent.index(names.len())].push(name.clone());
+                names.push(name);
+                contains.push(Vec::new());
+            }
+            let mut document = serde_json::Map::new();
+            document.insert(ROOT_NAME.into(), node_json(&contains[0], &[], "", None));
+            for (index, (_, _, affordance, note, xyz)) in nodes.iter().enumerate() {
+                document.insert(
+                    names[index + 1].clone(),
+                    node_json(&contains[index + 1], affordance, note, *xyz),
+                );
+            }
+            serde_json::to_string_pretty(&document).unwrap_or_default()
+        })
+    }
+
+    const ROOT_NAME: &str = "workspace";
+
+    fn node_json(
+        contains: &[String],
+        affordance: &[&str],
+        note: &str,
+        xyz: Option<[f64; 3]>,
+    ) -> serde_json::Value {
+        json!({"affordance": affordance, "contains": contains,
+               "position_in_cartesian_space": "centroid_can_be_obtained", "things_to_know": note,
+               "coordinates": xyz.map_or_else(Vec::new, |c| c.to_vec())})
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+        /// The generator's graphs are valid: what `graph_json` feeds the parser includes
+        /// documents that must load, and they round-trip.
+        #[test]
+        fn generated_graphs_load_and_write_back_as_themselves(text in valid_graph()) {
+            let graph = SceneGraph::from_json_str(&text);
+            prop_assert!(graph.is_ok(), "{text}: {graph:?}");
+            check_graph(&graph.expect("checked"));
+        }
+    }
+
+    #[test]
+    fn graph_json() {
+        Target::new("graph_json", env!("CARGO_MANIFEST_DIR"))
+            .seeds([INITIAL, FINAL])
+            .words(WORDS)
+            .generate(valid_graph().prop_map(String::into_bytes))
+            .cases(1000)
+            .run(|input| check_graph_text(&text(input)));
+    }
+
+    /// A journal as `JournaledGraph` writes it: the paper's initial graph and a few edits.
+    fn journal_seed() -> String {
+        let dir = tempfile::tempdir().expect("temporary directory");
+        let path = dir.path().join("scene.json");
+        let mut graph = JournaledGraph::create(&path, initial()).expect("create");
+        graph
+            .edit(Origin::Tool, "large_box", "contains", &json!(["orange"]))
+            .expect("edit");
+        graph
+            .set_coordinates(Origin::Perception, "apple", Some([0.1, -0.7, 0.05]))
+            .expect("scan");
+        graph
+            .add_object(
+                Origin::Tool,
+                &json!({"object_name": "tray", "contains": ["lemon"]}),
+            )
+            .expect("add");
+        graph
+            .move_node(Origin::Execution, "garlic", "tray")
+            .expect("move");
+        graph.undo(Origin::User, 1).expect("undo");
+        std::fs::read_to_string(journal_path_for(&path)).expect("journal")
+    }
+
+    /// A graph file and its journal (joined by the separator): opening them ends in a graph
+    /// that is the initial one with the journal replayed, and valid, or in an error.
+    #[test]
+    fn journal_jsonl() {
+        // In memory where the system has a tmpfs: the target writes two files per input.
+        let dir = tempfile::tempdir_in("/dev/shm")
+            .or_else(|_| tempfile::tempdir())
+            .expect("temporary directory");
+        let path = dir.path().join("scene.json");
+        let journal = journal_path_for(&path);
+        Target::new("journal_jsonl", env!("CARGO_MANIFEST_DIR"))
+            .seeds([join([INITIAL, &journal_seed()]), join([FINAL, ""])])
+            .words(WORDS.iter().copied().chain([
+                "{\"op\": \"undo\", \"count\": 18446744073709551615}",
+                "\"patch\"",
+                "\"before\"",
+                "\"after\"",
+            ]))
+            .cases(400)
+            .run(|input| {
+                let [graph_text, journal_text] = split(input, 2)[..] else {
+                    unreachable!("split gives two parts")
+                };
+                std::fs::write(&path, graph_text).expect("write the graph");
+                std::fs::write(&journal, journal_text).expect("write the journal");
+                if let Ok(opened) = JournaledGraph::open(&path) {
+                    check_graph(opened.graph());
+                    let rebuilt = replay(opened.initial(), opened.entries()).expect("it opened");
+                    assert_eq!(&rebuilt, opened.graph());
+                    assert!(opened.undoable() <= opened.entries().len());
+                }
+            });
+    }
+
+    /// The arguments of `add_object_to_scenegraph` and `edit_scenegraph` as a model writes
+    /// them: an edit is applied whole (the graph stays valid, the patch's inverse restores it)
+    /// or refused with the graph unchanged.
+    #[test]
+    fn tool_arguments() {
+        let initial = initial();
+        Target::new("tool_arguments", env!("CARGO_MANIFEST_DIR"))
+            .seeds([
+                r#"{"object_name": "tray", "affordance": ["container"], "contains": ["apple", "lemon"], "container": "table", "coordinates": [0.3, -0.6, 0.01]}"#,
+                r#"{"object_name": "knife", "affordance": "pickable, sharp", "coordinates": "[0.1, -0.5, 0.02]", "things_to_know": "A knife."}"#,
+                r#"{"node_name": "large_box", "attribute_name": "contains", "value": ["orange", "apple"]}"#,
+                r#"{"node_name": "apple", "attribute_name": "coordinates", "value": "0.1, -0.6, 0.05"}"#,
+                r#"{"node_name": "table", "attribute_name": "things_to_know", "value": "Wooden."}"#,
+                r#"{"node_name": "orange", "attribute_name": "colour", "value": "orange"}"#,
+            ])
+            .words(WORDS.iter().copied().chain([
+                "\"object_name\"",
+                "\"container\"",
+                "\"node_name\"",
+                "\"attribute_name\"",
+                "\"value\"",
+            ]))
+            .cases(1500)
+            .run(|input| {
+                let Ok(arguments) = serde_json::from_str::<serde_json::Value>(&text(input)) else {
+                    return;
+                };
+                for add in [true, false] {
+                    let mut graph = initial.clone();
+                    let result = if add {
+                        graph.add_object(&arguments)
+                    } else {
+                        graph.edit_from_arguments(&arguments)
+                    };
+                    match result {
+                        Ok(patch) => {
+                            check_graph(&graph);
+                            let mut undone = graph.clone();
+                            undone.apply_patch(&patch.inverse()).expect("an inverse applies");
+                            assert_eq!(undone, initial, "the inverse restores the graph");
+                        }
+                        Err(error) => {
+                            assert_eq!(graph, initial, "a refused edit changed the graph");
+                            assert!(!error.to_string().is_empty());
+                        }
+                    }
+                }
+            });
     }
 }
