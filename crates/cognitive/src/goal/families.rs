@@ -77,6 +77,10 @@ const VERBS: [&str; 14] = [
     "put", "move", "place", "set", "bring", "take", "transfer", "carry", "drop", "stack", "close",
     "open", "lay", "get",
 ];
+/// Words a disc of a tower is named by.
+const DISC_WORDS: [&str; 3] = ["disc", "disk", "ring"];
+/// Words for a tower as a whole.
+const TOWER_WORDS: [&str; 4] = ["tower", "stack", "pile", "puzzle"];
 /// Words naming the centre of the table.
 const CENTRE_WORDS: [&str; 4] = ["center", "centre", "middle", "central"];
 
@@ -84,6 +88,8 @@ pub(crate) struct Reader<'a> {
     request: String,
     graph: &'a SceneGraph,
     words: Vec<Word>,
+    /// Word index at which each sentence after the first starts.
+    sentence_starts: Vec<usize>,
     mentions: Vec<Mention>,
     answerer: &'a mut dyn QuestionAnswerer,
     answers: Vec<Answered>,
@@ -97,10 +103,12 @@ impl<'a> Reader<'a> {
     ) -> Self {
         let words = words(request);
         let mentions = mentions(&words, graph);
+        let sentence_starts = sentence_starts(request);
         Self {
             request: request.trim().to_owned(),
             graph,
             words,
+            sentence_starts,
             mentions,
             answerer,
             answers: Vec::new(),
@@ -112,7 +120,7 @@ impl<'a> Reader<'a> {
     }
 
     pub(crate) fn goal(&mut self) -> Result<Predicate, GoalError> {
-        if self.has_prefix(&["hanoi"]) {
+        if self.has_prefix(&["hanoi"]) || self.is_tower_transfer() {
             return self.hanoi();
         }
         if self.is_stacking() {
@@ -402,19 +410,56 @@ impl<'a> Reader<'a> {
 
     // ---- families ----
 
-    fn hanoi(&mut self) -> Result<Predicate, GoalError> {
-        let mut discs: Vec<String> = self
-            .graph
+    /// The graph's discs: movable nodes named disc, disk or ring.
+    fn discs(&self) -> Vec<String> {
+        self.graph
             .object_names()
             .filter(|name| {
                 let head = name_stems(name);
-                ["disc", "disk", "ring"]
-                    .iter()
-                    .any(|d| head.iter().any(|w| w == d))
+                DISC_WORDS.iter().any(|d| head.iter().any(|w| w == d))
                     && self.node(name).is_some_and(is_movable)
             })
             .map(str::to_owned)
-            .collect();
+            .collect()
+    }
+
+    /// A request to move a tower of discs from one support to another without naming the
+    /// puzzle ("transfer the stack of discs from base 1 onto base 3"): the graph stacks a disc
+    /// on a disc, the request speaks of the discs or their stack, and it names where from.
+    fn is_tower_transfer(&self) -> bool {
+        let discs = self.discs();
+        let stacked = discs.iter().any(|d| {
+            self.graph
+                .parent(d)
+                .is_some_and(|p| discs.iter().any(|o| o == p))
+        });
+        // "the discs", "the stack", "the tower": not one disc of it.
+        let speaks_of_tower = self.words.iter().any(|w| {
+            TOWER_WORDS.contains(&w.stem.as_str())
+                || (DISC_WORDS.contains(&w.stem.as_str()) && w.is_plural())
+        });
+        let from_a_support = self.mentions.iter().any(|m| {
+            m.start > 0
+                && self.words[m.start - 1].text == "from"
+                && !m.nodes.iter().any(|n| discs.contains(n))
+        });
+        stacked && speaks_of_tower && from_a_support
+    }
+
+    /// Whether the request asks for the puzzle's rule: it names the puzzle, or says that a
+    /// larger disc may not go on a smaller one.
+    fn states_size_rule(&self) -> bool {
+        self.has_prefix(&["hanoi"])
+            || self.has_phrase("rules")
+            || (self.words.iter().any(|w| LARGER.contains(&w.text.as_str()))
+                && self
+                    .words
+                    .iter()
+                    .any(|w| SMALLER.contains(&w.text.as_str())))
+    }
+
+    fn hanoi(&mut self) -> Result<Predicate, GoalError> {
+        let mut discs = self.discs();
         if discs.is_empty() {
             return Err(
                 self.missing("the scene graph has no discs (nodes named disc, disk or ring)")
@@ -448,7 +493,9 @@ impl<'a> Reader<'a> {
             });
             support = disc.clone();
         }
-        predicates.push(Predicate::HanoiRule { discs });
+        if self.states_size_rule() {
+            predicates.push(Predicate::HanoiRule { discs });
+        }
         Ok(Predicate::All { predicates })
     }
 
@@ -937,8 +984,22 @@ impl<'a> Reader<'a> {
 
     /// Each clause's relation between the things it mentions.
     fn clauses(&mut self) -> Result<Predicate, GoalError> {
+        let spans = self.clause_spans();
+        // A sentence with no verb of moving is context ("I want to cook fried noodles."),
+        // where another sentence has one.
+        let has_verb = |(from, to): &(usize, usize)| {
+            self.words[*from..*to]
+                .iter()
+                .any(|w| VERBS.contains(&w.text.as_str()))
+        };
+        let instructed = spans.iter().any(has_verb);
+        let spans: Vec<(usize, usize)> = spans
+            .iter()
+            .filter(|span| !instructed || has_verb(span))
+            .copied()
+            .collect();
         let mut predicates = Vec::new();
-        for (from, to) in self.clause_spans() {
+        for (from, to) in spans {
             predicates.extend(self.clause(from, to)?);
         }
         match predicates.len() {
@@ -949,11 +1010,15 @@ impl<'a> Reader<'a> {
         }
     }
 
-    /// Word spans of the clauses: split at "then" and at "and" before a verb.
+    /// Word spans of the clauses: split at sentence ends, at "then" and at "and" before a verb.
     fn clause_spans(&self) -> Vec<(usize, usize)> {
         let mut spans = Vec::new();
         let mut start = 0;
         for (i, w) in self.words.iter().enumerate() {
+            if self.sentence_starts.contains(&i) && i > start {
+                spans.push((start, i));
+                start = i;
+            }
             let next_is_verb = self
                 .words
                 .get(i + 1)
@@ -1032,7 +1097,18 @@ impl<'a> Reader<'a> {
         let Some((at, kind)) = relation else {
             return Ok(Vec::new());
         };
-        let before: Vec<&Mention> = clause.iter().filter(|m| m.end <= at).collect();
+        // Where a thing comes from is no thing to move ("the disc from base 1 onto base 3").
+        let origin = |m: &Mention| {
+            let mut i = m.start;
+            while i > from && ["the", "a", "an", "my", "your"].contains(&text(i - 1)) {
+                i -= 1;
+            }
+            i > from && text(i - 1) == "from"
+        };
+        let before: Vec<&Mention> = clause
+            .iter()
+            .filter(|m| m.end <= at && !(kind != Relation::OutOf && origin(m)))
+            .collect();
         let after: Vec<&Mention> = clause.iter().filter(|m| m.start > at).collect();
         let objects = if before.is_empty() {
             self.selected(from, at)?
@@ -1247,6 +1323,26 @@ fn single_out_by(kinds: &[String]) -> Option<usize> {
         rest.next().is_some_and(|k0| rest.all(|k| k == k0))
     };
     single_out(&flags).filter(|i| others_agree(*i))
+}
+
+/// The word index at which each sentence after the first starts: after a full stop, question
+/// mark, exclamation mark or semicolon followed by a space (so "0.5 m" stays one sentence).
+pub(crate) fn sentence_starts(request: &str) -> Vec<usize> {
+    let mut starts = Vec::new();
+    let mut words_before = 0;
+    let mut cut = 0;
+    let mut chars = request.char_indices().peekable();
+    while let Some((i, c)) = chars.next() {
+        let ends = matches!(c, '.' | '!' | '?' | ';')
+            && chars.peek().is_some_and(|(_, next)| next.is_whitespace());
+        if ends {
+            // A cut falls between words: the words of the pieces add up to the whole's.
+            words_before += words(&request[cut..=i]).len();
+            cut = i + 1;
+            starts.push(words_before);
+        }
+    }
+    starts
 }
 
 /// "What kind of thing is the X?" among `options` (a subset of the coarse categories), with

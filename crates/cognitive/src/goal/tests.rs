@@ -498,6 +498,103 @@ fn tower_of_hanoi_orders_discs_by_size_and_targets_the_named_peg() {
 }
 
 #[test]
+fn a_tower_moved_without_naming_the_puzzle_keeps_its_order_and_the_rule_when_stated() {
+    let graph = graph(&[
+        ("stand_left", "table", FIXED, "A stand.", None),
+        ("stand_right", "table", FIXED, "A stand.", None),
+        (
+            "disk_wide",
+            "stand_left",
+            &["pickable"],
+            "A disk 12 cm across.",
+            None,
+        ),
+        (
+            "disk_narrow",
+            "disk_wide",
+            &["pickable"],
+            "A disk 6 cm across.",
+            None,
+        ),
+    ]);
+    let on = |object: &str, support: &str| Predicate::On {
+        object: object.into(),
+        support: support.into(),
+    };
+    let mut none = Scripted::new(&[]);
+    let t = translate(
+        "Carry the pile of disks from stand left over to stand right, a bigger disk never resting on a smaller one",
+        &graph,
+        &mut none,
+    )
+    .expect("a goal");
+    assert_eq!(
+        t.goal,
+        Predicate::All {
+            predicates: vec![
+                on("disk_wide", "stand_right"),
+                on("disk_narrow", "disk_wide"),
+                Predicate::HanoiRule {
+                    discs: vec!["disk_narrow".into(), "disk_wide".into()]
+                },
+            ]
+        }
+    );
+    // Without the rule in words, only the tower's order is asked for.
+    let t = translate(
+        "Move the disks from stand left to stand right",
+        &graph,
+        &mut none,
+    )
+    .expect("a goal");
+    assert_eq!(
+        t.goal,
+        Predicate::All {
+            predicates: vec![
+                on("disk_wide", "stand_right"),
+                on("disk_narrow", "disk_wide")
+            ]
+        }
+    );
+    // One disk of the tower is one relation, not the tower.
+    let t = translate(
+        "Put the narrow disk from stand left on stand right",
+        &graph,
+        &mut none,
+    )
+    .expect("a goal");
+    assert_eq!(t.goal, on("disk_narrow", "stand_right"));
+}
+
+#[test]
+fn a_sentence_without_a_verb_of_moving_is_context_not_an_instruction() {
+    let graph = graph(&[
+        ("basket", "table", FIXED, "A basket.", None),
+        ("noodles", "table", PE, "A pack of noodles.", None),
+        ("garlic", "table", PE, "A bulb of garlic.", None),
+    ]);
+    let mut none = Scripted::new(&[]);
+    let t = translate(
+        "I want to cook fried noodles tonight. Put the garlic into the basket.",
+        &graph,
+        &mut none,
+    )
+    .expect("a goal");
+    assert_eq!(
+        t.goal,
+        Predicate::Inside {
+            object: "garlic".into(),
+            container: "basket".into()
+        }
+    );
+    // A decimal point ends no sentence.
+    assert_eq!(
+        super::families::sentence_starts("Move it 0.5 m. Then stop"),
+        vec![5]
+    );
+}
+
+#[test]
 fn the_odd_one_out_by_edibility_from_the_graph() {
     let graph = graph(&[
         ("crate", "table", FIXED, "A wooden crate.", None),
