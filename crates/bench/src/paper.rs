@@ -149,22 +149,37 @@ pub struct TrialModels {
     pub usage: Option<UsageTotals>,
 }
 
-/// Who plans: the scenario's reference plan (`oracle`), models made per trial (`llm`), or the
-/// symbolic planner for a goal (`symbolic`).
+/// Who plans and who runs the plans: the model-free modes (the reference plan, the symbolic
+/// planner for each trial's own goal, both run by code), or drivers made per trial with their
+/// models.
 pub enum Planning<'a> {
-    /// The reference plan through the interaction layer's toolbox and rules.
+    /// The reference plan run by code through the interaction layer's toolbox and rules.
     Oracle,
-    /// Models made for each trial; an error is recorded as that trial's failure.
-    Models(&'a (dyn Fn(&TrialKey) -> Result<TrialModels, String> + Sync)),
-    /// The symbolic planner's plans, run by code (see [`Driver::Symbolic`]).
+    /// The symbolic planner's plans for each trial's goal, run by code (see
+    /// [`graspgraph_harness::episode::Execution::Code`]).
     Symbolic {
         /// Where each trial's goal comes from.
         goal: GoalMode,
     },
-    /// The symbolic planner for the goal each trial's request is read as
-    /// ([`GoalSource::Request`]), run by code; the translation's answerer and the writer of
-    /// generated graphs are made per trial.
-    Requests(&'a (dyn Fn(&TrialKey) -> Result<TrialModels, String> + Sync)),
+    /// Drivers made for each trial (an error is recorded as that trial's failure), under the
+    /// route named.
+    Made {
+        /// The route's names for the table's header.
+        route: RouteName,
+        /// Makes one trial's driver and models.
+        make: &'a (dyn Fn(&TrialKey) -> Result<TrialModels, String> + Sync),
+    },
+}
+
+/// A route as Table I's header names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RouteName {
+    /// `oracle`, `llm` or `symbolic`.
+    pub planner: &'static str,
+    /// Where the symbolic planner's goals come from (`oracle`, `request`); `None` for the others.
+    pub goal: Option<&'static str>,
+    /// `model` or `code`.
+    pub executor: &'static str,
 }
 
 /// Where the symbolic planner's goals come from in a suite.
@@ -176,23 +191,22 @@ pub enum GoalMode {
 }
 
 impl Planning<'_> {
-    /// `oracle`, `llm` or `symbolic`.
-    pub fn name(&self) -> &'static str {
+    /// The route's names.
+    pub fn route(&self) -> RouteName {
         match self {
-            Planning::Oracle => "oracle",
-            Planning::Models(_) => "llm",
-            Planning::Symbolic { .. } | Planning::Requests(_) => "symbolic",
-        }
-    }
-
-    /// Where the goals come from (`oracle`), for the symbolic planner only.
-    pub fn goal_name(&self) -> Option<&'static str> {
-        match self {
+            Planning::Oracle => RouteName {
+                planner: "oracle",
+                goal: None,
+                executor: "code",
+            },
             Planning::Symbolic {
                 goal: GoalMode::Oracle,
-            } => Some("oracle"),
-            Planning::Requests(_) => Some("request"),
-            _ => None,
+            } => RouteName {
+                planner: "symbolic",
+                goal: Some("oracle"),
+                executor: "code",
+            },
+            Planning::Made { route, .. } => *route,
         }
     }
 }
@@ -262,8 +276,11 @@ pub struct ExperimentResult {
 pub struct SuiteResults {
     /// `oracle`, `llm` or `symbolic`.
     pub planner: String,
-    /// Where the symbolic planner's goals came from (`oracle`); `None` for the other planners.
+    /// Where the symbolic planner's goals came from (`oracle`, `request`); `None` for the other
+    /// planners.
     pub goal: Option<String>,
+    /// Who ran the plans: `model` or `code`.
+    pub executor: String,
     /// `dynamic` or `static`.
     pub obstacles: String,
     /// `vlm` or `oracle`.
@@ -406,8 +423,9 @@ pub fn run_suite(
         })
         .collect();
     Ok(SuiteResults {
-        planner: planning.name().to_string(),
-        goal: planning.goal_name().map(str::to_string),
+        planner: planning.route().planner.to_string(),
+        goal: planning.route().goal.map(str::to_string),
+        executor: planning.route().executor.to_string(),
         obstacles: match settings.obstacles {
             ObstacleMode::StaticOnly => "static".to_string(),
             _ => "dynamic".to_string(),
@@ -505,20 +523,18 @@ fn run_trial(
     };
     let models = match planning {
         Planning::Oracle => TrialModels {
-            driver: Driver::ReferencePlan,
+            driver: Driver::reference_plan(),
             vlm: None,
             usage: None,
         },
         Planning::Symbolic {
             goal: GoalMode::Oracle,
         } => TrialModels {
-            driver: Driver::Symbolic {
-                goal: GoalSource::Oracle,
-            },
+            driver: Driver::symbolic(GoalSource::Oracle),
             vlm: None,
             usage: None,
         },
-        Planning::Models(make) | Planning::Requests(make) => match make(&key) {
+        Planning::Made { make, .. } => match make(&key) {
             Ok(m) => m,
             Err(e) => {
                 return failed(
@@ -805,12 +821,13 @@ pub fn table_markdown(results: &SuiteResults) -> String {
     out
 }
 
-/// The planner as Table I's header names it: `symbolic (goal oracle)`, `llm`, `oracle`.
+/// The route as Table I's header names it: `symbolic (goal oracle), executor code`.
 fn planner_label(results: &SuiteResults) -> String {
-    match &results.goal {
+    let planner = match &results.goal {
         Some(goal) => format!("{} (goal {goal})", results.planner),
         None => results.planner.clone(),
-    }
+    };
+    format!("{planner}, executor {}", results.executor)
 }
 
 /// Chart size in pixels.

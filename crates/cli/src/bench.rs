@@ -2,9 +2,11 @@
 
 use std::process::ExitCode;
 
+use crate::route::{ExecutorChoice, PlannerChoice, Route};
 use clap::{Args, Subcommand};
-use graspgraph_bench::paper::{self, GoalMode, Planning, SuiteSettings, TrialModels};
+use graspgraph_bench::paper::{self, GoalMode, Planning, RouteName, SuiteSettings, TrialModels};
 use graspgraph_bench::{motion, perception, planner, render};
+use graspgraph_harness::episode::GoalSource;
 use graspgraph_harness::episode::PerceptionMode;
 use graspgraph_interaction::Budgets;
 
@@ -117,18 +119,6 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// Who plans in `graspgraph bench paper`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum PlannerChoice {
-    /// The interaction and planner models (see the model flags; default: the embedded model).
-    Llm,
-    /// The scenario's reference plan through the same toolbox and rules: measures the execution
-    /// and perception layers alone.
-    Oracle,
-    /// The symbolic planner from a goal (see --goal), its plans run by code through the same
-    /// toolbox and rules, re-planned after a failed step.
-    Symbolic,
-}
-
 /// Where the symbolic planner's goal comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum GoalChoice {
@@ -161,9 +151,14 @@ pub struct PaperArgs {
     /// Trials run at once (default: the number of CPUs); results do not depend on it.
     #[arg(long)]
     jobs: Option<usize>,
-    /// Who plans (default: symbolic with the embedded local model, llm with endpoint models).
+    /// Who plans (default: symbolic with the embedded local model, llm with endpoint models;
+    /// or the config's `[route]`).
     #[arg(long, value_enum)]
     planner: Option<PlannerChoice>,
+    /// Who runs the plans (default: code for the symbolic and oracle planners, the interaction
+    /// model for llm; or the config's `[route]`).
+    #[arg(long, value_enum)]
+    executor: Option<ExecutorChoice>,
     /// Where the symbolic planner's goal comes from (default: each trial's request, read as a
     /// goal with the planner model's help).
     #[arg(long, value_enum)]
@@ -219,56 +214,58 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
         progress: std::io::stderr().is_terminal(),
     };
     let setup = args.models.resolve()?;
-    use graspgraph_harness::episode::{Driver, GoalSource};
-    // One trial's models, recorded into its own folder, driving the episode as `driver` says.
-    let trial_models = |key: &paper::TrialKey,
-                        driver: &dyn Fn(&crate::models::Recording) -> anyhow::Result<Driver>|
-     -> Result<TrialModels, String> {
+    let route = Route::resolve(args.planner, args.executor, &setup);
+    let goal = match (route.planner, args.goal) {
+        (PlannerChoice::Symbolic, goal) => goal,
+        (_, Some(_)) => anyhow::bail!("--goal applies to --planner symbolic only"),
+        (_, None) => None,
+    };
+    // One trial's models, recorded into its own folder, driving the episode by `route`.
+    let make = |key: &paper::TrialKey| -> Result<TrialModels, String> {
         let dir = args
             .out
             .join("trials")
             .join(format!("{}-{:02}", key.experiment, key.index));
         let models = || -> anyhow::Result<TrialModels> {
             let recording = crate::models::Recording::new(Some(&dir))?;
+            let goal = goal.map(|GoalChoice::Oracle| GoalSource::Oracle);
             Ok(TrialModels {
-                driver: driver(&recording)?,
+                driver: route.driver(goal, &setup, &recording)?,
                 vlm: setup.vlm(&recording)?,
                 usage: Some(recording.usage.clone()),
             })
         };
         models().map_err(|e| format!("{e:#}"))
     };
-    let make = |key: &paper::TrialKey| {
-        trial_models(key, &|recording| {
-            Ok(Driver::Model {
-                interaction: setup.interaction(recording)?,
-                planner: setup.planner(recording)?,
-            })
-        })
-    };
-    let make_goal_route = |key: &paper::TrialKey| {
-        trial_models(key, &|recording| {
-            Ok(Driver::Symbolic {
-                goal: GoalSource::Request {
-                    answerer: setup.answerer(recording)?,
-                    writer: Some(setup.interaction(recording)?),
+    let planning = match (route.planner, goal, route.executor) {
+        // Model-free: nothing to load per trial.
+        (PlannerChoice::Oracle, _, ExecutorChoice::Code) if setup.vlm.is_none() => Planning::Oracle,
+        (PlannerChoice::Symbolic, Some(GoalChoice::Oracle), ExecutorChoice::Code)
+            if setup.vlm.is_none() =>
+        {
+            Planning::Symbolic {
+                goal: GoalMode::Oracle,
+            }
+        }
+        (planner, goal, executor) => Planning::Made {
+            route: RouteName {
+                planner: match planner {
+                    PlannerChoice::Llm => "llm",
+                    PlannerChoice::Symbolic => "symbolic",
+                    PlannerChoice::Oracle => "oracle",
                 },
-            })
-        })
-    };
-    let planner = args.planner.unwrap_or(if setup.planner_is_local() {
-        PlannerChoice::Symbolic
-    } else {
-        PlannerChoice::Llm
-    });
-    let planning = match (planner, args.goal) {
-        (PlannerChoice::Symbolic, Some(GoalChoice::Oracle)) => Planning::Symbolic {
-            goal: GoalMode::Oracle,
+                goal: match (planner, goal) {
+                    (PlannerChoice::Symbolic, Some(GoalChoice::Oracle)) => Some("oracle"),
+                    (PlannerChoice::Symbolic, None) => Some("request"),
+                    _ => None,
+                },
+                executor: match executor {
+                    ExecutorChoice::Model => "model",
+                    ExecutorChoice::Code => "code",
+                },
+            },
+            make: &make,
         },
-        (PlannerChoice::Symbolic, None) => Planning::Requests(&make_goal_route),
-        (_, Some(_)) => anyhow::bail!("--goal applies to --planner symbolic only"),
-        (PlannerChoice::Oracle, None) => Planning::Oracle,
-        (PlannerChoice::Llm, None) => Planning::Models(&make),
     };
     let results = paper::run_suite(&settings, &planning)?;
     paper::write_outputs(&results, &args.out)?;

@@ -53,6 +53,7 @@ mod bench;
 mod graph;
 mod models;
 mod progress;
+mod route;
 mod run;
 mod scenario;
 mod sim;

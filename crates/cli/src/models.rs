@@ -6,6 +6,7 @@
 //! endpoint `GEMINI_API_KEY`, OpenRouter `OPENROUTER_API_KEY`; a `--config` file names the
 //! variable itself (`api_key_env`).
 
+use crate::route::RouteConfig;
 use anyhow::{Context, bail};
 use graspgraph_cognitive::goal::{ChatAnswerer, LikelihoodAnswerer, QuestionAnswerer};
 use graspgraph_cognitive::{Planner, PlannerConfig};
@@ -54,7 +55,8 @@ pub struct ModelArgs {
     /// Use the in-process local model for interaction and planner (optionally a GGUF path).
     #[arg(long, value_name = "GGUF", num_args = 0..=1)]
     local: Option<Option<PathBuf>>,
-    /// A TOML file with `[interaction]`, `[planner]` and `[vlm]` tables (flags override it).
+    /// A TOML file with `[interaction]`, `[planner]`, `[vlm]` and `[route]` tables (flags
+    /// override it).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
 }
@@ -94,6 +96,7 @@ struct ConfigFile {
     interaction: Option<ModelConfig>,
     planner: Option<ModelConfig>,
     vlm: Option<VlmConfig>,
+    route: Option<RouteConfig>,
 }
 
 /// The `[vlm]` table: `profile` and a `[vlm.model]` table.
@@ -114,6 +117,8 @@ pub struct ModelSetup {
     pub planner: ModelConfig,
     /// The VLM with its coordinate profile; `None`: the simulator VLM.
     pub vlm: Option<(ModelConfig, ModelProfile)>,
+    /// Who plans and who runs the plan, as the config file says (flags override it).
+    pub route: RouteConfig,
 }
 
 impl ModelArgs {
@@ -160,6 +165,7 @@ impl ModelArgs {
             interaction,
             planner,
             vlm,
+            route: file.route.unwrap_or_default(),
         })
     }
 }

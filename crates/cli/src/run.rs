@@ -4,9 +4,10 @@
 
 use crate::models::{ModelArgs, Recording};
 use crate::progress::Status;
+use crate::route::{ExecutorChoice, PlannerChoice, Route};
 use anyhow::Context;
 use graspgraph_execution::ObstacleMode;
-use graspgraph_harness::episode::{Driver, EpisodeReport, EpisodeSpec, GoalSource, run_episode};
+use graspgraph_harness::episode::{EpisodeReport, EpisodeSpec, run_episode};
 use graspgraph_interaction::{AlwaysConfirm, Budgets, Confirmer, User};
 use graspgraph_sim::scenario::{InitialGraph, Scenario};
 use std::io::BufRead;
@@ -56,18 +57,6 @@ impl InitialGraphChoice {
     }
 }
 
-/// Who works out the steps of the request.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum RunPlanner {
-    /// The paper's route: the planner model writes the tool sequence and the interaction model
-    /// executes it tool call by tool call.
-    Llm,
-    /// The goal route: the request is read as a goal over the scene graph (the model answers
-    /// only small questions with listed answers), the symbolic planner works out a proved plan,
-    /// and code runs it through the same rules.
-    Symbolic,
-}
-
 /// Settings shared by `run` and `chat`.
 #[derive(Debug, clap::Args)]
 pub struct EpisodeArgs {
@@ -97,9 +86,13 @@ pub struct EpisodeArgs {
     #[arg(long)]
     force: bool,
     /// Who works out the steps (default: symbolic with the embedded local model, which cannot
-    /// write long tool plans; llm with an endpoint model).
+    /// write long tool plans; llm with an endpoint model; or the config's `[route]`).
     #[arg(long, value_enum)]
-    planner: Option<RunPlanner>,
+    planner: Option<PlannerChoice>,
+    /// Who runs the steps (default: code for the symbolic and oracle planners, the interaction
+    /// model for llm; or the config's `[route]`).
+    #[arg(long, value_enum)]
+    executor: Option<ExecutorChoice>,
     #[command(flatten)]
     models: ModelArgs,
 }
@@ -259,23 +252,8 @@ fn episode(
     let recording = Recording::new(Some(&args.out))?
         .with_deadline(deadline)
         .reporting_to(status.clone());
-    let symbolic = match args.planner {
-        Some(planner) => planner == RunPlanner::Symbolic,
-        None => setup.planner_is_local(),
-    };
-    let driver = if symbolic {
-        Driver::Symbolic {
-            goal: GoalSource::Request {
-                answerer: setup.answerer(&recording)?,
-                writer: Some(setup.interaction(&recording)?),
-            },
-        }
-    } else {
-        Driver::Model {
-            interaction: setup.interaction(&recording)?,
-            planner: setup.planner(&recording)?,
-        }
-    };
+    let driver =
+        Route::resolve(args.planner, args.executor, &setup).driver(None, &setup, &recording)?;
     let mut spec = EpisodeSpec::new(scenario, args.seed);
     spec.configuration = args.configuration;
     spec.request = request;

@@ -29,26 +29,98 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
-/// Who drives the episode.
-pub enum Driver {
-    /// A tool-calling model (the interaction layer) with a planner behind
-    /// `plan_using_advanced_llm`.
-    Model {
-        /// The interaction model.
-        interaction: Box<dyn ChatModel>,
-        /// The cognitive layer.
-        planner: Box<dyn TaskPlanner>,
-    },
-    /// The scenario's reference plan, run through the same toolbox and rules.
-    ReferencePlan,
-    /// The symbolic planner's plan for a goal, run by code through the same toolbox and rules
-    /// (no model chooses calls); after a failed step the objects involved are scanned again
-    /// (when the scan tool is offered and the gripper is empty) and the goal is planned again
-    /// from the toolbox's scene graph and held object, within the budget of plans.
-    Symbolic {
-        /// Where the goal comes from.
-        goal: GoalSource,
-    },
+/// Who drives the episode: who plans (behind `plan_using_advanced_llm`) and who runs the plan.
+pub struct Driver {
+    /// Who works out the steps.
+    pub planner: PlanSource,
+    /// Who runs them.
+    pub executor: Execution,
+    /// The interaction model: it calls the tools under [`Execution::Model`], and writes the
+    /// initial scene graph where the scenario has the models write it (without one, the
+    /// scenario's graph is given).
+    pub interaction: Option<Box<dyn ChatModel>>,
+}
+
+impl Driver {
+    /// The paper's route: `planner` behind `plan_using_advanced_llm`, the interaction model
+    /// calling the tools.
+    pub fn model(interaction: Box<dyn ChatModel>, planner: Box<dyn TaskPlanner>) -> Self {
+        Self {
+            planner: PlanSource::Model(planner),
+            executor: Execution::Model,
+            interaction: Some(interaction),
+        }
+    }
+
+    /// The scenario's reference plan, run by code once through the same toolbox and rules.
+    pub fn reference_plan() -> Self {
+        Self {
+            planner: PlanSource::Reference,
+            executor: Execution::Code,
+            interaction: None,
+        }
+    }
+
+    /// The symbolic planner's plans for a goal from `goal`, run by code.
+    pub fn symbolic(goal: GoalSource) -> Self {
+        Self {
+            planner: PlanSource::Goal(goal),
+            executor: Execution::Code,
+            interaction: None,
+        }
+    }
+
+    /// The same driver with `interaction` as its interaction model.
+    #[must_use]
+    pub fn with_interaction(self, interaction: Box<dyn ChatModel>) -> Self {
+        Self {
+            interaction: Some(interaction),
+            ..self
+        }
+    }
+
+    /// The same driver with `executor` running the plans.
+    #[must_use]
+    pub fn run_by(self, executor: Execution) -> Self {
+        Self { executor, ..self }
+    }
+}
+
+/// Who works out the steps of the request.
+pub enum PlanSource {
+    /// A planner over a model (the cognitive layer: the reasoning model, checked and repaired
+    /// symbolically).
+    Model(Box<dyn TaskPlanner>),
+    /// The scenario's reference plan (the benchmark's oracle).
+    Reference,
+    /// The symbolic planner's fewest-motion plan, proved by the rules, for a goal.
+    Goal(GoalSource),
+}
+
+impl PlanSource {
+    /// Whether its plans or goal name the scenario's own nodes (a reference plan, a given goal):
+    /// such a planner is always given the scenario's graph, never a generated one.
+    pub fn names_scenario_nodes(&self) -> bool {
+        !matches!(
+            self,
+            PlanSource::Model(_) | PlanSource::Goal(GoalSource::Request(_))
+        )
+    }
+}
+
+/// Who runs a plan's steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Execution {
+    /// The interaction model calls the tools, one movement per turn, reading every result
+    /// (the paper's route).
+    Model,
+    /// Code runs the plan's steps through the toolbox's gate (no model chooses calls); after a
+    /// failed step the request is planned again from the run's rules state (the scene graph,
+    /// the held object, and what the failure left to be localised again, such as the object
+    /// of a slipped grasp, which the new plan scans first), within the budget of plans. A
+    /// reference plan runs once.
+    #[default]
+    Code,
 }
 
 /// Where the symbolic planner's goal comes from.
@@ -60,14 +132,8 @@ pub enum GoalSource {
     Given(Predicate),
     /// The request, translated into a goal on the episode's start graph
     /// ([`graspgraph_cognitive::goal::translate`]); what the graph does not state is asked of
-    /// `answerer`. Where the scenario has the models write the initial graph, `writer` writes it
-    /// (without one, the scenario's graph is given).
-    Request {
-        /// Answers the translation's questions.
-        answerer: Box<dyn QuestionAnswerer>,
-        /// Writes the initial scene graph from the camera, where the scenario asks for that.
-        writer: Option<Box<dyn ChatModel>>,
-    },
+    /// the answerer.
+    Request(Box<dyn QuestionAnswerer>),
 }
 
 /// What the scan tool localises with.
@@ -132,6 +198,9 @@ pub struct EpisodeSpec {
     pub obstacles: ObstacleMode,
     /// What the scan tool localises with.
     pub perception: PerceptionMode,
+    /// The chance that a grasp which took hold slips out while lifting (seeded by the trial's
+    /// seed): a fault to watch the run recover from.
+    pub slip_probability: f64,
     /// The VLM; `None` uses the simulator's stand-in VLM.
     pub vlm: Option<Box<dyn Vlm + Send>>,
     /// Who confirms the plan (`--yes`: [`AlwaysConfirm`]).
@@ -156,6 +225,7 @@ impl EpisodeSpec {
             request: None,
             obstacles: ObstacleMode::AllBodies,
             perception: PerceptionMode::Vlm,
+            slip_probability: 0.0,
             vlm: None,
             confirmer: Box::new(AlwaysConfirm),
             user: Box::new(GoAheadUser::default()),
@@ -208,8 +278,7 @@ pub struct EpisodeReport {
     pub final_message: String,
     /// Wall-clock seconds.
     pub wall_s: f64,
-    /// The plans the planner made (the reference plan for [`Driver::ReferencePlan`], the first
-    /// plan and the re-plans for [`Driver::Symbolic`]).
+    /// The plans the planner made: the first plan and the re-plans.
     #[serde(skip)]
     pub plans: Vec<Plan>,
     /// The initial scene graph the agent started from (given or generated).
@@ -245,6 +314,9 @@ pub enum EpisodeError {
     /// The scene graph or its journal could not be written.
     #[error(transparent)]
     SceneGraph(#[from] SceneGraphError),
+    /// [`Execution::Model`] was asked for with no interaction model.
+    #[error("the model executor needs an interaction model: give one, or let code run the plan")]
+    NoInteractionModel,
     /// The scenario's reference plan or tool list names an unknown tool.
     #[error("scenario '{scenario}': {detail}")]
     BadScenario {
@@ -308,14 +380,6 @@ pub fn simulator_vlm(world: &World) -> SimulatorVlm {
     SimulatorVlm::new(world.aliases())
 }
 
-/// A driver taken apart: the planner (unless it waits for the request's goal), the model that
-/// talks or writes the initial graph, and who answers the goal translation's questions.
-type DriverParts = (
-    Option<Box<dyn TaskPlanner>>,
-    Option<Box<dyn ChatModel>>,
-    Option<Box<dyn QuestionAnswerer>>,
-);
-
 /// Runs one episode and scores it.
 ///
 /// # Errors
@@ -333,7 +397,9 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
             .cloned()
             .unwrap_or_default()
     });
-    let robot = trial.robot(spec.seed);
+    let robot = trial
+        .robot(spec.seed)
+        .with_slip_probability(spec.slip_probability);
     let mut executor = Executor::new(RobotModel::ur10e());
     executor.config.collision.mode = spec.obstacles;
     executor.config.planner.seed = spec.seed;
@@ -345,33 +411,26 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         annotations: spec.out_dir.as_ref().map(|d| d.join("images")),
         ..PerceptionOptions::default()
     };
-    let by_goal = matches!(driver, Driver::Symbolic { .. });
+    let Driver {
+        planner,
+        executor,
+        mut interaction,
+    } = driver;
+    let reference = matches!(planner, PlanSource::Reference);
+    let names_given = planner.names_scenario_nodes();
     // The planner, unless it waits for the request's goal on the start graph (`answerer`).
-    let (planner, mut interaction, answerer): DriverParts = match driver {
-        Driver::Model {
-            interaction,
-            planner,
-        } => (Some(planner), Some(interaction), None),
-        Driver::ReferencePlan => (
-            Some(Box::new(FixedPlanner(reference_plan(&trial)))),
-            None,
-            None,
-        ),
-        Driver::Symbolic { goal } => match goal {
-            GoalSource::Oracle => (
-                Some(Box::new(GoalPlanner::new(trial.goal.clone()))),
-                None,
-                None,
-            ),
-            GoalSource::Given(goal) => (Some(Box::new(GoalPlanner::new(goal))), None, None),
-            GoalSource::Request { answerer, writer } => (None, writer, Some(answerer)),
-        },
+    let (planner, answerer): (Option<Box<dyn TaskPlanner>>, _) = match planner {
+        PlanSource::Model(planner) => (Some(planner), None),
+        PlanSource::Reference => (Some(Box::new(FixedPlanner(reference_plan(&trial)))), None),
+        PlanSource::Goal(GoalSource::Oracle) => {
+            (Some(Box::new(GoalPlanner::new(trial.goal.clone()))), None)
+        }
+        PlanSource::Goal(GoalSource::Given(goal)) => (Some(Box::new(GoalPlanner::new(goal))), None),
+        PlanSource::Goal(GoalSource::Request(answerer)) => (None, Some(answerer)),
     };
     let mut confirmer = spec.confirmer;
-    // A reference plan and the scenario's goal name the scenario's nodes: they are always given
-    // the scenario's graph.
     let start = match (trial.initial_graph, interaction.as_mut()) {
-        (InitialGraph::Generated, Some(model)) => generate_start(
+        (InitialGraph::Generated, Some(model)) if !names_given => generate_start(
             &trial,
             &mut cell,
             vlm.as_mut(),
@@ -436,13 +495,28 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         budgets: spec.budgets,
     });
     let mut user = spec.user;
-    let (ending, final_message, plans) = match (stop, interaction) {
-        (Some((ending, why)), _) => (ending.to_string(), why, Vec::new()),
-        (None, _) if by_goal => {
-            let (ending, message) = run_goal_plans(&mut toolbox, &request, spec.progress.as_ref());
-            (ending.to_string(), message, toolbox.plans().to_vec())
+    let (ending, final_message) = match (stop, executor) {
+        (Some((ending, why)), _) => (ending.to_string(), why),
+        (None, Execution::Code) if reference => {
+            let plan = reference_plan(&trial);
+            let run: PlanRun = run_plan(&mut toolbox, &plan, spec.progress.as_ref());
+            match run.failure {
+                Some((step, text)) => ("plan_failed".to_string(), format!("step {step}: {text}")),
+                None => (
+                    "plan_done".to_string(),
+                    "the reference plan ran to its end".to_string(),
+                ),
+            }
         }
-        (None, Some(mut model)) => {
+        (None, Execution::Code) => {
+            let (ending, message) = run_by_code(&mut toolbox, &request, spec.progress.as_ref());
+            (ending.to_string(), message)
+        }
+        (None, Execution::Model) => {
+            // Nothing has moved yet: without a model there was no generation either.
+            let Some(model) = interaction.as_mut() else {
+                return Err(EpisodeError::NoInteractionModel);
+            };
             let note = perception_note(&tools);
             let outcome = run_session(
                 model.as_mut(),
@@ -452,29 +526,10 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
                 note,
                 spec.progress.as_ref(),
             );
-            (
-                ending_name(&outcome.ending),
-                outcome.final_message,
-                toolbox.plans().to_vec(),
-            )
-        }
-        (None, None) => {
-            let plan = reference_plan(&trial);
-            let run: PlanRun = run_plan(&mut toolbox, &plan, spec.progress.as_ref());
-            match run.failure {
-                Some((step, text)) => (
-                    "plan_failed".to_string(),
-                    format!("step {step}: {text}"),
-                    vec![plan],
-                ),
-                None => (
-                    "plan_done".to_string(),
-                    "the reference plan ran to its end".to_string(),
-                    vec![plan],
-                ),
-            }
+            (ending_name(&outcome.ending), outcome.final_message)
         }
     };
+    let plans = toolbox.plans().to_vec();
     let world = cell_world(toolbox.cell(), &trial)?.clone();
     let unmet: Vec<String> = graspgraph_sim::goal::unmet(&world, &trial.goal)
         .map(|u| u.iter().map(|p| format!("{p:?}")).collect())
@@ -639,9 +694,9 @@ fn perception_note(tools: &ToolSet) -> &'static str {
     }
 }
 
-/// Runs the symbolic planner's plans through the toolbox (see [`Driver::Symbolic`]); returns
-/// the ending and the message for the report.
-fn run_goal_plans(
+/// Runs the planner's plans by code through the toolbox (see [`Execution::Code`]); returns the
+/// ending and the message for the report.
+fn run_by_code(
     toolbox: &mut Toolbox,
     request: &str,
     progress: &dyn Progress,
@@ -694,59 +749,13 @@ fn run_goal_plans(
         if toolbox.declined() {
             return ("declined", format!("step {step}: {text}"));
         }
+        // The re-plan starts from the run's rules state: what the failed step left out of date
+        // (a slipped grasp's object) is scanned again in the new plan.
         failures.push(format!(
             "step {step} ({}): {text}",
             tool.map_or("?", ToolName::as_str)
         ));
-        reobserve(toolbox, &plan, step);
     }
-}
-
-/// After step `failed` (1-based) of `plan` failed, scans the objects it named again, and for a
-/// place the object being placed (when the scan tool is offered and the gripper is empty), so
-/// that the re-plan starts from where they are now.
-fn reobserve(toolbox: &mut Toolbox, plan: &Plan, failed: usize) {
-    let scan = ToolName::ScanAndUpdateCoordinatesInSceneGraph;
-    if !toolbox.tools().contains(scan) || toolbox.cell().robot().held_object().is_some() {
-        return;
-    }
-    let Some(step) = failed.checked_sub(1).and_then(|i| plan.steps.get(i)) else {
-        return;
-    };
-    let mut involved = vec![step];
-    if step.tool == ToolName::PlaceObject
-        && let Some(pick) = plan.steps[..failed - 1]
-            .iter()
-            .rev()
-            .find(|s| s.tool == ToolName::PickObject)
-    {
-        involved.push(pick);
-    }
-    // The toolbox's live rules state knows the points the run added.
-    let state = toolbox.rules();
-    let mut names: Vec<String> = Vec::new();
-    let node_arguments = ["object_name", "place_position_name", "targets_to_scan"];
-    for value in involved
-        .iter()
-        .flat_map(|s| node_arguments.iter().filter_map(|a| s.arguments.get(*a)))
-    {
-        let mentioned = graspgraph_scene_graph::coerce::string_list(value).unwrap_or_default();
-        for name in mentioned {
-            let object = toolbox.graph().object_names().any(|n| n == name);
-            if object && !state.is_location(&name) && !names.contains(&name) {
-                names.push(name);
-            }
-        }
-    }
-    if names.is_empty() {
-        return;
-    }
-    toolbox.begin_turn();
-    // What the scan found (or not) is in the toolbox's graph and records; the re-plan reads it.
-    toolbox.call(
-        scan.as_str(),
-        &json!({ "targets_to_scan": names }).to_string(),
-    );
 }
 
 /// A planner that always returns the same plan (the reference plan).
@@ -756,9 +765,8 @@ impl TaskPlanner for FixedPlanner {
     fn plan(
         &mut self,
         _request: &str,
-        _graph: &SceneGraph,
+        _state: &SymbolicState,
         _tools: &ToolSet,
-        _holding: Option<&str>,
     ) -> Result<graspgraph_interaction::PlannedTask, String> {
         Ok(graspgraph_interaction::PlannedTask {
             plan: self.0.clone(),

@@ -23,11 +23,10 @@ use graspgraph_perception::parse::parse_boxes;
 use graspgraph_perception::scan::{self, PerceptionOptions};
 use graspgraph_perception::{PerceptionError, ScanReport, Viewpoints, Vlm, VlmError, VlmQuery};
 use graspgraph_providers::{ChatModel, ChatRequest, Message, ProviderError, ResponseFormat};
-use graspgraph_scene_graph::{ROOT, SceneGraph, SceneGraphError, ValidationError};
+use graspgraph_scene_graph::{
+    DEFAULT_CONTAINER as TABLE, ROOT, SceneGraph, SceneGraphError, ValidationError,
+};
 use serde_json::{Value, json};
-
-/// Name of the table node, the container of everything standing on the table.
-const TABLE: &str = "table";
 
 /// The question that asks the VLM for an inventory of the top view.
 pub const LIST_QUESTION: &str = "List every separate object you can see on the table, one per line, \

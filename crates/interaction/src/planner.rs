@@ -7,23 +7,20 @@ use graspgraph_cognitive::{
     PlanRequest, Planner, SearchOptions, SymbolicState, ToolSet, plan_to_goal_with,
 };
 use graspgraph_providers::ChatModel;
-use graspgraph_scene_graph::SceneGraph;
 use graspgraph_types::Predicate;
 
 impl<M: ChatModel> TaskPlanner for Planner<M> {
     fn plan(
         &mut self,
         request: &str,
-        graph: &SceneGraph,
+        state: &SymbolicState,
         tools: &ToolSet,
-        holding: Option<&str>,
     ) -> Result<PlannedTask, String> {
-        let state = start_state(graph, holding);
         let outcome = Planner::plan(
             self,
             &PlanRequest {
                 request,
-                state: &state,
+                state,
                 tools,
                 context: None,
             },
@@ -47,9 +44,9 @@ impl<M: ChatModel> TaskPlanner for Planner<M> {
     }
 }
 
-/// The symbolic planner behind `plan_using_advanced_llm`: plans a fixed goal from the scene
-/// graph as it is now (the request's words are not read: the goal stands for them), with the
-/// object in the gripper, and shows the moves and the proved plan.
+/// The symbolic planner behind `plan_using_advanced_llm`: plans a fixed goal from the run's
+/// state as it is now (the request's words are not read: the goal stands for them) and shows
+/// the moves and the proved plan.
 #[derive(Debug, Clone)]
 pub struct GoalPlanner {
     goal: Predicate,
@@ -87,12 +84,10 @@ impl TaskPlanner for GoalPlanner {
     fn plan(
         &mut self,
         _request: &str,
-        graph: &SceneGraph,
+        state: &SymbolicState,
         tools: &ToolSet,
-        holding: Option<&str>,
     ) -> Result<PlannedTask, String> {
-        let state = start_state(graph, holding);
-        let found = plan_to_goal_with(&state, &self.goal, tools, &self.options)
+        let found = plan_to_goal_with(state, &self.goal, tools, &self.options)
             .map_err(|e| format!("no plan: {e}. Nothing was moved"))?;
         let text = if found.already_reached() {
             found.summary()
@@ -113,14 +108,5 @@ impl TaskPlanner for GoalPlanner {
             plan: found.plan,
             text,
         })
-    }
-}
-
-/// The state a plan starts from: the graph as it is, `holding` in the gripper.
-fn start_state(graph: &SceneGraph, holding: Option<&str>) -> SymbolicState {
-    let state = SymbolicState::new(graph.clone());
-    match holding {
-        Some(held) => state.with_holding(held),
-        None => state,
     }
 }

@@ -106,17 +106,18 @@ pub struct PlannedTask {
 
 /// The cognitive layer as the interaction layer calls it (`plan_using_advanced_llm`).
 pub trait TaskPlanner: Send {
-    /// Plans `request` on the current scene graph with the offered tools, the gripper holding
-    /// `holding` (a re-plan after a failure can start with an object in hand).
+    /// Plans `request` from `state` with the offered tools: the run's rules state as it is
+    /// now ([`SymbolicState::plan_start`]): the scene graph, the object in the gripper (a
+    /// re-plan after a failure can start with one in hand) and which coordinates are out of
+    /// date.
     ///
     /// # Errors
     /// A message for the interaction model when no plan could be made.
     fn plan(
         &mut self,
         request: &str,
-        graph: &SceneGraph,
+        state: &SymbolicState,
         tools: &ToolSet,
-        holding: Option<&str>,
     ) -> Result<PlannedTask, String>;
 }
 
@@ -373,7 +374,7 @@ impl Toolbox {
                 outcome
             }
             Err(text) => {
-                self.rules.failed(tool);
+                self.rules.failed(&step);
                 ToolOutcome::refused(text)
             }
         }
@@ -651,13 +652,9 @@ impl Toolbox {
                 self.plans.len()
             ));
         }
-        let holding = self.cell.robot().held_object();
-        let planned = self.planner.plan(
-            &request,
-            self.graph.graph(),
-            &self.tools,
-            holding.as_deref(),
-        )?;
+        let planned = self
+            .planner
+            .plan(&request, &self.rules.plan_start(), &self.tools)?;
         self.consent
             .propose(planned.text.clone(), planned.plan.clone());
         self.plans.push(planned.plan);

@@ -150,6 +150,7 @@ fn rates_are_fractions_of_trials_and_tables_show_ours_beside_the_paper() {
     let results = SuiteResults {
         planner: "llm".into(),
         goal: None,
+        executor: "model".into(),
         obstacles: "static".into(),
         perception: "vlm".into(),
         initial_graph: "scenario".into(),
@@ -164,6 +165,7 @@ fn rates_are_fractions_of_trials_and_tables_show_ours_beside_the_paper() {
         "{table}"
     );
     assert!(table.contains("## Failed trials"));
+    assert!(table.contains("Planner llm, executor model,"), "{table}");
     assert!(
         table.contains("right against ground truth: III-B 50 % of 2."),
         "{table}"

@@ -233,6 +233,18 @@ impl SymbolicState {
         self
     }
 
+    /// The state a new plan starts from, predicted rather than live: the bodies, the hand, what
+    /// is localised or out of date and the points added so far, with no step results (the new
+    /// plan's placeholders count its own steps) and a new turn.
+    pub fn plan_start(&self) -> SymbolicState {
+        SymbolicState {
+            results: Vec::new(),
+            live: false,
+            moved_this_turn: false,
+            ..self.clone()
+        }
+    }
+
     /// The same state with `object` in the gripper (for a re-plan while holding it). An unknown
     /// name leaves the state as it is.
     pub fn with_holding(mut self, object: &str) -> Self {
@@ -378,11 +390,21 @@ impl SymbolicState {
         self.run(step, observed, &mut Vec::new())
     }
 
-    /// Records that `tool` was tried and failed (nothing changed, but a pick or place still
-    /// counts as this turn's movement: its failure must be read first).
-    pub fn failed(&mut self, tool: ToolName) {
-        if tool.moves_object() {
+    /// Records that `step` was tried and failed: a pick or place still counts as this turn's
+    /// movement (its failure must be read first), and the object of a failed pick is where it
+    /// was but no longer localised (a grasp that slipped or brushed it may have moved it), so
+    /// it is scanned again before the next pick.
+    pub fn failed(&mut self, step: &Step) {
+        if step.tool.moves_object() {
             self.moved_this_turn = true;
+        }
+        if step.tool == ToolName::PickObject
+            && let Ok(name) = super::args::name(step.tool, &step.arguments, "object_name")
+            && let Some(localisation) = self.localisation.get_mut(&name)
+        {
+            *localisation = Localisation::Stale {
+                moved_at_step: self.results.len(),
+            };
         }
     }
 

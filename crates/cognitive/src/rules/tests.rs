@@ -454,6 +454,37 @@ fn names_are_matched_once_for_every_caller() {
 }
 
 #[test]
+fn a_failed_pick_leaves_its_object_to_be_scanned_again_and_a_new_plan_starts_from_now() {
+    let mut state = SymbolicState::live(exp3a().graph().clone());
+    state.observe(
+        &scan(&["orange"]),
+        &Observed::Located {
+            targets: vec!["orange".into()],
+        },
+    );
+    state.begin_turn();
+    // The grasp slipped: the orange is where it was, but may have moved.
+    state.failed(&pick("orange"));
+    assert!(matches!(
+        state.localisation("orange"),
+        Some(Localisation::Stale { .. })
+    ));
+    state.begin_turn();
+    assert!(matches!(
+        state.check(&pick("orange")),
+        Err(Violation::StaleCoordinates { ref node, .. }) if node == "orange"
+    ));
+    // A plan made now knows that: it must scan the orange first, and its placeholders count
+    // its own steps.
+    let mut plan = state.plan_start();
+    assert_eq!(plan.steps_applied(), 0);
+    assert!(plan.apply(&pick("orange")).is_err());
+    assert!(plan.apply(&scan(&["orange"])).is_ok());
+    assert!(plan.apply(&pick("orange")).is_ok());
+    assert_eq!(plan.steps_applied(), 2);
+}
+
+#[test]
 fn check_changes_nothing_and_observe_records_what_the_robot_reported() {
     let mut state = SymbolicState::live(exp3a().graph().clone());
     let scan_step = scan(&["orange", "apple"]);
@@ -507,7 +538,7 @@ fn one_movement_per_turn_and_no_placeholders_in_live_calls() {
     ));
     // A failed movement still counts as the turn's movement.
     state.begin_turn();
-    state.failed(ToolName::PlaceObject);
+    state.failed(&place("base_3"));
     assert!(matches!(
         state.check(&place("base_3")),
         Err(Violation::SecondMovementInTurn { .. })

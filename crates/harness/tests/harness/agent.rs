@@ -433,10 +433,10 @@ fn client(endpoint: EndpointConfig) -> OpenAiClient {
 }
 
 fn driver(interaction: OpenAiClient, planner: OpenAiClient) -> Driver {
-    Driver::Model {
-        interaction: Box::new(interaction),
-        planner: Box::new(Planner::new(planner, PlannerConfig::default())),
-    }
+    Driver::model(
+        Box::new(interaction),
+        Box::new(Planner::new(planner, PlannerConfig::default())),
+    )
 }
 
 fn run(task: Task, driver: Driver, out_dir: Option<&Path>) -> EpisodeReport {
@@ -948,13 +948,13 @@ fn the_api_key_is_sent_as_bearer_and_appears_in_no_report_transcript_file_or_log
     let recorded = |client: OpenAiClient, layer: &str| {
         Recorded::new(client, layer, Some(transcript.clone()), usage.clone())
     };
-    let driver = Driver::Model {
-        interaction: Box::new(recorded(interaction, "interaction")),
-        planner: Box::new(Planner::new(
+    let driver = Driver::model(
+        Box::new(recorded(interaction, "interaction")),
+        Box::new(Planner::new(
             recorded(planner, "planner"),
             PlannerConfig::default(),
         )),
-    };
+    );
     let report = run(task, driver, Some(out.path()));
     assert_completed(&report);
 

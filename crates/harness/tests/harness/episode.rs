@@ -13,7 +13,7 @@ fn given(id: &str) -> Scenario {
 
 fn reference_run(id: &str, seed: u64) -> graspgraph_harness::episode::EpisodeReport {
     let scenario = Scenario::embedded(id).expect("embedded scenario");
-    run_episode(EpisodeSpec::new(scenario, seed), Driver::ReferencePlan).expect("episode runs")
+    run_episode(EpisodeSpec::new(scenario, seed), Driver::reference_plan()).expect("episode runs")
 }
 
 #[test]
@@ -67,9 +67,8 @@ impl graspgraph_interaction::TaskPlanner for NoPlanner {
     fn plan(
         &mut self,
         _request: &str,
-        _graph: &graspgraph_scene_graph::SceneGraph,
+        _state: &graspgraph_cognitive::SymbolicState,
         _tools: &graspgraph_cognitive::ToolSet,
-        _holding: Option<&str>,
     ) -> Result<graspgraph_interaction::PlannedTask, String> {
         Err("no planner in this test".into())
     }
@@ -77,13 +76,13 @@ impl graspgraph_interaction::TaskPlanner for NoPlanner {
 
 /// A model that only ever picks the orange, with a planner that refuses.
 fn picks_the_orange_without_a_planner() -> Driver {
-    Driver::Model {
-        interaction: Box::new(Repeating {
+    Driver::model(
+        Box::new(Repeating {
             name: "pick_object",
             arguments: r#"{"object_name": "orange"}"#,
         }),
-        planner: Box::new(NoPlanner),
-    }
+        Box::new(NoPlanner),
+    )
 }
 
 #[test]
@@ -118,9 +117,8 @@ impl graspgraph_interaction::TaskPlanner for CountingPlanner {
     fn plan(
         &mut self,
         _request: &str,
-        _graph: &graspgraph_scene_graph::SceneGraph,
+        _state: &graspgraph_cognitive::SymbolicState,
         _tools: &graspgraph_cognitive::ToolSet,
-        _holding: Option<&str>,
     ) -> Result<graspgraph_interaction::PlannedTask, String> {
         self.calls.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         Ok(graspgraph_interaction::PlannedTask {
@@ -141,13 +139,13 @@ fn asking_the_planner_again_with_nothing_changed_is_refused_and_the_planner_is_a
         calls: calls.clone(),
     };
     let arguments = serde_json::json!({ "request_from_user": request }).to_string();
-    let driver = Driver::Model {
-        interaction: Box::new(Repeating {
+    let driver = Driver::model(
+        Box::new(Repeating {
             name: "plan_using_advanced_llm",
             arguments: Box::leak(arguments.into_boxed_str()),
         }),
-        planner: Box::new(planner),
-    };
+        Box::new(planner),
+    );
     let mut spec = EpisodeSpec::new(scenario, 1);
     spec.request = Some(request);
     let r = run_episode(spec, driver).expect("episode runs");
@@ -166,13 +164,13 @@ fn asking_the_planner_again_with_nothing_changed_is_refused_and_the_planner_is_a
 /// exp3c with the oracle's ground-truth scan, a model repeating one scan of `targets`.
 fn oracle_scan_of(targets: &str) -> EpisodeReport {
     let scenario = Scenario::embedded("exp3c").expect("embedded scenario");
-    let driver = Driver::Model {
-        interaction: Box::new(Repeating {
+    let driver = Driver::model(
+        Box::new(Repeating {
             name: "scan_and_update_coordinates_in_scene_graph",
             arguments: Box::leak(format!(r#"{{"targets_to_scan": {targets}}}"#).into_boxed_str()),
         }),
-        planner: Box::new(NoPlanner),
-    };
+        Box::new(NoPlanner),
+    );
     let mut spec = EpisodeSpec::new(scenario, 1);
     spec.perception = graspgraph_harness::episode::PerceptionMode::Oracle;
     run_episode(spec, driver).expect("episode runs")
@@ -251,13 +249,13 @@ impl graspgraph_interaction::Confirmer for Declines {
 #[test]
 fn declining_the_look_around_the_table_ends_the_episode_with_nothing_done() {
     let scenario = Scenario::embedded("exp2a").expect("embedded scenario");
-    let driver = Driver::Model {
-        interaction: Box::new(Repeating {
+    let driver = Driver::model(
+        Box::new(Repeating {
             name: "pick_object",
             arguments: r#"{"object_name": "red_block"}"#,
         }),
-        planner: Box::new(NoPlanner),
-    };
+        Box::new(NoPlanner),
+    );
     let mut spec = EpisodeSpec::new(scenario, 1);
     spec.confirmer = Box::new(Declines);
     let r = run_episode(spec, driver).expect("episode runs");
@@ -278,7 +276,7 @@ fn every_embedded_reference_plan_passes_the_cognitive_verifier() {
 #[test]
 fn a_reference_plan_breaking_the_rules_is_refused_naming_the_step() {
     // exp1c's plan without its scan: the screwdriver is picked without coordinates.
-    let text = include_str!("../../sim/scenarios/exp1c.toml").replacen(
+    let text = include_str!("../../../sim/scenarios/exp1c.toml").replacen(
         "name = \"scan_and_update_coordinates_in_scene_graph\"\narguments = { targets_to_scan = [\"screwdriver\"] }",
         "name = \"ask_vqa_vlm\"\narguments = { query_to_vlm = \"Is there a screwdriver?\" }",
         1,
@@ -421,10 +419,7 @@ fn the_gate_on_the_simulator_refuses_exactly_what_the_verifier_refuses() {
                     (s.tool.as_str().to_owned(), arguments)
                 })
                 .collect();
-            let driver = Driver::Model {
-                interaction: Box::new(Sequence(calls)),
-                planner: Box::new(NoPlanner),
-            };
+            let driver = Driver::model(Box::new(Sequence(calls)), Box::new(NoPlanner));
             let mut spec = EpisodeSpec::new(scenario.clone(), seed);
             spec.perception = graspgraph_harness::episode::PerceptionMode::Oracle;
             let report = run_episode(spec, driver).expect("episode runs");
@@ -500,7 +495,7 @@ fn symbolic_run(
     goal: graspgraph_harness::episode::GoalSource,
 ) -> graspgraph_harness::episode::EpisodeReport {
     let scenario = Scenario::embedded(id).expect("embedded scenario");
-    run_episode(EpisodeSpec::new(scenario, seed), Driver::Symbolic { goal }).expect("episode runs")
+    run_episode(EpisodeSpec::new(scenario, seed), Driver::symbolic(goal)).expect("episode runs")
 }
 
 #[test]
@@ -584,12 +579,9 @@ impl graspgraph_cognitive::goal::QuestionAnswerer for NoQuestions {
 fn request_run(id: &str, request: &str) -> EpisodeReport {
     let mut spec = EpisodeSpec::new(given(id), 2);
     spec.request = Some(request.into());
-    let driver = Driver::Symbolic {
-        goal: graspgraph_harness::episode::GoalSource::Request {
-            answerer: Box::new(NoQuestions),
-            writer: None,
-        },
-    };
+    let driver = Driver::symbolic(graspgraph_harness::episode::GoalSource::Request(Box::new(
+        NoQuestions,
+    )));
     run_episode(spec, driver).expect("episode runs")
 }
 

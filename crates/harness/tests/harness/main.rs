@@ -3,3 +3,4 @@
 
 mod agent;
 mod episode;
+mod goal_route;

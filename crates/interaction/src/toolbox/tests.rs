@@ -6,7 +6,7 @@ use std::collections::VecDeque;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
-use graspgraph_cognitive::{Plan, Step, ToolName, ToolSet, Violation};
+use graspgraph_cognitive::{Plan, Step, SymbolicState, ToolName, ToolSet, Violation};
 use graspgraph_execution::{Executor, RobotModel};
 use graspgraph_perception::scan::{LocatedObject, PerceptionOptions, ScanReport};
 use graspgraph_perception::{ModelProfile, PerceptionError, Vlm, VlmError, VlmQuery};
@@ -160,9 +160,8 @@ impl TaskPlanner for FixedPlan {
     fn plan(
         &mut self,
         _request: &str,
-        _graph: &SceneGraph,
+        _state: &SymbolicState,
         _tools: &ToolSet,
-        _holding: Option<&str>,
     ) -> Result<PlannedTask, String> {
         Ok(PlannedTask {
             plan: self.0.clone(),
