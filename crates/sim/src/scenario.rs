@@ -70,7 +70,7 @@ use crate::body::{AprilTag, Body, BodyShape};
 use crate::goal::{self, GoalError};
 use crate::robot::SimRobot;
 use crate::world::{Placement, Table, World, WorldError};
-use graspgraph_scene_graph::{Node, SceneGraph};
+use graspgraph_scene_graph::{DEFAULT_CONTAINER as TABLE, Node, ROOT, SceneGraph};
 use graspgraph_types::{Predicate, Support, ToolCall, ToolSet, VantagePoint};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -917,7 +917,7 @@ pub fn default_vantage_points(table: &Table) -> Vec<VantagePoint> {
 /// The scene-graph parent of a body in the world: its container, the body it stands on, or the table.
 fn world_parent(world: &World, name: &str) -> String {
     match world.support(name) {
-        Some(Support::Table) | None => "table".to_string(),
+        Some(Support::Table) | None => TABLE.to_string(),
         Some(Support::Body(b) | Support::Container(b)) => b.clone(),
     }
 }
@@ -925,12 +925,12 @@ fn world_parent(world: &World, name: &str) -> String {
 /// The initial scene graph in the paper's format, generated from the world and the bodies' node
 /// attributes: `workspace` holds `table`, which holds what stands on it.
 pub fn generate_scene_graph(world: &World, bodies: &[BodySpec]) -> Result<SceneGraph, String> {
-    let mut workspace = Node::new("workspace");
+    let mut workspace = Node::new(ROOT);
     workspace.affordance = vec!["None".to_string()];
-    workspace.contains = vec!["table".to_string()];
+    workspace.contains = vec![TABLE.to_string()];
     workspace.position_in_cartesian_space = "irrelevant".to_string();
     workspace.things_to_know = "None".to_string();
-    let mut table = Node::new("table");
+    let mut table = Node::new(TABLE);
     table.affordance = vec!["fixed in space".to_string()];
     table.position_in_cartesian_space = "irrelevant: the table is the whole reachable workspace and has no single coordinate. To put something on the table, get a specific free point on it first.".to_string();
     table.things_to_know = "None".to_string();
@@ -955,7 +955,7 @@ pub fn generate_scene_graph(world: &World, bodies: &[BodySpec]) -> Result<SceneG
     }
     table.contains = bodies
         .iter()
-        .filter(|b| world_parent(world, &b.name) == "table")
+        .filter(|b| world_parent(world, &b.name) == TABLE)
         .map(|b| b.name.clone())
         .collect();
     SceneGraph::from_nodes([workspace, table].into_iter().chain(nodes)).map_err(|e| e.to_string())
@@ -978,20 +978,20 @@ pub fn check_graph_against_world(graph: &SceneGraph, world: &World) -> Result<()
         }
     }
     for name in graph.names() {
-        if name != "workspace" && name != "table" && world.body(name).is_none() {
+        if name != ROOT && name != TABLE && world.body(name).is_none() {
             return Err(format!("node '{name}' is not a body of the world"));
         }
     }
     for body in world.bodies() {
         let name = body.name.as_str();
-        let parent = graph.parent(name).unwrap_or("workspace");
+        let parent = graph.parent(name).unwrap_or(ROOT);
         // What the body rests on, down to the table.
         let mut chain = Vec::new();
         let mut current = name.to_string();
         while chain.len() <= world.bodies().len() {
             let under = world_parent(world, &current);
             chain.push(under.clone());
-            if under == "table" {
+            if under == TABLE {
                 break;
             }
             current = under;
@@ -1004,7 +1004,7 @@ pub fn check_graph_against_world(graph: &SceneGraph, world: &World) -> Result<()
         if !in_chain || !container_ok {
             let truth = match world.inside(name) {
                 Some(c) => format!("inside '{c}'"),
-                None => format!("on '{}'", chain.first().map_or("table", String::as_str)),
+                None => format!("on '{}'", chain.first().map_or(TABLE, String::as_str)),
             };
             return Err(format!(
                 "the scene graph puts body '{name}' in '{parent}', but in the world it is {truth}"

@@ -1044,7 +1044,7 @@ impl World {
             })
             .unwrap_or_default();
         let mut obstacles = vec![NamedObstacle {
-            name: "table".to_string(),
+            name: graspgraph_scene_graph::DEFAULT_CONTAINER.to_string(),
             shapes: vec![PlacedShape::new(
                 Shape::Box {
                     half_extents: Vector3::new(
