@@ -278,7 +278,7 @@ fn every_embedded_reference_plan_passes_the_cognitive_verifier() {
 #[test]
 fn a_reference_plan_breaking_the_rules_is_refused_naming_the_step() {
     // exp1c's plan without its scan: the screwdriver is picked without coordinates.
-    let text = include_str!("../../sim/scenarios/exp1c.toml").replacen(
+    let text = include_str!("../../../sim/scenarios/exp1c.toml").replacen(
         "name = \"scan_and_update_coordinates_in_scene_graph\"\narguments = { targets_to_scan = [\"screwdriver\"] }",
         "name = \"ask_vqa_vlm\"\narguments = { query_to_vlm = \"Is there a screwdriver?\" }",
         1,
