@@ -66,6 +66,12 @@ pub enum BenchCommand {
         after_help = "Example:\n  graspgraph bench paper --planner oracle --trials 2 --out out/paper"
     )]
     Paper(Box<PaperArgs>),
+    /// Kill trials: runs on the simulator killed at seeded random moments (SIGKILL and SIGTERM
+    /// alternately); every file left must be valid, a SIGTERM must end the run `interrupted`,
+    /// and `run --resume` must complete the task.
+    #[command(after_help = "Example:
+  graspgraph bench kill --trials 100 --out out/kill")]
+    Kill(Box<crate::kill::KillArgs>),
 }
 
 /// Runs the chosen benchmark and prints its figures.
@@ -112,6 +118,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
             }
         }
         BenchCommand::Paper(args) => run_paper(&args)?,
+        BenchCommand::Kill(args) => return crate::kill::run(&args),
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -51,6 +51,8 @@ macro_rules! note {
 
 mod bench;
 mod graph;
+mod interrupt;
+mod kill;
 mod models;
 mod progress;
 mod run;
@@ -89,7 +91,7 @@ enum Command {
     /// The simulator: render a scenario's scene.
     Sim(sim::SimArgs),
     #[command(
-        after_help = "Example:\n  graspgraph run \"Move the orange between the apple and yarn\" --scenario exp1a --yes --out out/run"
+        after_help = "Example:\n  graspgraph run \"Move the orange between the apple and yarn\" --scenario exp1a --yes --out out/run\n  graspgraph run --resume out/run --yes\n\nExit status: 0 the goal holds at the end, 1 it does not, 2 an error (bad flags, a folder --resume cannot continue), 130 interrupted by Ctrl-C, 143 interrupted by SIGTERM (report.json then says \"ending\": \"interrupted\"; continue with --resume DIR)."
     )]
     /// Execute a request on the simulator: plan, confirm, act, report.
     Run(run::RunArgs),

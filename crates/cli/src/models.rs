@@ -13,16 +13,16 @@ use graspgraph_interaction::{NoProgress, Progress, ReportedModel, TaskPlanner};
 use graspgraph_perception::endpoint::EndpointVlm;
 use graspgraph_perception::{ModelProfile, Vlm};
 use graspgraph_providers::{
-    ChatModel, EndpointConfig, LocalModel, LocalModelConfig, ModelConfig, Recorded,
+    ChatModel, EndpointConfig, LocalModel, LocalModelConfig, ModelConfig, Recorded, Stop,
     TranscriptWriter, UsageTotals,
 };
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-/// Which models serve the layers.
-#[derive(Debug, Clone, Default, clap::Args)]
+/// Which models serve the layers (recorded in a run's `run.json`: names and URLs, never keys).
+#[derive(Debug, Clone, Default, clap::Args, Serialize, Deserialize)]
 pub struct ModelArgs {
     /// OpenAI-compatible base URL for both the interaction and the planner model.
     #[arg(long, value_name = "URL")]
@@ -53,14 +53,29 @@ pub struct ModelArgs {
     vlm_profile: VlmProfile,
     /// Use the in-process local model for interaction and planner (optionally a GGUF path).
     #[arg(long, value_name = "GGUF", num_args = 0..=1)]
+    // Absent: not given; null: given without a path.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "given"
+    )]
     local: Option<Option<PathBuf>>,
     /// A TOML file with `[interaction]`, `[planner]` and `[vlm]` tables (flags override it).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
 }
 
+/// A field that is present (its value may be null).
+fn given<'de, D, T>(deserializer: D) -> Result<Option<T>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    T::deserialize(deserializer).map(Some)
+}
+
 /// Coordinate conventions of VLM families.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize, Deserialize)]
 pub enum VlmProfile {
     /// Qwen2.5-VL: absolute pixels of the resized image.
     #[default]
@@ -117,6 +132,53 @@ pub struct ModelSetup {
 }
 
 impl ModelArgs {
+    /// The same flags with the files they name (the config, a GGUF) as absolute paths, so that
+    /// they still name them from another folder.
+    pub fn with_absolute_paths(&self) -> Self {
+        let absolute = |path: &PathBuf| std::path::absolute(path).unwrap_or_else(|_| path.clone());
+        Self {
+            config: self.config.as_ref().map(absolute),
+            local: self.local.as_ref().map(|p| p.as_ref().map(absolute)),
+            ..self.clone()
+        }
+    }
+
+    /// The command-line flags that give these settings (for a run this process starts).
+    pub fn to_flags(&self) -> Vec<String> {
+        let mut flags = Vec::new();
+        let mut pair = |flag: &str, value: &Option<String>| {
+            if let Some(value) = value {
+                flags.push(format!("--{flag}"));
+                flags.push(value.clone());
+            }
+        };
+        pair("llm-url", &self.llm_url);
+        pair("llm-model", &self.llm_model);
+        pair("interaction-url", &self.interaction_url);
+        pair("interaction-model", &self.interaction_model);
+        pair("planner-url", &self.planner_url);
+        pair("planner-model", &self.planner_model);
+        pair("vlm-url", &self.vlm_url);
+        pair("vlm-model", &self.vlm_model);
+        let path = |p: &Option<PathBuf>| p.as_ref().map(|p| p.display().to_string());
+        pair("config", &path(&self.config));
+        if self.vlm_profile != VlmProfile::default()
+            && let Some(value) = clap::ValueEnum::to_possible_value(&self.vlm_profile)
+        {
+            flags.push("--vlm-profile".into());
+            flags.push(value.get_name().to_owned());
+        }
+        match &self.local {
+            Some(Some(gguf)) => {
+                flags.push("--local".into());
+                flags.push(gguf.display().to_string());
+            }
+            Some(None) => flags.push("--local".into()),
+            None => {}
+        }
+        flags
+    }
+
     /// Resolves flags over the config file over the defaults.
     ///
     /// # Errors
@@ -215,6 +277,8 @@ pub struct Recording {
     pub usage: UsageTotals,
     /// No model call goes on past it (the run's wall-clock budget).
     pub deadline: Option<Instant>,
+    /// Every model call is given up when it is raised (Ctrl-C, SIGTERM).
+    stop: Option<Stop>,
     /// Who is told of each model call as it starts and ends.
     progress: Arc<dyn Progress>,
 }
@@ -236,8 +300,16 @@ impl Recording {
             transcript,
             usage: UsageTotals::new(),
             deadline: None,
+            stop: None,
             progress: Arc::new(NoProgress),
         })
+    }
+
+    /// The same recording, with every model call given up when `stop` is raised.
+    #[must_use]
+    pub fn with_stop(mut self, stop: Stop) -> Self {
+        self.stop = Some(stop);
+        self
     }
 
     /// The same recording, with no model call going on past `deadline`.
@@ -259,7 +331,7 @@ impl Recording {
         layer: &str,
     ) -> anyhow::Result<ReportedModel<Recorded<Box<dyn ChatModel>>>> {
         let model = config
-            .connect_until(self.deadline)
+            .connect_until(self.deadline, self.stop.as_ref())
             .with_context(|| format!("cannot start the {layer} model"))?;
         Ok(ReportedModel::new(
             Recorded::new(model, layer, self.transcript.clone(), self.usage.clone()),
@@ -313,7 +385,9 @@ impl ModelSetup {
     pub fn answerer(&self, recording: &Recording) -> anyhow::Result<Box<dyn QuestionAnswerer>> {
         Ok(match &self.planner {
             ModelConfig::Local(local) => Box::new(LikelihoodAnswerer::new(
-                LocalModel::load(local.clone()).context("cannot start the planner model")?,
+                LocalModel::load(local.clone())
+                    .context("cannot start the planner model")?
+                    .with_stop(recording.stop.clone()),
             )),
             endpoint => Box::new(ChatAnswerer::new(recording.connect(endpoint, "planner")?)),
         })

@@ -1,14 +1,24 @@
 //! `graspgraph run` and `graspgraph chat`: a request executed on the simulator by the
 //! interaction layer, with the report, scene graph, journal, transcript and annotated images
 //! written to the out folder.
+//!
+//! A run first writes `run.json` (what it was asked: request, scenario, seed, models; never a
+//! key). Ctrl-C or SIGTERM stops it cleanly: no tool call or motion starts after the signal, the
+//! run ends `interrupted`, writes its report and final scene graph and exits with status 130
+//! (Ctrl-C) or 143 (SIGTERM); a second signal ends it at once. `graspgraph run --resume DIR`
+//! continues an interrupted (or killed) run from its out folder. Every file is written whole
+//! (`graspgraph_files`), so an interruption at any instant leaves each one valid or absent.
 
+use crate::interrupt::Interruption;
 use crate::models::{ModelArgs, Recording};
 use crate::progress::Status;
-use anyhow::Context;
+use anyhow::{Context, bail};
 use graspgraph_execution::ObstacleMode;
 use graspgraph_harness::episode::{Driver, EpisodeReport, EpisodeSpec, GoalSource, run_episode};
 use graspgraph_interaction::{AlwaysConfirm, Budgets, Confirmer, User};
+use graspgraph_providers::{STOP_POLL, Stop};
 use graspgraph_sim::scenario::{InitialGraph, Scenario};
+use serde::{Deserialize, Serialize};
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -16,7 +26,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Which bodies the motion planner avoids.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Obstacles {
     /// The table, container walls and every manipulable body but the one grasped.
     Dynamic,
@@ -34,7 +45,8 @@ impl From<Obstacles> for ObstacleMode {
 }
 
 /// Where the initial scene graph comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum InitialGraphChoice {
     /// As the scenario says (the models write it for exp1a, exp1b1, exp1b2 and exp2a, as in the
     /// paper).
@@ -57,7 +69,8 @@ impl InitialGraphChoice {
 }
 
 /// Who works out the steps of the request.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum RunPlanner {
     /// The paper's route: the planner model writes the tool sequence and the interaction model
     /// executes it tool call by tool call.
@@ -71,9 +84,6 @@ pub enum RunPlanner {
 /// Settings shared by `run` and `chat`.
 #[derive(Debug, clap::Args)]
 pub struct EpisodeArgs {
-    /// Scenario id (see `graspgraph scenario list`) or path to a scenario file.
-    #[arg(long)]
-    scenario: String,
     /// Seed of the layout, the sensor noise and the planner.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -104,8 +114,12 @@ pub struct EpisodeArgs {
     models: ModelArgs,
 }
 
+/// What a run records of itself at its start, for `--resume`.
+const RUN_RECORD: &str = "run.json";
+
 /// Files only a run writes: a folder holding one of them is an earlier run's out folder.
-const RUN_FILES: [&str; 4] = [
+const RUN_FILES: [&str; 5] = [
+    RUN_RECORD,
     "report.json",
     "transcript.jsonl",
     "scene_graph.json",
@@ -139,17 +153,10 @@ fn prepare_out_dir(out: &Path, force: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Writes `bytes` to `path` through a temporary file renamed over it, so that a crash or a full
-/// disk leaves the old file or the new one, never half of one; the temporary is removed on failure.
+/// Writes `bytes` as the whole of `path` (see [`graspgraph_files::write_atomically`]).
 fn write_atomically(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let mut temporary = path.as_os_str().to_owned();
-    temporary.push(".tmp");
-    let temporary = PathBuf::from(temporary);
-    let result = std::fs::write(&temporary, bytes).and_then(|()| std::fs::rename(&temporary, path));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&temporary);
-    }
-    result.with_context(|| format!("cannot write {}", path.display()))
+    graspgraph_files::write_atomically(path, bytes)
+        .with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// The longest `--max-wall-s`: a day.
@@ -168,14 +175,31 @@ fn parse_wall_secs(text: &str) -> Result<f64, String> {
     }
 }
 
-/// `graspgraph run`.
+/// `graspgraph run` (its exit statuses are in its help, `main.rs`).
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {
     /// The request, e.g. "Organize the table".
-    request: String,
+    #[arg(required_unless_present = "resume")]
+    request: Option<String>,
+    /// Scenario id (see `graspgraph scenario list`) or path to a scenario file.
+    #[arg(long, required_unless_present = "resume")]
+    scenario: Option<String>,
     /// Confirm the plan without asking.
     #[arg(long)]
     yes: bool,
+    /// Continue the interrupted run whose out folder is DIR: its request, scenario, seed and
+    /// models come from DIR/run.json, the scene graph from the initial graph and its journal;
+    /// the robot looks again and the rest of the task is planned from where it stands.
+    #[arg(
+        long,
+        value_name = "DIR",
+        conflicts_with_all = [
+            "request", "scenario", "seed", "configuration", "out", "obstacles", "initial_graph",
+            "force", "planner", "llm_url", "llm_model", "interaction_url", "interaction_model",
+            "planner_url", "planner_model", "vlm_url", "vlm_model", "vlm_profile", "local", "config",
+        ]
+    )]
+    resume: Option<PathBuf>,
     #[command(flatten)]
     episode: EpisodeArgs,
 }
@@ -183,29 +207,117 @@ pub struct RunArgs {
 /// `graspgraph chat`.
 #[derive(Debug, clap::Args)]
 pub struct ChatArgs {
+    /// Scenario id (see `graspgraph scenario list`) or path to a scenario file.
+    #[arg(long)]
+    scenario: String,
     #[command(flatten)]
     episode: EpisodeArgs,
 }
 
-/// Runs one request; exit code 0 when the scenario's goal holds at the end.
+/// What `run.json` records of a run: enough to continue it (`--resume`), never a key.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct RunRecord {
+    /// The command: `run` or `chat`.
+    command: String,
+    /// The request.
+    request: String,
+    /// The scenario: an embedded id, or the scenario file's absolute path.
+    scenario: String,
+    seed: u64,
+    configuration: usize,
+    obstacles: Obstacles,
+    initial_graph: InitialGraphChoice,
+    planner: Option<RunPlanner>,
+    max_wall_s: Option<f64>,
+    /// The model flags (files' paths absolute).
+    models: ModelArgs,
+}
+
+impl RunRecord {
+    fn new(command: &str, request: &str, scenario: &str, args: &EpisodeArgs) -> Self {
+        let absolute = |path: &Path| std::path::absolute(path).unwrap_or_else(|_| path.to_owned());
+        let embedded = graspgraph_sim::scenario::EMBEDDED_IDS.contains(&scenario);
+        let scenario = if !embedded && Path::new(scenario).exists() {
+            absolute(Path::new(scenario)).display().to_string()
+        } else {
+            scenario.to_owned()
+        };
+        Self {
+            command: command.to_owned(),
+            request: request.to_owned(),
+            scenario,
+            seed: args.seed,
+            configuration: args.configuration,
+            obstacles: args.obstacles,
+            initial_graph: args.initial_graph,
+            planner: args.planner,
+            max_wall_s: args.max_wall_s,
+            models: args.models.with_absolute_paths(),
+        }
+    }
+
+    /// The episode settings it records, into `out`, with `max_wall_s` when given anew.
+    fn episode_args(&self, out: &Path, max_wall_s: Option<f64>) -> EpisodeArgs {
+        EpisodeArgs {
+            seed: self.seed,
+            configuration: self.configuration,
+            out: out.to_owned(),
+            obstacles: self.obstacles,
+            initial_graph: self.initial_graph,
+            max_wall_s: max_wall_s.or(self.max_wall_s),
+            force: false,
+            planner: self.planner,
+            models: self.models.clone(),
+        }
+    }
+}
+
+/// Runs one request; exit code 0 when the scenario's goal holds at the end (see [`RunArgs`]'s
+/// help for the others).
 ///
 /// # Errors
-/// Bad flags, an unknown scenario, a model that cannot be started, an unwritable out folder.
+/// Bad flags, an unknown scenario, a model that cannot be started, an unwritable out folder, a
+/// folder `--resume` cannot continue.
 pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
+    let interruption = Interruption::install()?;
     let status = Status::new();
     let confirmer: Box<dyn Confirmer> = if args.yes {
         Box::new(AlwaysConfirm)
     } else {
-        Box::new(TerminalConfirmer(Arc::clone(&status)))
+        Box::new(TerminalConfirmer(
+            Arc::clone(&status),
+            interruption.stop().clone(),
+        ))
     };
-    let report = episode(
-        &args.episode,
-        Some(args.request),
-        confirmer,
-        Box::new(graspgraph_interaction::GoAheadUser::default()),
-        status,
-    )?;
-    Ok(summarise(&report)?)
+    let (episode_args, job) = match (args.resume, args.request, args.scenario) {
+        (Some(dir), _, _) => {
+            let record = resumable(&dir)?;
+            note!(
+                "resuming the run in {}: {:?}",
+                dir.display(),
+                record.request
+            );
+            let episode_args = record.episode_args(&dir, args.episode.max_wall_s);
+            let job = Job {
+                record,
+                resume: true,
+            };
+            (episode_args, job)
+        }
+        (None, Some(request), Some(scenario)) => {
+            let record = RunRecord::new("run", &request, &scenario, &args.episode);
+            let job = Job {
+                record,
+                resume: false,
+            };
+            (args.episode, job)
+        }
+        // clap requires both without --resume.
+        _ => bail!("give a request and --scenario, or --resume DIR"),
+    };
+    let user = Box::new(graspgraph_interaction::GoAheadUser::default());
+    let report = episode(&episode_args, job, confirmer, user, status, &interruption)?;
+    Ok(summarise(&report, &interruption)?)
 }
 
 /// A dialogue on stdin/stdout: the first line is the request.
@@ -213,19 +325,116 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
 /// # Errors
 /// As [`run`].
 pub fn chat(args: ChatArgs) -> anyhow::Result<ExitCode> {
+    let interruption = Interruption::install()?;
     out!("robot: Hello! What would you like me to do on the table?")?;
-    let Some(request) = read_line("you: ")? else {
+    let Some(request) = read_line("you: ", interruption.stop())? else {
         return Ok(ExitCode::SUCCESS);
     };
     let status = Status::new();
+    let record = RunRecord::new("chat", &request, &args.scenario, &args.episode);
     let report = episode(
         &args.episode,
-        Some(request),
-        Box::new(TerminalConfirmer(Arc::clone(&status))),
-        Box::new(TerminalUser(Arc::clone(&status))),
+        Job {
+            record,
+            resume: false,
+        },
+        Box::new(TerminalConfirmer(
+            Arc::clone(&status),
+            interruption.stop().clone(),
+        )),
+        Box::new(TerminalUser(
+            Arc::clone(&status),
+            interruption.stop().clone(),
+        )),
         status,
+        &interruption,
     )?;
-    Ok(summarise(&report)?)
+    Ok(summarise(&report, &interruption)?)
+}
+
+/// What to run: a new run, or the continuation of the one `record` describes.
+struct Job {
+    record: RunRecord,
+    resume: bool,
+}
+
+/// The record of the run in `dir`, if `--resume` can continue it.
+fn resumable(dir: &Path) -> anyhow::Result<RunRecord> {
+    if !dir.is_dir() {
+        bail!(
+            "{} is not a folder: give a run's out folder to --resume",
+            dir.display()
+        );
+    }
+    let path = dir.join(RUN_RECORD);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            if RUN_FILES.iter().any(|f| dir.join(f).exists()) {
+                bail!(
+                    "{} holds a run's files but no {RUN_RECORD} (a run of an older graspgraph): it cannot be resumed; start it again with --force",
+                    dir.display()
+                );
+            }
+            bail!(
+                "{} is not a run's out folder (there is no {RUN_RECORD} in it): give the --out folder of an interrupted graspgraph run",
+                dir.display()
+            );
+        }
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+    };
+    let record: RunRecord = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a run record", path.display()))?;
+    if record.command != "run" {
+        bail!(
+            "{} holds a `graspgraph {}` session: --resume continues `graspgraph run` folders",
+            dir.display(),
+            record.command
+        );
+    }
+    let report = dir.join("report.json");
+    if let Ok(text) = std::fs::read_to_string(&report) {
+        let ending = serde_json::from_str::<serde_json::Value>(&text)
+            .ok()
+            .and_then(|r| {
+                let ending = r["ending"].as_str()?.to_owned();
+                Some((ending, r["goal_met"].as_bool().unwrap_or(false)))
+            });
+        match ending {
+            Some((ending, _)) if ending == "interrupted" => {}
+            Some((ending, goal_met)) => bail!(
+                "the run in {} already ended ({ending}; the goal {}): there is nothing to resume. Start a new run with another --out, or --force to replace it",
+                dir.display(),
+                if goal_met { "was met" } else { "was not met" }
+            ),
+            None => bail!("{} is not a run's report", report.display()),
+        }
+    }
+    remove_temporaries(dir)?;
+    Ok(record)
+}
+
+/// Removes what writes cut short by an interruption may have left (`*.tmp`; each is whole, see
+/// [`graspgraph_files`]).
+fn remove_temporaries(dir: &Path) -> anyhow::Result<()> {
+    for folder in [dir.to_owned(), dir.join("images")] {
+        let Ok(entries) = std::fs::read_dir(&folder) else {
+            continue;
+        };
+        for entry in entries.flatten() {
+            let path = entry.path();
+            if path.is_file()
+                && path
+                    .to_str()
+                    .is_some_and(|p| p.ends_with(graspgraph_files::TEMPORARY_SUFFIX))
+            {
+                std::fs::remove_file(&path)
+                    .with_context(|| format!("cannot remove {}", path.display()))?;
+                note!("removed {} (left by the interrupted run)", path.display());
+            }
+        }
+    }
+    Ok(())
 }
 
 /// `report.json`: the episode's report and the models' token usage.
@@ -238,27 +447,42 @@ struct RunReport<'a> {
 
 fn episode(
     args: &EpisodeArgs,
-    request: Option<String>,
+    job: Job,
     confirmer: Box<dyn Confirmer>,
     user: Box<dyn User>,
     status: Arc<Status>,
+    interruption: &Interruption,
 ) -> anyhow::Result<EpisodeReport> {
-    let mut scenario = Scenario::resolve(&args.scenario)?;
+    let Job { record, resume } = job;
+    let mut scenario = Scenario::resolve(&record.scenario)?;
     if let Some(initial_graph) = args.initial_graph.override_of_scenario() {
         scenario.initial_graph = initial_graph;
     }
     let setup = args.models.resolve()?;
-    prepare_out_dir(&args.out, args.force)?;
+    if !resume {
+        prepare_out_dir(&args.out, args.force)?;
+        std::fs::create_dir_all(&args.out)
+            .with_context(|| format!("cannot create {}", args.out.display()))?;
+        let text = serde_json::to_string_pretty(&record)? + "\n";
+        write_atomically(
+            &args.out.join(RUN_RECORD),
+            graspgraph_providers::scrub_secrets(&text).as_bytes(),
+        )?;
+    }
     let budgets = Budgets {
         max_wall_s: args.max_wall_s.unwrap_or(Budgets::default().max_wall_s),
         ..Budgets::default()
     };
     // The run's deadline reaches into every model call, so that one that never answers cannot
-    // hold the run past its budget.
+    // hold the run past its budget; so does its stop request.
     let deadline = Instant::now() + Duration::from_secs_f64(budgets.max_wall_s);
     let recording = Recording::new(Some(&args.out))?
         .with_deadline(deadline)
+        .with_stop(interruption.stop().clone())
         .reporting_to(status.clone());
+    if let Some(torn) = recording.transcript.as_ref().and_then(|t| t.torn_tail()) {
+        note!("transcript.jsonl: {torn}; that line was dropped");
+    }
     let symbolic = match args.planner {
         Some(planner) => planner == RunPlanner::Symbolic,
         None => setup.planner_is_local(),
@@ -278,7 +502,7 @@ fn episode(
     };
     let mut spec = EpisodeSpec::new(scenario, args.seed);
     spec.configuration = args.configuration;
-    spec.request = request;
+    spec.request = Some(record.request.clone());
     spec.obstacles = args.obstacles.into();
     spec.vlm = setup.vlm(&recording)?;
     spec.confirmer = confirmer;
@@ -286,7 +510,23 @@ fn episode(
     spec.out_dir = Some(args.out.clone());
     spec.budgets = budgets;
     spec.progress = status;
+    spec.stop = interruption.stop().clone();
+    spec.resume = resume;
     let report = run_episode(spec, driver)?;
+    if let Some(resumed) = &report.resumed {
+        if let Some(line) = resumed.torn_journal_line {
+            note!("the journal's line {line} was cut off by the interruption; it was dropped");
+        }
+        note!(
+            "resumed: {} journal entries replayed; motions done again on the simulator: {}",
+            resumed.journal_entries,
+            if resumed.motions_redone.is_empty() {
+                "none".to_string()
+            } else {
+                resumed.motions_redone.join(", ")
+            }
+        );
+    }
     let json = RunReport {
         episode: &report,
         usage: recording.usage.snapshot(),
@@ -295,11 +535,18 @@ fn episode(
     let text = serde_json::to_string_pretty(&json)? + "\n";
     write_atomically(&path, graspgraph_providers::scrub_secrets(&text).as_bytes())?;
     note!("wrote {}", path.display());
+    if report.ending == "interrupted" {
+        note!(
+            "interrupted: continue with `graspgraph run --resume {}`",
+            args.out.display()
+        );
+    }
     Ok(report)
 }
 
-/// Prints the outcome; the exit code says whether the goal holds at the end.
-fn summarise(report: &EpisodeReport) -> std::io::Result<ExitCode> {
+/// Prints the outcome; the exit code says whether the goal holds at the end, or that the run was
+/// interrupted.
+fn summarise(report: &EpisodeReport, interruption: &Interruption) -> std::io::Result<ExitCode> {
     if let Some(score) = report
         .graph_generation
         .as_ref()
@@ -325,24 +572,49 @@ fn summarise(report: &EpisodeReport) -> std::io::Result<ExitCode> {
             "wrong"
         },
     )?;
-    Ok(if report.goal_met {
+    Ok(if report.ending == "interrupted" {
+        interruption.exit_code()
+    } else if report.goal_met {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE
     })
 }
 
-fn read_line(prompt: &str) -> anyhow::Result<Option<String>> {
+/// Reads a line after `prompt`; `None` at the end of input, or once `stop` is raised (a reader
+/// left waiting on the terminal then ends with the process).
+fn read_line(prompt: &str, stop: &Stop) -> anyhow::Result<Option<String>> {
     out_text!(prompt)?;
-    let mut line = String::new();
-    let n = std::io::stdin().lock().read_line(&mut line)?;
+    let (sender, lines) = std::sync::mpsc::channel();
+    std::thread::Builder::new()
+        .name("stdin".into())
+        .spawn(move || {
+            let mut line = String::new();
+            let read = std::io::stdin()
+                .lock()
+                .read_line(&mut line)
+                .map(|n| (n, line));
+            let _ = sender.send(read);
+        })
+        .context("cannot read the terminal")?;
+    let (n, line) = loop {
+        match lines.recv_timeout(STOP_POLL) {
+            Ok(read) => break read?,
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) if stop.is_raised() => {
+                return Ok(None);
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return Ok(None),
+        }
+    };
     Ok((n > 0)
         .then(|| line.trim().to_string())
         .filter(|l| !l.is_empty()))
 }
 
-/// Shows the plan and asks y/N on the terminal; no answer (end of input) declines.
-struct TerminalConfirmer(Arc<Status>);
+/// Shows the plan and asks y/N on the terminal; no answer (end of input, or an interruption)
+/// declines.
+struct TerminalConfirmer(Arc<Status>, Stop);
 
 impl Confirmer for TerminalConfirmer {
     fn confirm(&mut self, plan: &str) -> bool {
@@ -351,19 +623,19 @@ impl Confirmer for TerminalConfirmer {
             if out!("robot: this is the plan:\n{plan}").is_err() {
                 return false;
             }
-            matches!(read_line("execute it? [y/N] "), Ok(Some(a)) if a.eq_ignore_ascii_case("y") || a.eq_ignore_ascii_case("yes"))
+            matches!(read_line("execute it? [y/N] ", &self.1), Ok(Some(a)) if a.eq_ignore_ascii_case("y") || a.eq_ignore_ascii_case("yes"))
         })
     }
 }
 
 /// A person at the terminal.
-struct TerminalUser(Arc<Status>);
+struct TerminalUser(Arc<Status>, Stop);
 
 impl User for TerminalUser {
     fn reply(&mut self, assistant_text: &str) -> Option<String> {
         self.0.suspend(|| {
             out!("robot: {assistant_text}").ok()?;
-            read_line("you: ").ok().flatten()
+            read_line("you: ", &self.1).ok().flatten()
         })
     }
 }

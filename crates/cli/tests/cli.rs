@@ -692,3 +692,343 @@ fn run_shows_the_plan_and_each_tool_call_and_result_while_it_runs() {
             < position("scan_and_update_coordinates_in_scene_graph: ok in")
     );
 }
+
+/// The planner's plan for exp1a's "Move the orange between the apple and yarn" on the given
+/// graph, as the planner model writes it.
+fn exp1a_plan() -> String {
+    serde_json::json!({"steps": [
+        {"tool": "scan_and_update_coordinates_in_scene_graph",
+         "arguments": {"targets_to_scan": ["orange", "apple", "yarn"]}, "why": "fresh coordinates"},
+        {"tool": "pick_object", "arguments": {"object_name": "orange"}, "why": "grasp it"},
+    ]})
+    .to_string()
+}
+
+/// The plan's first step, as the interaction model calls it.
+const SCAN_ALL: &str = r#"{"targets_to_scan": ["orange", "apple", "yarn"]}"#;
+
+/// `graspgraph run` of exp1a's request on its given graph against `server`, stdin as given.
+fn start_exp1a_run(
+    server: &graspgraph_providers::testing::TestServer,
+    out: &std::path::Path,
+    yes: bool,
+    stdin: Stdio,
+) -> std::process::Child {
+    let mut args = vec![
+        "run",
+        "Move the orange between the apple and yarn",
+        "--scenario",
+        "exp1a",
+        "--initial-graph",
+        "given",
+        "--out",
+        path(out),
+        "--llm-url",
+        server.base_url(),
+        "--llm-model",
+        "test-model",
+    ];
+    if yes {
+        args.push("--yes");
+    }
+    Command::new(env!("CARGO_BIN_EXE_graspgraph"))
+        .args(args)
+        .stdin(stdin)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the graspgraph binary runs")
+}
+
+fn read_json(file: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(file)
+        .unwrap_or_else(|e| panic!("{} is missing: {e}", file.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{} is not JSON: {e}", file.display()))
+}
+
+/// Whether the interaction model (the request with tools) asked this.
+fn is_interaction(request: &graspgraph_providers::testing::ReceivedRequest) -> bool {
+    request.chat.as_ref().is_some_and(|c| !c.tools.is_empty())
+}
+
+/// Regression: Ctrl-C or SIGTERM killed a run with no report and no final graph, and nothing
+/// could continue it. Now the signal stops it before its next step, even in the middle of a
+/// model call that would take half a minute, and it ends `interrupted` with status 143
+/// (SIGTERM) or 130 (Ctrl-C), its files whole; `--resume` then continues it.
+#[test]
+fn sigterm_and_ctrl_c_during_a_model_call_end_the_run_interrupted_and_resume_continues_it() {
+    use graspgraph_providers::testing::{Reply, TestServer};
+    use std::io::BufRead;
+    for (signal, status) in [
+        (rustix::process::Signal::TERM, 143),
+        (rustix::process::Signal::INT, 130),
+    ] {
+        let resumed = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let server = {
+            let resumed = std::sync::Arc::clone(&resumed);
+            let mut interaction_calls = 0;
+            TestServer::with_handler(move |request| {
+                if !is_interaction(request) {
+                    return Reply::text(exp1a_plan());
+                }
+                interaction_calls += 1;
+                if resumed.load(std::sync::atomic::Ordering::SeqCst) {
+                    return Reply::text("The orange is located; I stop here.");
+                }
+                match interaction_calls {
+                    1 => Reply::tool_call("scan_and_update_coordinates_in_scene_graph", SCAN_ALL),
+                    // A model that thinks for half a minute: the signal comes meanwhile.
+                    _ => Reply::text("too late").delayed(30.0),
+                }
+            })
+        };
+        let dir = tempfile::tempdir().expect("temporary directory");
+        let mut child = start_exp1a_run(&server, dir.path(), true, Stdio::null());
+        let stderr = child.stderr.take().expect("piped");
+        let mut lines = std::io::BufReader::new(stderr).lines();
+        // The second interaction call is under way once the scan has reported.
+        let mut seen = Vec::new();
+        for line in lines.by_ref() {
+            let line = line.expect("UTF-8 status lines");
+            seen.push(line.clone());
+            if line.contains("scan_and_update_coordinates_in_scene_graph: ok") {
+                break;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        let signalled = std::time::Instant::now();
+        rustix::process::kill_process(rustix::process::Pid::from_child(&child), signal)
+            .expect("signal sent");
+        seen.extend(lines.map_while(Result::ok));
+        let exit = child.wait().expect("it ends");
+        let took = signalled.elapsed().as_secs_f64();
+        assert_eq!(
+            exit.code(),
+            Some(status),
+            "{signal:?}:\n{}",
+            seen.join("\n")
+        );
+        assert!(took < 10.0, "{signal:?}: it took {took:.1} s to stop");
+        let report = read_json(&dir.path().join("report.json"));
+        assert_eq!(report["ending"], "interrupted", "{report}");
+        assert!(
+            report["robot_trajectories"].as_u64() > Some(0),
+            "the scan moved the arm"
+        );
+        let graph = std::fs::read_to_string(dir.path().join("scene_graph.json")).expect("graph");
+        graspgraph_scene_graph::SceneGraph::from_json_str(&graph)
+            .expect("graph validate accepts it");
+        let record = read_json(&dir.path().join("run.json"));
+        assert_eq!(
+            record["request"],
+            "Move the orange between the apple and yarn"
+        );
+        assert!(
+            seen.iter().any(|l| l.contains("--resume")),
+            "it says how to continue: {seen:?}"
+        );
+
+        // Continued: the robot looks again, the planner plans from the current graph, and the
+        // transcript and journal grow.
+        let transcript_lines = || {
+            std::fs::read_to_string(dir.path().join("transcript.jsonl"))
+                .expect("transcript")
+                .lines()
+                .count()
+        };
+        let before = transcript_lines();
+        resumed.store(true, std::sync::atomic::Ordering::SeqCst);
+        let output = graspgraph(&["run", "--yes", "--resume", path(dir.path())]);
+        let report = read_json(&dir.path().join("report.json"));
+        assert_ne!(report["ending"], "interrupted", "{}", text(&output.stderr));
+        assert_eq!(
+            report["resumed"]["journal_entries"].as_u64().map(|n| n > 0),
+            Some(true)
+        );
+        let calls = report["tool_calls"].as_array().expect("calls");
+        assert_eq!(
+            calls[0]["name"], "scan_and_update_coordinates_in_scene_graph",
+            "it looks again first: {calls:?}"
+        );
+        assert!(transcript_lines() > before);
+        let planner_request = server
+            .received()
+            .into_iter()
+            .rev()
+            .find(|r| !is_interaction(r))
+            .and_then(|r| r.chat)
+            .expect("the planner was asked again");
+        assert!(
+            planner_request.messages.iter().any(|m| m
+                .text_content()
+                .contains("interrupted and is being continued")),
+            "{planner_request:?}"
+        );
+        // A run that ended is not resumed again.
+        let again = graspgraph(&["run", "--yes", "--resume", path(dir.path())]);
+        assert_eq!(again.status.code(), Some(2));
+        assert!(
+            text(&again.stderr).contains("already ended"),
+            "{}",
+            text(&again.stderr)
+        );
+    }
+}
+
+#[test]
+fn resume_refuses_a_folder_that_is_not_a_run() {
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let output = graspgraph(&["run", "--resume", path(dir.path())]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(
+        text(&output.stderr).contains("not a run's out folder"),
+        "{}",
+        text(&output.stderr)
+    );
+    // --resume takes the run's own settings.
+    let output = graspgraph(&["run", "--resume", path(dir.path()), "--seed", "3"]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(
+        text(&output.stderr).contains("--seed"),
+        "{}",
+        text(&output.stderr)
+    );
+}
+
+/// Seeded kill trials through the real binary: runs on the simulator killed with SIGKILL and
+/// SIGTERM at random moments leave only whole, valid files, a SIGTERM ends the run
+/// `interrupted`, and `--resume` completes every task on the simulator's ground truth. (The
+/// 100-trial figures: `graspgraph bench kill --trials 100`.)
+#[test]
+fn killed_runs_leave_valid_files_and_resume_to_completion() {
+    use graspgraph_providers::testing::{Reply, TestServer};
+    // The goal is read from the request by code; the model answers nothing of substance.
+    let server = TestServer::with_handler(|_| Reply::text("{}"));
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let output = graspgraph(&[
+        "bench",
+        "kill",
+        "--trials",
+        "10",
+        "--seed",
+        "7",
+        "--json",
+        "--out",
+        path(dir.path()),
+        "--llm-url",
+        server.base_url(),
+        "--llm-model",
+        "test-model",
+    ]);
+    let stdout = text(&output.stdout);
+    let figures: serde_json::Value = serde_json::from_str(stdout.trim())
+        .unwrap_or_else(|e| panic!("no figures ({e}): {stdout}\n{}", text(&output.stderr)));
+    assert_eq!(figures["trials"], 10);
+    assert_eq!(figures["invalid_files"], 0, "{figures}");
+    assert_eq!(figures["failed"], 0, "{figures}");
+    assert_eq!(figures["completed"], 10, "{figures}");
+    assert!(figures["resumed"].as_u64() > Some(0), "{figures}");
+    assert!(output.status.success());
+}
+
+/// Regression: without `--yes` and before any answer, a scan moved the arm to four vantage
+/// points. With stdin closed nothing moves at all and the run ends declined.
+#[test]
+fn with_stdin_closed_and_no_yes_nothing_moves_and_the_run_is_declined() {
+    use graspgraph_providers::testing::{Reply, TestServer};
+    let mut interaction_calls = 0;
+    let server = TestServer::with_handler(move |request| {
+        if !is_interaction(request) {
+            return Reply::text(exp1a_plan());
+        }
+        interaction_calls += 1;
+        match interaction_calls {
+            1 => Reply::tool_call("scan_and_update_coordinates_in_scene_graph", SCAN_ALL),
+            _ => Reply::text("The user did not confirm; I stop."),
+        }
+    });
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let output = start_exp1a_run(&server, dir.path(), false, Stdio::null())
+        .wait_with_output()
+        .expect("it ends");
+    let report = read_json(&dir.path().join("report.json"));
+    assert_eq!(report["ending"], "declined", "{}", text(&output.stderr));
+    assert_eq!(
+        report["robot_trajectories"], 0,
+        "the arm never moved: {report}"
+    );
+    let calls = report["tool_calls"].as_array().expect("calls");
+    assert!(
+        calls.iter().all(|c| c.get("motions").is_none()),
+        "{calls:?}"
+    );
+    let scan = calls
+        .iter()
+        .find(|c| c["name"] == "scan_and_update_coordinates_in_scene_graph")
+        .expect("the scan was asked for");
+    assert_eq!(scan["ok"], false);
+    assert!(
+        scan["result"]
+            .as_str()
+            .is_some_and(|r| r.contains("did not confirm")),
+        "{scan}"
+    );
+}
+
+/// Regression: after the user answered `y` to the orange plan, the model picked the apple. The
+/// gate refuses the deviating call and nothing moves for it.
+#[test]
+fn after_yes_a_model_that_deviates_from_the_confirmed_plan_is_refused_and_nothing_moves_for_it() {
+    use graspgraph_providers::testing::{Reply, TestServer};
+    use std::io::Write as _;
+    let mut interaction_calls = 0;
+    let server = TestServer::with_handler(move |request| {
+        if !is_interaction(request) {
+            return Reply::text(exp1a_plan());
+        }
+        interaction_calls += 1;
+        match interaction_calls {
+            1 => Reply::tool_call("scan_and_update_coordinates_in_scene_graph", SCAN_ALL),
+            // Not the confirmed plan's next step (pick the orange).
+            2 => Reply::tool_call("pick_object", r#"{"object_name": "apple"}"#),
+            _ => Reply::text("Done."),
+        }
+    });
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let mut child = start_exp1a_run(&server, dir.path(), false, Stdio::piped());
+    child
+        .stdin
+        .take()
+        .expect("piped")
+        .write_all(b"y\n")
+        .expect("answers y");
+    let output = child.wait_with_output().expect("it ends");
+    let stdout = text(&output.stdout);
+    assert!(stdout.contains("this is the plan"), "{stdout}");
+    let report = read_json(&dir.path().join("report.json"));
+    let calls = report["tool_calls"].as_array().expect("calls");
+    let scan = &calls[1];
+    assert_eq!(
+        scan["name"], "scan_and_update_coordinates_in_scene_graph",
+        "{calls:?}"
+    );
+    assert_eq!(scan["ok"], true, "the confirmed step ran: {scan}");
+    assert!(scan["motions"].as_u64() > Some(0), "{scan}");
+    let pick = &calls[2];
+    assert_eq!(pick["name"], "pick_object", "{calls:?}");
+    assert_eq!(pick["ok"], false);
+    assert!(
+        pick["result"]
+            .as_str()
+            .is_some_and(|r| r.contains("is not what the user confirmed")),
+        "{pick}"
+    );
+    assert!(
+        pick.get("motions").is_none(),
+        "nothing moved for it: {pick}"
+    );
+    assert!(
+        report["unmet"].as_array().is_some_and(|u| !u.is_empty()),
+        "the apple and the orange stay where they were"
+    );
+}

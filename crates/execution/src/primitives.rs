@@ -39,6 +39,11 @@ pub struct PlaceTarget {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum MotionError {
+    /// The run was interrupted (Ctrl-C or SIGTERM) before this motion began. Nothing moved.
+    #[error(
+        "the run was interrupted (Ctrl-C or SIGTERM) before this motion began. Nothing moved; no further motion starts"
+    )]
+    Stopped,
     /// An input was NaN, infinite or malformed. Nothing moved.
     #[error("invalid input: {what}. Nothing moved; call again with finite coordinates in metres")]
     InvalidInput {

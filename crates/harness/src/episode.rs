@@ -3,21 +3,32 @@
 //! simulator's ground truth.
 //!
 //! `graspgraph run` runs one episode; `graspgraph bench paper` runs many.
+//!
+//! An episode stops cleanly on the run's stop request ([`EpisodeSpec::stop`]: Ctrl-C, SIGTERM):
+//! no tool call or motion starts after it, and it ends `interrupted` with its final scene graph
+//! written. It can then be continued ([`EpisodeSpec::resume`]): the scene graph is the initial
+//! graph with its journal replayed; the simulated world, which died with the interrupted
+//! process, is laid out again and the arm does the journal's completed picks and places once
+//! more (the journal records each motion in the same line as what it changed, so the rebuilt
+//! world is the one the journal describes, checked against its containment); then the robot
+//! looks again (a scan, confirmed like any motion) and the remaining steps are planned from the
+//! current state.
 
 use crate::score::{GraphScore, scene_graph_errors, score_generated};
+use graspgraph_cognitive::Step;
 use graspgraph_cognitive::goal::{self, QuestionAnswerer};
 use graspgraph_cognitive::{Plan, SymbolicState, ToolName, ToolSet, verify};
 use graspgraph_execution::{Executor, ObstacleMode, RobotModel};
 use graspgraph_interaction::{
-    AlwaysConfirm, Budgets, Confirmer, Ending, GenerateOptions, GoAheadUser, GoalPlanner,
-    Localiser, NoProgress, PerceptionScan, PlanRun, Progress, RobotCell, TaskPlanner,
+    AlwaysConfirm, Budgets, CompletedMotion, Confirmer, Ending, GenerateOptions, GoAheadUser,
+    GoalPlanner, Localiser, NoProgress, PerceptionScan, PlanRun, Progress, RobotCell, TaskPlanner,
     ToolCallRecord, Toolbox, ToolboxParts, User, generate_scene_graph, run_plan, run_session,
 };
 use graspgraph_perception::PerceptionError;
 use graspgraph_perception::Vlm;
 use graspgraph_perception::scan::{LocatedObject, PerceptionOptions, ScanReport};
 use graspgraph_perception::simulator_vlm::SimulatorVlm;
-use graspgraph_providers::ChatModel;
+use graspgraph_providers::{ChatModel, Stop};
 use graspgraph_scene_graph::{JournaledGraph, SceneGraph, SceneGraphError};
 use graspgraph_sim::robot::SimRobot;
 use graspgraph_sim::scenario::{InitialGraph, Scenario, ScenarioError, Trial};
@@ -144,6 +155,12 @@ pub struct EpisodeSpec {
     pub budgets: Budgets,
     /// Where the run reports its tool calls as they happen.
     pub progress: Arc<dyn Progress>,
+    /// The run's stop request (Ctrl-C, SIGTERM): the episode ends `interrupted` before its next
+    /// step once it is raised.
+    pub stop: Stop,
+    /// Continue the interrupted run whose files are in `out_dir` (see the module docs) instead
+    /// of starting one; an out folder holding no initial scene graph yet starts the task anew.
+    pub resume: bool,
 }
 
 impl EpisodeSpec {
@@ -162,6 +179,8 @@ impl EpisodeSpec {
             out_dir: None,
             budgets: Budgets::default(),
             progress: Arc::new(NoProgress),
+            stop: Stop::new(),
+            resume: false,
         }
     }
 }
@@ -202,12 +221,18 @@ pub struct EpisodeReport {
     /// How the run ended (`finished`, `declined`, `budget_spent`, `model_failed`, `stuck`,
     /// `graph_generation_failed`; `plan_failed` / `plan_done` for a reference plan or the
     /// symbolic planner's plans, which also end `no_plan` when the planner finds none and
-    /// `goal_already_met` when nothing needed to move).
+    /// `goal_already_met` when nothing needed to move; `interrupted` after Ctrl-C or SIGTERM,
+    /// which a later run can continue).
     pub ending: String,
     /// The model's last words, or the failed step's message.
     pub final_message: String,
     /// Wall-clock seconds.
     pub wall_s: f64,
+    /// Trajectories the simulated arm executed in this run (vantage moves and each segment of
+    /// a pick or place; a resumed run's redone motions not counted): 0 means it never moved.
+    pub robot_trajectories: u64,
+    /// What this run took over from the interrupted run it continues, when it is one.
+    pub resumed: Option<ResumeReport>,
     /// The plans the planner made (the reference plan for [`Driver::ReferencePlan`], the first
     /// plan and the re-plans for [`Driver::Symbolic`]).
     #[serde(skip)]
@@ -235,6 +260,18 @@ pub struct GenerationReport {
     pub score: Option<GraphScore>,
 }
 
+/// What a resumed episode took over from the run it continues.
+#[derive(Debug, Clone, Serialize)]
+pub struct ResumeReport {
+    /// Journal entries replayed onto the initial scene graph.
+    pub journal_entries: usize,
+    /// Completed picks and places the arm did again on the fresh simulated world.
+    pub motions_redone: Vec<String>,
+    /// The journal's last line, when the interruption had cut it off (dropped: that edit never
+    /// took effect).
+    pub torn_journal_line: Option<usize>,
+}
+
 /// Why an episode could not run.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -245,6 +282,14 @@ pub enum EpisodeError {
     /// The scene graph or its journal could not be written.
     #[error(transparent)]
     SceneGraph(#[from] SceneGraphError),
+    /// An interrupted run could not be continued.
+    #[error("cannot resume the run in {dir}: {detail}")]
+    Resume {
+        /// The out folder.
+        dir: PathBuf,
+        /// What is wrong.
+        detail: String,
+    },
     /// The scenario's reference plan or tool list names an unknown tool.
     #[error("scenario '{scenario}': {detail}")]
     BadScenario {
@@ -338,6 +383,21 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
     executor.config.collision.mode = spec.obstacles;
     executor.config.planner.seed = spec.seed;
     let mut cell = RobotCell::new(Box::new(robot), executor, trial.vantage_points.clone());
+    // An interrupted run's journal, its completed motions done again on the fresh world.
+    let resumed = match &spec.out_dir {
+        Some(dir) if spec.resume && dir.join(INITIAL_GRAPH_FILE).exists() => {
+            if matches!(driver, Driver::ReferencePlan) {
+                return Err(EpisodeError::Resume {
+                    dir: dir.clone(),
+                    detail: "a reference plan runs from its first step; it cannot be continued"
+                        .into(),
+                });
+            }
+            Some(reopen(dir, &mut cell, &trial)?)
+        }
+        _ => None,
+    };
+    let trajectories_before = sim_robot(&cell).map_or(0, SimRobot::trajectories_executed);
     let mut vlm = spec
         .vlm
         .unwrap_or_else(|| Box::new(simulator_vlm(&trial.world)));
@@ -370,8 +430,19 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
     let mut confirmer = spec.confirmer;
     // A reference plan and the scenario's goal name the scenario's nodes: they are always given
     // the scenario's graph.
-    let start = match (trial.initial_graph, interaction.as_mut()) {
-        (InitialGraph::Generated, Some(model)) => generate_start(
+    let start = match (trial.initial_graph, interaction.as_mut(), &resumed) {
+        // Resumed: the interrupted run's initial graph, whoever wrote it.
+        (_, _, Some((journal, _))) => Start {
+            graph: journal.initial().clone(),
+            initial_graph: trial.initial_graph,
+            generation: None,
+            stop: None,
+        },
+        _ if spec.stop.is_raised() => Start {
+            stop: Some(interrupted()),
+            ..Start::given(&trial)
+        },
+        (InitialGraph::Generated, Some(model), None) => generate_start(
             &trial,
             &mut cell,
             vlm.as_mut(),
@@ -411,15 +482,20 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         // Stopped before planning: the planner is never asked.
         (None, _) => Box::new(FixedPlanner(Plan::default())),
     };
-    let graph = match &spec.out_dir {
-        Some(dir) => {
+    if stop.is_none() && spec.stop.is_raised() {
+        stop = Some(interrupted());
+    }
+    let (graph, resumed) = match (resumed, &spec.out_dir) {
+        (Some((journal, report)), _) => (journal, Some(report)),
+        (None, Some(dir)) => {
             std::fs::create_dir_all(dir).map_err(|source| SceneGraphError::Io {
                 path: dir.clone(),
                 source,
             })?;
-            JournaledGraph::create(dir.join("initial_scene_graph.json"), start_graph.clone())?
+            let path = dir.join(INITIAL_GRAPH_FILE);
+            (JournaledGraph::create(path, start_graph.clone())?, None)
         }
-        None => JournaledGraph::in_memory(start_graph.clone()),
+        (None, None) => (JournaledGraph::in_memory(start_graph.clone()), None),
     };
     let mut toolbox = Toolbox::new(ToolboxParts {
         graph,
@@ -434,12 +510,25 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         tools: tools.clone(),
         perception,
         budgets: spec.budgets,
-    });
+    })
+    .with_stop(spec.stop.clone());
+    // A resumed run looks again before it plans: the world may not be where the journal last
+    // saw it.
+    if stop.is_none() && resumed.is_some() {
+        stop = look_again(&mut toolbox, spec.progress.as_ref());
+    }
+    // The planner of the paper's route is told that part of the task may be done.
+    let session_request = if resumed.is_some() {
+        format!("{request}\n({RESUMED_NOTE})")
+    } else {
+        request.clone()
+    };
     let mut user = spec.user;
-    let (ending, final_message, plans) = match (stop, interaction) {
+    let (mut ending, final_message, plans) = match (stop, interaction) {
         (Some((ending, why)), _) => (ending.to_string(), why, Vec::new()),
         (None, _) if by_goal => {
-            let (ending, message) = run_goal_plans(&mut toolbox, &request, spec.progress.as_ref());
+            let (ending, message) =
+                run_goal_plans(&mut toolbox, &session_request, spec.progress.as_ref());
             (ending.to_string(), message, toolbox.plans().to_vec())
         }
         (None, Some(mut model)) => {
@@ -448,7 +537,7 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
                 model.as_mut(),
                 &mut toolbox,
                 user.as_mut(),
-                &request,
+                &session_request,
                 note,
                 spec.progress.as_ref(),
             );
@@ -462,6 +551,7 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
             let plan = reference_plan(&trial);
             let run: PlanRun = run_plan(&mut toolbox, &plan, spec.progress.as_ref());
             match run.failure {
+                Some((_, text)) if run.interrupted => ("interrupted".to_string(), text, vec![plan]),
                 Some((step, text)) => (
                     "plan_failed".to_string(),
                     format!("step {step}: {text}"),
@@ -475,6 +565,13 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
             }
         }
     };
+    // Whatever stopped the run once it was interrupted, a later run can continue it.
+    if toolbox.interrupted() && !COMPLETE_ENDINGS.contains(&ending.as_str()) {
+        ending = "interrupted".to_string();
+    }
+    let robot_trajectories = sim_robot(toolbox.cell())
+        .map_or(0, SimRobot::trajectories_executed)
+        .saturating_sub(trajectories_before);
     let world = cell_world(toolbox.cell(), &trial)?.clone();
     let unmet: Vec<String> = graspgraph_sim::goal::unmet(&world, &trial.goal)
         .map(|u| u.iter().map(|p| format!("{p:?}")).collect())
@@ -517,10 +614,96 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         ending,
         final_message,
         wall_s: started.elapsed().as_secs_f64(),
+        robot_trajectories,
+        resumed,
         plans,
         start_graph,
         final_graph,
     })
+}
+
+/// The initial scene graph's file in an out folder; its journal lies beside it.
+pub const INITIAL_GRAPH_FILE: &str = "initial_scene_graph.json";
+
+/// Endings of a run that did what it could: an interruption after them changes nothing.
+const COMPLETE_ENDINGS: [&str; 3] = ["plan_done", "goal_already_met", "finished"];
+
+/// What a resumed run's planner is told besides the request.
+const RESUMED_NOTE: &str = "This task was interrupted and is being continued: the scene graph shows what is done already; plan and do only what remains.";
+
+/// The ending and message of a run stopped by its stop request.
+fn interrupted() -> (&'static str, String) {
+    (
+        "interrupted",
+        graspgraph_interaction::INTERRUPTED.to_string(),
+    )
+}
+
+/// Opens the interrupted run's journal in `dir` and brings the fresh simulated world of `cell` to
+/// the state it records: its completed motions done again in order, then the graph's containment
+/// checked against the world.
+fn reopen(
+    dir: &std::path::Path,
+    cell: &mut RobotCell,
+    trial: &Trial,
+) -> Result<(JournaledGraph, ResumeReport), EpisodeError> {
+    let fail = |detail: String| EpisodeError::Resume {
+        dir: dir.to_owned(),
+        detail,
+    };
+    let journal = JournaledGraph::open(dir.join(INITIAL_GRAPH_FILE))?;
+    let motions = CompletedMotion::in_journal(journal.entries());
+    for (index, motion) in motions.iter().enumerate() {
+        cell.redo(motion).map_err(|e| {
+            fail(format!(
+                "the simulator could not do the journal's motion {} of {} ({motion}) again: {e}",
+                index + 1,
+                motions.len()
+            ))
+        })?;
+    }
+    let world = cell_world(cell, trial)?;
+    let disagreements = crate::score::containment_errors(journal.graph(), world);
+    if !disagreements.is_empty() {
+        return Err(fail(format!(
+            "the simulated world, rebuilt from the journal's {} motion(s), disagrees with its scene graph: {}",
+            motions.len(),
+            disagreements.join("; ")
+        )));
+    }
+    let report = ResumeReport {
+        journal_entries: journal.entries().len(),
+        motions_redone: motions.iter().map(ToString::to_string).collect(),
+        torn_journal_line: journal.torn_tail().map(|t| t.line),
+    };
+    Ok((journal, report))
+}
+
+/// A resumed run's first act: scans every object of the graph again (proposed as a plan of its
+/// own, so it is confirmed like any motion), unless the gripper holds one (the camera is blocked
+/// then) or the scenario offers no scan. Returns why the run stops, if it does.
+fn look_again(toolbox: &mut Toolbox, progress: &dyn Progress) -> Option<(&'static str, String)> {
+    let scan = ToolName::ScanAndUpdateCoordinatesInSceneGraph;
+    if !toolbox.tools().contains(scan) || toolbox.cell().robot().held_object().is_some() {
+        return None;
+    }
+    let names: Vec<String> = toolbox
+        .graph()
+        .object_names()
+        .filter(|name| !toolbox.rules().is_location(name))
+        .map(str::to_owned)
+        .collect();
+    if names.is_empty() {
+        return None;
+    }
+    let plan = Plan::new(vec![Step::new(scan, json!({ "targets_to_scan": names }))]);
+    let run = run_plan(toolbox, &plan, progress);
+    match run.failure {
+        _ if run.interrupted => Some(interrupted()),
+        Some((_, text)) if toolbox.declined() => Some(("declined", text)),
+        // A scan that found nothing still lets the planner try (it scans again where needed).
+        _ => None,
+    }
 }
 
 /// The graph an episode starts from, and why it ends before planning when it does.
@@ -606,12 +789,14 @@ fn generate_start(
 /// a plan: the arm moves, so it needs a yes like any plan).
 const GENERATION_NOTICE: &str = "1. Move the camera over the table and look (the arm moves; nothing is picked).\n2. Have the models write the initial scene graph from what the camera sees and localise every object in it.\nThen the request is planned and shown for confirmation.";
 
+/// The simulated robot behind a robot cell, if it is the simulator.
+fn sim_robot(cell: &RobotCell) -> Option<&SimRobot> {
+    cell.robot().as_any().downcast_ref::<SimRobot>()
+}
+
 /// The simulated world behind a robot cell, if its robot is the simulator.
 fn sim_world(cell: &RobotCell) -> Option<&World> {
-    cell.robot()
-        .as_any()
-        .downcast_ref::<SimRobot>()
-        .map(SimRobot::world)
+    sim_robot(cell).map(SimRobot::world)
 }
 
 /// The simulated world behind a trial's robot cell.
@@ -660,6 +845,9 @@ fn run_goal_plans(
         }
     };
     loop {
+        if toolbox.interrupted() {
+            return interrupted();
+        }
         toolbox.begin_turn();
         let planned = toolbox.call(ToolName::PlanUsingAdvancedLlm.as_str(), &arguments);
         let plan = match toolbox.plans().last() {
@@ -691,6 +879,9 @@ fn run_goal_plans(
             );
         };
         let tool = plan.steps.get(step - 1).map(|s| s.tool);
+        if run.interrupted {
+            return ("interrupted", format!("step {step}: {text}"));
+        }
         if toolbox.declined() {
             return ("declined", format!("step {step}: {text}"));
         }

@@ -75,11 +75,23 @@ impl NodeMatch {
 /// table), and coordinates it claims must be within [`SGH_TOLERANCE_M`] of the body's centroid.
 /// Bodies no node stands for are not judged here (see [`score_generated`]).
 pub fn scene_graph_errors(graph: &SceneGraph, world: &World) -> Vec<String> {
-    errors_as_matched(graph, world, &NodeMatch::new(graph, world))
+    errors_as_matched(graph, world, &NodeMatch::new(graph, world), true)
 }
 
-/// [`scene_graph_errors`] with the nodes already matched to the bodies.
-fn errors_as_matched(graph: &SceneGraph, world: &World, matched: &NodeMatch) -> Vec<String> {
+/// Where the graph's containment disagrees with the world's (coordinates not judged), one line
+/// each.
+pub fn containment_errors(graph: &SceneGraph, world: &World) -> Vec<String> {
+    errors_as_matched(graph, world, &NodeMatch::new(graph, world), false)
+}
+
+/// [`scene_graph_errors`] with the nodes already matched to the bodies; coordinates judged when
+/// `coordinates`.
+fn errors_as_matched(
+    graph: &SceneGraph,
+    world: &World,
+    matched: &NodeMatch,
+    coordinates: bool,
+) -> Vec<String> {
     let mut errors = Vec::new();
     for body in world.bodies() {
         let Some(name) = matched.node_of(&body.name) else {
@@ -99,6 +111,9 @@ fn errors_as_matched(graph: &SceneGraph, world: &World, matched: &NodeMatch) -> 
             errors.push(format!(
                 "{label}: scene graph says in '{actual}', world says '{expected}'"
             ));
+        }
+        if !coordinates {
+            continue;
         }
         if let (Some(c), Some(truth), Some(pose)) = (
             node.coordinates,
@@ -190,7 +205,7 @@ fn fraction(part: usize, whole: usize) -> f64 {
 pub fn score_generated(graph: &SceneGraph, world: &World, reference: &SceneGraph) -> GraphScore {
     let matched = NodeMatch::new(graph, world);
     let pickable = |g: &SceneGraph, node: &str| g.node(node).is_some_and(is_pickable);
-    let mut errors = errors_as_matched(graph, world, &matched);
+    let mut errors = errors_as_matched(graph, world, &matched, true);
     for (node, body) in matched.pairs() {
         if reference.contains_node(body) && pickable(graph, node) != pickable(reference, body) {
             errors.push(format!(

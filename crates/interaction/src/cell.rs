@@ -1,8 +1,15 @@
 //! The robot cell: the arm with its wrist camera, the execution layer's primitives, and the
 //! vantage points of a scan. It is what the perception layer sees as [`Viewpoints`].
+//!
+//! The run's stop request ([`RobotCell::set_stop`]) is checked before every motion (a pick, a
+//! place, each move to a vantage point): once it is raised no motion starts. A primitive already
+//! under way runs to its end — on the simulator a pick's approach, descent, grasp and lift, a
+//! place's approach, descent, release and retreat — so that the arm stops in a state the scene
+//! graph can record, not half-way down to an object.
 
 use graspgraph_execution::{Executor, MotionError, PlaceTarget, Point3};
 use graspgraph_perception::{CaptureError, Viewpoints};
+use graspgraph_providers::Stop;
 use graspgraph_types::{Frame, GraspReport, ReleaseReport, Robot, VantagePoint, WristCamera};
 
 /// A robot with a wrist camera: what the interaction layer drives. The simulator is the first
@@ -24,6 +31,10 @@ pub struct RobotCell {
     robot: Box<dyn RobotBackend>,
     executor: Executor,
     vantage_points: Vec<VantagePoint>,
+    /// The run's stop request: no motion starts once it is raised.
+    stop: Stop,
+    /// Motions begun so far (picks, places, moves to vantage points).
+    motions: usize,
 }
 
 impl RobotCell {
@@ -38,7 +49,28 @@ impl RobotCell {
             robot,
             executor,
             vantage_points,
+            stop: Stop::new(),
+            motions: 0,
         }
+    }
+
+    /// Checks `stop` before every motion from now on.
+    pub fn set_stop(&mut self, stop: Stop) {
+        self.stop = stop;
+    }
+
+    /// Motions begun so far: picks, places and moves to vantage points (a scan makes several).
+    pub fn motions(&self) -> usize {
+        self.motions
+    }
+
+    /// Counts a motion about to begin, unless the run's stop request is raised.
+    fn begin_motion(&mut self) -> Result<(), MotionError> {
+        if self.stop.is_raised() {
+            return Err(MotionError::Stopped);
+        }
+        self.motions += 1;
+        Ok(())
     }
 
     /// The backend, for reading its state.
@@ -55,6 +87,7 @@ impl RobotCell {
         object: &str,
         base_from_object_m: [f64; 3],
     ) -> Result<GraspReport, MotionError> {
+        self.begin_motion()?;
         let robot: &mut dyn Robot = self.robot.as_mut();
         self.executor
             .pick(robot, object, Point3::from(base_from_object_m))
@@ -70,6 +103,7 @@ impl RobotCell {
         base_from_place_m: [f64; 3],
         onto: Option<String>,
     ) -> Result<ReleaseReport, MotionError> {
+        self.begin_motion()?;
         let robot: &mut dyn Robot = self.robot.as_mut();
         self.executor.place(
             robot,
@@ -91,6 +125,9 @@ impl Viewpoints for RobotCell {
     }
 
     fn capture_at(&mut self, view: &VantagePoint) -> Result<Frame, CaptureError> {
+        self.begin_motion().map_err(|_| CaptureError::Stopped {
+            view: view.name.clone(),
+        })?;
         let mount = self.robot.mount();
         let robot: &mut dyn Robot = self.robot.as_mut();
         self.executor

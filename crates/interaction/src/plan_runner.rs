@@ -3,7 +3,7 @@
 //! placeholders from earlier results.
 
 use crate::progress::{Progress, call_tool};
-use crate::toolbox::Toolbox;
+use crate::toolbox::{INTERRUPTED, Toolbox};
 use graspgraph_cognitive::{Plan, resolve_placeholders};
 use serde::Serialize;
 use serde_json::Value;
@@ -17,10 +17,14 @@ pub struct PlanRun {
     pub steps_total: usize,
     /// The first failure: step number (1-based) and what the tool said.
     pub failure: Option<(usize, String)>,
+    /// Whether the run was interrupted (Ctrl-C or SIGTERM): the failed step was not called, or
+    /// the interruption stopped it (a scan before its next vantage point).
+    pub interrupted: bool,
 }
 
 /// Proposes `plan` for confirmation (asked before its first motion) and executes it step by
-/// step, reporting each call to `progress`; stops at the first failed step.
+/// step, reporting each call to `progress`; stops at the first failed step, and before the next
+/// step once the run is interrupted.
 pub fn run_plan(toolbox: &mut Toolbox, plan: &Plan, progress: &dyn Progress) -> PlanRun {
     toolbox.propose(plan.clone());
     let mut results: Vec<Value> = Vec::with_capacity(plan.steps.len());
@@ -30,7 +34,14 @@ pub fn run_plan(toolbox: &mut Toolbox, plan: &Plan, progress: &dyn Progress) -> 
             steps_done: i,
             steps_total,
             failure: Some((i + 1, text)),
+            interrupted: false,
         };
+        if toolbox.interrupted() {
+            return PlanRun {
+                interrupted: true,
+                ..fail(INTERRUPTED.to_string())
+            };
+        }
         let arguments = match resolve_placeholders(
             &serde_json::Value::Object(step.arguments.clone()),
             &results,
@@ -46,7 +57,10 @@ pub fn run_plan(toolbox: &mut Toolbox, plan: &Plan, progress: &dyn Progress) -> 
             &arguments.to_string(),
         );
         if !outcome.ok {
-            return fail(outcome.text);
+            return PlanRun {
+                interrupted: toolbox.interrupted(),
+                ..fail(outcome.text)
+            };
         }
         results.push(outcome.value);
     }
@@ -54,5 +68,6 @@ pub fn run_plan(toolbox: &mut Toolbox, plan: &Plan, progress: &dyn Progress) -> 
         steps_done: steps_total,
         steps_total,
         failure: None,
+        interrupted: false,
     }
 }

@@ -3,7 +3,7 @@
 
 use crate::progress::{Progress, call_tool};
 use crate::prompt::system_prompt;
-use crate::toolbox::{ToolOutcome, Toolbox};
+use crate::toolbox::{INTERRUPTED, ToolOutcome, Toolbox};
 use graspgraph_cognitive::ToolName;
 use graspgraph_providers::{ChatModel, ChatRequest, Message, ToolCallRequest, ToolChoice};
 use serde::Serialize;
@@ -23,6 +23,8 @@ pub enum Ending {
     ModelFailed,
     /// The model repeated the same failing call [`REPEATED_FAILURES`] times in a row.
     Stuck,
+    /// The run was interrupted (Ctrl-C or SIGTERM): no tool call or motion started after it.
+    Interrupted,
 }
 
 /// Identical failing calls in a row that end a run: the model is not acting on the answers.
@@ -104,6 +106,9 @@ pub fn run_session(
         wall_s: started.elapsed().as_secs_f64(),
     };
     loop {
+        if toolbox.interrupted() {
+            return end(Ending::Interrupted, INTERRUPTED.to_string(), turns);
+        }
         if turns >= budgets.max_turns {
             return end(
                 Ending::BudgetSpent,
@@ -136,6 +141,10 @@ pub fn run_session(
         };
         let response = match model.complete(&request) {
             Ok(r) => r,
+            // The stop request gave the call up: the run was interrupted, the model did not fail.
+            Err(e) if e.is_interrupted() || toolbox.interrupted() => {
+                return end(Ending::Interrupted, e.to_string(), turns);
+            }
             // The run's deadline stopped the call: the budget is spent, the model did not fail.
             Err(e) if e.is_run_deadline() => return end(Ending::BudgetSpent, e.to_string(), turns),
             Err(e) => return end(Ending::ModelFailed, e.to_string(), turns),
@@ -154,6 +163,9 @@ pub fn run_session(
             continue;
         }
         for call in &message.tool_calls {
+            if toolbox.interrupted() {
+                return end(Ending::Interrupted, INTERRUPTED.to_string(), turns);
+            }
             let outcome = call_tool(toolbox, progress, &call.name, &call.arguments);
             let key = Some((call.name.clone(), call.arguments.clone()));
             if outcome.ok {

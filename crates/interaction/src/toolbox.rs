@@ -9,11 +9,14 @@
 
 use crate::cell::RobotCell;
 use crate::consent::Consent;
+use crate::motions::CompletedMotion;
 use graspgraph_cognitive::rules::{self, Observed, SymbolicState};
 use graspgraph_cognitive::{Plan, Step, ToolName, ToolSet, Violation};
 use graspgraph_perception::PerceptionError;
 use graspgraph_perception::scan::{self, PerceptionOptions, ScanReport};
 use graspgraph_perception::{Vlm, apriltags};
+use graspgraph_providers::Stop;
+use graspgraph_scene_graph::journal::Batch;
 use graspgraph_scene_graph::{JournaledGraph, Origin, SceneGraph, SceneGraphError};
 use graspgraph_types::{ReleaseReport, Support};
 use serde::Serialize;
@@ -77,7 +80,18 @@ pub struct ToolCallRecord {
     /// Whether the rules refused the call (nothing ran), rather than the tool failing.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub refused_by_rules: bool,
+    /// Robot motions the call began: picks, places, moves to vantage points (none for a call
+    /// the gate refused).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub motions: usize,
 }
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
+/// What a tool call is told once the run was interrupted.
+pub const INTERRUPTED: &str = "the run was interrupted (Ctrl-C or SIGTERM): no tool runs and the robot does not move any more";
 
 /// Asks the user to confirm the plan before the robot first moves.
 pub trait Confirmer: Send {
@@ -191,6 +205,8 @@ pub struct Toolbox {
     rules: SymbolicState,
     /// The plan the user was shown, whether they confirmed it, and how far the run is.
     consent: Consent,
+    /// The run's stop request (Ctrl-C, SIGTERM).
+    stop: Stop,
     turn: usize,
     plans: Vec<Plan>,
     records: Vec<ToolCallRecord>,
@@ -219,9 +235,13 @@ pub struct ToolboxParts {
 }
 
 impl Toolbox {
-    /// Assembles a toolbox. Nodes that already have coordinates count as freshly localised.
+    /// Assembles a toolbox. Nodes that already have coordinates count as freshly localised; an
+    /// object the robot already holds (a resumed run) is in the hand.
     pub fn new(parts: ToolboxParts) -> Self {
-        let rules = SymbolicState::live(parts.graph.graph().clone());
+        let mut rules = SymbolicState::live(parts.graph.graph().clone());
+        if let Some(held) = parts.cell.robot().held_object() {
+            rules = rules.with_holding(&held);
+        }
         Self {
             graph: parts.graph,
             cell: parts.cell,
@@ -234,10 +254,25 @@ impl Toolbox {
             budgets: parts.budgets,
             rules,
             consent: Consent::default(),
+            stop: Stop::new(),
             turn: 0,
             plans: Vec::new(),
             records: Vec::new(),
         }
+    }
+
+    /// Checks `stop` before every tool call and every motion: once it is raised, calls are
+    /// refused ([`INTERRUPTED`]) and the robot does not move again.
+    #[must_use]
+    pub fn with_stop(mut self, stop: Stop) -> Self {
+        self.cell.set_stop(stop.clone());
+        self.stop = stop;
+        self
+    }
+
+    /// Whether the run was interrupted (its stop request raised).
+    pub fn interrupted(&self) -> bool {
+        self.stop.is_raised()
     }
 
     /// The live rules state: where bodies rest, what is held, whose coordinates are fresh.
@@ -308,7 +343,9 @@ impl Toolbox {
         let recorded_args = parsed
             .clone()
             .unwrap_or_else(|_| Value::String(raw_arguments.into()));
+        let motions_before = self.cell.motions();
         let outcome = match parsed {
+            _ if self.stop.is_raised() => ToolOutcome::refused(INTERRUPTED),
             Err(e) => ToolOutcome::refused(e),
             Ok(Value::Object(args)) => self.dispatch(name, args),
             Ok(_) => ToolOutcome::refused("the arguments must be a JSON object"),
@@ -321,6 +358,7 @@ impl Toolbox {
             ok: outcome.ok,
             result: outcome.text.clone(),
             refused_by_rules: outcome.violation.is_some(),
+            motions: self.cell.motions() - motions_before,
         });
         outcome
     }
@@ -392,16 +430,15 @@ impl Toolbox {
         match self.cell.pick(&name, base_from_object_m) {
             Ok(report) => {
                 let held = json!("in the gripper");
+                let motion = CompletedMotion::PickObject {
+                    object: name.clone(),
+                    point_m: base_from_object_m,
+                };
+                // The motion and what it changed, in one journal line.
                 self.graph
-                    .edit(
-                        Origin::Execution,
-                        &report.object,
-                        "position_in_cartesian_space",
-                        &held,
-                    )
-                    .and_then(|_| {
-                        self.graph
-                            .set_coordinates(Origin::Execution, &report.object, None)
+                    .batch(Origin::Execution, motion.to_cause(), |batch| {
+                        batch.edit(&report.object, "position_in_cartesian_space", &held)?;
+                        batch.set_coordinates(&report.object, None)
                     })
                     .map_err(|e| {
                         format!("picked '{name}', but the scene graph could not be updated: {e}")
@@ -439,13 +476,31 @@ impl Toolbox {
             .obstacles
             .iter()
             .any(|o| o.name == target);
+        let onto = is_body.then(|| target.clone());
         let report = self
             .cell
-            .place(base_from_place_m, is_body.then(|| target.clone()))
+            .place(base_from_place_m, onto.clone())
             .map_err(|e| format!("place of '{held}' on '{target}' failed: {e}"))?;
-        let (change, rests_on) = self.record_release(&report).map_err(|e| {
-            format!("'{held}' was released, but the scene graph could not be updated: {e}")
-        })?;
+        let motion = CompletedMotion::PlaceObject {
+            target: target.clone(),
+            point_m: base_from_place_m,
+            onto,
+        };
+        // The motion and what it changed, in one journal line.
+        let mut recorded = None;
+        self.graph
+            .batch(Origin::Execution, motion.to_cause(), |batch| {
+                recorded = Some(record_release(batch, &report)?);
+                Ok(())
+            })
+            .map_err(|e| {
+                format!("'{held}' was released, but the scene graph could not be updated: {e}")
+            })?;
+        let Some((change, rests_on)) = recorded else {
+            return Err(format!(
+                "'{held}' was released, but the scene graph could not be updated"
+            ));
+        };
         Ok((
             ToolOutcome::ok(
                 format!("placed '{held}' at '{target}'. Scene graph updated: {change}"),
@@ -453,47 +508,6 @@ impl Toolbox {
             ),
             Observed::CameToRest { on: rests_on },
         ))
-    }
-
-    /// Writes where a released object came to rest into the scene graph; returns the change and
-    /// the node it rests on or in.
-    fn record_release(
-        &mut self,
-        report: &ReleaseReport,
-    ) -> Result<(String, String), SceneGraphError> {
-        let object = &report.object;
-        let graph = self.graph.graph();
-        let known = |n: &str| graph.contains_node(n).then(|| n.to_string());
-        let (parent, relation) = match (&report.inside, &report.support) {
-            (Some(c), _) if known(c).is_some() => (c.clone(), format!("inside {c}")),
-            (_, Support::Container(c)) if known(c).is_some() => (c.clone(), format!("inside {c}")),
-            (_, Support::Body(b)) if known(b).is_some() => (b.clone(), format!("on top of {b}")),
-            _ => (
-                graph.default_container().to_string(),
-                "on the table".to_string(),
-            ),
-        };
-        let old_parent = graph.parent(object).map(str::to_string);
-        if old_parent.as_deref() != Some(parent.as_str()) {
-            self.graph.move_node(Origin::Execution, object, &parent)?;
-        }
-        let mut text = relation.clone();
-        if report.toppled {
-            text.push_str(" (it toppled where it was put)");
-        }
-        self.graph.edit(
-            Origin::Execution,
-            object,
-            "position_in_cartesian_space",
-            &json!(text),
-        )?;
-        self.graph
-            .set_coordinates(Origin::Execution, object, None)?;
-        let change = format!(
-            "{object}: {} -> {parent} ({text}); its coordinates are cleared until it is localised again",
-            old_parent.unwrap_or_else(|| "?".into())
-        );
-        Ok((change, parent))
     }
 
     fn scan(&mut self, args: &Map<String, Value>) -> Executed {
@@ -666,6 +680,41 @@ impl Toolbox {
             Observed::AsAsked,
         ))
     }
+}
+
+/// Writes where a released object came to rest into the scene graph (within the place's journal
+/// batch); returns the change and the node it rests on or in.
+fn record_release(
+    batch: &mut Batch<'_>,
+    report: &ReleaseReport,
+) -> Result<(String, String), SceneGraphError> {
+    let object = &report.object;
+    let graph = batch.graph();
+    let known = |n: &str| graph.contains_node(n).then(|| n.to_string());
+    let (parent, relation) = match (&report.inside, &report.support) {
+        (Some(c), _) if known(c).is_some() => (c.clone(), format!("inside {c}")),
+        (_, Support::Container(c)) if known(c).is_some() => (c.clone(), format!("inside {c}")),
+        (_, Support::Body(b)) if known(b).is_some() => (b.clone(), format!("on top of {b}")),
+        _ => (
+            graph.default_container().to_string(),
+            "on the table".to_string(),
+        ),
+    };
+    let old_parent = graph.parent(object).map(str::to_string);
+    if old_parent.as_deref() != Some(parent.as_str()) {
+        batch.move_node(object, &parent)?;
+    }
+    let mut text = relation.clone();
+    if report.toppled {
+        text.push_str(" (it toppled where it was put)");
+    }
+    batch.edit(object, "position_in_cartesian_space", &json!(text))?;
+    batch.set_coordinates(object, None)?;
+    let change = format!(
+        "{object}: {} -> {parent} ({text}); its coordinates are cleared until it is localised again",
+        old_parent.unwrap_or_else(|| "?".into())
+    );
+    Ok((change, parent))
 }
 
 /// What a tool that ran returns: the answer and what the rules state should record, or what

@@ -95,10 +95,17 @@ impl Annotator {
             .dir
             .join(format!("{:04}_{safe_view}_{}.png", self.next, query.kind()));
         self.next += 1;
-        image.save(&path).map_err(|source| AnnotationError {
-            path: path.clone(),
-            source,
-        })?;
+        // Encoded in memory, then written whole: an interrupted run leaves no partial image.
+        let mut png = Vec::new();
+        image
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .and_then(|()| {
+                graspgraph_files::write_atomically(&path, &png).map_err(image::ImageError::IoError)
+            })
+            .map_err(|source| AnnotationError {
+                path: path.clone(),
+                source,
+            })?;
         Ok(Some(path))
     }
 }

@@ -21,6 +21,15 @@ pub enum CaptureError {
         /// Why (from the motion planner).
         reason: String,
     },
+    /// The run was interrupted (Ctrl-C or SIGTERM): the arm does not move to another vantage
+    /// point.
+    #[error(
+        "the run was interrupted (Ctrl-C or SIGTERM) before the camera moved to vantage point '{view}'"
+    )]
+    Stopped {
+        /// The vantage point's name.
+        view: String,
+    },
     /// The camera failed.
     #[error(transparent)]
     Sensor(#[from] SensorError),

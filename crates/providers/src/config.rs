@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::ProviderError;
 use crate::openai::{EndpointConfig, OpenAiClient};
-use crate::{ChatModel, default_model_path};
+use crate::{ChatModel, Stop, default_model_path};
 
 /// How to run the local model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -92,24 +92,30 @@ impl ModelConfig {
     /// be loaded; [`ProviderError::Unsupported`] for a local model in a build without the `local`
     /// feature.
     pub fn connect(&self) -> Result<Box<dyn ChatModel>, ProviderError> {
-        self.connect_until(None)
+        self.connect_until(None, None)
     }
 
     /// As [`ModelConfig::connect`], with no endpoint call going on past `run_deadline` (the
-    /// local model stops between calls only).
+    /// local model stops between calls only), and every call given up when `stop` is raised
+    /// (an endpoint's within [`crate::STOP_POLL`], the local model's between two tokens).
     ///
     /// # Errors
     /// As [`ModelConfig::connect`], and [`ProviderError::InvalidConfig`] for a limit out of range.
     pub fn connect_until(
         &self,
         run_deadline: Option<Instant>,
+        stop: Option<&Stop>,
     ) -> Result<Box<dyn ChatModel>, ProviderError> {
         match self {
             Self::Endpoint(endpoint) => Ok(Box::new(
-                OpenAiClient::new(endpoint.clone())?.with_run_deadline(run_deadline),
+                OpenAiClient::new(endpoint.clone())?
+                    .with_run_deadline(run_deadline)
+                    .with_stop(stop.cloned()),
             )),
             #[cfg(feature = "local")]
-            Self::Local(local) => Ok(Box::new(crate::LocalModel::load(local.clone())?)),
+            Self::Local(local) => Ok(Box::new(
+                crate::LocalModel::load(local.clone())?.with_stop(stop.cloned()),
+            )),
             #[cfg(not(feature = "local"))]
             Self::Local(local) => Err(ProviderError::Unsupported {
                 provider: format!("local model {}", local.path.display()),

@@ -97,6 +97,17 @@ pub enum ProviderError {
         /// How many attempts were made.
         attempts: u32,
     },
+    /// The run was interrupted (Ctrl-C or SIGTERM) while the call was in flight: it was given
+    /// up without waiting for the answer.
+    #[error(
+        "the call to {model} was given up after {elapsed_secs:.1} s: the run was interrupted (Ctrl-C or SIGTERM)"
+    )]
+    Interrupted {
+        /// The model and where it runs.
+        model: String,
+        /// Seconds the call ran.
+        elapsed_secs: f64,
+    },
     /// A configuration value is out of range.
     #[error("configuration of {url}, field `{field}`: {message}")]
     InvalidConfig {
@@ -179,6 +190,13 @@ impl ProviderError {
     /// spent, the model did not fail.
     pub fn is_run_deadline(&self) -> bool {
         matches!(self, Self::Deadline { limit, .. } if limit == RUN_DEADLINE)
+    }
+}
+
+impl ProviderError {
+    /// Whether the run's stop request (Ctrl-C, SIGTERM) ended the call.
+    pub fn is_interrupted(&self) -> bool {
+        matches!(self, Self::Interrupted { .. })
     }
 }
 

@@ -23,6 +23,7 @@ mod local;
 mod model_path;
 mod openai;
 mod secrets;
+mod stop;
 #[cfg(feature = "testing")]
 pub mod testing;
 mod transcript;
@@ -41,8 +42,9 @@ pub use model_path::{
 };
 pub use openai::{EndpointConfig, OpenAiClient};
 pub use secrets::{REDACTED, register_secret, scrub_secrets};
+pub use stop::{STOP_POLL, Stop};
 pub use transcript::{
-    LayerUsage, Recorded, ReplayModel, TranscriptEntry, TranscriptWriter, UsageTotals,
+    LayerUsage, Recorded, ReplayModel, Transcript, TranscriptEntry, TranscriptWriter, UsageTotals,
     read_transcript,
 };
 

@@ -69,6 +69,8 @@ pub struct LocalModel {
     config: LocalModelConfig,
     name: String,
     next_call_id: u64,
+    /// The run's stop request: generation and scoring give up between two tokens when raised.
+    stop: Option<crate::Stop>,
 }
 
 impl std::fmt::Debug for LocalModel {
@@ -123,7 +125,27 @@ impl LocalModel {
             config,
             name,
             next_call_id: 0,
+            stop: None,
         })
+    }
+
+    /// The same model, giving a call up (with [`ProviderError::Interrupted`]) between two
+    /// tokens once `stop` is raised.
+    #[must_use]
+    pub fn with_stop(mut self, stop: Option<crate::Stop>) -> Self {
+        self.stop = stop;
+        self
+    }
+
+    /// [`ProviderError::Interrupted`] when the run's stop request was raised.
+    fn check_stop(&self, started: Instant) -> Result<(), ProviderError> {
+        match &self.stop {
+            Some(stop) if stop.is_raised() => Err(ProviderError::Interrupted {
+                model: format!("{} (local llama.cpp)", self.name),
+                elapsed_secs: started.elapsed().as_secs_f64(),
+            }),
+            _ => Ok(()),
+        }
     }
 
     /// The file the model was loaded from.
@@ -178,6 +200,8 @@ impl LocalModel {
         temperature: Option<f32>,
         max_tokens: u32,
     ) -> Result<(String, Usage), ProviderError> {
+        let started = Instant::now();
+        self.check_stop(started)?;
         let model = &self.loaded.model;
         let vocab = model.vocab();
         // Gemma gives garbage without its BOS token; add it explicitly, once.
@@ -216,6 +240,7 @@ impl LocalModel {
         let mut completion_tokens = 0_u64;
         let mut answer: Vec<i32> = Vec::new();
         for position in (to_position(prompt_tokens)..).take(max_tokens) {
+            self.check_stop(started)?;
             // `sample` also accepts the token into the chain (grammar included): no `accept`.
             let token = sampler.sample(&context, batch.n_tokens() - 1);
             if vocab.is_eog(token) {
@@ -592,7 +617,9 @@ impl OptionScorer for LocalModel {
         let after_prompt = context.get_logits_ith(batch.n_tokens() - 1).to_vec();
         let cache_end = u32::try_from(tokens.len()).unwrap_or(u32::MAX);
         let mut scores = Vec::with_capacity(options.len());
+        let started = Instant::now();
         for option in &encoded {
+            self.check_stop(started)?;
             let mut score = log_probability(&after_prompt, option[0]);
             if option.len() > 1 {
                 // Logits of every option token but the last predict the next one.

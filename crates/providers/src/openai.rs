@@ -7,7 +7,8 @@
 //!
 //! Every call has deadlines, all in the configuration and validated: connecting, the first byte
 //! of the answer, the whole answer of one attempt, the whole call (attempts and waits together),
-//! and the run's own deadline when one is given ([`OpenAiClient::with_run_deadline`]). 429, 5xx,
+//! and the run's own deadline when one is given ([`OpenAiClient::with_run_deadline`]); a run's stop
+//! request ([`OpenAiClient::with_stop`]) gives a call up within [`crate::STOP_POLL`]. 429, 5xx,
 //! timeouts and connection errors are retried a bounded number of times with exponential backoff
 //! and jitter, waiting what a `Retry-After` header asks for up to the maximum backoff (a longer
 //! request stops the call). An answer larger than the configured cap, or not UTF-8, is a protocol
@@ -24,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::chat::{ChatRequest, ChatResponse};
 use crate::error::ProviderError;
-use crate::{ChatModel, wire};
+use crate::{ChatModel, STOP_POLL, Stop, wire};
 
 /// Where and how to reach one OpenAI-compatible endpoint (one per layer).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -207,6 +208,7 @@ const MAX_LIMIT_SECS: f64 = 86_400.0;
 const MAX_RETRIES: u32 = 20;
 
 /// An API key; its `Debug` output is redacted.
+#[derive(Clone)]
 struct ApiKey {
     env_var: String,
     key: String,
@@ -219,7 +221,7 @@ impl std::fmt::Debug for ApiKey {
 }
 
 /// A blocking OpenAI-compatible chat-completions client.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct OpenAiClient {
     config: EndpointConfig,
     url: String,
@@ -227,9 +229,12 @@ pub struct OpenAiClient {
     agent: AgentHandle,
     /// The run's deadline: no call goes on past it.
     run_deadline: Option<Instant>,
+    /// The run's stop request: a call in flight is given up when it is raised.
+    stop: Option<Stop>,
 }
 
 /// `ureq::Agent` with a short `Debug`.
+#[derive(Clone)]
 struct AgentHandle(ureq::Agent);
 
 impl std::fmt::Debug for AgentHandle {
@@ -293,6 +298,15 @@ impl OpenAiClient {
         self
     }
 
+    /// The same client, giving a call up (with [`ProviderError::Interrupted`]) within
+    /// [`STOP_POLL`] of `stop` being raised, even in the middle of an answer: the attempt runs on
+    /// a thread of its own, left to end at its own timeout.
+    #[must_use]
+    pub fn with_stop(mut self, stop: Option<Stop>) -> Self {
+        self.stop = stop;
+        self
+    }
+
     /// A client for `config` whose key variable is looked up with `env` instead of the process
     /// environment (tests, and hosts that keep their own environment map).
     ///
@@ -349,6 +363,7 @@ impl OpenAiClient {
             api_key,
             agent: AgentHandle(agent),
             run_deadline: None,
+            stop: None,
         })
     }
 
@@ -361,6 +376,54 @@ impl OpenAiClient {
     /// may echo a key in an error body or in an answer.
     fn scrub(&self, text: &str) -> String {
         crate::scrub_secrets(text).into_owned()
+    }
+
+    /// [`OpenAiClient::attempt`], given up when the run's stop request is raised: `Err(())` then.
+    fn attempt_unless_stopped(
+        &self,
+        body: &str,
+        budget_secs: f64,
+    ) -> Result<Result<String, Failure>, ()> {
+        let Some(stop) = &self.stop else {
+            return Ok(self.attempt(body, budget_secs));
+        };
+        if stop.is_raised() {
+            return Err(());
+        }
+        // The attempt runs on its own thread, so that a stop need not wait for a slow answer;
+        // a given-up attempt ends at its own timeout and its answer is dropped.
+        let worker = self.clone();
+        let owned_body = body.to_owned();
+        let (answer, answered) = std::sync::mpsc::channel();
+        let spawned = std::thread::Builder::new()
+            .name("endpoint-call".into())
+            .spawn(move || {
+                let _ = answer.send(worker.attempt(&owned_body, budget_secs));
+            });
+        if spawned.is_err() {
+            return Ok(self.attempt(body, budget_secs));
+        }
+        loop {
+            match answered.recv_timeout(STOP_POLL) {
+                Ok(result) => return Ok(result),
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) if stop.is_raised() => {
+                    return Err(());
+                }
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                    return Ok(Err(Failure::Connection(
+                        "the call ended without an answer".into(),
+                    )));
+                }
+            }
+        }
+    }
+
+    fn interrupted(&self, started: Instant) -> ProviderError {
+        ProviderError::Interrupted {
+            model: self.name(),
+            elapsed_secs: started.elapsed().as_secs_f64(),
+        }
     }
 
     /// One attempt, given at most `budget_secs` for the whole answer.
@@ -588,7 +651,10 @@ impl ChatModel for OpenAiClient {
             attempts += 1;
             tracing::debug!(url = %self.url, model = %self.config.model, attempts, "chat completion");
             let budget_secs = self.config.timeout_secs.min(left_secs);
-            match self.attempt(&body, budget_secs) {
+            let Ok(attempted) = self.attempt_unless_stopped(&body, budget_secs) else {
+                return Err(self.interrupted(started));
+            };
+            match attempted {
                 Ok(text) => break text,
                 // The attempt was cut short by the call's or the run's deadline, not its own.
                 Err(Failure::Timeout) if budget_secs < self.config.timeout_secs => {
@@ -639,7 +705,15 @@ impl ChatModel for OpenAiClient {
                         ));
                     }
                     tracing::warn!(url = %self.url, model = %self.config.model, attempts, wait_secs, "retrying chat completion");
-                    std::thread::sleep(wait);
+                    if self.stop.as_ref().map_or_else(
+                        || {
+                            std::thread::sleep(wait);
+                            false
+                        },
+                        |stop| stop.sleep(wait),
+                    ) {
+                        return Err(self.interrupted(started));
+                    }
                 }
                 Err(failure) => return Err(self.error(failure, attempts, started)),
             }

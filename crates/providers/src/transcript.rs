@@ -1,8 +1,10 @@
 //! Transcripts, replay and usage totals.
 //!
 //! [`Recorded`] wraps any [`ChatModel`] and appends every exchange to a `transcript.jsonl`
-//! (one [`TranscriptEntry`] per line, flushed per line; several layers may share one
-//! [`TranscriptWriter`]) and adds it to the [`UsageTotals`] of its layer. A line stores only the
+//! (one [`TranscriptEntry`] per line, one write call per line, flushed; several layers may share
+//! one [`TranscriptWriter`]) and adds it to the [`UsageTotals`] of its layer. A last line cut off
+//! by an interruption is reported, not fatal: [`read_transcript`] leaves it out and says so, and
+//! [`TranscriptWriter::append`] drops it before appending (a resumed run's lines start clean). A line stores only the
 //! messages its request adds to the layer's previous request (`reused_messages` counts the
 //! leading messages taken from it), so a conversation's transcript grows linearly, not
 //! quadratically; [`read_transcript`] puts whole requests back together. Every line passes the
@@ -14,13 +16,13 @@
 //! of them, as they live only inside the HTTP client.
 
 use std::collections::{BTreeMap, VecDeque};
-use std::fs::{File, OpenOptions};
-use std::io::{BufRead as _, BufReader, Write as _};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use serde::{Deserialize, Serialize};
+
+use graspgraph_files::{AppendFile, TornLine};
 
 use crate::ChatModel;
 use crate::chat::{ChatRequest, ChatResponse, Message, Usage};
@@ -58,7 +60,7 @@ fn is_zero(n: &usize) -> bool {
 /// The writer's file and each layer's last request messages, for the next line's delta.
 #[derive(Debug)]
 struct WriterState {
-    file: File,
+    file: AppendFile,
     last_messages: BTreeMap<String, Vec<Message>>,
 }
 
@@ -66,31 +68,36 @@ struct WriterState {
 #[derive(Debug, Clone)]
 pub struct TranscriptWriter {
     path: PathBuf,
+    torn_tail: Option<TornLine>,
     state: Arc<Mutex<WriterState>>,
 }
 
 impl TranscriptWriter {
-    /// Opens `path` for appending, creating it (not its folder) when missing.
+    /// Opens `path` for appending, creating it (not its folder) when missing. A last line an
+    /// interruption cut off is dropped first (see [`TranscriptWriter::torn_tail`]).
     ///
     /// # Errors
     /// [`ProviderError::Transcript`] when the file cannot be opened.
     pub fn append(path: impl Into<PathBuf>) -> Result<Self, ProviderError> {
         let path = path.into();
-        let file = OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&path)
-            .map_err(|source| ProviderError::Transcript {
+        let (file, torn_tail) =
+            AppendFile::open(&path).map_err(|source| ProviderError::Transcript {
                 path: path.display().to_string(),
                 source,
             })?;
         Ok(Self {
             path,
+            torn_tail,
             state: Arc::new(Mutex::new(WriterState {
                 file,
                 last_messages: BTreeMap::new(),
             })),
         })
+    }
+
+    /// The file's last line as opened, when an interruption had cut it off (it was dropped).
+    pub fn torn_tail(&self) -> Option<TornLine> {
+        self.torn_tail
     }
 
     /// The file written to.
@@ -125,12 +132,10 @@ impl TranscriptWriter {
                 source: error.into(),
             })?;
         line = crate::scrub_secrets(&line).into_owned();
-        line.push('\n');
         // One write call per line keeps lines whole even with several writers.
         state
             .file
-            .write_all(line.as_bytes())
-            .and_then(|()| state.file.flush())
+            .append_line(&line)
             .map_err(|source| ProviderError::Transcript {
                 path: self.path.display().to_string(),
                 source,
@@ -142,38 +147,44 @@ impl TranscriptWriter {
     }
 }
 
-/// Reads every entry of a transcript file.
+/// A transcript as read back: its entries, and its last line if an interruption cut it off.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Transcript {
+    /// Every whole exchange, requests put back together.
+    pub entries: Vec<TranscriptEntry>,
+    /// The last line, left out: it was never completely written.
+    pub torn_tail: Option<TornLine>,
+}
+
+/// Reads every entry of a transcript file; a last line cut off by an interruption is left out and
+/// reported in [`Transcript::torn_tail`].
 ///
 /// # Errors
 /// [`ProviderError::Transcript`] naming the file (and line) that cannot be read or parsed.
-pub fn read_transcript(path: &Path) -> Result<Vec<TranscriptEntry>, ProviderError> {
+pub fn read_transcript(path: &Path) -> Result<Transcript, ProviderError> {
     let transcript_error = |source: std::io::Error| ProviderError::Transcript {
         path: path.display().to_string(),
         source,
     };
-    let file = File::open(path).map_err(transcript_error)?;
-    let invalid = |index: usize, message: String| {
+    let lines = graspgraph_files::read_lines(path).map_err(transcript_error)?;
+    let invalid = |line: usize, message: String| {
         transcript_error(std::io::Error::new(
             std::io::ErrorKind::InvalidData,
-            format!("line {}: {message}", index + 1),
+            format!("line {line}: {message}"),
         ))
     };
     let mut entries = Vec::new();
     let mut last_messages: BTreeMap<String, Vec<Message>> = BTreeMap::new();
-    for (index, line) in BufReader::new(file).lines().enumerate() {
-        let line = line.map_err(transcript_error)?;
-        if line.trim().is_empty() {
-            continue;
-        }
+    for (line, text) in &lines.lines {
         let mut entry: TranscriptEntry =
-            serde_json::from_str(&line).map_err(|error| invalid(index, error.to_string()))?;
+            serde_json::from_str(text).map_err(|error| invalid(*line, error.to_string()))?;
         if entry.reused_messages > 0 {
             let previous = last_messages
                 .get(&entry.layer)
                 .map_or(&[][..], Vec::as_slice);
             let Some(reused) = previous.get(..entry.reused_messages) else {
                 return Err(invalid(
-                    index,
+                    *line,
                     format!(
                         "reuses {} messages of layer '{}', whose previous request had {}",
                         entry.reused_messages,
@@ -190,7 +201,10 @@ pub fn read_transcript(path: &Path) -> Result<Vec<TranscriptEntry>, ProviderErro
         last_messages.insert(entry.layer.clone(), entry.request.messages.clone());
         entries.push(entry);
     }
-    Ok(entries)
+    Ok(Transcript {
+        entries,
+        torn_tail: lines.torn,
+    })
 }
 
 /// Totals of one layer's exchanges.
@@ -320,6 +334,7 @@ impl ReplayModel {
     /// [`ProviderError::Transcript`] when the file cannot be read.
     pub fn open(path: &Path, layer: Option<&str>) -> Result<Self, ProviderError> {
         let entries = read_transcript(path)?
+            .entries
             .into_iter()
             .filter(|entry| layer.is_none_or(|layer| entry.layer == layer))
             .collect();
@@ -519,7 +534,7 @@ mod tests {
         // Each turn adds a question and an answer of 10 kB: about 20 kB a turn, 600 kB in all
         // (the whole history every time would be 9 MB).
         assert!(bytes < 1_000_000, "{bytes} bytes");
-        let entries = read_transcript(&path).expect("reads");
+        let entries = read_transcript(&path).expect("reads").entries;
         let read: Vec<&ChatRequest> = entries
             .iter()
             .filter(|e| e.layer == "interaction")
@@ -550,5 +565,31 @@ mod tests {
         let entry: TranscriptEntry = serde_json::from_str(lines[1]).expect("a whole entry");
         assert_eq!(entry.layer, "vlm");
         assert_eq!(entry.request.messages[0].text_content(), "two");
+    }
+
+    /// Regression: a transcript whose last line a kill or a full disk cut off could not be read
+    /// back, and a resumed run appended its lines after the torn one.
+    #[test]
+    fn a_torn_last_line_is_reported_on_reading_and_dropped_before_appending() {
+        let folder = TempFolder::new("torn");
+        let path = folder.0.join("transcript.jsonl");
+        let writer = TranscriptWriter::append(&path).expect("creates");
+        let mut model = Recorded::new(Echo, "vlm", Some(writer), UsageTotals::new());
+        model.complete(&ask("one")).expect("echo answers");
+        drop(model);
+        let mut text = std::fs::read_to_string(&path).expect("written");
+        text.push_str("{\"layer\": \"vl");
+        std::fs::write(&path, &text).expect("write");
+        let read = read_transcript(&path).expect("a torn tail is not fatal");
+        assert_eq!(read.entries.len(), 1);
+        assert_eq!(read.torn_tail.map(|t| t.line), Some(2));
+        let writer = TranscriptWriter::append(&path).expect("opens");
+        assert_eq!(writer.torn_tail().map(|t| t.line), Some(2));
+        let mut model = Recorded::new(Echo, "vlm", Some(writer), UsageTotals::new());
+        model.complete(&ask("two")).expect("echo answers");
+        let read = read_transcript(&path).expect("reads");
+        assert_eq!(read.torn_tail, None);
+        assert_eq!(read.entries.len(), 2);
+        assert_eq!(read.entries[1].request.messages[0].text_content(), "two");
     }
 }

@@ -281,7 +281,7 @@ impl SceneGraph {
     }
 
     /// Writes the graph in the paper's JSON format, replacing the file atomically (a crash leaves
-    /// either the old or the new file, never half of one).
+    /// either the old or the new file, never half of one; see [`graspgraph_files`]).
     ///
     /// # Errors
     /// [`SceneGraphError::Io`] when the file cannot be written.
@@ -289,14 +289,12 @@ impl SceneGraph {
         let path = path.as_ref();
         let mut text = self.to_json_pretty();
         text.push('\n');
-        let mut temporary = path.as_os_str().to_owned();
-        temporary.push(".tmp");
-        let io = |source| SceneGraphError::Io {
-            path: path.to_owned(),
-            source,
-        };
-        std::fs::write(&temporary, text).map_err(io)?;
-        std::fs::rename(&temporary, path).map_err(io)
+        graspgraph_files::write_atomically(path, text.as_bytes()).map_err(|source| {
+            SceneGraphError::Io {
+                path: path.to_owned(),
+                source,
+            }
+        })
     }
 
     /// The graph as a JSON value in the paper's format (node order kept).

@@ -3,18 +3,20 @@
 //! A [`JournaledGraph`] keeps a graph file (the initial state, written once) and beside it a JSON
 //! Lines journal (`scene.json` → `scene.journal.jsonl`). Each edit appends one
 //! [`JournalEntry`] (time, [`Origin`], the [`Edit`] asked for, and the [`Patch`] with every changed
-//! node before and after) and flushes it to disk before the edit takes effect, so a crash loses
-//! nothing. Opening the pair replays the journal onto the initial state; replay applies the
-//! recorded patches, not the edit logic, so it rebuilds the graph exactly even if that logic
-//! changes. Undo is itself a journaled edit, so the journal stays append-only.
+//! node before and after) in one write call and syncs it to disk before the edit takes effect, so
+//! a crash loses nothing. Several edits that belong together (what one robot motion changed) are
+//! one entry ([`JournaledGraph::batch`]): an interruption leaves all of them or none. Opening the
+//! pair replays the journal onto the initial state; replay applies the recorded patches, not the
+//! edit logic, so it rebuilds the graph exactly even if that logic changes. A last line cut off
+//! by an interruption is dropped and reported ([`JournaledGraph::torn_tail`]), not fatal; a bad
+//! line before it is. Undo is itself a journaled edit, so the journal stays append-only.
 //! [`JournaledGraph::in_memory`] keeps the same record without a file, for tests and simulated
 //! runs.
 
-use std::fs::{File, OpenOptions};
-use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
+use graspgraph_files::{AppendFile, TornLine};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -85,6 +87,13 @@ pub enum Edit {
         /// Edits undone.
         count: usize,
     },
+    /// [`JournaledGraph::batch`]: edits made as one.
+    Batch {
+        /// What made them, as the caller described it (for a robot motion: the motion).
+        cause: Value,
+        /// The edits, in order.
+        edits: Vec<Edit>,
+    },
 }
 
 /// One line of the journal.
@@ -112,7 +121,72 @@ pub struct JournaledGraph {
     /// Entries that undo can still revert, oldest first.
     undoable: Vec<usize>,
     /// The journal file and its path; `None` for an in-memory journal.
-    file: Option<(PathBuf, File)>,
+    file: Option<(PathBuf, AppendFile)>,
+    /// The journal's last line as opened, when an interruption had cut it off (it was dropped).
+    torn_tail: Option<TornLine>,
+}
+
+/// The edits of one [`JournaledGraph::batch`], made on the graph as they are asked for.
+#[derive(Debug)]
+pub struct Batch<'g> {
+    graph: &'g mut SceneGraph,
+    edits: Vec<Edit>,
+}
+
+impl Batch<'_> {
+    /// The graph with the batch's edits so far.
+    pub fn graph(&self) -> &SceneGraph {
+        self.graph
+    }
+
+    /// [`SceneGraph::edit`] within the batch.
+    ///
+    /// # Errors
+    /// The edit's errors (the whole batch is then dropped).
+    pub fn edit(
+        &mut self,
+        node_name: &str,
+        attribute_name: &str,
+        value: &Value,
+    ) -> Result<(), SceneGraphError> {
+        self.graph.edit(node_name, attribute_name, value)?;
+        self.edits.push(Edit::Edit {
+            node_name: node_name.to_owned(),
+            attribute_name: attribute_name.to_owned(),
+            value: value.clone(),
+        });
+        Ok(())
+    }
+
+    /// [`SceneGraph::move_node`] within the batch.
+    ///
+    /// # Errors
+    /// As [`Batch::edit`].
+    pub fn move_node(&mut self, name: &str, new_container: &str) -> Result<(), SceneGraphError> {
+        self.graph.move_node(name, new_container)?;
+        self.edits.push(Edit::Move {
+            node: name.to_owned(),
+            new_container: new_container.to_owned(),
+        });
+        Ok(())
+    }
+
+    /// [`SceneGraph::set_coordinates`] within the batch.
+    ///
+    /// # Errors
+    /// As [`Batch::edit`].
+    pub fn set_coordinates(
+        &mut self,
+        name: &str,
+        coordinates: Option<[f64; 3]>,
+    ) -> Result<(), SceneGraphError> {
+        self.graph.set_coordinates(name, coordinates)?;
+        self.edits.push(Edit::SetCoordinates {
+            node: name.to_owned(),
+            coordinates,
+        });
+        Ok(())
+    }
 }
 
 /// The journal file that belongs to a graph file: `scene.json` → `scene.journal.jsonl`.
@@ -153,7 +227,7 @@ impl JournaledGraph {
         let graph_path = graph_path.as_ref();
         initial.save(graph_path)?;
         let journal_path = journal_path_for(graph_path);
-        let journal = File::create(&journal_path).map_err(|source| SceneGraphError::Io {
+        let journal = AppendFile::create(&journal_path).map_err(|source| SceneGraphError::Io {
             path: journal_path.clone(),
             source,
         })?;
@@ -172,14 +246,16 @@ impl JournaledGraph {
             entries: Vec::new(),
             undoable: Vec::new(),
             file: None,
+            torn_tail: None,
         }
     }
 
     /// Opens a journaled graph: loads the initial state from `graph_path`, replays the journal
-    /// beside it (none is an empty journal) and appends further edits to it.
+    /// beside it (none is an empty journal) and appends further edits to it. A last line cut off
+    /// by an interruption is dropped from the file and reported by [`JournaledGraph::torn_tail`].
     ///
     /// # Errors
-    /// The graph file's errors, [`SceneGraphError::Journal`] for an unreadable journal line, and
+    /// The graph file's errors, [`SceneGraphError::Journal`] for an unreadable whole line, and
     /// [`replay`]'s errors.
     pub fn open(graph_path: impl AsRef<Path>) -> Result<Self, SceneGraphError> {
         let graph_path = graph_path.as_ref();
@@ -189,26 +265,12 @@ impl JournaledGraph {
             path: journal_path.clone(),
             source,
         };
-        let journal = OpenOptions::new()
-            .create(true)
-            .read(true)
-            .append(true)
-            .open(&journal_path)
-            .map_err(io)?;
-        let mut entries = Vec::new();
-        for (index, line) in BufReader::new(&journal).lines().enumerate() {
-            let line = line.map_err(io)?;
-            if line.trim().is_empty() {
-                continue;
-            }
-            let entry: JournalEntry =
-                serde_json::from_str(&line).map_err(|e| SceneGraphError::Journal {
-                    path: journal_path.clone(),
-                    line: index + 1,
-                    message: e.to_string(),
-                })?;
-            entries.push(entry);
-        }
+        let entries = if journal_path.exists() {
+            read_journal(&journal_path)?.0
+        } else {
+            Vec::new()
+        };
+        let (journal, torn_tail) = AppendFile::open(&journal_path).map_err(io)?;
         let graph = replay(&initial, &entries)?;
         let mut undoable = Vec::new();
         for (index, entry) in entries.iter().enumerate() {
@@ -223,7 +285,14 @@ impl JournaledGraph {
             entries,
             undoable,
             file: Some((journal_path, journal)),
+            torn_tail,
         })
+    }
+
+    /// The journal's last line when it was opened, if an interruption had cut it off: that edit
+    /// never took effect, and the line was dropped.
+    pub fn torn_tail(&self) -> Option<TornLine> {
+        self.torn_tail
     }
 
     /// The current graph.
@@ -369,6 +438,33 @@ impl JournaledGraph {
         Ok(self.entries[self.entries.len() - 1].patch.clone())
     }
 
+    /// Makes several edits as one journal entry (what one robot motion changed), so that an
+    /// interruption leaves all of them or none; `cause` is kept in the entry as given.
+    ///
+    /// # Errors
+    /// The first failing edit's error (nothing is journaled and the graph is unchanged), or
+    /// [`SceneGraphError::Io`] as for [`JournaledGraph::add_object`].
+    pub fn batch(
+        &mut self,
+        origin: Origin,
+        cause: Value,
+        edits: impl FnOnce(&mut Batch<'_>) -> Result<(), SceneGraphError>,
+    ) -> Result<Patch, SceneGraphError> {
+        self.record_with(origin, |graph| {
+            let before = graph.clone();
+            let mut batch = Batch {
+                graph,
+                edits: Vec::new(),
+            };
+            edits(&mut batch)?;
+            let edit = Edit::Batch {
+                cause,
+                edits: batch.edits,
+            };
+            Ok((edit, Patch::between_graphs(&before, graph)))
+        })
+    }
+
     /// Writes the current graph to `path` in the paper's format (the initial file is left as is).
     ///
     /// # Errors
@@ -377,7 +473,7 @@ impl JournaledGraph {
         self.graph.save(path)
     }
 
-    /// Runs `apply` on a copy of the graph; when it succeeds, appends and flushes the journal
+    /// Runs `apply` on a copy of the graph; when it succeeds, appends and syncs the journal
     /// entry, then makes the copy current.
     fn record(
         &mut self,
@@ -385,8 +481,17 @@ impl JournaledGraph {
         edit: Edit,
         apply: impl FnOnce(&mut SceneGraph) -> Result<Patch, SceneGraphError>,
     ) -> Result<Patch, SceneGraphError> {
+        self.record_with(origin, |graph| Ok((edit, apply(graph)?)))
+    }
+
+    /// [`JournaledGraph::record`] for an edit that `apply` describes as it makes it.
+    fn record_with(
+        &mut self,
+        origin: Origin,
+        apply: impl FnOnce(&mut SceneGraph) -> Result<(Edit, Patch), SceneGraphError>,
+    ) -> Result<Patch, SceneGraphError> {
         let mut next = self.graph.clone();
-        let patch = apply(&mut next)?;
+        let (edit, patch) = apply(&mut next)?;
         let entry = JournalEntry {
             seq: self.entries.len(),
             time_unix_ms: SystemTime::now()
@@ -398,13 +503,12 @@ impl JournaledGraph {
         };
         if let Some((path, file)) = &mut self.file {
             // A journal entry is plain data (strings, numbers, JSON values): serialising cannot fail.
-            let mut line = serde_json::to_string(&entry).expect("journal entries always serialise");
-            line.push('\n');
+            let line = serde_json::to_string(&entry).expect("journal entries always serialise");
             let io = |source| SceneGraphError::Io {
                 path: path.clone(),
                 source,
             };
-            file.write_all(line.as_bytes()).map_err(io)?;
+            file.append_line(&line).map_err(io)?;
             file.sync_data().map_err(io)?;
         }
         if !matches!(entry.edit, Edit::Undo { .. }) {
@@ -414,6 +518,30 @@ impl JournaledGraph {
         self.graph = next;
         Ok(patch)
     }
+}
+
+/// Reads a journal file: its entries, and its last line if an interruption cut it off (left
+/// out, not an error).
+///
+/// # Errors
+/// [`SceneGraphError::Io`] when it cannot be read, [`SceneGraphError::Journal`] naming the first
+/// whole line that is not an entry.
+pub fn read_journal(path: &Path) -> Result<(Vec<JournalEntry>, Option<TornLine>), SceneGraphError> {
+    let lines = graspgraph_files::read_lines(path).map_err(|source| SceneGraphError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let mut entries = Vec::with_capacity(lines.lines.len());
+    for (line, text) in &lines.lines {
+        let entry: JournalEntry =
+            serde_json::from_str(text).map_err(|e| SceneGraphError::Journal {
+                path: path.to_owned(),
+                line: *line,
+                message: e.to_string(),
+            })?;
+        entries.push(entry);
+    }
+    Ok((entries, lines.torn))
 }
 
 /// Patches in the journal: `[{"node": name, "before": attributes | null, "after": ...}]`, the

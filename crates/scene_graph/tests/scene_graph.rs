@@ -801,6 +801,80 @@ mod journal {
         assert_eq!(journaled.graph(), &initial());
     }
 
+    /// Regression: a journal whose last line a kill or a full disk cut off could not be opened,
+    /// so an interrupted run could not be continued from it.
+    #[test]
+    fn a_torn_last_journal_line_is_dropped_and_reported_and_appends_go_on() {
+        let dir = tempfile::tempdir().expect("temporary directory");
+        let path = dir.path().join("scene.json");
+        let mut journaled = JournaledGraph::create(&path, initial()).expect("create");
+        journaled
+            .move_node(Origin::User, "apple", "large_box")
+            .expect("move");
+        let after_move = journaled.graph().clone();
+        let journal = journaled.journal_path().expect("on disk").to_owned();
+        drop(journaled);
+        let mut text = std::fs::read_to_string(&journal).expect("journal");
+        text.push_str("{\"seq\": 1, \"time_unix");
+        std::fs::write(&journal, text).expect("write");
+        let mut reopened = JournaledGraph::open(&path).expect("a torn tail is not fatal");
+        assert_eq!(reopened.graph(), &after_move);
+        let torn = reopened.torn_tail().expect("reported");
+        assert_eq!(torn.line, 2);
+        reopened
+            .move_node(Origin::User, "orange", "large_box")
+            .expect("move");
+        let current = reopened.graph().clone();
+        drop(reopened);
+        let again = JournaledGraph::open(&path).expect("open");
+        assert_eq!(again.graph(), &current);
+        assert_eq!(again.torn_tail(), None);
+        assert_eq!(again.entries().len(), 2);
+    }
+
+    #[test]
+    fn a_batch_is_one_journal_line_and_all_or_nothing() {
+        let dir = tempfile::tempdir().expect("temporary directory");
+        let path = dir.path().join("scene.json");
+        let mut journaled = JournaledGraph::create(&path, initial()).expect("create");
+        let cause = json!({"motion": "place_object", "target": "large_box"});
+        journaled
+            .batch(Origin::Execution, cause.clone(), |batch| {
+                batch.move_node("apple", "large_box")?;
+                batch.edit(
+                    "apple",
+                    "position_in_cartesian_space",
+                    &json!("inside large_box"),
+                )?;
+                batch.set_coordinates("apple", None)
+            })
+            .expect("batch");
+        let failed = journaled.batch(Origin::Execution, cause.clone(), |batch| {
+            batch.move_node("orange", "large_box")?;
+            batch.move_node("ghost", "large_box")
+        });
+        assert!(failed.is_err());
+        assert_eq!(
+            journaled.graph().parent("orange"),
+            initial().parent("orange")
+        );
+        assert_eq!(journaled.entries().len(), 1);
+        let current = journaled.graph().clone();
+        drop(journaled);
+        let lines = std::fs::read_to_string(journal_path_for(&path)).expect("journal");
+        assert_eq!(lines.lines().count(), 1);
+        let reopened = JournaledGraph::open(&path).expect("open");
+        assert_eq!(reopened.graph(), &current);
+        assert_eq!(reopened.graph().parent("apple"), Some("large_box"));
+        match &reopened.entries()[0].edit {
+            Edit::Batch { cause: c, edits } => {
+                assert_eq!(c, &cause);
+                assert_eq!(edits.len(), 3);
+            }
+            other => panic!("not a batch: {other:?}"),
+        }
+    }
+
     #[test]
     fn a_corrupt_journal_line_is_reported_with_its_number() {
         let dir = tempfile::tempdir().expect("temporary directory");

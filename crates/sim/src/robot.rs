@@ -44,6 +44,8 @@ pub struct SimRobot {
     render_options: RenderOptions,
     rng: ChaCha8Rng,
     captures: u64,
+    /// Trajectories executed so far.
+    trajectories: u64,
 }
 
 impl SimRobot {
@@ -79,6 +81,7 @@ impl SimRobot {
             },
             rng: ChaCha8Rng::seed_from_u64(seed),
             captures: 0,
+            trajectories: 0,
         }
     }
 
@@ -104,6 +107,12 @@ impl SimRobot {
     pub fn with_joints(mut self, joints: JointVector) -> Self {
         self.joints = joints;
         self
+    }
+
+    /// How many trajectories the arm has executed (each segment of a pick or place, each move
+    /// to a vantage point): zero means the arm never moved.
+    pub fn trajectories_executed(&self) -> u64 {
+        self.trajectories
     }
 
     /// The world, for ground-truth queries.
@@ -243,6 +252,7 @@ impl Robot for SimRobot {
 
     fn execute(&mut self, trajectory: &Trajectory) -> Result<(), RobotError> {
         self.check(trajectory)?;
+        self.trajectories += 1;
         let mut current = self.joints;
         for p in &trajectory.points {
             let mut target = [0.0; DOF];

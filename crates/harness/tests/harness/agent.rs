@@ -976,7 +976,9 @@ fn the_api_key_is_sent_as_bearer_and_appears_in_no_report_transcript_file_or_log
     assert!(!report_json.contains(SECRET));
     assert!(!format!("{report:?}").contains(SECRET));
 
-    let entries = read_transcript(&out.path().join("transcript.jsonl")).expect("transcript reads");
+    let entries = read_transcript(&out.path().join("transcript.jsonl"))
+        .expect("transcript reads")
+        .entries;
     assert!(
         entries
             .iter()

@@ -596,3 +596,62 @@ fn confirmation_binds_to_the_plan() {
     );
     assert!(edit.ok, "{}", edit.text);
 }
+
+#[test]
+fn once_the_run_is_interrupted_no_call_runs_and_nothing_moves() {
+    let plan = Plan::new(vec![pick("blue_block"), place("apple")]);
+    let mut rig = Rig::running(plan, &["blue_block"]);
+    let stop = graspgraph_providers::Stop::new();
+    rig.toolbox = rig.toolbox.with_stop(stop.clone());
+    let picked = rig.call(ToolName::PickObject, json!({"object_name": "blue_block"}));
+    assert!(picked.ok, "{}", picked.text);
+    let moved = rig.moves();
+    stop.raise();
+    assert!(rig.toolbox.interrupted());
+    let placed = rig.call(
+        ToolName::PlaceObject,
+        json!({"place_position_name": "apple"}),
+    );
+    assert!(!placed.ok);
+    assert_eq!(placed.text, INTERRUPTED);
+    let planned = rig.call(
+        ToolName::PlanUsingAdvancedLlm,
+        json!({"request_from_user": "x"}),
+    );
+    assert!(!planned.ok, "not even the planner runs");
+    assert_eq!(rig.moves(), moved, "nothing moved after the stop");
+    let last = rig.toolbox.records().last().expect("recorded");
+    assert_eq!(last.motions, 0);
+}
+
+#[test]
+fn a_completed_pick_and_place_are_journaled_each_in_one_entry_naming_the_motion() {
+    let plan = Plan::new(vec![pick("blue_block"), place("apple")]);
+    let mut rig = Rig::running(plan, &["blue_block"]);
+    let picked = rig.call(ToolName::PickObject, json!({"object_name": "blue_block"}));
+    assert!(picked.ok, "{}", picked.text);
+    let placed = rig.call(
+        ToolName::PlaceObject,
+        json!({"place_position_name": "apple"}),
+    );
+    assert!(placed.ok, "{}", placed.text);
+    let entries = rig.toolbox.journaled_graph().entries();
+    assert_eq!(entries.len(), 2, "one entry each: {entries:?}");
+    let motions = CompletedMotion::in_journal(entries);
+    assert_eq!(
+        motions,
+        vec![
+            CompletedMotion::PickObject {
+                object: "blue_block".into(),
+                point_m: position_of("blue_block").expect("in the fixture"),
+            },
+            CompletedMotion::PlaceObject {
+                target: "apple".into(),
+                point_m: position_of("apple").expect("in the fixture"),
+                onto: Some("apple".into()),
+            },
+        ]
+    );
+    let records = rig.toolbox.records();
+    assert!(records.iter().all(|r| r.motions == 1), "{records:?}");
+}
