@@ -866,12 +866,7 @@ fn sigterm_and_ctrl_c_during_a_model_call_end_the_run_interrupted_and_resume_con
         );
         // A run that ended is not resumed again.
         let again = graspgraph(&["run", "--yes", "--resume", path(dir.path())]);
-        assert_eq!(again.status.code(), Some(2));
-        assert!(
-            text(&again.stderr).contains("already ended"),
-            "{}",
-            text(&again.stderr)
-        );
+        fails_saying(&again, "already ended");
     }
 }
 
@@ -879,17 +874,17 @@ fn sigterm_and_ctrl_c_during_a_model_call_end_the_run_interrupted_and_resume_con
 fn resume_refuses_a_folder_that_is_not_a_run() {
     let dir = tempfile::tempdir().expect("temporary directory");
     let output = graspgraph(&["run", "--resume", path(dir.path())]);
-    assert_eq!(output.status.code(), Some(2));
-    assert!(
-        text(&output.stderr).contains("not a run's out folder"),
-        "{}",
-        text(&output.stderr)
-    );
+    fails_saying(&output, "not a run's out folder");
     // --resume takes the run's own settings.
     let output = graspgraph(&["run", "--resume", path(dir.path()), "--seed", "3"]);
-    assert_eq!(output.status.code(), Some(2));
+    fails_saying(&output, "--seed");
+}
+
+/// Asserts that graspgraph ended with status 2 (an error) and said `words` on stderr.
+fn fails_saying(output: &Output, words: &str) {
+    assert_eq!(output.status.code(), Some(2), "{}", text(&output.stderr));
     assert!(
-        text(&output.stderr).contains("--seed"),
+        text(&output.stderr).contains(words),
         "{}",
         text(&output.stderr)
     );

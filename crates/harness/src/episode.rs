@@ -10,9 +10,9 @@
 //! graph with its journal replayed; the simulated world, which died with the interrupted
 //! process, is laid out again and the arm does the journal's completed picks and places once
 //! more (the journal records each motion in the same line as what it changed, so the rebuilt
-//! world is the one the journal describes, checked against its containment); then the robot
-//! looks again (a scan, confirmed like any motion) and the remaining steps are planned from the
-//! current state.
+//! world is the one the journal describes, checked against its containment); then an object
+//! left in the gripper is put back where it was picked, the robot looks again (a scan; each of
+//! these confirmed like any motion) and the remaining steps are planned from the current state.
 
 use crate::score::{GraphScore, scene_graph_errors, score_generated};
 use graspgraph_cognitive::Step;
@@ -679,10 +679,17 @@ fn reopen(
     Ok((journal, report))
 }
 
-/// A resumed run's first act: scans every object of the graph again (proposed as a plan of its
-/// own, so it is confirmed like any motion), unless the gripper holds one (the camera is blocked
-/// then) or the scenario offers no scan. Returns why the run stops, if it does.
+/// A resumed run's first acts, each proposed as a plan of its own (confirmed like any motion):
+/// an object the gripper holds is put back where it was picked (the interrupted run's intent
+/// for it is not known, and the camera is blocked while it is held); then every object of the
+/// graph is scanned again, where the scenario offers a scan. Returns why the run stops, if it
+/// does.
 fn look_again(toolbox: &mut Toolbox, progress: &dyn Progress) -> Option<(&'static str, String)> {
+    if let Some(held) = toolbox.cell().robot().held_object()
+        && let Some(stop) = put_back(toolbox, &held, progress)
+    {
+        return Some(stop);
+    }
     let scan = ToolName::ScanAndUpdateCoordinatesInSceneGraph;
     if !toolbox.tools().contains(scan) || toolbox.cell().robot().held_object().is_some() {
         return None;
@@ -702,6 +709,57 @@ fn look_again(toolbox: &mut Toolbox, progress: &dyn Progress) -> Option<(&'stati
         _ if run.interrupted => Some(interrupted()),
         Some((_, text)) if toolbox.declined() => Some(("declined", text)),
         // A scan that found nothing still lets the planner try (it scans again where needed).
+        _ => None,
+    }
+}
+
+/// Puts the held object `held` down where the journal says it was picked: a location node there
+/// (`where_<held>_was`), then a place on it. Returns why the run stops, if it does; a put-back
+/// that cannot be made leaves the object held for the planner.
+fn put_back(
+    toolbox: &mut Toolbox,
+    held: &str,
+    progress: &dyn Progress,
+) -> Option<(&'static str, String)> {
+    let picked_at = CompletedMotion::in_journal(toolbox.journaled_graph().entries())
+        .into_iter()
+        .rev()
+        .find_map(|motion| match motion {
+            CompletedMotion::PickObject { object, point_m } if object == held => Some(point_m),
+            _ => None,
+        })?;
+    let graph = toolbox.graph();
+    let stem = format!("where_{held}_was");
+    let node = (1..)
+        .map(|n| {
+            if n == 1 {
+                stem.clone()
+            } else {
+                format!("{stem}_{n}")
+            }
+        })
+        .find(|name| !graph.contains_node(name))?;
+    let plan = Plan::new(vec![
+        Step::new(
+            ToolName::AddObjectToScenegraph,
+            json!({
+                "object_name": node,
+                "affordance": ["location"],
+                "position_in_cartesian_space": "Position is explicitly defined",
+                "things_to_know": format!("Where the {held} was picked before the run was interrupted."),
+                "coordinates": picked_at,
+                "contains": [],
+            }),
+        ),
+        Step::new(
+            ToolName::PlaceObject,
+            json!({ "place_position_name": node }),
+        ),
+    ]);
+    let run = run_plan(toolbox, &plan, progress);
+    match run.failure {
+        _ if run.interrupted => Some(interrupted()),
+        Some((_, text)) if toolbox.declined() => Some(("declined", text)),
         _ => None,
     }
 }

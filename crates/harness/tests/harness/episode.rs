@@ -622,3 +622,80 @@ fn a_request_naming_nothing_in_the_scene_moves_nothing() {
     );
     assert!(r.tool_calls.is_empty(), "{:?}", r.tool_calls);
 }
+
+/// Raises the run's stop request once a given tool has reported (an interruption at a known
+/// moment).
+struct StopAfter {
+    tool: &'static str,
+    stop: graspgraph_providers::Stop,
+}
+
+impl graspgraph_interaction::Progress for StopAfter {
+    fn report(&self, event: &graspgraph_interaction::Event<'_>) {
+        if let graspgraph_interaction::Event::ToolFinished { name, ok: true, .. } = event
+            && *name == self.tool
+        {
+            self.stop.raise();
+        }
+    }
+}
+
+/// An episode interrupted with the orange in the gripper is continued from its out folder: the
+/// pick is redone on a fresh simulator, the orange put back where it was picked, the table
+/// scanned again, and the goal planned and met.
+#[test]
+fn an_episode_interrupted_while_holding_is_resumed_to_the_goal() {
+    use graspgraph_harness::episode::GoalSource;
+    let out = tempfile::tempdir().expect("temporary directory");
+    let stop = graspgraph_providers::Stop::new();
+    let mut spec = EpisodeSpec::new(given("exp1a"), 1);
+    spec.out_dir = Some(out.path().to_owned());
+    spec.stop = stop.clone();
+    spec.progress = std::sync::Arc::new(StopAfter {
+        tool: "pick_object",
+        stop,
+    });
+    let first = run_episode(
+        spec,
+        Driver::Symbolic {
+            goal: GoalSource::Oracle,
+        },
+    )
+    .expect("episode runs");
+    assert_eq!(first.ending, "interrupted", "{}", first.final_message);
+    assert!(!first.goal_met);
+    let last = first.tool_calls.last().expect("calls");
+    assert_eq!(last.name, "pick_object", "nothing ran after the stop");
+
+    let mut spec = EpisodeSpec::new(given("exp1a"), 1);
+    spec.out_dir = Some(out.path().to_owned());
+    spec.resume = true;
+    let resumed = run_episode(
+        spec,
+        Driver::Symbolic {
+            goal: GoalSource::Oracle,
+        },
+    )
+    .expect("episode resumes");
+    assert!(resumed.goal_met, "{}: {:?}", resumed.ending, resumed.unmet);
+    let report = resumed.resumed.as_ref().expect("a resumed episode");
+    assert_eq!(
+        report.motions_redone,
+        vec!["pick_object(orange)".to_string()]
+    );
+    let names: Vec<&str> = resumed.tool_calls.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(
+        &names[..3],
+        &[
+            "add_object_to_scenegraph",
+            "place_object",
+            "scan_and_update_coordinates_in_scene_graph"
+        ],
+        "put back, then look again: {names:?}"
+    );
+    assert!(
+        resumed.scene_graph_correct,
+        "{:?}",
+        resumed.scene_graph_errors
+    );
+}
