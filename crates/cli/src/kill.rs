@@ -33,7 +33,7 @@ pub struct KillArgs {
     /// The scenario it runs on (its given initial graph: generation is not what is tested).
     #[arg(long, default_value = "exp1a")]
     scenario: String,
-    /// Output folder: one sub-folder per trial, `reference` for the uninterrupted run.
+    /// Output folder: one sub-folder per trial, `reference-N` for the uninterrupted runs.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// Print one JSON object with the figures and every trial.
@@ -108,6 +108,9 @@ struct FileCheck {
     temporaries: usize,
 }
 
+/// Uninterrupted runs that measure the kill window.
+const REFERENCE_RUNS: usize = 5;
+
 /// The longest a run or a resume may take before the trial gives up on it.
 const RUN_LIMIT: Duration = Duration::from_secs(120);
 
@@ -120,17 +123,28 @@ pub fn run(args: &KillArgs) -> anyhow::Result<ExitCode> {
     let exe = std::env::current_exe().context("cannot find the graspgraph binary")?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let reference = args.out.join("reference");
-    let clock = Instant::now();
-    let status = run_to_end(&mut start_run(&exe, args, &reference)?)?;
-    let reference_run_s = clock.elapsed().as_secs_f64();
-    let report = read_report(&reference);
-    if status != Some(0) || !report.as_ref().is_some_and(|r| r["goal_met"] == true) {
-        bail!(
-            "the uninterrupted run in {} did not meet the goal (exit status {status:?}): kill trials need a run that does",
-            reference.display()
-        );
+    // The kill window: how long an uninterrupted run goes on once it has recorded itself (the
+    // median of a few).
+    let mut reference_runs_s = Vec::with_capacity(REFERENCE_RUNS);
+    for attempt in 1..=REFERENCE_RUNS {
+        let reference = args.out.join(format!("reference-{attempt}"));
+        if reference.exists() {
+            std::fs::remove_dir_all(&reference)
+                .with_context(|| format!("cannot clear {}", reference.display()))?;
+        }
+        let mut child = start_run(&exe, args, &reference)?;
+        let recorded = wait_for_record(&mut child, &reference)?;
+        let status = run_to_end(&mut child)?;
+        reference_runs_s.push(recorded.elapsed().as_secs_f64());
+        if status != Some(0) || !read_report(&reference).is_some_and(|r| r["goal_met"] == true) {
+            bail!(
+                "the uninterrupted run in {} did not meet the goal (exit status {status:?}): kill trials need a run that does",
+                reference.display()
+            );
+        }
     }
+    reference_runs_s.sort_by(f64::total_cmp);
+    let reference_run_s = reference_runs_s[REFERENCE_RUNS / 2];
     let mut runs = Vec::with_capacity(args.trials);
     for trial in 0..args.trials {
         let result = one_trial(&exe, args, trial, reference_run_s)?;
@@ -216,11 +230,7 @@ fn one_trial(exe: &Path, args: &KillArgs, trial: usize, window_s: f64) -> anyhow
     let signal = if sigkill { "SIGKILL" } else { "SIGTERM" };
     let mut child = start_run(exe, args, &dir)?;
     // The run has started once it recorded itself; the delay counts from then.
-    let recorded = dir.join("run.json");
-    let waited = Instant::now();
-    while !recorded.exists() && child.try_wait()?.is_none() && waited.elapsed() < RUN_LIMIT {
-        std::thread::sleep(Duration::from_millis(1));
-    }
+    wait_for_record(&mut child, &dir)?;
     std::thread::sleep(delay);
     let finished_first = child.try_wait()?.is_some();
     if !finished_first {
@@ -298,6 +308,16 @@ fn one_trial(exe: &Path, args: &KillArgs, trial: usize, window_s: f64) -> anyhow
     result.problem = (!problems.is_empty()).then(|| problems.join("; "));
     result.seconds = started.elapsed().as_secs_f64();
     Ok(result)
+}
+
+/// Waits until the run in `dir` has written its `run.json` (or ended); when that was.
+fn wait_for_record(child: &mut Child, dir: &Path) -> anyhow::Result<Instant> {
+    let recorded = dir.join("run.json");
+    let waited = Instant::now();
+    while !recorded.exists() && child.try_wait()?.is_none() && waited.elapsed() < RUN_LIMIT {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    Ok(Instant::now())
 }
 
 /// `graspgraph run` of the trial's request into `dir`, its output to `dir/../<dir>.log`.
