@@ -53,6 +53,9 @@ struct Trial {
     exit: Option<i32>,
     /// Whether the run had ended by itself before the signal came.
     finished_first: bool,
+    /// Whether the run completed by itself (a report with another ending than `interrupted`):
+    /// the signal came too late to matter.
+    ended_by_itself: bool,
     /// The ending report.json gave after the signal, if it was written.
     ending: Option<String>,
     files_checked: usize,
@@ -81,7 +84,9 @@ struct Figures {
     sigterm: usize,
     /// Runs that ended by themselves before their signal.
     finished_before_signal: usize,
-    /// SIGTERM runs that ended `interrupted` with exit status 143.
+    /// SIGTERM runs the signal reached while they still worked.
+    sigterm_in_flight: usize,
+    /// Of those, the runs that ended `interrupted` with exit status 143.
     sigterm_interrupted: usize,
     invalid_files: usize,
     torn_lines: usize,
@@ -164,6 +169,7 @@ pub fn run(args: &KillArgs) -> anyhow::Result<ExitCode> {
         sigkill: count(&|t| t.signal == "SIGKILL"),
         sigterm: count(&|t| t.signal == "SIGTERM"),
         finished_before_signal: count(&|t| t.finished_first),
+        sigterm_in_flight: count(&|t| t.signal == "SIGTERM" && !t.ended_by_itself),
         sigterm_interrupted: count(&|t| {
             t.signal == "SIGTERM"
                 && t.ending.as_deref() == Some("interrupted")
@@ -185,7 +191,7 @@ pub fn run(args: &KillArgs) -> anyhow::Result<ExitCode> {
         out!("{}", serde_json::to_string(&figures)?)?;
     } else {
         out!(
-            "{} kill trials ({} SIGKILL, {} SIGTERM; {} ended before their signal): {} invalid files, {} torn JSON Lines tails, {} temporaries left; {} of {} SIGTERM runs ended interrupted with status 143; {} resumed ({} of them redoing completed motions first), {} complete at the end; {} failed; {:.2} s per trial (an uninterrupted run {:.2} s)",
+            "{} kill trials ({} SIGKILL, {} SIGTERM; {} ended before their signal): {} invalid files, {} torn JSON Lines tails, {} temporaries left; {} of the {} SIGTERM runs still working ended interrupted with status 143; {} resumed ({} of them redoing completed motions first), {} complete at the end; {} failed; {:.2} s per trial (an uninterrupted run {:.2} s)",
             figures.trials,
             figures.sigkill,
             figures.sigterm,
@@ -194,7 +200,7 @@ pub fn run(args: &KillArgs) -> anyhow::Result<ExitCode> {
             figures.torn_lines,
             figures.temporaries,
             figures.sigterm_interrupted,
-            figures.sigterm - count_finished_sigterm(&figures.runs),
+            figures.sigterm_in_flight,
             figures.resumed,
             figures.resumed_after_motions,
             figures.completed,
@@ -208,12 +214,6 @@ pub fn run(args: &KillArgs) -> anyhow::Result<ExitCode> {
     } else {
         ExitCode::FAILURE
     })
-}
-
-fn count_finished_sigterm(runs: &[Trial]) -> usize {
-    runs.iter()
-        .filter(|t| t.signal == "SIGTERM" && t.finished_first)
-        .count()
 }
 
 /// One kill trial in `out/trial-NNN`.
@@ -291,6 +291,7 @@ fn one_trial(exe: &Path, args: &KillArgs, trial: usize, window_s: f64) -> anyhow
         delay_ms: u64::try_from(delay.as_millis()).unwrap_or(u64::MAX),
         exit,
         finished_first,
+        ended_by_itself,
         ending,
         files_checked: files.checked,
         invalid: files.invalid,
