@@ -5,10 +5,10 @@
 
 use crate::models::{ModelSetup, Recording};
 use graspgraph_harness::episode::{Driver, Execution, GoalSource, PlanSource};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Who works out the steps of the request.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PlannerChoice {
     /// The paper's route: the planner model writes the tool sequence, checked and repaired
@@ -24,7 +24,7 @@ pub enum PlannerChoice {
 }
 
 /// Who runs the plan's steps.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ExecutorChoice {
     /// The interaction model calls the tools one by one, reading every result (the paper's).
