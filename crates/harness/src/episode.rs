@@ -3,21 +3,32 @@
 //! simulator's ground truth.
 //!
 //! `graspgraph run` runs one episode; `graspgraph bench paper` runs many.
+//!
+//! An episode stops cleanly on the run's stop request ([`EpisodeSpec::stop`]: Ctrl-C, SIGTERM):
+//! no tool call or motion starts after it, and it ends `interrupted` with its final scene graph
+//! written. It can then be continued ([`EpisodeSpec::resume`]): the scene graph is the initial
+//! graph with its journal replayed; the simulated world, which died with the interrupted
+//! process, is laid out again and the arm does the journal's completed picks and places once
+//! more (the journal records each motion in the same line as what it changed, so the rebuilt
+//! world is the one the journal describes, checked against its containment); then an object
+//! left in the gripper is put back where it was picked, the robot looks again (a scan; each of
+//! these confirmed like any motion) and the remaining steps are planned from the current state.
 
 use crate::score::{GraphScore, scene_graph_errors, score_generated};
+use graspgraph_cognitive::Step;
 use graspgraph_cognitive::goal::{self, QuestionAnswerer};
 use graspgraph_cognitive::{Plan, SymbolicState, ToolName, ToolSet, verify};
 use graspgraph_execution::{Executor, ObstacleMode, RobotModel};
 use graspgraph_interaction::{
-    AlwaysConfirm, Budgets, Confirmer, Ending, GenerateOptions, GoAheadUser, GoalPlanner,
-    Localiser, NoProgress, PerceptionScan, PlanRun, Progress, RobotCell, TaskPlanner,
+    AlwaysConfirm, Budgets, CompletedMotion, Confirmer, Ending, GenerateOptions, GoAheadUser,
+    GoalPlanner, Localiser, NoProgress, PerceptionScan, PlanRun, Progress, RobotCell, TaskPlanner,
     ToolCallRecord, Toolbox, ToolboxParts, User, generate_scene_graph, run_plan, run_session,
 };
 use graspgraph_perception::PerceptionError;
 use graspgraph_perception::Vlm;
 use graspgraph_perception::scan::{LocatedObject, PerceptionOptions, ScanReport};
 use graspgraph_perception::simulator_vlm::SimulatorVlm;
-use graspgraph_providers::ChatModel;
+use graspgraph_providers::{ChatModel, Stop};
 use graspgraph_scene_graph::{JournaledGraph, SceneGraph, SceneGraphError};
 use graspgraph_sim::robot::SimRobot;
 use graspgraph_sim::scenario::{InitialGraph, Scenario, ScenarioError, Trial};
@@ -29,26 +40,98 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
-/// Who drives the episode.
-pub enum Driver {
-    /// A tool-calling model (the interaction layer) with a planner behind
-    /// `plan_using_advanced_llm`.
-    Model {
-        /// The interaction model.
-        interaction: Box<dyn ChatModel>,
-        /// The cognitive layer.
-        planner: Box<dyn TaskPlanner>,
-    },
-    /// The scenario's reference plan, run through the same toolbox and rules.
-    ReferencePlan,
-    /// The symbolic planner's plan for a goal, run by code through the same toolbox and rules
-    /// (no model chooses calls); after a failed step the objects involved are scanned again
-    /// (when the scan tool is offered and the gripper is empty) and the goal is planned again
-    /// from the toolbox's scene graph and held object, within the budget of plans.
-    Symbolic {
-        /// Where the goal comes from.
-        goal: GoalSource,
-    },
+/// Who drives the episode: who plans (behind `plan_using_advanced_llm`) and who runs the plan.
+pub struct Driver {
+    /// Who works out the steps.
+    pub planner: PlanSource,
+    /// Who runs them.
+    pub executor: Execution,
+    /// The interaction model: it calls the tools under [`Execution::Model`], and writes the
+    /// initial scene graph where the scenario has the models write it (without one, the
+    /// scenario's graph is given).
+    pub interaction: Option<Box<dyn ChatModel>>,
+}
+
+impl Driver {
+    /// The paper's route: `planner` behind `plan_using_advanced_llm`, the interaction model
+    /// calling the tools.
+    pub fn model(interaction: Box<dyn ChatModel>, planner: Box<dyn TaskPlanner>) -> Self {
+        Self {
+            planner: PlanSource::Model(planner),
+            executor: Execution::Model,
+            interaction: Some(interaction),
+        }
+    }
+
+    /// The scenario's reference plan, run by code once through the same toolbox and rules.
+    pub fn reference_plan() -> Self {
+        Self {
+            planner: PlanSource::Reference,
+            executor: Execution::Code,
+            interaction: None,
+        }
+    }
+
+    /// The symbolic planner's plans for a goal from `goal`, run by code.
+    pub fn symbolic(goal: GoalSource) -> Self {
+        Self {
+            planner: PlanSource::Goal(goal),
+            executor: Execution::Code,
+            interaction: None,
+        }
+    }
+
+    /// The same driver with `interaction` as its interaction model.
+    #[must_use]
+    pub fn with_interaction(self, interaction: Box<dyn ChatModel>) -> Self {
+        Self {
+            interaction: Some(interaction),
+            ..self
+        }
+    }
+
+    /// The same driver with `executor` running the plans.
+    #[must_use]
+    pub fn run_by(self, executor: Execution) -> Self {
+        Self { executor, ..self }
+    }
+}
+
+/// Who works out the steps of the request.
+pub enum PlanSource {
+    /// A planner over a model (the cognitive layer: the reasoning model, checked and repaired
+    /// symbolically).
+    Model(Box<dyn TaskPlanner>),
+    /// The scenario's reference plan (the benchmark's oracle).
+    Reference,
+    /// The symbolic planner's fewest-motion plan, proved by the rules, for a goal.
+    Goal(GoalSource),
+}
+
+impl PlanSource {
+    /// Whether its plans or goal name the scenario's own nodes (a reference plan, a given goal):
+    /// such a planner is always given the scenario's graph, never a generated one.
+    pub fn names_scenario_nodes(&self) -> bool {
+        !matches!(
+            self,
+            PlanSource::Model(_) | PlanSource::Goal(GoalSource::Request(_))
+        )
+    }
+}
+
+/// Who runs a plan's steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Execution {
+    /// The interaction model calls the tools, one movement per turn, reading every result
+    /// (the paper's route).
+    Model,
+    /// Code runs the plan's steps through the toolbox's gate (no model chooses calls); after a
+    /// failed step the request is planned again from the run's rules state (the scene graph,
+    /// the held object, and what the failure left to be localised again, such as the object
+    /// of a slipped grasp, which the new plan scans first), within the budget of plans. A
+    /// reference plan runs once.
+    #[default]
+    Code,
 }
 
 /// Where the symbolic planner's goal comes from.
@@ -60,14 +143,8 @@ pub enum GoalSource {
     Given(Predicate),
     /// The request, translated into a goal on the episode's start graph
     /// ([`graspgraph_cognitive::goal::translate`]); what the graph does not state is asked of
-    /// `answerer`. Where the scenario has the models write the initial graph, `writer` writes it
-    /// (without one, the scenario's graph is given).
-    Request {
-        /// Answers the translation's questions.
-        answerer: Box<dyn QuestionAnswerer>,
-        /// Writes the initial scene graph from the camera, where the scenario asks for that.
-        writer: Option<Box<dyn ChatModel>>,
-    },
+    /// the answerer.
+    Request(Box<dyn QuestionAnswerer>),
 }
 
 /// What the scan tool localises with.
@@ -132,6 +209,9 @@ pub struct EpisodeSpec {
     pub obstacles: ObstacleMode,
     /// What the scan tool localises with.
     pub perception: PerceptionMode,
+    /// The chance that a grasp which took hold slips out while lifting (seeded by the trial's
+    /// seed): a fault to watch the run recover from.
+    pub slip_probability: f64,
     /// The VLM; `None` uses the simulator's stand-in VLM.
     pub vlm: Option<Box<dyn Vlm + Send>>,
     /// Who confirms the plan (`--yes`: [`AlwaysConfirm`]).
@@ -144,6 +224,12 @@ pub struct EpisodeSpec {
     pub budgets: Budgets,
     /// Where the run reports its tool calls as they happen.
     pub progress: Arc<dyn Progress>,
+    /// The run's stop request (Ctrl-C, SIGTERM): the episode ends `interrupted` before its next
+    /// step once it is raised.
+    pub stop: Stop,
+    /// Continue the interrupted run whose files are in `out_dir` (see the module docs) instead
+    /// of starting one; an out folder holding no initial scene graph yet starts the task anew.
+    pub resume: bool,
 }
 
 impl EpisodeSpec {
@@ -156,12 +242,15 @@ impl EpisodeSpec {
             request: None,
             obstacles: ObstacleMode::AllBodies,
             perception: PerceptionMode::Vlm,
+            slip_probability: 0.0,
             vlm: None,
             confirmer: Box::new(AlwaysConfirm),
             user: Box::new(GoAheadUser::default()),
             out_dir: None,
             budgets: Budgets::default(),
             progress: Arc::new(NoProgress),
+            stop: Stop::new(),
+            resume: false,
         }
     }
 }
@@ -202,14 +291,19 @@ pub struct EpisodeReport {
     /// How the run ended (`finished`, `declined`, `budget_spent`, `model_failed`, `stuck`,
     /// `graph_generation_failed`; `plan_failed` / `plan_done` for a reference plan or the
     /// symbolic planner's plans, which also end `no_plan` when the planner finds none and
-    /// `goal_already_met` when nothing needed to move).
+    /// `goal_already_met` when nothing needed to move; `interrupted` after Ctrl-C or SIGTERM,
+    /// which a later run can continue).
     pub ending: String,
     /// The model's last words, or the failed step's message.
     pub final_message: String,
     /// Wall-clock seconds.
     pub wall_s: f64,
-    /// The plans the planner made (the reference plan for [`Driver::ReferencePlan`], the first
-    /// plan and the re-plans for [`Driver::Symbolic`]).
+    /// Trajectories the simulated arm executed in this run (vantage moves and each segment of
+    /// a pick or place; a resumed run's redone motions not counted): 0 means it never moved.
+    pub robot_trajectories: u64,
+    /// What this run took over from the interrupted run it continues, when it is one.
+    pub resumed: Option<ResumeReport>,
+    /// The plans the planner made: the first plan and the re-plans.
     #[serde(skip)]
     pub plans: Vec<Plan>,
     /// The initial scene graph the agent started from (given or generated).
@@ -235,6 +329,18 @@ pub struct GenerationReport {
     pub score: Option<GraphScore>,
 }
 
+/// What a resumed episode took over from the run it continues.
+#[derive(Debug, Clone, Serialize)]
+pub struct ResumeReport {
+    /// Journal entries replayed onto the initial scene graph.
+    pub journal_entries: usize,
+    /// Completed picks and places the arm did again on the fresh simulated world.
+    pub motions_redone: Vec<String>,
+    /// The journal's last line, when the interruption had cut it off (dropped: that edit never
+    /// took effect).
+    pub torn_journal_line: Option<usize>,
+}
+
 /// Why an episode could not run.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -245,6 +351,17 @@ pub enum EpisodeError {
     /// The scene graph or its journal could not be written.
     #[error(transparent)]
     SceneGraph(#[from] SceneGraphError),
+    /// [`Execution::Model`] was asked for with no interaction model.
+    #[error("the model executor needs an interaction model: give one, or let code run the plan")]
+    NoInteractionModel,
+    /// An interrupted run could not be continued.
+    #[error("cannot resume the run in {dir}: {detail}")]
+    Resume {
+        /// The out folder.
+        dir: PathBuf,
+        /// What is wrong.
+        detail: String,
+    },
     /// The scenario's reference plan or tool list names an unknown tool.
     #[error("scenario '{scenario}': {detail}")]
     BadScenario {
@@ -308,14 +425,6 @@ pub fn simulator_vlm(world: &World) -> SimulatorVlm {
     SimulatorVlm::new(world.aliases())
 }
 
-/// A driver taken apart: the planner (unless it waits for the request's goal), the model that
-/// talks or writes the initial graph, and who answers the goal translation's questions.
-type DriverParts = (
-    Option<Box<dyn TaskPlanner>>,
-    Option<Box<dyn ChatModel>>,
-    Option<Box<dyn QuestionAnswerer>>,
-);
-
 /// Runs one episode and scores it.
 ///
 /// # Errors
@@ -333,11 +442,28 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
             .cloned()
             .unwrap_or_default()
     });
-    let robot = trial.robot(spec.seed);
+    let robot = trial
+        .robot(spec.seed)
+        .with_slip_probability(spec.slip_probability);
     let mut executor = Executor::new(RobotModel::ur10e());
     executor.config.collision.mode = spec.obstacles;
     executor.config.planner.seed = spec.seed;
     let mut cell = RobotCell::new(Box::new(robot), executor, trial.vantage_points.clone());
+    // An interrupted run's journal, its completed motions done again on the fresh world.
+    let resumed = match &spec.out_dir {
+        Some(dir) if spec.resume && dir.join(INITIAL_GRAPH_FILE).exists() => {
+            if matches!(driver.planner, PlanSource::Reference) {
+                return Err(EpisodeError::Resume {
+                    dir: dir.clone(),
+                    detail: "a reference plan runs from its first step; it cannot be continued"
+                        .into(),
+                });
+            }
+            Some(reopen(dir, &mut cell, &trial)?)
+        }
+        _ => None,
+    };
+    let trajectories_before = sim_robot(&cell).map_or(0, SimRobot::trajectories_executed);
     let mut vlm = spec
         .vlm
         .unwrap_or_else(|| Box::new(simulator_vlm(&trial.world)));
@@ -345,33 +471,37 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         annotations: spec.out_dir.as_ref().map(|d| d.join("images")),
         ..PerceptionOptions::default()
     };
-    let by_goal = matches!(driver, Driver::Symbolic { .. });
+    let Driver {
+        planner,
+        executor,
+        mut interaction,
+    } = driver;
+    let reference = matches!(planner, PlanSource::Reference);
+    let names_given = planner.names_scenario_nodes();
     // The planner, unless it waits for the request's goal on the start graph (`answerer`).
-    let (planner, mut interaction, answerer): DriverParts = match driver {
-        Driver::Model {
-            interaction,
-            planner,
-        } => (Some(planner), Some(interaction), None),
-        Driver::ReferencePlan => (
-            Some(Box::new(FixedPlanner(reference_plan(&trial)))),
-            None,
-            None,
-        ),
-        Driver::Symbolic { goal } => match goal {
-            GoalSource::Oracle => (
-                Some(Box::new(GoalPlanner::new(trial.goal.clone()))),
-                None,
-                None,
-            ),
-            GoalSource::Given(goal) => (Some(Box::new(GoalPlanner::new(goal))), None, None),
-            GoalSource::Request { answerer, writer } => (None, writer, Some(answerer)),
-        },
+    let (planner, answerer): (Option<Box<dyn TaskPlanner>>, _) = match planner {
+        PlanSource::Model(planner) => (Some(planner), None),
+        PlanSource::Reference => (Some(Box::new(FixedPlanner(reference_plan(&trial)))), None),
+        PlanSource::Goal(GoalSource::Oracle) => {
+            (Some(Box::new(GoalPlanner::new(trial.goal.clone()))), None)
+        }
+        PlanSource::Goal(GoalSource::Given(goal)) => (Some(Box::new(GoalPlanner::new(goal))), None),
+        PlanSource::Goal(GoalSource::Request(answerer)) => (None, Some(answerer)),
     };
     let mut confirmer = spec.confirmer;
-    // A reference plan and the scenario's goal name the scenario's nodes: they are always given
-    // the scenario's graph.
-    let start = match (trial.initial_graph, interaction.as_mut()) {
-        (InitialGraph::Generated, Some(model)) => generate_start(
+    let start = match (trial.initial_graph, interaction.as_mut(), &resumed) {
+        // Resumed: the interrupted run's initial graph, whoever wrote it.
+        (_, _, Some((journal, _))) => Start {
+            graph: journal.initial().clone(),
+            initial_graph: trial.initial_graph,
+            generation: None,
+            stop: None,
+        },
+        _ if spec.stop.is_raised() => Start {
+            stop: Some(interrupted()),
+            ..Start::given(&trial)
+        },
+        (InitialGraph::Generated, Some(model), None) if !names_given => generate_start(
             &trial,
             &mut cell,
             vlm.as_mut(),
@@ -411,15 +541,20 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         // Stopped before planning: the planner is never asked.
         (None, _) => Box::new(FixedPlanner(Plan::default())),
     };
-    let graph = match &spec.out_dir {
-        Some(dir) => {
+    if stop.is_none() && spec.stop.is_raised() {
+        stop = Some(interrupted());
+    }
+    let (graph, resumed) = match (resumed, &spec.out_dir) {
+        (Some((journal, report)), _) => (journal, Some(report)),
+        (None, Some(dir)) => {
             std::fs::create_dir_all(dir).map_err(|source| SceneGraphError::Io {
                 path: dir.clone(),
                 source,
             })?;
-            JournaledGraph::create(dir.join("initial_scene_graph.json"), start_graph.clone())?
+            let path = dir.join(INITIAL_GRAPH_FILE);
+            (JournaledGraph::create(path, start_graph.clone())?, None)
         }
-        None => JournaledGraph::in_memory(start_graph.clone()),
+        (None, None) => (JournaledGraph::in_memory(start_graph.clone()), None),
     };
     let mut toolbox = Toolbox::new(ToolboxParts {
         graph,
@@ -434,47 +569,64 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         tools: tools.clone(),
         perception,
         budgets: spec.budgets,
-    });
+    })
+    .with_stop(spec.stop.clone());
+    // A resumed run looks again before it plans: the world may not be where the journal last
+    // saw it.
+    if stop.is_none() && resumed.is_some() {
+        stop = look_again(&mut toolbox, spec.progress.as_ref());
+    }
+    // The planner of the paper's route is told that part of the task may be done.
+    let session_request = if resumed.is_some() {
+        format!("{request}\n({RESUMED_NOTE})")
+    } else {
+        request.clone()
+    };
     let mut user = spec.user;
-    let (ending, final_message, plans) = match (stop, interaction) {
-        (Some((ending, why)), _) => (ending.to_string(), why, Vec::new()),
-        (None, _) if by_goal => {
-            let (ending, message) = run_goal_plans(&mut toolbox, &request, spec.progress.as_ref());
-            (ending.to_string(), message, toolbox.plans().to_vec())
+    let (mut ending, final_message) = match (stop, executor) {
+        (Some((ending, why)), _) => (ending.to_string(), why),
+        (None, Execution::Code) if reference => {
+            let plan = reference_plan(&trial);
+            let run: PlanRun = run_plan(&mut toolbox, &plan, spec.progress.as_ref());
+            match run.failure {
+                Some((_, text)) if run.interrupted => ("interrupted".to_string(), text),
+                Some((step, text)) => ("plan_failed".to_string(), format!("step {step}: {text}")),
+                None => (
+                    "plan_done".to_string(),
+                    "the reference plan ran to its end".to_string(),
+                ),
+            }
         }
-        (None, Some(mut model)) => {
+        (None, Execution::Code) => {
+            let (ending, message) =
+                run_by_code(&mut toolbox, &session_request, spec.progress.as_ref());
+            (ending.to_string(), message)
+        }
+        (None, Execution::Model) => {
+            // Nothing has moved yet: without a model there was no generation either.
+            let Some(model) = interaction.as_mut() else {
+                return Err(EpisodeError::NoInteractionModel);
+            };
             let note = perception_note(&tools);
             let outcome = run_session(
                 model.as_mut(),
                 &mut toolbox,
                 user.as_mut(),
-                &request,
+                &session_request,
                 note,
                 spec.progress.as_ref(),
             );
-            (
-                ending_name(&outcome.ending),
-                outcome.final_message,
-                toolbox.plans().to_vec(),
-            )
-        }
-        (None, None) => {
-            let plan = reference_plan(&trial);
-            let run: PlanRun = run_plan(&mut toolbox, &plan, spec.progress.as_ref());
-            match run.failure {
-                Some((step, text)) => (
-                    "plan_failed".to_string(),
-                    format!("step {step}: {text}"),
-                    vec![plan],
-                ),
-                None => (
-                    "plan_done".to_string(),
-                    "the reference plan ran to its end".to_string(),
-                    vec![plan],
-                ),
-            }
+            (ending_name(&outcome.ending), outcome.final_message)
         }
     };
+    let plans = toolbox.plans().to_vec();
+    // Whatever stopped the run once it was interrupted, a later run can continue it.
+    if toolbox.interrupted() && !COMPLETE_ENDINGS.contains(&ending.as_str()) {
+        ending = "interrupted".to_string();
+    }
+    let robot_trajectories = sim_robot(toolbox.cell())
+        .map_or(0, SimRobot::trajectories_executed)
+        .saturating_sub(trajectories_before);
     let world = cell_world(toolbox.cell(), &trial)?.clone();
     let unmet: Vec<String> = graspgraph_sim::goal::unmet(&world, &trial.goal)
         .map(|u| u.iter().map(|p| format!("{p:?}")).collect())
@@ -517,10 +669,154 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         ending,
         final_message,
         wall_s: started.elapsed().as_secs_f64(),
+        robot_trajectories,
+        resumed,
         plans,
         start_graph,
         final_graph,
     })
+}
+
+/// The initial scene graph's file in an out folder; its journal lies beside it.
+pub const INITIAL_GRAPH_FILE: &str = "initial_scene_graph.json";
+
+/// Endings of a run that did what it could: an interruption after them changes nothing.
+const COMPLETE_ENDINGS: [&str; 3] = ["plan_done", "goal_already_met", "finished"];
+
+/// What a resumed run's planner is told besides the request.
+const RESUMED_NOTE: &str = "This task was interrupted and is being continued: the scene graph shows what is done already; plan and do only what remains.";
+
+/// The ending and message of a run stopped by its stop request.
+fn interrupted() -> (&'static str, String) {
+    (
+        "interrupted",
+        graspgraph_interaction::INTERRUPTED.to_string(),
+    )
+}
+
+/// Opens the interrupted run's journal in `dir` and brings the fresh simulated world of `cell` to
+/// the state it records: its completed motions done again in order, then the graph's containment
+/// checked against the world.
+fn reopen(
+    dir: &std::path::Path,
+    cell: &mut RobotCell,
+    trial: &Trial,
+) -> Result<(JournaledGraph, ResumeReport), EpisodeError> {
+    let fail = |detail: String| EpisodeError::Resume {
+        dir: dir.to_owned(),
+        detail,
+    };
+    let journal = JournaledGraph::open(dir.join(INITIAL_GRAPH_FILE))?;
+    let motions = CompletedMotion::in_journal(journal.entries());
+    for (index, motion) in motions.iter().enumerate() {
+        cell.redo(motion).map_err(|e| {
+            fail(format!(
+                "the simulator could not do the journal's motion {} of {} ({motion}) again: {e}",
+                index + 1,
+                motions.len()
+            ))
+        })?;
+    }
+    let world = cell_world(cell, trial)?;
+    let disagreements = crate::score::containment_errors(journal.graph(), world);
+    if !disagreements.is_empty() {
+        return Err(fail(format!(
+            "the simulated world, rebuilt from the journal's {} motion(s), disagrees with its scene graph: {}",
+            motions.len(),
+            disagreements.join("; ")
+        )));
+    }
+    let report = ResumeReport {
+        journal_entries: journal.entries().len(),
+        motions_redone: motions.iter().map(ToString::to_string).collect(),
+        torn_journal_line: journal.torn_tail().map(|t| t.line),
+    };
+    Ok((journal, report))
+}
+
+/// A resumed run's first acts, each proposed as a plan of its own (confirmed like any motion):
+/// an object the gripper holds is put back where it was picked (the interrupted run's intent
+/// for it is not known, and the camera is blocked while it is held); then every object of the
+/// graph is scanned again, where the scenario offers a scan. Returns why the run stops, if it
+/// does.
+fn look_again(toolbox: &mut Toolbox, progress: &dyn Progress) -> Option<(&'static str, String)> {
+    if let Some(held) = toolbox.cell().robot().held_object()
+        && let Some(stop) = put_back(toolbox, &held, progress)
+    {
+        return Some(stop);
+    }
+    let scan = ToolName::ScanAndUpdateCoordinatesInSceneGraph;
+    if !toolbox.tools().contains(scan) || toolbox.cell().robot().held_object().is_some() {
+        return None;
+    }
+    let names: Vec<String> = toolbox
+        .graph()
+        .object_names()
+        .filter(|name| !toolbox.rules().is_location(name))
+        .map(str::to_owned)
+        .collect();
+    if names.is_empty() {
+        return None;
+    }
+    let plan = Plan::new(vec![Step::new(scan, json!({ "targets_to_scan": names }))]);
+    let run = run_plan(toolbox, &plan, progress);
+    match run.failure {
+        _ if run.interrupted => Some(interrupted()),
+        Some((_, text)) if toolbox.declined() => Some(("declined", text)),
+        // A scan that found nothing still lets the planner try (it scans again where needed).
+        _ => None,
+    }
+}
+
+/// Puts the held object `held` down where the journal says it was picked: a location node there
+/// (`where_<held>_was`), then a place on it. Returns why the run stops, if it does; a put-back
+/// that cannot be made leaves the object held for the planner.
+fn put_back(
+    toolbox: &mut Toolbox,
+    held: &str,
+    progress: &dyn Progress,
+) -> Option<(&'static str, String)> {
+    let picked_at = CompletedMotion::in_journal(toolbox.journaled_graph().entries())
+        .into_iter()
+        .rev()
+        .find_map(|motion| match motion {
+            CompletedMotion::PickObject { object, point_m } if object == held => Some(point_m),
+            _ => None,
+        })?;
+    let graph = toolbox.graph();
+    let stem = format!("where_{held}_was");
+    let node = (1..)
+        .map(|n| {
+            if n == 1 {
+                stem.clone()
+            } else {
+                format!("{stem}_{n}")
+            }
+        })
+        .find(|name| !graph.contains_node(name))?;
+    let plan = Plan::new(vec![
+        Step::new(
+            ToolName::AddObjectToScenegraph,
+            json!({
+                "object_name": node,
+                "affordance": ["location"],
+                "position_in_cartesian_space": "Position is explicitly defined",
+                "things_to_know": format!("Where the {held} was picked before the run was interrupted."),
+                "coordinates": picked_at,
+                "contains": [],
+            }),
+        ),
+        Step::new(
+            ToolName::PlaceObject,
+            json!({ "place_position_name": node }),
+        ),
+    ]);
+    let run = run_plan(toolbox, &plan, progress);
+    match run.failure {
+        _ if run.interrupted => Some(interrupted()),
+        Some((_, text)) if toolbox.declined() => Some(("declined", text)),
+        _ => None,
+    }
 }
 
 /// The graph an episode starts from, and why it ends before planning when it does.
@@ -606,12 +902,14 @@ fn generate_start(
 /// a plan: the arm moves, so it needs a yes like any plan).
 const GENERATION_NOTICE: &str = "1. Move the camera over the table and look (the arm moves; nothing is picked).\n2. Have the models write the initial scene graph from what the camera sees and localise every object in it.\nThen the request is planned and shown for confirmation.";
 
+/// The simulated robot behind a robot cell, if it is the simulator.
+fn sim_robot(cell: &RobotCell) -> Option<&SimRobot> {
+    cell.robot().as_any().downcast_ref::<SimRobot>()
+}
+
 /// The simulated world behind a robot cell, if its robot is the simulator.
 fn sim_world(cell: &RobotCell) -> Option<&World> {
-    cell.robot()
-        .as_any()
-        .downcast_ref::<SimRobot>()
-        .map(SimRobot::world)
+    sim_robot(cell).map(SimRobot::world)
 }
 
 /// The simulated world behind a trial's robot cell.
@@ -639,9 +937,9 @@ fn perception_note(tools: &ToolSet) -> &'static str {
     }
 }
 
-/// Runs the symbolic planner's plans through the toolbox (see [`Driver::Symbolic`]); returns
-/// the ending and the message for the report.
-fn run_goal_plans(
+/// Runs the planner's plans by code through the toolbox (see [`Execution::Code`]); returns the
+/// ending and the message for the report.
+fn run_by_code(
     toolbox: &mut Toolbox,
     request: &str,
     progress: &dyn Progress,
@@ -660,6 +958,9 @@ fn run_goal_plans(
         }
     };
     loop {
+        if toolbox.interrupted() {
+            return interrupted();
+        }
         toolbox.begin_turn();
         let planned = toolbox.call(ToolName::PlanUsingAdvancedLlm.as_str(), &arguments);
         let plan = match toolbox.plans().last() {
@@ -691,62 +992,19 @@ fn run_goal_plans(
             );
         };
         let tool = plan.steps.get(step - 1).map(|s| s.tool);
+        if run.interrupted {
+            return ("interrupted", format!("step {step}: {text}"));
+        }
         if toolbox.declined() {
             return ("declined", format!("step {step}: {text}"));
         }
+        // The re-plan starts from the run's rules state: what the failed step left out of date
+        // (a slipped grasp's object) is scanned again in the new plan.
         failures.push(format!(
             "step {step} ({}): {text}",
             tool.map_or("?", ToolName::as_str)
         ));
-        reobserve(toolbox, &plan, step);
     }
-}
-
-/// After step `failed` (1-based) of `plan` failed, scans the objects it named again, and for a
-/// place the object being placed (when the scan tool is offered and the gripper is empty), so
-/// that the re-plan starts from where they are now.
-fn reobserve(toolbox: &mut Toolbox, plan: &Plan, failed: usize) {
-    let scan = ToolName::ScanAndUpdateCoordinatesInSceneGraph;
-    if !toolbox.tools().contains(scan) || toolbox.cell().robot().held_object().is_some() {
-        return;
-    }
-    let Some(step) = failed.checked_sub(1).and_then(|i| plan.steps.get(i)) else {
-        return;
-    };
-    let mut involved = vec![step];
-    if step.tool == ToolName::PlaceObject
-        && let Some(pick) = plan.steps[..failed - 1]
-            .iter()
-            .rev()
-            .find(|s| s.tool == ToolName::PickObject)
-    {
-        involved.push(pick);
-    }
-    // The toolbox's live rules state knows the points the run added.
-    let state = toolbox.rules();
-    let mut names: Vec<String> = Vec::new();
-    let node_arguments = ["object_name", "place_position_name", "targets_to_scan"];
-    for value in involved
-        .iter()
-        .flat_map(|s| node_arguments.iter().filter_map(|a| s.arguments.get(*a)))
-    {
-        let mentioned = graspgraph_scene_graph::coerce::string_list(value).unwrap_or_default();
-        for name in mentioned {
-            let object = toolbox.graph().object_names().any(|n| n == name);
-            if object && !state.is_location(&name) && !names.contains(&name) {
-                names.push(name);
-            }
-        }
-    }
-    if names.is_empty() {
-        return;
-    }
-    toolbox.begin_turn();
-    // What the scan found (or not) is in the toolbox's graph and records; the re-plan reads it.
-    toolbox.call(
-        scan.as_str(),
-        &json!({ "targets_to_scan": names }).to_string(),
-    );
 }
 
 /// A planner that always returns the same plan (the reference plan).
@@ -756,9 +1014,8 @@ impl TaskPlanner for FixedPlanner {
     fn plan(
         &mut self,
         _request: &str,
-        _graph: &SceneGraph,
+        _state: &SymbolicState,
         _tools: &ToolSet,
-        _holding: Option<&str>,
     ) -> Result<graspgraph_interaction::PlannedTask, String> {
         Ok(graspgraph_interaction::PlannedTask {
             plan: self.0.clone(),
