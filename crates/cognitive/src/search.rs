@@ -1397,7 +1397,7 @@ impl<'a> Writer<'a> {
                 format!("free_spot_for_{object}"),
                 // The size matters: a lid laid over another object topples.
                 format!(
-                    "a free spot with room for the {}, on the table away from the other objects",
+                    "a free spot with room for the {}, on the table away from the other objects and the robot",
                     spoken(object)
                 ),
                 format!("a free spot on the table for the {}", spoken(object)),
@@ -1407,9 +1407,10 @@ impl<'a> Writer<'a> {
                 (
                     format!("spot_between_{a}_and_{b}"),
                     format!(
-                        "the free spot on the table between the {} and the {}",
+                        "the free spot on the table between the {} and the {}, with room for the {}",
                         spoken(a),
-                        spoken(b)
+                        spoken(b),
+                        spoken(object)
                     ),
                     format!(
                         "a free spot on the table between the {} and the {}",
@@ -1423,8 +1424,9 @@ impl<'a> Writer<'a> {
                 (
                     format!("spot_next_to_{}", targets.join("_")),
                     format!(
-                        "a free spot on the table right next to {}",
-                        spoken_list(&targets)
+                        "a free spot on the table right next to {}, with room for the {}",
+                        spoken_list(&targets),
+                        spoken(object)
                     ),
                     format!("a free spot on the table next to {}", spoken_list(&targets)),
                 )
@@ -1603,7 +1605,7 @@ mod tests {
         );
         assert_eq!(
             text(&found.plan.steps[0], "prompt_to_vlm"),
-            "the free spot on the table between the apple and the lemon"
+            "the free spot on the table between the apple and the lemon, with room for the orange"
         );
         assert_eq!(
             found.plan.steps[1].arguments["coordinates"],
@@ -1635,7 +1637,9 @@ mod tests {
             .collect();
         assert_eq!(
             queries,
-            vec!["a free spot on the table right next to the apple, the orange and the garlic"]
+            vec![
+                "a free spot on the table right next to the apple, the orange and the garlic, with room for the lemon"
+            ]
         );
     }
 

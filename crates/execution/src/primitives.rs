@@ -118,6 +118,17 @@ pub enum MotionError {
         /// The body the caller asked for.
         onto: Option<String>,
     },
+    /// At the place point the held object would rest on the edge of a lower body and topple.
+    /// Nothing moved.
+    #[error("'{object}' would rest on the edge of '{on}' at ({:.3}, {:.3}) and topple. Nothing moved; get a free point with room for the whole of '{object}', away from '{on}'", point[0], point[1])]
+    WouldTopple {
+        /// The held object.
+        object: String,
+        /// The body under part of its footprint.
+        on: String,
+        /// The place point.
+        point: [f64; 3],
+    },
     /// The gripper did not take hold of the object; the arm went back up empty-handed.
     #[error("the grasp failed: {0}")]
     GraspFailed(GraspFailure),
@@ -505,19 +516,30 @@ impl Executor {
             };
             for dyaw in TURNS_RAD {
                 let rotation = top_down(start_yaw + dyaw);
-                let Some((release, drop_m)) =
-                    self.release_pose(scene, held, &rotation, target, drop)
-                else {
-                    let no_support = MotionError::NoSupport {
-                        point: [target.point.x, target.point.y, target.point.z],
-                        onto: target.onto.clone(),
+                let point = [target.point.x, target.point.y, target.point.z];
+                let (release, drop_m) =
+                    match self.release_pose(scene, held, &rotation, target, drop) {
+                        Ok(release) => release,
+                        Err(NoRelease::NothingUnder) => {
+                            let no_support = MotionError::NoSupport {
+                                point,
+                                onto: target.onto.clone(),
+                            };
+                            if i == 0 && target.onto.is_none() {
+                                return Err(no_support);
+                            }
+                            last.get_or_insert(no_support);
+                            continue;
+                        }
+                        Err(NoRelease::WouldTopple { on }) => {
+                            last.get_or_insert(MotionError::WouldTopple {
+                                object: held.name.clone(),
+                                on,
+                                point,
+                            });
+                            continue;
+                        }
                     };
-                    if i == 0 && target.onto.is_none() {
-                        return Err(no_support);
-                    }
-                    last.get_or_insert(no_support);
-                    continue;
-                };
                 // Above the walls or neighbours around the target with the held object's bottom,
                 // and with the finger tips on the way out.
                 let xy = target.point.coords.xy();
@@ -600,6 +622,10 @@ impl Executor {
     /// The TCP pose that releases `held` with the given tool rotation so that its centroid is
     /// over the target and its bottom a small gap (plus `drop_m`) above the support under it, and
     /// the height of the TCP above the held object's bottom.
+    ///
+    /// On a point (no `onto`), the highest surface under the object's footprint must also lie
+    /// under its centre: an object let go over the edge of a lower neighbour (a lid over an apple)
+    /// would rest tilted on it and topple.
     fn release_pose(
         &self,
         scene: &PlanningScene,
@@ -607,7 +633,7 @@ impl Executor {
         rotation: &UnitQuaternion,
         target: &PlaceTarget,
         drop_m: f64,
-    ) -> Option<(Isometry3, f64)> {
+    ) -> Result<(Isometry3, f64), NoRelease> {
         let oriented = Isometry3::from_parts(Vector3::zeros().into(), *rotation);
         let shapes: Vec<PlacedShape> = held
             .shapes
@@ -631,20 +657,37 @@ impl Executor {
             })
             .fold(0.0, f64::max);
         let xy = target.point.coords.xy();
-        let support = scene
+        let under: Vec<(&NamedObstacle, &PlacedShape)> = scene
             .obstacles
             .iter()
             .filter(|o| target.onto.as_ref().is_none_or(|n| n == &o.name))
-            .flat_map(|o| o.shapes.iter())
-            .filter(|s| footprint_overlaps(s, &xy, footprint))
-            .map(PlacedShape::top_z)
+            .flat_map(|o| o.shapes.iter().map(move |s| (o, s)))
+            .filter(|(_, s)| footprint_overlaps(s, &xy, footprint))
+            .collect();
+        let support = under
+            .iter()
+            .map(|(_, s)| s.top_z())
             .fold(None, |acc: Option<f64>, z| {
                 Some(acc.map_or(z, |a| a.max(z)))
-            })?;
+            })
+            .ok_or(NoRelease::NothingUnder)?;
+        if target.onto.is_none() {
+            let highest = || {
+                under
+                    .iter()
+                    .filter(|(_, s)| s.top_z() >= support - SAME_SURFACE_M)
+            };
+            if !highest().any(|(_, s)| footprint_overlaps(s, &xy, 1e-9)) {
+                let on = highest()
+                    .next()
+                    .map_or_else(String::new, |(o, _)| o.name.clone());
+                return Err(NoRelease::WouldTopple { on });
+            }
+        }
         let tcp_z =
             support + self.config.collision.margin_m + self.config.release_gap_m + drop_m - bottom;
         let tcp = Vector3::new(xy.x - centre.x, xy.y - centre.y, tcp_z);
-        Some((Isometry3::from_parts(tcp.into(), *rotation), -bottom))
+        Ok((Isometry3::from_parts(tcp.into(), *rotation), -bottom))
     }
 
     fn free_ik(
@@ -956,6 +999,20 @@ fn place_candidates(
     });
     (out, &CONTAINER_DROPS_M)
 }
+
+/// Why no release pose exists at a place candidate.
+enum NoRelease {
+    /// Nothing lies under the footprint.
+    NothingUnder,
+    /// The highest surface under the footprint does not lie under the object's centre.
+    WouldTopple {
+        /// The body of that surface.
+        on: String,
+    },
+}
+
+/// Tops within this height of each other are one surface for a released object, metres.
+const SAME_SURFACE_M: f64 = 0.005;
 
 /// Radius around a grasp or release point within which walls and neighbours set the height of
 /// the approach, lift and retreat poses, metres (a container's walls stand within it).

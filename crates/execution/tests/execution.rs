@@ -459,6 +459,34 @@ fn place_onto_another_object_stacks_it() {
     assert!((report.position[2] - (0.06 + 0.025)).abs() < 1e-9);
 }
 
+#[test]
+fn a_place_over_the_edge_of_a_lower_neighbour_is_refused_and_nothing_moves() {
+    let exec = Executor::new(RobotModel::ur10e());
+    // A peg 1 cm thick: the held cube's footprint covers it from every candidate within the
+    // point's tolerance, and no candidate lies over it: the cube would rest tilted on it.
+    let mut bodies = clutter();
+    bodies.push(tall("peg", 0.5, 0.3, Vector3::new(0.005, 0.005, 0.04)));
+    let mut robot = FakeRobot::new(bodies);
+    robot.manipulated = Some("red_cube".into());
+    exec.pick(&mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03))
+        .expect("pick succeeds");
+    let moves = robot.executed;
+    let beside_the_peg = PlaceTarget {
+        point: Point3::new(0.51, 0.3, 0.0),
+        onto: None,
+    };
+    let err = exec
+        .place(&mut robot, &beside_the_peg)
+        .expect_err("the cube cannot rest beside the peg");
+    assert!(
+        matches!(&err, MotionError::WouldTopple { object, on, .. } if object == "red_cube" && on == "peg"),
+        "{err}"
+    );
+    assert!(err.to_string().contains("Nothing moved"), "{err}");
+    assert_eq!(robot.executed, moves, "no motion");
+    assert_eq!(robot.held_object().as_deref(), Some("red_cube"));
+}
+
 /// An open bin: a floor and four walls 0.25 m high, as one body.
 fn bin(name: &str, x: f64, y: f64) -> NamedObstacle {
     let wall = |dx: f64, dy: f64, hx: f64, hy: f64| {

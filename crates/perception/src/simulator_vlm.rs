@@ -12,17 +12,18 @@
 //! - points, for these requests (case-insensitive; objects named by node name or alias):
 //!   - "between A and B": the free table spot nearest the midpoint of A and B in the image;
 //!   - "near A" / "next to A" / "beside A" / "close to A": the free table spot nearest A; with
-//!     several objects named ("next to the apple, the orange and the peach"), nearest the
-//!     middle of the group;
+//!     several objects named ("next to the apple, the orange and the peach"), the one whose
+//!     farthest member of the group is nearest;
 //!   - "free spot in C" / "empty space inside C" (C a container): the point of C's visible pixels
 //!     farthest from anything else;
 //!   - "free spot on the table" (or any request with free/empty/clear/space and no object): the
 //!     table pixel farthest from every object and from the table's edge;
 //!   - "... room for A" / "space for A" / "enough for A" with a free spot asked for: the table
-//!     spot nearest the image centre that leaves A's half size (from its box in the image) plus
-//!     a margin to every other body and lies a little inside the table's edge (else the table
-//!     spot farthest from the bodies); in "between" and "near" requests, that clearance instead
-//!     of the default;
+//!     spot nearest the image centre that leaves half the diagonal of A's box in the image plus
+//!     a margin to every other body and to the robot's base and lies a little inside the table's
+//!     edge (else the table spot farthest from the bodies); in "between" and "near" requests
+//!     (the "with room for A" clause left out of their places), half the larger side of A's box
+//!     plus the margin instead of the default clearance;
 //!   - "the knob (or handle) on/of A": the visible pixel of A's highest point;
 //!   - "on top of A" / "on A": the centre of A's visible pixels;
 //!
@@ -71,20 +72,28 @@ impl BodyView {
         [self.sum_uv[0] / n, self.sum_uv[1] / n]
     }
 
-    /// Half the larger side of the body's box in the image, in metres at the depth of its
-    /// centre: the room it needs on the table.
-    fn radius_m(&self, frame: &Frame) -> f64 {
+    /// Half the larger side and half the diagonal of the body's box in the image, in metres at
+    /// the depth of its centre: the room it needs on the table put down as it lies now, and
+    /// whichever way it is turned.
+    fn half_size_m(&self, frame: &Frame) -> [f64; 2] {
         let [u0, v0, u1, v1] = self.bbox;
-        let side_px = f64::from(u1.saturating_sub(u0).max(v1.saturating_sub(v0)));
+        let (w, h) = (
+            f64::from(u1.saturating_sub(u0)),
+            f64::from(v1.saturating_sub(v0)),
+        );
         let [u, v] = self.centre();
         // The centre pixel lies in the image: its coordinates are below width and height.
         let depth = frame.depth.get(u as u32, v as u32).map_or(0.0, f64::from);
-        side_px * depth / frame.intrinsics.fx.max(1e-9) / 2.0
+        let metres = depth / frame.intrinsics.fx.max(1e-9) / 2.0;
+        [w.max(h) * metres, w.hypot(h) * metres]
     }
 }
 
 /// Clearance kept around an object a free spot is asked "room for", beyond its half size.
 const ROOM_MARGIN_M: f64 = 0.03;
+/// The robot's base and shoulder as a body on the table: the radius around the base axis they
+/// take, with the room the shoulder sweeps, metres (the UR10e's base is 0.19 m across).
+const ROBOT_BASE_M: f64 = 0.15;
 /// How far inside the table's edge a spot asked "room for" lies at least.
 const EDGE_MARGIN_M: f64 = 0.06;
 
@@ -128,6 +137,11 @@ static NEAR: LazyLock<Regex> = LazyLock::new(|| {
 });
 static ROOM: LazyLock<Regex> = LazyLock::new(|| {
     Regex::new(r"(?i)\b(?:room|space|enough)\s+for\s+(.+)").expect("constant regex")
+});
+/// The whole "with room for A" clause, up to the next comma or stop.
+static ROOM_CLAUSE: LazyLock<Regex> = LazyLock::new(|| {
+    Regex::new(r"(?i),?\s*\b(?:with\s+)?(?:room|space|enough)\s+for\s+[^,;.]*")
+        .expect("constant regex")
 });
 static INSIDE: LazyLock<Regex> =
     LazyLock::new(|| Regex::new(r"(?i)\b(?:in|inside|into)\s+(.+)").expect("constant regex"));
@@ -338,20 +352,26 @@ impl SimulatorVlm {
     ) -> String {
         let grid = FreeGrid::new(frame, gt, self, FREE_GRID_STEP);
         let lower = request.to_lowercase();
-        // "room for the lid": a free spot must keep the clearance that object needs.
+        // "room for the lid": a free spot must keep the clearance that object needs; next to
+        // or between objects as it lies now (closeness matters there), elsewhere turned any way.
         let room = ROOM
             .captures(&lower)
             .and_then(|c| self.mentioned(views, &c[1]))
-            .map(|view| view.radius_m(frame));
-        let clearance_m = room.map_or(self.clearance_m, |r| {
-            self.clearance_m.max(r + ROOM_MARGIN_M)
-        });
+            .map(|view| view.half_size_m(frame));
+        let clearance = |r: f64| self.clearance_m.max(r + ROOM_MARGIN_M);
+        let clearance_m = room.map_or(self.clearance_m, |[side, _]| clearance(side));
+        // Where the spot is, without the clause naming what it needs room for ("next to the
+        // apple, with room for the lemon": the lemon is not a neighbour).
+        let lower = ROOM_CLAUSE.replace(&lower, "");
         let pixel = if let Some(c) = BETWEEN.captures(&lower) {
             let a = self.mentioned(views, &c[1]);
             let b = self.mentioned(views, &c[2]);
             a.zip(b).and_then(|(a, b)| {
                 let (ca, cb) = (a.centre(), b.centre());
-                grid.free_nearest([(ca[0] + cb[0]) / 2.0, (ca[1] + cb[1]) / 2.0], clearance_m)
+                grid.free_nearest(
+                    &[[(ca[0] + cb[0]) / 2.0, (ca[1] + cb[1]) / 2.0]],
+                    clearance_m,
+                )
             })
         } else if let Some(c) = NEAR.captures(&lower) {
             let group: Vec<[f64; 2]> = views
@@ -360,21 +380,16 @@ impl SimulatorVlm {
                 .filter(|v| self.mention_length(&c[1], &v.body).is_some())
                 .map(BodyView::centre)
                 .collect();
-            let n = group.len() as f64;
-            (n > 0.0)
-                .then(|| {
-                    let sum = group
-                        .iter()
-                        .fold([0.0, 0.0], |a, c| [a[0] + c[0], a[1] + c[1]]);
-                    [sum[0] / n, sum[1] / n]
-                })
-                .and_then(|centre| grid.free_nearest(centre, clearance_m))
+            (!group.is_empty())
+                .then(|| grid.free_nearest(&group, clearance_m))
+                .flatten()
         } else if room.is_some() && FREE.is_match(&lower) {
             let centre = [
                 f64::from(frame.depth.width) / 2.0,
                 f64::from(frame.depth.height) / 2.0,
             ];
-            grid.roomy_nearest(centre, clearance_m)
+            let diagonal = room.map_or(self.clearance_m, |[_, diagonal]| clearance(diagonal));
+            grid.roomy_nearest(centre, diagonal)
         } else if let Some(container) = INSIDE
             .captures(&lower)
             .and_then(|c| self.mentioned(views, &c[1]))
@@ -531,6 +546,8 @@ struct FreeGrid<'a> {
     cells: Vec<Option<&'a str>>,
     /// Depth per cell, metres (0 where unknown).
     depth: Vec<f32>,
+    /// Horizontal distance per cell from the robot's base axis, metres (the base frame's z axis).
+    from_base: Vec<f64>,
     fx: f64,
 }
 
@@ -542,6 +559,7 @@ impl<'a> FreeGrid<'a> {
         let mut cells = Vec::with_capacity(cols * rows);
         let mut depth = Vec::with_capacity(cols * rows);
         let mut heights = Vec::with_capacity(cols * rows);
+        let mut from_base = Vec::with_capacity(cols * rows);
         for r in 0..rows as u32 {
             for c in 0..cols as u32 {
                 let (u, v) = ((c * step).min(w - 1), (r * step).min(h - 1));
@@ -556,7 +574,9 @@ impl<'a> FreeGrid<'a> {
                 let d = frame.depth.get(u, v).unwrap_or(0.0);
                 let (x, y) = pixel_to_ray(&frame.intrinsics, f64::from(u), f64::from(v));
                 let d64 = f64::from(d);
-                let z = (frame.base_from_camera * Point3::new(x * d64, y * d64, d64)).z;
+                let p = frame.base_from_camera * Point3::new(x * d64, y * d64, d64);
+                let z = p.z;
+                from_base.push(p.x.hypot(p.y));
                 cells.push(body);
                 depth.push(d);
                 heights.push((id == 0 && d > 0.0).then_some(z));
@@ -580,6 +600,7 @@ impl<'a> FreeGrid<'a> {
             rows,
             cells,
             depth,
+            from_base,
             fx: frame.intrinsics.fx,
         }
     }
@@ -656,14 +677,18 @@ impl<'a> FreeGrid<'a> {
             .map(|(i, _)| self.pixel(i))
     }
 
-    /// The table cell nearest `target` that leaves `clearance_m` to every object; when none
-    /// does, the table cell with the most clearance near it.
-    fn free_nearest(&self, target: [f64; 2], clearance_m: f64) -> Option<[f64; 2]> {
+    /// The table cell that leaves `clearance_m` to every object and whose farthest `targets`
+    /// is nearest (next to all of them); when none leaves that clearance, the table cell with
+    /// the most clearance near them.
+    fn free_nearest(&self, targets: &[[f64; 2]], clearance_m: f64) -> Option<[f64; 2]> {
         let d = self.distance_within(TABLE);
         let step = f64::from(self.step);
         let distance_to = |i: usize| {
             let p = self.pixel(i);
-            (p[0] - target[0]).hypot(p[1] - target[1])
+            targets
+                .iter()
+                .map(|t| (p[0] - t[0]).hypot(p[1] - t[1]))
+                .fold(0.0, f64::max)
         };
         let roomy = (0..d.len())
             .filter(|&i| {
@@ -681,9 +706,10 @@ impl<'a> FreeGrid<'a> {
             .map(|i| self.pixel(i))
     }
 
-    /// The table cell nearest `target` with `clearance_m` to every other body and at least
-    /// [`EDGE_MARGIN_M`] to the table's edge (an object may overhang the edge a little, not lie
-    /// on another); when none has, the table cell farthest from the bodies.
+    /// The table cell nearest `target` with `clearance_m` to every other body and to the robot's
+    /// base ([`ROBOT_BASE_M`] around its axis: the robot stands in the view as a body does), and
+    /// at least [`EDGE_MARGIN_M`] to the table's edge (an object may overhang the edge a little,
+    /// not lie on another); when none has, the table cell farthest from the bodies.
     fn roomy_nearest(&self, target: [f64; 2], clearance_m: f64) -> Option<[f64; 2]> {
         let bodies = self.distance_to_bodies();
         let edge = self.distance_within(TABLE);
@@ -699,7 +725,11 @@ impl<'a> FreeGrid<'a> {
             (p[0] - target[0]).hypot(p[1] - target[1])
         };
         (0..self.cells.len())
-            .filter(|&i| on_table(i) && metres(bodies[i], i) >= clearance_m)
+            .filter(|&i| {
+                on_table(i)
+                    && metres(bodies[i], i) >= clearance_m
+                    && self.from_base[i] >= ROBOT_BASE_M + clearance_m
+            })
             .min_by(|&a, &b| distance_to(a).total_cmp(&distance_to(b)))
             .or_else(|| {
                 (0..self.cells.len())

@@ -523,6 +523,44 @@ fn the_symbolic_driver_with_the_oracle_goal_sorts_and_closes_exp3b() {
 }
 
 #[test]
+fn the_symbolic_driver_opens_sorts_and_closes_exp3c_with_the_lid_put_aside() {
+    // Layouts in which the lid's spot once lay over the apple (it toppled there) or beside the
+    // robot's base (the lid then hit the shoulder when carried): the spot must have room for the
+    // whole lid, away from the other objects and the robot.
+    for seed in [
+        8_203_526_170_400_874_635,
+        8_446_390_002_926_340_665,
+        17_832_004_024_220_337_107,
+    ] {
+        let r = symbolic_run(
+            "exp3c",
+            seed,
+            graspgraph_harness::episode::GoalSource::Oracle,
+        );
+        assert_eq!(
+            r.completed,
+            Some(true),
+            "seed {seed}: ending {} ({}); unmet {:?}",
+            r.ending,
+            r.final_message,
+            r.unmet
+        );
+        assert!(
+            r.scene_graph_correct,
+            "seed {seed}: {:?}",
+            r.scene_graph_errors
+        );
+        let failed: Vec<&str> = r
+            .tool_calls
+            .iter()
+            .filter(|c| !c.ok)
+            .map(|c| c.name.as_str())
+            .collect();
+        assert!(failed.is_empty(), "seed {seed}: failed calls {failed:?}");
+    }
+}
+
+#[test]
 fn a_goal_naming_a_missing_node_ends_without_a_motion() {
     let goal = graspgraph_types::Predicate::Inside {
         object: "unicorn".into(),
