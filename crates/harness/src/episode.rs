@@ -15,6 +15,7 @@
 //! these confirmed like any motion) and the remaining steps are planned from the current state.
 
 use crate::score::{GraphScore, scene_graph_errors, score_generated};
+use crate::seeing::SeeingAnswerer;
 use graspgraph_cognitive::Step;
 use graspgraph_cognitive::goal::{self, QuestionAnswerer};
 use graspgraph_cognitive::{Plan, SymbolicState, ToolName, ToolSet, verify};
@@ -521,8 +522,14 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
     let planner: Box<dyn TaskPlanner> = match (planner, answerer) {
         (Some(planner), _) => planner,
         (None, Some(mut answerer)) if stop.is_none() => {
+            let mut seeing = SeeingAnswerer::new(
+                answerer.as_mut(),
+                &mut cell,
+                vlm.as_mut(),
+                confirmer.as_mut(),
+            );
             let translated: Result<Box<dyn TaskPlanner>, _> =
-                goal::translate(&request, &start_graph, answerer.as_mut()).map(|translation| {
+                goal::translate(&request, &start_graph, &mut seeing).map(|translation| {
                     goal_words = Some(translation.plain.clone());
                     Box::new(GoalPlanner::new(translation.goal).described(translation.plain))
                         as Box<dyn TaskPlanner>

@@ -30,7 +30,10 @@
 //!   where a free table spot leaves `clearance_m` to every object (a search over a 4× downsampled
 //!   distance transform of the table pixels). Anything else gets "I cannot tell where that is.";
 //! - visual questions about presence ("is there…", "do you see…"), count ("how many…") and colour
-//!   ("what colour is…"), and a request to list what it sees ("list…", "what objects…"): one
+//!   ("what colour is…"); which of the objects listed after a colon stands in the centre (the one
+//!   nearest the middle of their image positions) or lies apart (the one whose nearest other is
+//!   farthest): "Which of these stands in the centre: the cube a, the cube b and the cube c?";
+//!   and a request to list what it sees ("list…", "what objects…"): one
 //!   line per visible body, `name: where`, the body's name in words and where the image shows it:
 //!   among the larger bodies whose outline holds its own, `inside the X` for the smallest whose
 //!   top rises above its top, else `on top of the X` for the highest below it, else `on the
@@ -163,6 +166,15 @@ static COLOUR: LazyLock<Regex> = LazyLock::new(|| {
 static LIST: LazyLock<Regex> = LazyLock::new(|| {
     Regex::new(r"(?i)^\s*(?:please\s+)?(?:list|name|enumerate)\b|\b(?:what|which)\s+(?:objects|things|items)\b")
         .expect("constant regex")
+});
+static WHICH: LazyLock<Regex> = LazyLock::new(|| {
+    Regex::new(r"(?i)\bwhich\s+of\s+(?:these|them|the\s+following)\b([^:]*):\s*([^?]+)")
+        .expect("constant regex")
+});
+static CENTRE: LazyLock<Regex> =
+    LazyLock::new(|| Regex::new(r"(?i)\b(?:cent(?:re|er)|middle)\b").expect("constant regex"));
+static APART: LazyLock<Regex> = LazyLock::new(|| {
+    Regex::new(r"(?i)\b(?:apart|alone|away|isolated|odd)\b").expect("constant regex")
 });
 static PRESENCE: LazyLock<Regex> = LazyLock::new(|| {
     Regex::new(r"(?i)^\s*(?:is there|are there|do you see|can you see|is|are)\s+(.+?)\??$")
@@ -428,6 +440,50 @@ impl SimulatorVlm {
         }
     }
 
+    /// Which of the objects in `list` ("the cube a, the cube b and the cube c") fits
+    /// `criterion` (in the centre, apart from the others), by their image positions.
+    fn which(&self, views: &[BodyView], criterion: &str, list: &str) -> String {
+        let phrases: Vec<&str> = list
+            .split([',', ';'])
+            .flat_map(|p| p.split(" and "))
+            .flat_map(|p| p.split(" or "))
+            .map(str::trim)
+            .filter(|p| !p.is_empty())
+            .collect();
+        let found: Option<Vec<&BodyView>> =
+            phrases.iter().map(|p| self.mentioned(views, p)).collect();
+        let Some(found) = found.filter(|f| f.len() >= 2) else {
+            return "I cannot tell.".to_string();
+        };
+        let centres: Vec<[f64; 2]> = found.iter().map(|v| v.centre()).collect();
+        let distance = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+        let n = centres.len() as f64;
+        let middle = centres
+            .iter()
+            .fold([0.0, 0.0], |m, c| [m[0] + c[0] / n, m[1] + c[1] / n]);
+        let isolation = |i: usize| {
+            centres
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, c)| distance(*c, centres[i]))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let best = if CENTRE.is_match(criterion) {
+            (0..centres.len()).min_by(|&a, &b| {
+                distance(centres[a], middle).total_cmp(&distance(centres[b], middle))
+            })
+        } else if APART.is_match(criterion) {
+            (0..centres.len()).max_by(|&a, &b| isolation(a).total_cmp(&isolation(b)))
+        } else {
+            None
+        };
+        best.map_or_else(
+            || "I cannot tell.".to_string(),
+            |i| format!("The {}.", spoken(&found[i].body)),
+        )
+    }
+
     /// One line per visible body, `name: where` (see the module doc).
     fn inventory(&self, views: &[BodyView]) -> String {
         let visible: Vec<&BodyView> = views
@@ -472,6 +528,9 @@ impl SimulatorVlm {
     }
 
     fn vqa(&self, gt: &GroundTruthSegmentation, views: &[BodyView], question: &str) -> String {
+        if let Some(c) = WHICH.captures(question) {
+            return self.which(views, &c[1], &c[2]);
+        }
         if LIST.is_match(question) {
             return self.inventory(views);
         }
@@ -920,6 +979,28 @@ mod tests {
         assert_eq!(vqa("What color is the apple?"), "It is red.");
         assert_eq!(vqa("What colour is the big box?"), "It is blue.");
         assert_eq!(vqa("Why is the sky blue?"), "I cannot tell.");
+    }
+
+    #[test]
+    fn which_of_several_stands_in_the_centre_or_lies_apart() {
+        let frame = &scene().frames(0.0, 1)[0];
+        let vqa = |q: &str| ask(frame, VlmQuery::Vqa { question: q.into() });
+        // The apple (0.45, -0.15), the orange (0.55, 0.15) and the box (0.7, 0.0): the box is
+        // nearest their middle (0.13 m), the apple farthest from its nearest neighbour (0.29 m).
+        assert_eq!(
+            vqa("Which of these stands in the centre: apple, orange, large box?"),
+            "The large box."
+        );
+        assert_eq!(
+            vqa(
+                "Which of these lies apart from the others: the apple, the orange and the big box?"
+            ),
+            "The apple."
+        );
+        assert_eq!(
+            vqa("Which of these stands in the centre: apple, yarn?"),
+            "I cannot tell."
+        );
     }
 
     #[test]

@@ -55,6 +55,17 @@ pub enum AnswerError {
         /// The question.
         question: String,
     },
+    /// The answerer tried to look at the scene and could not (the look was declined, the
+    /// camera or the VLM failed).
+    #[error("{answerer} could not look at the scene to answer \"{question}\": {reason}")]
+    NotSeen {
+        /// The answerer's name.
+        answerer: String,
+        /// The question.
+        question: String,
+        /// Why not.
+        reason: String,
+    },
     /// The model answered something that is not an option, also after the repair round.
     #[error("{answerer} answered {answer:?} to \"{question}\", which is none of {options:?}")]
     OutsideOptions {

@@ -688,7 +688,8 @@ impl<'a> Reader<'a> {
         Ok(Predicate::All { predicates })
     }
 
-    /// The index of a word saying something lies apart from its group.
+    /// The index of a word saying something lies apart from its group ("away" only as "away
+    /// from": "tidy the items away" puts things away, it singles nothing out).
     fn isolation_word(&self) -> Option<usize> {
         let single = [
             "isolated",
@@ -699,15 +700,15 @@ impl<'a> Reader<'a> {
             "itself",
             "stray",
             "separated",
-            "away",
         ];
         self.words
             .iter()
             .position(|w| single.contains(&w.text.as_str()))
             .or_else(|| {
-                self.words
-                    .windows(2)
-                    .position(|w| w[0].text == "its" && w[1].text == "own")
+                self.words.windows(2).position(|w| {
+                    (w[0].text == "its" && w[1].text == "own")
+                        || (w[0].text == "away" && w[1].text == "from")
+                })
             })
     }
 
@@ -1244,6 +1245,12 @@ impl<'a> Reader<'a> {
             "are",
             "is",
             "there",
+            // A phrasal verb's particle ("put the toys away into ...", "pick the fruit up").
+            "away",
+            "back",
+            "up",
+            "down",
+            "now",
         ];
         let phrase: Vec<Word> = self.words[from..at]
             .iter()

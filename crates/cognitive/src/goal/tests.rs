@@ -330,6 +330,34 @@ fn sorting_into_unlabelled_boxes_puts_the_bigger_group_in_the_bigger_box() {
 }
 
 #[test]
+fn putting_things_away_into_bins_is_a_sort_not_a_lone_member() {
+    let graph = graph(&[
+        ("bin_a", "table", P, "The bigger bin.", None),
+        ("bin_b", "table", P, "The small bin.", None),
+        ("hammer", "table", P, "A hammer.", None),
+        ("pliers", "table", P, "Pliers.", None),
+        ("yoyo", "table", P, "A yo-yo.", None),
+    ]);
+    let mut model = Scripted::new(&[("hammer", "tool"), ("pliers", "tool"), ("yoyo", "toy")]);
+    let t = translate(
+        "Tidy these things away into the bins, like with like",
+        &graph,
+        &mut model,
+    )
+    .expect("a goal");
+    let Predicate::All { predicates } = &t.goal else {
+        panic!("{:?}", t.goal)
+    };
+    assert_eq!(predicates.len(), 3, "{predicates:?}");
+    assert!(
+        predicates
+            .iter()
+            .all(|p| matches!(p, Predicate::Inside { .. })),
+        "{predicates:?}"
+    );
+}
+
+#[test]
 fn a_stack_on_a_named_base_and_a_tower_in_any_order() {
     let graph = graph(&[
         (

@@ -653,6 +653,57 @@ fn a_request_naming_nothing_in_the_scene_moves_nothing() {
     assert!(r.tool_calls.is_empty(), "{:?}", r.tool_calls);
 }
 
+/// Knows which objects are fruit and cannot see.
+struct KnowsFruit;
+
+impl graspgraph_cognitive::goal::QuestionAnswerer for KnowsFruit {
+    fn answer(
+        &mut self,
+        question: &graspgraph_cognitive::goal::Question,
+    ) -> Result<String, graspgraph_cognitive::goal::AnswerError> {
+        if question.visual {
+            return Err(graspgraph_cognitive::goal::AnswerError::CannotSee {
+                answerer: self.name(),
+                question: question.text.clone(),
+            });
+        }
+        let fruit = ["apple", "orange", "peach", "lemon"].contains(&question.subject.as_str());
+        // A kind ("fruit" / "vegetable" / ...) or a yes / no on membership.
+        let answer = match (fruit, question.options.iter().any(|o| o == "fruit")) {
+            (true, true) => "fruit",
+            (false, true) => "vegetable",
+            (true, false) => "yes",
+            (false, false) => "no",
+        };
+        assert!(question.options.iter().any(|o| o == answer), "{question:?}");
+        Ok(answer.to_owned())
+    }
+
+    fn name(&self) -> String {
+        "the script".into()
+    }
+}
+
+#[test]
+fn which_member_lies_apart_is_asked_of_the_vlm_when_the_graph_has_no_coordinates() {
+    // exp1b2's graph gives no coordinates: only the camera can tell which fruit lies apart.
+    let mut spec = EpisodeSpec::new(given("exp1b2"), 3);
+    spec.request =
+        Some("One of the fruits sits off on its own: put it with the other fruits".into());
+    let driver = Driver::symbolic(graspgraph_harness::episode::GoalSource::Request(Box::new(
+        KnowsFruit,
+    )));
+    let r = run_episode(spec, driver).expect("episode runs");
+    let words = r.goal.clone().expect("the goal in words");
+    assert!(words.contains("asked the VLM): lemon"), "{words}");
+    assert!(
+        r.goal_met,
+        "{} ({}); unmet {:?}",
+        r.ending, r.final_message, r.unmet
+    );
+    assert!(r.scene_graph_correct, "{:?}", r.scene_graph_errors);
+}
+
 /// Raises the run's stop request once a given tool has reported (an interruption at a known
 /// moment).
 struct StopAfter {
