@@ -20,8 +20,9 @@
 //!
 //! The same targets are the soak: `./dev fuzz` runs them with `GRASPGRAPH_FUZZ_CASES` inputs
 //! each (10^6 by default), a seed (`GRASPGRAPH_FUZZ_SEED`) and a watchdog
-//! (`GRASPGRAPH_FUZZ_HANG_SECS`) that saves an input taking longer than that as a regression
-//! and stops the process, and each target prints one line with its figures:
+//! (`GRASPGRAPH_FUZZ_HANG_SECS`, in the parsing thread's CPU time on Linux) that saves an input
+//! taking longer than that as a regression and stops the process, and each target prints one
+//! line with its figures:
 //! `fuzz: <crate>::<target>: <n> inputs in <s> s (<rate>/s) ...`.
 //!
 //! ```
@@ -41,7 +42,7 @@
 use std::borrow::Cow;
 use std::cell::{Cell, RefCell};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -418,14 +419,42 @@ impl Settings {
 }
 
 /// Stops the soak when one input takes longer than the limit, saving the input first: a hang
-/// is found, not waited out.
-/// The input being parsed, and since when.
-type Current = Arc<Mutex<Option<(Instant, Arc<Vec<u8>>)>>>;
-
+/// is found, not waited out. "Longer" is in the parsing thread's own CPU time where Linux tells
+/// it (`/proc/self/task/<tid>/stat`), so that a soak starved by other work on a busy machine is
+/// not taken for a hang; elsewhere in wall time.
 struct Watchdog {
     current: Current,
+    /// The number the next input gets.
+    next: AtomicU64,
     stop: Arc<AtomicBool>,
     thread: std::thread::JoinHandle<()>,
+}
+
+/// The input being parsed: since when, by which thread, and a number telling inputs apart.
+struct Watched {
+    began: Instant,
+    input: Arc<Vec<u8>>,
+    tid: Option<u32>,
+    number: u64,
+}
+
+type Current = Arc<Mutex<Option<Watched>>>;
+
+thread_local! {
+    /// This thread's Linux thread id (`/proc/thread-self` links to `<pid>/task/<tid>`).
+    static TID: Option<u32> = std::fs::read_link("/proc/thread-self")
+        .ok()
+        .and_then(|link| link.file_name()?.to_str()?.parse().ok());
+}
+
+/// CPU seconds (user + system) thread `tid` of this process has used, from `/proc`.
+fn thread_cpu_s(tid: u32) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/self/task/{tid}/stat")).ok()?;
+    // After the command name in parentheses: state is field 3, utime 14 and stime 15, in
+    // clock ticks of USER_HZ, which Linux fixes at 100 for /proc.
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks = |i: usize| fields.get(i)?.parse::<f64>().ok();
+    Some((ticks(11)? + ticks(12)?) / 100.0)
 }
 
 impl Watchdog {
@@ -435,17 +464,31 @@ impl Watchdog {
         let thread = {
             let (current, stop) = (Arc::clone(&current), Arc::clone(&stop));
             std::thread::spawn(move || {
+                // The input last seen, and its thread's CPU time then.
+                let mut seen: Option<(u64, Option<f64>)> = None;
                 while !stop.load(Ordering::Relaxed) {
                     std::thread::sleep(Duration::from_millis(100));
                     let stuck = current.lock().ok().and_then(|slot| {
-                        slot.as_ref()
-                            .filter(|(began, _)| began.elapsed() > limit)
-                            .map(|(_, input)| Arc::clone(input))
+                        let watched = slot.as_ref()?;
+                        let cpu_now = watched.tid.and_then(thread_cpu_s);
+                        let base = match seen {
+                            Some((number, base)) if number == watched.number => base,
+                            _ => {
+                                seen = Some((watched.number, cpu_now));
+                                cpu_now
+                            }
+                        };
+                        let used = match (cpu_now, base) {
+                            (Some(now), Some(base)) => Duration::from_secs_f64(now - base),
+                            _ => watched.began.elapsed(),
+                        };
+                        (watched.began.elapsed() > limit && used > limit)
+                            .then(|| Arc::clone(&watched.input))
                     });
                     if let Some(input) = stuck {
                         let path = save_regression(&regressions, &input, "hang-");
                         eprintln!(
-                            "fuzz: {label}: one input ran longer than {:.0} s (a hang or a blow-up); saved as {}; every `cargo test` replays it from now on",
+                            "fuzz: {label}: one input ran longer than {:.0} s of CPU time (a hang or a blow-up); saved as {}; every `cargo test` replays it from now on",
                             limit.as_secs_f64(),
                             path.display()
                         );
@@ -456,6 +499,7 @@ impl Watchdog {
         };
         Self {
             current,
+            next: AtomicU64::new(0),
             stop,
             thread,
         }
@@ -463,7 +507,12 @@ impl Watchdog {
 
     fn watch(&self, input: Vec<u8>, parse: impl FnOnce()) {
         if let Ok(mut slot) = self.current.lock() {
-            *slot = Some((Instant::now(), Arc::new(input)));
+            *slot = Some(Watched {
+                began: Instant::now(),
+                input: Arc::new(input),
+                tid: TID.with(|tid| *tid),
+                number: self.next.fetch_add(1, Ordering::Relaxed),
+            });
         }
         parse();
         if let Ok(mut slot) = self.current.lock() {
@@ -943,5 +992,28 @@ mod tests {
         });
         assert!(replay.is_err());
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    #[cfg(target_os = "linux")]
+    fn the_watchdog_counts_a_threads_cpu_time_not_its_waiting() {
+        let tid = super::TID.with(|tid| *tid).expect("a thread id on Linux");
+        let cpu = || super::thread_cpu_s(tid).expect("the thread's CPU time");
+        let before = cpu();
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        let waited = cpu() - before;
+        assert!(waited < 0.1, "asleep, yet {waited} s of CPU");
+        // Busy until the clock shows 0.2 s (however long that takes on a shared machine).
+        let start = cpu();
+        let mut spins = 0u64;
+        while cpu() - start < 0.2 {
+            spins = std::hint::black_box(spins + 1);
+        }
+        assert!(cpu() - start >= 0.2);
+        // Another thread's clock is not this one's.
+        let other = std::thread::spawn(|| super::TID.with(|tid| *tid))
+            .join()
+            .expect("the thread ran");
+        assert_ne!(other, Some(tid));
     }
 }
