@@ -521,20 +521,33 @@ mod tests {
         );
     }
 
-    /// Regression: each line stored the whole conversation again, so a run with 2 MB answers
-    /// wrote 5.8 GB of transcript in 73 turns.
-    #[test]
-    fn a_conversation_is_stored_once_and_read_back_whole() {
-        let folder = TempFolder::new("delta");
+    /// A transcript in a fresh folder, written by an echoing interaction model and planner.
+    fn two_layers(
+        tag: &str,
+    ) -> (
+        TempFolder,
+        std::path::PathBuf,
+        Recorded<Echo>,
+        Recorded<Echo>,
+    ) {
+        let folder = TempFolder::new(tag);
         let path = folder.0.join("transcript.jsonl");
         let writer = TranscriptWriter::append(&path).expect("creates");
-        let mut model = Recorded::new(
+        let interaction = Recorded::new(
             Echo,
             "interaction",
             Some(writer.clone()),
             UsageTotals::new(),
         );
-        let mut other = Recorded::new(Echo, "planner", Some(writer), UsageTotals::new());
+        let planner = Recorded::new(Echo, "planner", Some(writer), UsageTotals::new());
+        (folder, path, interaction, planner)
+    }
+
+    /// Regression: each line stored the whole conversation again, so a run with 2 MB answers
+    /// wrote 5.8 GB of transcript in 73 turns.
+    #[test]
+    fn a_conversation_is_stored_once_and_read_back_whole() {
+        let (_folder, path, mut model, mut other) = two_layers("delta");
         let big = "x".repeat(10_000);
         let mut messages = vec![Message::system("be brief")];
         let mut asked = Vec::new();
@@ -647,16 +660,7 @@ mod tests {
     #[test]
     fn fuzz_transcript_lines() {
         use graspgraph_fuzz::Target;
-        let folder = TempFolder::new("fuzz-seed");
-        let path = folder.0.join("transcript.jsonl");
-        let writer = TranscriptWriter::append(&path).expect("creates");
-        let mut model = Recorded::new(
-            Echo,
-            "interaction",
-            Some(writer.clone()),
-            UsageTotals::new(),
-        );
-        let mut planner = Recorded::new(Echo, "planner", Some(writer), UsageTotals::new());
+        let (folder, path, mut model, mut planner) = two_layers("fuzz-seed");
         let mut messages = vec![Message::system("be brief")];
         for turn in 0..4 {
             messages.push(Message::user(format!("turn {turn}")));
