@@ -14,13 +14,13 @@ use graspgraph_types::Frame;
 /// Text questions to `words`, visual ones to `vlm` looking through `cell`'s camera.
 pub struct SeeingAnswerer<'a> {
     /// Who answers what needs no eyes.
-    pub words: &'a mut dyn QuestionAnswerer,
+    words: &'a mut dyn QuestionAnswerer,
     /// The robot whose camera looks.
-    pub cell: &'a mut RobotCell,
+    cell: &'a mut RobotCell,
     /// Who looks.
-    pub vlm: &'a mut (dyn Vlm + Send),
+    vlm: &'a mut (dyn Vlm + Send),
     /// Who allows the arm to move for the look.
-    pub confirmer: &'a mut dyn Confirmer,
+    confirmer: &'a mut dyn Confirmer,
     /// The top view, once taken (or why there is none).
     frame: Option<Result<Frame, String>>,
     /// Whether the last question was visual (for [`QuestionAnswerer::name`]).
@@ -45,22 +45,21 @@ impl<'a> SeeingAnswerer<'a> {
         }
     }
 
-    fn look(&mut self, question: &str) -> Result<&Frame, String> {
-        if self.frame.is_none() {
-            let notice = format!(
-                "1. Move the camera over the table and look, to answer \"{question}\" (the arm moves; nothing is picked).\nThen the request is planned and shown for confirmation."
-            );
-            self.frame = Some(if self.confirmer.confirm(&notice) {
-                capture_top(self.cell).map_err(|e| e.to_string())
-            } else {
-                Err("the user declined the look at the table".to_owned())
-            });
-        }
-        match self.frame.as_ref() {
-            Some(Ok(frame)) => Ok(frame),
-            Some(Err(why)) => Err(why.clone()),
-            None => Err("no frame".to_owned()),
-        }
+    /// The top view, taken at the first visual question (after the user allows it).
+    fn look(&mut self, question: &str) -> Result<Frame, String> {
+        let (cell, confirmer) = (&mut *self.cell, &mut *self.confirmer);
+        self.frame
+            .get_or_insert_with(|| {
+                let notice = format!(
+                    "1. Move the camera over the table and look, to answer \"{question}\" (the arm moves; nothing is picked).\nThen the request is planned and shown for confirmation."
+                );
+                if confirmer.confirm(&notice) {
+                    capture_top(cell).map_err(|e| e.to_string())
+                } else {
+                    Err("the user declined the look at the table".to_owned())
+                }
+            })
+            .clone()
     }
 }
 
@@ -83,7 +82,7 @@ impl QuestionAnswerer for SeeingAnswerer<'_> {
                 spoken.join(", ")
             ),
         };
-        let frame = self.look(&question.text).map_err(not_seen)?.clone();
+        let frame = self.look(&question.text).map_err(not_seen)?;
         let text = self
             .vlm
             .ask(&query, &frame)
