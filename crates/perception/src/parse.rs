@@ -52,7 +52,9 @@ pub enum ParseError {
     },
     /// A point outside the image the model was shown.
     #[error(
-        "the VLM pointed at ({x}, {y}), outside its {width}x{height} image; ask again with a clearer request"
+        "the VLM pointed at ({}, {}), outside its {width}x{height} image; ask again with a clearer request",
+        compact(*x),
+        compact(*y)
     )]
     OutsideImage {
         /// x in the model's coordinates.
@@ -64,6 +66,16 @@ pub enum ParseError {
         /// Height of the model's coordinate space.
         height: f64,
     },
+}
+
+/// A coordinate for a message: one decimal, or scientific notation when that would run long (an
+/// answer's `1e-300` printed in full is 300 characters).
+fn compact(v: f64) -> String {
+    if v.abs() < 1e7 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.3e}")
+    }
 }
 
 /// The answer shortened to 200 characters for an error message.
