@@ -342,6 +342,7 @@ fn random_body(rng: &mut ChaCha8Rng, name: String, x: f64, y: f64) -> Placed {
                 name,
                 shapes: vec![PlacedShape::new(Shape::Box { half_extents: h }, pose)],
                 manipulable: true,
+                margin_m: 0.0,
             },
             x,
             y,
@@ -365,6 +366,7 @@ fn random_body(rng: &mut ChaCha8Rng, name: String, x: f64, y: f64) -> Placed {
                     pose,
                 )],
                 manipulable: true,
+                margin_m: 0.0,
             },
             x,
             y,
@@ -460,6 +462,7 @@ fn candidate(rng: &mut ChaCha8Rng, index: usize, kind: ProblemKind) -> Option<Mo
             Isometry3::translation(0.5, 0.0, TABLE_TOP_Z - 0.02),
         )],
         manipulable: false,
+        margin_m: 0.0,
     }];
     let centroid = placed[0].body.shapes[0].pose.translation.vector;
     obstacles.extend(placed.into_iter().map(|p| p.body));

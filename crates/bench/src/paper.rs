@@ -15,13 +15,12 @@
 //! Table I, the paper's numbers beside ours) and `table.png` (ours against the paper's).
 
 use graspgraph_cognitive::{SymbolicState, verify};
-use graspgraph_execution::ObstacleMode;
 use graspgraph_harness::episode::GenerationReport;
 use graspgraph_harness::episode::{
     Driver, EpisodeReport, EpisodeSpec, GoalSource, PerceptionMode, offered_tools, run_episode,
 };
 use graspgraph_harness::score::{GraphScore, NodeMatch};
-use graspgraph_interaction::Budgets;
+use graspgraph_interaction::{Budgets, Obstacles};
 use graspgraph_perception::Vlm;
 use graspgraph_providers::{LayerUsage, UsageTotals};
 use graspgraph_sim::scenario::{InitialGraph, Scenario, ScenarioError};
@@ -92,8 +91,8 @@ pub struct SuiteSettings {
     pub seed: u64,
     /// Trials run at once (at least 1).
     pub jobs: usize,
-    /// Whether manipulable bodies are obstacles for the motion planner.
-    pub obstacles: ObstacleMode,
+    /// Where the motion planner's obstacles come from.
+    pub obstacles: Obstacles,
     /// What the scan tool localises with.
     pub perception: PerceptionMode,
     /// Where every trial's initial graph comes from; `None`: as each scenario says.
@@ -105,7 +104,7 @@ pub struct SuiteSettings {
 }
 
 impl SuiteSettings {
-    /// All ten experiments with the paper's trial counts, seed 0, one job, dynamic obstacles,
+    /// All ten experiments with the paper's trial counts, seed 0, one job, perceived obstacles,
     /// no progress bars.
     pub fn paper() -> Self {
         Self {
@@ -113,7 +112,7 @@ impl SuiteSettings {
             trials: None,
             seed: 0,
             jobs: 1,
-            obstacles: ObstacleMode::AllBodies,
+            obstacles: Obstacles::default(),
             perception: PerceptionMode::Vlm,
             initial_graph: None,
             budgets: Budgets::default(),
@@ -227,6 +226,9 @@ pub struct TrialResult {
     pub tool_calls: usize,
     /// Tool calls that failed.
     pub tool_calls_failed: usize,
+    /// Bodies the arm, the gripper or the held body touched during executed motions (one per
+    /// body per motion, as the simulator counted them).
+    pub collisions: usize,
     /// Model usage per layer (empty for the oracle planner).
     pub usage: BTreeMap<String, LayerUsage>,
     /// Wall-clock seconds.
@@ -248,6 +250,8 @@ pub struct ExperimentResult {
     pub tcr: f64,
     /// Scene Graph Handling, fraction 0..1.
     pub sgh: f64,
+    /// Collisions over all its trials (see [`TrialResult::collisions`]).
+    pub collisions: usize,
     /// The fraction of the trials with a generated initial graph whose graph was right; `None`
     /// when every trial was given its graph.
     pub generated_graphs: Option<f64>,
@@ -264,7 +268,7 @@ pub struct SuiteResults {
     pub planner: String,
     /// Where the symbolic planner's goals came from (`oracle`); `None` for the other planners.
     pub goal: Option<String>,
-    /// `dynamic` or `static`.
+    /// `perceived`, `ground-truth` or `static`.
     pub obstacles: String,
     /// `vlm` or `oracle`.
     pub perception: String,
@@ -409,8 +413,9 @@ pub fn run_suite(
         planner: planning.name().to_string(),
         goal: planning.goal_name().map(str::to_string),
         obstacles: match settings.obstacles {
-            ObstacleMode::StaticOnly => "static".to_string(),
-            _ => "dynamic".to_string(),
+            Obstacles::Perceived(_) => "perceived".to_string(),
+            Obstacles::GroundTruth => "ground-truth".to_string(),
+            Obstacles::Static => "static".to_string(),
         },
         perception: match settings.perception {
             PerceptionMode::Vlm => "vlm".to_string(),
@@ -438,6 +443,7 @@ pub fn summarise(id: &str, results: Vec<TrialResult>) -> ExperimentResult {
         pf: rate(results.iter().map(|r| r.pf)),
         tcr: rate(results.iter().map(|r| r.tcr)),
         sgh: rate(results.iter().map(|r| r.sgh)),
+        collisions: results.iter().map(|r| r.collisions).sum(),
         generated_graphs: results
             .iter()
             .any(|r| r.generated_graph.is_some())
@@ -486,6 +492,7 @@ fn run_trial(
         failure: Some(why),
         tool_calls: 0,
         tool_calls_failed: 0,
+        collisions: 0,
         usage: BTreeMap::new(),
         seconds: started.elapsed().as_secs_f64(),
     };
@@ -536,7 +543,7 @@ fn run_trial(
     let mut spec = EpisodeSpec::new(laid_out, seed);
     spec.configuration = configuration;
     spec.request = Some(request.clone());
-    spec.obstacles = settings.obstacles;
+    spec.obstacles = settings.obstacles.clone();
     spec.perception = settings.perception;
     spec.budgets = settings.budgets;
     spec.vlm = models.vlm;
@@ -587,6 +594,7 @@ fn run_trial(
         failure: (!why.is_empty()).then(|| why.join(" | ")),
         tool_calls: report.tool_calls.len(),
         tool_calls_failed: report.tool_calls.iter().filter(|c| !c.ok).count(),
+        collisions: report.collisions.len(),
         usage: models.usage.map(|u| u.snapshot()).unwrap_or_default(),
         seconds: started.elapsed().as_secs_f64(),
     }
@@ -643,7 +651,7 @@ fn planning_feasibility(
     }
 }
 
-/// The `--json` summary: `{"experiments": {id: {trials, pf, tcr, sgh, generated_graphs}},
+/// The `--json` summary: `{"experiments": {id: {trials, pf, tcr, sgh, collisions, generated_graphs}},
 /// "wall_s": w}` (`generated_graphs` null where the graphs were given).
 pub fn summary_json(results: &SuiteResults) -> serde_json::Value {
     let experiments: serde_json::Map<String, serde_json::Value> = results
@@ -652,7 +660,7 @@ pub fn summary_json(results: &SuiteResults) -> serde_json::Value {
         .map(|e| {
             (
                 e.id.clone(),
-                serde_json::json!({"trials": e.trials, "pf": e.pf, "tcr": e.tcr, "sgh": e.sgh, "generated_graphs": e.generated_graphs}),
+                serde_json::json!({"trials": e.trials, "pf": e.pf, "tcr": e.tcr, "sgh": e.sgh, "collisions": e.collisions, "generated_graphs": e.generated_graphs}),
             )
         })
         .collect();
@@ -681,7 +689,7 @@ pub fn write_outputs(results: &SuiteResults, dir: &Path) -> Result<(), PaperErro
 }
 
 /// The columns of `results.csv`.
-pub const CSV_HEADER: &str = "experiment,trial,seed,configuration,pf,tcr,sgh,generated_graph,ending,tool_calls,tool_calls_failed,prompt_tokens,completion_tokens,seconds,failure";
+pub const CSV_HEADER: &str = "experiment,trial,seed,configuration,pf,tcr,sgh,generated_graph,ending,tool_calls,tool_calls_failed,collisions,prompt_tokens,completion_tokens,seconds,failure";
 
 /// One line per trial under [`CSV_HEADER`].
 pub fn csv(results: &SuiteResults) -> String {
@@ -692,7 +700,7 @@ pub fn csv(results: &SuiteResults) -> String {
         let prompt: u64 = r.usage.values().map(|u| u.prompt_tokens).sum();
         let completion: u64 = r.usage.values().map(|u| u.completion_tokens).sum();
         out.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{prompt},{completion},{:.3},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{prompt},{completion},{:.3},{}\n",
             r.experiment,
             r.index,
             r.seed,
@@ -705,6 +713,7 @@ pub fn csv(results: &SuiteResults) -> String {
             r.ending,
             r.tool_calls,
             r.tool_calls_failed,
+            r.collisions,
             r.seconds,
             quote(r.failure.as_deref().unwrap_or(""))
         ));
@@ -782,6 +791,15 @@ pub fn table_markdown(results: &SuiteResults) -> String {
             generated.join(", ")
         ));
     }
+    let collisions: Vec<String> = results
+        .experiments
+        .iter()
+        .map(|e| format!("{} {}", e.label, e.collisions))
+        .collect();
+    out.push_str(&format!(
+        "\nCollisions of the arm, the gripper or the held body with any body during executed motions: {}.\n",
+        collisions.join(", ")
+    ));
     out.push_str(&format!("\nWall time {:.1} s.\n", results.wall_s));
     let failures: Vec<&TrialResult> = results
         .experiments

@@ -168,9 +168,8 @@ pub struct PaperArgs {
     /// goal with the planner model's help).
     #[arg(long, value_enum)]
     goal: Option<GoalChoice>,
-    /// Which bodies the motion planner avoids (static: as the paper's planner did).
-    #[arg(long, value_enum, default_value_t = crate::run::Obstacles::Dynamic)]
-    obstacles: crate::run::Obstacles,
+    #[command(flatten)]
+    obstacles: crate::run::ObstacleArgs,
     /// What the scan tool localises with.
     #[arg(long, value_enum, default_value_t = PerceptionChoice::Vlm)]
     perception: PerceptionChoice,
@@ -182,8 +181,9 @@ pub struct PaperArgs {
     /// `budget_spent` (default: 900).
     #[arg(long, value_name = "SECONDS")]
     max_wall_s: Option<f64>,
-    /// Print one JSON object: {"experiments": {id: {trials, pf, tcr, sgh, generated_graphs}},
-    /// "wall_s"} (generated_graphs: the share of right generated initial graphs, or null).
+    /// Print one JSON object: {"experiments": {id: {trials, pf, tcr, sgh, collisions,
+    /// generated_graphs}}, "wall_s"} (generated_graphs: the share of right generated initial
+    /// graphs, or null).
     #[arg(long)]
     json: bool,
     /// Output folder (per-trial transcripts go to DIR/trials/).
@@ -206,7 +206,7 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
         jobs: args
             .jobs
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
-        obstacles: args.obstacles.into(),
+        obstacles: args.obstacles.obstacles(),
         perception: match args.perception {
             PerceptionChoice::Vlm => PerceptionMode::Vlm,
             PerceptionChoice::Oracle => PerceptionMode::Oracle,

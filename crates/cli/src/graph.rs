@@ -15,7 +15,7 @@ use graspgraph_execution::{Executor, RobotModel};
 use graspgraph_harness::episode::simulator_vlm;
 use graspgraph_harness::score::score_generated;
 use graspgraph_interaction::{
-    GenerateError, GenerateOptions, GeneratedGraph, RobotCell, generate_scene_graph,
+    GenerateError, GenerateOptions, GeneratedGraph, Obstacles, RobotCell, generate_scene_graph,
 };
 use graspgraph_scene_graph::{EdgesKey, SceneGraph, SceneGraphError, diff};
 use graspgraph_sim::scenario::{Scenario, Trial};
@@ -191,6 +191,7 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
         Box::new(trial.robot(args.seed)),
         executor,
         trial.vantage_points.clone(),
+        Obstacles::default(),
     );
     let mut options = GenerateOptions::default();
     options.perception.annotations = args.run_dir.as_ref().map(|d| d.join("images"));

@@ -5,9 +5,9 @@
 use crate::models::{ModelArgs, Recording};
 use crate::progress::Status;
 use anyhow::Context;
-use graspgraph_execution::ObstacleMode;
 use graspgraph_harness::episode::{Driver, EpisodeReport, EpisodeSpec, GoalSource, run_episode};
-use graspgraph_interaction::{AlwaysConfirm, Budgets, Confirmer, User};
+use graspgraph_interaction::{AlwaysConfirm, Budgets, Confirmer, Obstacles, User};
+use graspgraph_perception::ObstacleConfig;
 use graspgraph_sim::scenario::{InitialGraph, Scenario};
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
@@ -15,21 +15,55 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Which bodies the motion planner avoids.
+/// Where the motion planner's obstacles come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Obstacles {
-    /// The table, container walls and every manipulable body but the one grasped.
-    Dynamic,
-    /// Fixed bodies only, as the paper's planner did.
+pub enum ObstacleChoice {
+    /// What the camera saw: the table plane, each scanned body's shape from its cluster, and
+    /// the depth no body explains as occupied voxels, with a safety margin (a real robot's way).
+    Perceived,
+    /// The simulator's ground truth: every body, fixed and manipulable.
+    GroundTruth,
+    /// The simulator's fixed bodies only, as the paper's planner did.
     Static,
 }
 
-impl From<Obstacles> for ObstacleMode {
-    fn from(o: Obstacles) -> Self {
-        match o {
-            Obstacles::Dynamic => ObstacleMode::AllBodies,
-            Obstacles::Static => ObstacleMode::StaticOnly,
+/// The obstacle flags shared by `run`, `chat` and `bench paper`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ObstacleArgs {
+    /// Where the motion planner's obstacles come from.
+    #[arg(long, value_enum, default_value_t = ObstacleChoice::Perceived)]
+    obstacles: ObstacleChoice,
+    /// Clearance kept from every perceived body and occupied voxel, metres (perceived
+    /// obstacles only).
+    #[arg(long, value_name = "METRES", default_value_t = ObstacleConfig::default().margin_m, value_parser = parse_margin)]
+    obstacle_margin_m: f64,
+}
+
+impl ObstacleArgs {
+    /// The interaction layer's obstacle source.
+    pub fn obstacles(&self) -> Obstacles {
+        match self.obstacles {
+            ObstacleChoice::Perceived => Obstacles::Perceived(ObstacleConfig {
+                margin_m: self.obstacle_margin_m,
+                ..ObstacleConfig::default()
+            }),
+            ObstacleChoice::GroundTruth => Obstacles::GroundTruth,
+            ObstacleChoice::Static => Obstacles::Static,
         }
+    }
+}
+
+/// A safety margin: finite, at least 0 and at most 0.2 m.
+fn parse_margin(text: &str) -> Result<f64, String> {
+    let m: f64 = text
+        .parse()
+        .map_err(|_| format!("'{text}' is not a number of metres"))?;
+    if m.is_finite() && (0.0..=0.2).contains(&m) {
+        Ok(m)
+    } else {
+        Err(format!(
+            "the obstacle margin must be between 0 and 0.2 m, not {text}"
+        ))
     }
 }
 
@@ -83,9 +117,8 @@ pub struct EpisodeArgs {
     /// Output folder.
     #[arg(long, default_value = "out/run")]
     out: PathBuf,
-    /// Which bodies the motion planner avoids.
-    #[arg(long, value_enum, default_value_t = Obstacles::Dynamic)]
-    obstacles: Obstacles,
+    #[command(flatten)]
+    obstacles: ObstacleArgs,
     /// Where the initial scene graph comes from.
     #[arg(long, value_enum, default_value_t = InitialGraphChoice::Scenario)]
     initial_graph: InitialGraphChoice,
@@ -279,7 +312,7 @@ fn episode(
     let mut spec = EpisodeSpec::new(scenario, args.seed);
     spec.configuration = args.configuration;
     spec.request = request;
-    spec.obstacles = args.obstacles.into();
+    spec.obstacles = args.obstacles.obstacles();
     spec.vlm = setup.vlm(&recording)?;
     spec.confirmer = confirmer;
     spec.user = user;

@@ -20,6 +20,7 @@ fn cluttered_scene() -> PlanningScene {
             Isometry3::translation(0.5, 0.0, -0.02),
         )],
         manipulable: false,
+        margin_m: 0.0,
     }];
     for k in 0..15 {
         let (x, y) = (0.45 + 0.15 * (k % 4) as f64, -0.45 + 0.2 * (k / 4) as f64);
@@ -40,6 +41,7 @@ fn cluttered_scene() -> PlanningScene {
                 Isometry3::translation(x, y, shape.half_height()),
             )],
             manipulable: true,
+            margin_m: 0.0,
         });
     }
     PlanningScene {

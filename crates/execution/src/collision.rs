@@ -145,6 +145,8 @@ struct Obstacle {
 #[derive(Debug, Clone)]
 struct AttachedShape {
     shape: PlacedShape,
+    /// The held body's margin ([`graspgraph_types::NamedObstacle::margin_m`]).
+    margin_m: f64,
 }
 
 /// Indices describing a contact, turned into names only when reported.
@@ -199,6 +201,8 @@ impl CollisionWorld {
             names.push(body.name.clone());
             for shape in &body.shapes {
                 let (core, swept_m) = core_of(shape, &Isometry3::identity());
+                // A perceived body's margin sweeps a sphere over its shapes, as their own radius.
+                let swept_m = swept_m + body.margin_m.max(0.0);
                 let half = aabb_half_extents(shape) + Vector3::repeat(swept_m);
                 let centre = shape.pose.translation.vector;
                 obstacles.push(Obstacle {
@@ -215,11 +219,20 @@ impl CollisionWorld {
         let attached: Vec<AttachedShape> = scene
             .attached
             .iter()
-            .flat_map(|a| a.shapes.iter().map(|&shape| AttachedShape { shape }))
+            .flat_map(|a| {
+                a.shapes.iter().map(|&shape| AttachedShape {
+                    shape,
+                    margin_m: a.margin_m.max(0.0),
+                })
+            })
             .collect();
         let attached_extent_m = attached
             .iter()
-            .map(|a| a.shape.pose.translation.vector.norm() + a.shape.shape.bounding_radius())
+            .map(|a| {
+                a.shape.pose.translation.vector.norm()
+                    + a.shape.shape.bounding_radius()
+                    + a.margin_m
+            })
             .fold(0.0, f64::max);
         Self {
             names,
@@ -270,6 +283,7 @@ impl CollisionWorld {
         let base_from_tool = poses.base_from_flange() * model.flange_from_tool;
         for a in &self.attached {
             let (core, swept) = core_of(&a.shape, &base_from_tool);
+            let swept = swept + a.margin_m;
             for o in &self.obstacles {
                 best = best.min((distance(&core, &o.core, f64::MAX) - o.swept_m - swept).max(0.0));
             }
@@ -353,6 +367,7 @@ impl CollisionWorld {
         let base_from_tool = poses.base_from_flange() * model.flange_from_tool;
         for a in &self.attached {
             let (core, swept) = core_of(&a.shape, &base_from_tool);
+            let swept = swept + a.margin_m;
             let centre = (base_from_tool * a.shape.pose).translation.vector;
             let bound = a.shape.shape.bounding_radius();
             if !self.options.workspace.contains(&Point3::from(centre)) {
@@ -417,6 +432,14 @@ impl CollisionWorld {
             },
         }
     }
+}
+
+/// Lower and upper corners of the axis-aligned box around a placed shape, base frame.
+pub(crate) fn shape_aabb(shape: &PlacedShape) -> (Vector3, Vector3) {
+    let (_, swept) = core_of(shape, &Isometry3::identity());
+    let half = aabb_half_extents(shape) + Vector3::repeat(swept);
+    let centre = shape.pose.translation.vector;
+    (centre - half, centre + half)
 }
 
 /// Half extents of the axis-aligned box around a placed shape's core (without swept radius).
@@ -509,6 +532,7 @@ mod tests {
                 Isometry3::translation(0.0, 0.0, -0.02),
             )],
             manipulable: false,
+            margin_m: 0.0,
         }
     }
 
@@ -522,6 +546,7 @@ mod tests {
                 Isometry3::translation(x, y, z),
             )],
             manipulable: true,
+            margin_m: 0.0,
         }
     }
 
@@ -586,6 +611,7 @@ mod tests {
                 Isometry3::identity(),
             )],
             manipulable: true,
+            margin_m: 0.0,
         };
         // A block just below the held can's bottom (the tool z axis points down).
         let scene = PlanningScene {

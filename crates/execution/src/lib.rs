@@ -28,6 +28,7 @@
 //!     name: name.into(),
 //!     shapes: vec![PlacedShape::new(Shape::Box { half_extents: half }, at)],
 //!     manipulable,
+//!     margin_m: 0.0,
 //! };
 //! let scene = PlanningScene {
 //!     obstacles: vec![
@@ -62,7 +63,7 @@ pub use model::{
 pub use planner::{MotionPlanner, PathError, PlannerConfig};
 pub use primitives::{
     ExecutionConfig, Executor, MotionError, PickPlan, PlacePlan, PlaceTarget, scene_after_grasp,
-    top_down,
+    scene_after_release, top_down,
 };
 pub use timing::{SAMPLE_RATE_HZ, time_parameterize};
 pub use urdf::ModelError;

@@ -9,7 +9,9 @@
 //! in a straight line, closes, and lifts straight up; a place goes above the release pose,
 //! descends straight, opens and retreats straight up.
 
-use crate::collision::{Collision, CollisionOptions, CollisionWorld, half_width_across};
+use crate::collision::{
+    Collision, CollisionOptions, CollisionWorld, half_width_across, shape_aabb,
+};
 use crate::model::{DOF, JointVector, RobotModel};
 use crate::planner::{MotionPlanner, PathError, PlannerConfig};
 use crate::timing::time_parameterize;
@@ -222,6 +224,62 @@ pub fn scene_after_grasp(
             ..body
         });
     }
+    out
+}
+
+/// `scene` with its attached object let go with the TCP at `base_from_tool`, resting where
+/// `report` says: its shapes as the tool carried them, moved so that their centre is the
+/// reported centroid. A body that toppled lies in an unknown pose: it becomes an upright cube
+/// as wide as the held shapes' longest extent, around the reported centroid.
+pub fn scene_after_release(
+    scene: &PlanningScene,
+    base_from_tool: &Isometry3,
+    report: &ReleaseReport,
+) -> PlanningScene {
+    let mut out = scene.clone();
+    let Some(held) = out.attached.take() else {
+        return out;
+    };
+    let carried: Vec<PlacedShape> = held
+        .shapes
+        .iter()
+        .map(|s| PlacedShape::new(s.shape, base_from_tool * s.pose))
+        .collect();
+    let (lo, hi) = carried.iter().map(shape_aabb).fold(
+        (
+            Vector3::repeat(f64::INFINITY),
+            Vector3::repeat(f64::NEG_INFINITY),
+        ),
+        |(lo, hi), (a, b)| (lo.inf(&a), hi.sup(&b)),
+    );
+    let rest = Vector3::from(report.position);
+    let shapes = if carried.is_empty() {
+        carried
+    } else if report.toppled {
+        let half = 0.5 * (hi - lo).max();
+        vec![PlacedShape::new(
+            Shape::Box {
+                half_extents: Vector3::repeat(half),
+            },
+            Isometry3::translation(rest.x, rest.y, rest.z),
+        )]
+    } else {
+        let shift = rest - 0.5 * (lo + hi);
+        carried
+            .into_iter()
+            .map(|s| {
+                let mut pose = s.pose;
+                pose.translation.vector += shift;
+                PlacedShape::new(s.shape, pose)
+            })
+            .collect()
+    };
+    out.obstacles.retain(|o| o.name != report.object);
+    out.obstacles.push(NamedObstacle {
+        name: report.object.clone(),
+        shapes,
+        ..held
+    });
     out
 }
 
@@ -684,11 +742,15 @@ impl Executor {
         }
     }
 
-    /// Picks `object` at `centroid`: plans the approach, descent and lift, moves, closes the
-    /// gripper, and lifts with the object. Returns what the gripper holds.
+    /// Picks `object` at `centroid` in `scene` (what the arm must avoid): plans the approach,
+    /// descent and lift, moves, closes the gripper, and lifts with the object. Once the fingers
+    /// hold it, `scene` carries the object attached to the tool as it lay when they closed
+    /// ([`scene_after_grasp`] at the TCP pose read back from the robot). Returns what the
+    /// gripper holds.
     pub fn pick(
         &self,
         robot: &mut dyn Robot,
+        scene: &mut PlanningScene,
         object: &str,
         centroid: Point3,
     ) -> Result<GraspReport, MotionError> {
@@ -696,8 +758,7 @@ impl Executor {
             return Err(MotionError::AlreadyHolding { object: held });
         }
         let start = current_joints(robot)?;
-        let scene = robot.planning_scene();
-        let plan = self.plan_pick(&scene, &start, object, &centroid)?;
+        let plan = self.plan_pick(scene, &start, object, &centroid)?;
         robot
             .open_gripper(plan.finger_opening_m)
             .map_err(MotionError::Robot)?;
@@ -712,15 +773,23 @@ impl Executor {
             }
             Err(e) => return Err(MotionError::Robot(e)),
         };
+        // The body the fingers closed on, as the scene names it (the one planned for, unless
+        // the robot reports another body of the scene).
+        let held = if scene.obstacles.iter().any(|o| o.name == report.object) {
+            report.object.clone()
+        } else {
+            object.to_string()
+        };
+        let here = current_joints(robot)?;
+        *scene = scene_after_grasp(scene, &held, &self.model.base_from_tool(&here));
         // Re-plan the lift from where the arm is, without the held object (it rises out of its
         // own footprint; see `plan_pick_at`).
-        let here = current_joints(robot)?;
         let lifted = plan.base_from_tool_lifted;
         let empty = PlanningScene {
             attached: None,
-            ..robot.planning_scene()
+            ..scene.clone()
         };
-        let world = self.world(&empty, Some(&report.object));
+        let world = self.world(&empty, Some(&held));
         let model = self.model.with_finger_opening(report.width_m);
         let planner = MotionPlanner::new(&model, &world, self.config.planner.clone());
         let lift = planner
@@ -730,40 +799,45 @@ impl Executor {
         Ok(report)
     }
 
-    /// Places the held object at `target`: plans the approach, descent and retreat, moves,
-    /// opens the gripper and retreats. Returns where the object came to rest.
+    /// Places the held object (`scene.attached`) at `target`, avoiding what `scene` holds: plans
+    /// the approach, descent and retreat, moves, opens the gripper and retreats. Once the
+    /// fingers let go, `scene` holds the object where the robot reports it came to rest
+    /// ([`scene_after_release`]). Returns that report.
     pub fn place(
         &self,
         robot: &mut dyn Robot,
+        scene: &mut PlanningScene,
         target: &PlaceTarget,
     ) -> Result<ReleaseReport, MotionError> {
         if robot.held_object().is_none() {
             return Err(MotionError::NotHolding);
         }
         let start = current_joints(robot)?;
-        let scene = robot.planning_scene();
-        let plan = self.plan_place(&scene, &start, target)?;
+        let plan = self.plan_place(scene, &start, target)?;
         execute(robot, &plan.approach)?;
         execute(robot, &plan.descend)?;
         let report = robot
             .open_gripper(plan.finger_opening_m)
             .map_err(MotionError::Robot)?
             .ok_or(MotionError::NotHolding)?;
+        let here = current_joints(robot)?;
+        *scene = scene_after_release(scene, &self.model.base_from_tool(&here), &report);
         execute(robot, &plan.retreat)?;
         Ok(report)
     }
 
-    /// Moves the arm so the wrist camera is at `view.camera_position` looking at `view.look_at`,
-    /// the image rotated about the optical axis as far as needed to find a free pose.
+    /// Moves the arm, avoiding what `scene` holds, so the wrist camera is at
+    /// `view.camera_position` looking at `view.look_at`, the image rotated about the optical
+    /// axis as far as needed to find a free pose.
     pub fn move_to_vantage(
         &self,
         robot: &mut dyn Robot,
+        scene: &PlanningScene,
         mount: &CameraMount,
         view: &VantagePoint,
     ) -> Result<(), MotionError> {
         let start = current_joints(robot)?;
-        let scene = robot.planning_scene();
-        let trajectory = self.plan_vantage(&scene, &start, mount, view)?;
+        let trajectory = self.plan_vantage(scene, &start, mount, view)?;
         execute(robot, &trajectory)
     }
 
@@ -911,12 +985,13 @@ fn place_candidates(
         });
         return (std::iter::once(target.point).chain(rings).collect(), &[0.0]);
     };
-    // Shapes centred on the point are the floor or the body itself; the others are walls.
+    // Shapes whose footprint holds the point are the floor or the body itself; the others are
+    // walls.
     let centre = |s: &PlacedShape| s.pose.translation.vector.xy();
     let (floor, walls): (Vec<&PlacedShape>, Vec<&PlacedShape>) = body
         .shapes
         .iter()
-        .partition(|s| (centre(s) - xy).norm() <= 0.01);
+        .partition(|s| footprint_overlaps(s, &xy, 1e-9));
     if walls.is_empty() {
         return (vec![target.point], &[0.0]);
     }

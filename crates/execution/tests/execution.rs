@@ -29,6 +29,7 @@ fn table() -> NamedObstacle {
             Isometry3::translation(0.0, 0.0, -0.02),
         )],
         manipulable: false,
+        margin_m: 0.0,
     }
 }
 
@@ -42,6 +43,7 @@ fn cube(name: &str, x: f64, y: f64, half: f64) -> NamedObstacle {
             Isometry3::translation(x, y, half),
         )],
         manipulable: true,
+        margin_m: 0.0,
     }
 }
 
@@ -53,6 +55,7 @@ fn tall(name: &str, x: f64, y: f64, half: Vector3) -> NamedObstacle {
             Isometry3::translation(x, y, half.z),
         )],
         manipulable: false,
+        margin_m: 0.0,
     }
 }
 
@@ -398,9 +401,41 @@ impl Robot for FakeRobot {
         self.scene.attached.as_ref().map(|a| a.name.clone())
     }
 
-    fn planning_scene(&self) -> PlanningScene {
-        self.scene.clone()
+    fn planning_scene(&self) -> Option<PlanningScene> {
+        Some(self.scene.clone())
     }
+}
+
+/// Picks on the fake robot's own (true) scene.
+fn pick(
+    exec: &Executor,
+    robot: &mut FakeRobot,
+    object: &str,
+    centroid: Point3,
+) -> Result<GraspReport, MotionError> {
+    let mut scene = robot.scene.clone();
+    exec.pick(robot, &mut scene, object, centroid)
+}
+
+/// Places on the fake robot's own (true) scene.
+fn place(
+    exec: &Executor,
+    robot: &mut FakeRobot,
+    target: &PlaceTarget,
+) -> Result<ReleaseReport, MotionError> {
+    let mut scene = robot.scene.clone();
+    exec.place(robot, &mut scene, target)
+}
+
+/// Moves to a vantage point in the fake robot's own (true) scene.
+fn move_to_vantage(
+    exec: &Executor,
+    robot: &mut FakeRobot,
+    mount: &CameraMount,
+    view: &VantagePoint,
+) -> Result<(), MotionError> {
+    let scene = robot.scene.clone();
+    exec.move_to_vantage(robot, &scene, mount, view)
 }
 
 fn clutter() -> Vec<NamedObstacle> {
@@ -418,22 +453,21 @@ fn pick_and_place_moves_the_object_and_every_motion_is_checked() {
     let exec = Executor::new(RobotModel::ur10e());
     let mut robot = FakeRobot::new(clutter());
     robot.manipulated = Some("red_cube".into());
-    let grasp = exec
-        .pick(&mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03))
-        .expect("pick succeeds");
+    let grasp =
+        pick(&exec, &mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03)).expect("pick succeeds");
     assert_eq!(grasp.object, "red_cube");
     assert_eq!(robot.held_object().as_deref(), Some("red_cube"));
     // The lift raised the held cube to lift height above its grasp.
     assert!(robot.tcp().translation.z > 0.03 + 0.14);
-    let report = exec
-        .place(
-            &mut robot,
-            &PlaceTarget {
-                point: Point3::new(0.5, 0.25, 0.0),
-                onto: None,
-            },
-        )
-        .expect("place succeeds");
+    let report = place(
+        &exec,
+        &mut robot,
+        &PlaceTarget {
+            point: Point3::new(0.5, 0.25, 0.0),
+            onto: None,
+        },
+    )
+    .expect("place succeeds");
     assert_eq!(report.support, Support::Table);
     assert!((report.position[0] - 0.5).abs() < 1e-6 && (report.position[1] - 0.25).abs() < 1e-6);
     // Dropped by at most the margin plus the release gap.
@@ -444,17 +478,68 @@ fn pick_and_place_moves_the_object_and_every_motion_is_checked() {
 }
 
 #[test]
+fn the_scene_carries_the_picked_body_with_the_hand_and_keeps_it_where_it_came_to_rest() {
+    let exec = Executor::new(RobotModel::ur10e());
+    let mut robot = FakeRobot::new(clutter());
+    robot.manipulated = Some("red_cube".into());
+    // The caller's scene (what a camera saw): the cube a little bigger than it is.
+    let mut scene = robot.scene.clone();
+    scene.obstacles[1].margin_m = 0.01;
+    exec.pick(
+        &mut robot,
+        &mut scene,
+        "red_cube",
+        Point3::new(0.7, 0.0, 0.03),
+    )
+    .expect("pick succeeds");
+    assert!(scene.obstacles.iter().all(|o| o.name != "red_cube"));
+    let held = scene.attached.clone().expect("the cube is in the hand");
+    assert_eq!((held.name.as_str(), held.margin_m), ("red_cube", 0.01));
+    // Held where the robot holds it: the same pose in the tool frame.
+    let truth = robot.scene.attached.clone().expect("held");
+    let offset = held.shapes[0].pose.translation.vector - truth.shapes[0].pose.translation.vector;
+    assert!(offset.norm() < 1e-9, "{offset:?}");
+    let report = exec
+        .place(
+            &mut robot,
+            &mut scene,
+            &PlaceTarget {
+                point: Point3::new(0.5, 0.25, 0.0),
+                onto: None,
+            },
+        )
+        .expect("place succeeds");
+    assert!(scene.attached.is_none());
+    let placed = scene
+        .obstacles
+        .iter()
+        .find(|o| o.name == "red_cube")
+        .expect("back among the obstacles");
+    let at = placed.shapes[0].pose.translation.vector;
+    assert!(
+        (at - Vector3::from(report.position)).norm() < 1e-9,
+        "{at:?}"
+    );
+    assert_eq!(placed.margin_m, 0.01);
+}
+
+#[test]
 fn place_onto_another_object_stacks_it() {
     let exec = Executor::new(RobotModel::ur10e());
     let mut robot = FakeRobot::new(clutter());
     robot.manipulated = Some("green_cube".into());
-    exec.pick(&mut robot, "green_cube", Point3::new(0.55, -0.2, 0.025))
-        .expect("pick succeeds");
+    pick(
+        &exec,
+        &mut robot,
+        "green_cube",
+        Point3::new(0.55, -0.2, 0.025),
+    )
+    .expect("pick succeeds");
     let target = PlaceTarget {
         point: Point3::new(0.7, 0.2, 0.0),
         onto: Some("blue_cube".into()),
     };
-    let report = exec.place(&mut robot, &target).expect("place succeeds");
+    let report = place(&exec, &mut robot, &target).expect("place succeeds");
     assert_eq!(report.support, Support::Body("blue_cube".into()));
     assert!((report.position[2] - (0.06 + 0.025)).abs() < 1e-9);
 }
@@ -484,6 +569,7 @@ fn bin(name: &str, x: f64, y: f64) -> NamedObstacle {
             wall(0.0, -0.145, 0.15, 0.005),
         ],
         manipulable: false,
+        margin_m: 0.0,
     }
 }
 
@@ -496,8 +582,7 @@ fn pick_out_of_one_bin_and_place_into_another() {
     obstacles.push(c);
     let mut robot = FakeRobot::new(obstacles);
     robot.manipulated = Some("red_cube".into());
-    exec.pick(&mut robot, "red_cube", Point3::new(0.6, -0.3, 0.035))
-        .expect("pick from the bin");
+    pick(&exec, &mut robot, "red_cube", Point3::new(0.6, -0.3, 0.035)).expect("pick from the bin");
     // The lift brought the cube's bottom above the walls.
     let held_bottom = robot.tcp().translation.z - 0.025;
     assert!(held_bottom > 0.25, "{held_bottom}");
@@ -505,7 +590,7 @@ fn pick_out_of_one_bin_and_place_into_another() {
         point: Point3::new(0.6, 0.3, 0.0),
         onto: Some("bin_b".into()),
     };
-    let report = exec.place(&mut robot, &target).expect("place into the bin");
+    let report = place(&exec, &mut robot, &target).expect("place into the bin");
     assert_eq!(report.support, Support::Body("bin_b".into()));
     // On the bin's floor (top at 0.01 m), inside its walls.
     assert!(
@@ -545,11 +630,11 @@ fn a_lid_is_picked_by_its_knob_and_a_wide_box_is_refused() {
             ),
         ],
         manipulable: true,
+        margin_m: 0.0,
     };
     let mut robot = FakeRobot::new(vec![table(), lid]);
     robot.manipulated = Some("lid".into());
-    let grasp = exec
-        .pick(&mut robot, "lid", Point3::new(0.7, -0.1, 0.008))
+    let grasp = pick(&exec, &mut robot, "lid", Point3::new(0.7, -0.1, 0.008))
         .expect("the knob fits the gripper");
     assert_eq!(grasp.object, "lid");
     // Held at the knob: the TCP was between the plate's top (0.01 m) and the knob's top (0.04 m).
@@ -561,7 +646,7 @@ fn a_lid_is_picked_by_its_knob_and_a_wide_box_is_refused() {
         tall("wide_box", 0.5, 0.35, Vector3::new(0.13, 0.13, 0.05)),
     ]);
     robot.scene.obstacles[1].manipulable = true;
-    let r = exec.pick(&mut robot, "wide_box", Point3::new(0.5, 0.35, 0.05));
+    let r = pick(&exec, &mut robot, "wide_box", Point3::new(0.5, 0.35, 0.05));
     assert!(
         matches!(
             r,
@@ -576,19 +661,25 @@ fn a_lid_is_picked_by_its_knob_and_a_wide_box_is_refused() {
 fn bad_input_is_refused_before_any_motion() {
     let exec = Executor::new(RobotModel::ur10e());
     let mut robot = FakeRobot::new(clutter());
-    let nan = exec.pick(&mut robot, "red_cube", Point3::new(f64::NAN, 0.0, 0.0));
+    let nan = pick(
+        &exec,
+        &mut robot,
+        "red_cube",
+        Point3::new(f64::NAN, 0.0, 0.0),
+    );
     assert!(
         matches!(nan, Err(MotionError::InvalidInput { .. })),
         "{nan:?}"
     );
-    let unknown = exec.pick(&mut robot, "unicorn", Point3::new(0.7, 0.0, 0.03));
+    let unknown = pick(&exec, &mut robot, "unicorn", Point3::new(0.7, 0.0, 0.03));
     assert!(matches!(unknown, Err(MotionError::UnknownObject { ref name }) if name == "unicorn"));
-    let far = exec.pick(&mut robot, "red_cube", Point3::new(2.5, 0.0, 0.03));
+    let far = pick(&exec, &mut robot, "red_cube", Point3::new(2.5, 0.0, 0.03));
     assert!(
         matches!(far, Err(MotionError::TargetOutsideWorkspace { .. })),
         "{far:?}"
     );
-    let not_holding = exec.place(
+    let not_holding = place(
+        &exec,
         &mut robot,
         &PlaceTarget {
             point: Point3::new(0.5, 0.0, 0.0),
@@ -597,7 +688,7 @@ fn bad_input_is_refused_before_any_motion() {
     );
     assert!(matches!(not_holding, Err(MotionError::NotHolding)));
     // Within the reach bound but inside the wrist offset around the base axis: no IK exists.
-    let near_axis = exec.pick(&mut robot, "red_cube", Point3::new(0.05, 0.0, 0.3));
+    let near_axis = pick(&exec, &mut robot, "red_cube", Point3::new(0.05, 0.0, 0.3));
     assert!(
         matches!(near_axis, Err(MotionError::NoIk { .. })),
         "{near_axis:?}"
@@ -617,10 +708,9 @@ fn holding_rules_are_enforced() {
     let exec = Executor::new(RobotModel::ur10e());
     let mut robot = FakeRobot::new(clutter());
     robot.manipulated = Some("red_cube".into());
-    exec.pick(&mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03))
-        .expect("pick succeeds");
+    pick(&exec, &mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03)).expect("pick succeeds");
     let moves = robot.executed;
-    let again = exec.pick(&mut robot, "blue_cube", Point3::new(0.7, 0.2, 0.03));
+    let again = pick(&exec, &mut robot, "blue_cube", Point3::new(0.7, 0.2, 0.03));
     assert!(
         matches!(again, Err(MotionError::AlreadyHolding { ref object }) if object == "red_cube")
     );
@@ -635,7 +725,7 @@ fn a_failed_grasp_is_passed_through_and_the_arm_backs_off() {
     robot.scripted_failure = Some(GraspFailure::Slipped {
         object: "red_cube".into(),
     });
-    let r = exec.pick(&mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03));
+    let r = pick(&exec, &mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03));
     assert!(
         matches!(
             r,
@@ -648,7 +738,7 @@ fn a_failed_grasp_is_passed_through_and_the_arm_backs_off() {
     assert!(robot.tcp().translation.z > 0.1);
     // A grasp at an empty spot: the gripper closes on nothing.
     let mut robot = FakeRobot::new(clutter());
-    let r = exec.pick(&mut robot, "red_cube", Point3::new(0.6, 0.1, 0.03));
+    let r = pick(&exec, &mut robot, "red_cube", Point3::new(0.6, 0.1, 0.03));
     assert!(
         matches!(r, Err(MotionError::GraspFailed(GraspFailure::NothingThere))),
         "{r:?}"
@@ -662,7 +752,7 @@ fn a_blocked_grasp_names_the_body_in_the_way() {
     let mut shelf = tall("shelf", 0.7, 0.0, Vector3::new(0.2, 0.2, 0.01));
     shelf.shapes[0].pose.translation.z = 0.12;
     let mut robot = FakeRobot::new(vec![table(), cube("red_cube", 0.7, 0.0, 0.03), shelf]);
-    let r = exec.pick(&mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03));
+    let r = pick(&exec, &mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03));
     match &r {
         Err(MotionError::GoalInCollision { body, .. }) => assert_eq!(body, "shelf"),
         other => panic!("expected a blocked goal, got {other:?}"),
@@ -687,7 +777,7 @@ fn no_path_within_budget_is_reported() {
     robot.scene.obstacles.last_mut().expect("pushed").shapes[0]
         .pose
         .translation = Vector3::new(0.3, 0.0, 1.1).into();
-    let r = exec.pick(&mut robot, "red_cube", Point3::new(-0.7, 0.0, 0.03));
+    let r = pick(&exec, &mut robot, "red_cube", Point3::new(-0.7, 0.0, 0.03));
     assert!(matches!(r, Err(MotionError::NoPath { .. })), "{r:?}");
     assert_eq!(robot.executed, 0);
 }
@@ -768,8 +858,7 @@ fn move_to_vantage_puts_the_camera_at_the_view() {
         camera_position: [0.65, 0.0, 0.8],
         look_at: [0.65, 0.0, 0.0],
     };
-    exec.move_to_vantage(&mut robot, &mount, &view)
-        .expect("vantage reachable");
+    move_to_vantage(&exec, &mut robot, &mount, &view).expect("vantage reachable");
     let camera = robot.model.base_from_flange(&robot.q) * mount.flange_from_camera;
     assert!((camera.translation.vector - Vector3::new(0.65, 0.0, 0.8)).norm() < 1e-6);
     let axis = camera.rotation * Vector3::z();
@@ -778,6 +867,6 @@ fn move_to_vantage_puts_the_camera_at_the_view() {
         camera_position: [0.65, f64::INFINITY, 0.8],
         ..view
     };
-    let r = exec.move_to_vantage(&mut robot, &mount, &bad);
+    let r = move_to_vantage(&exec, &mut robot, &mount, &bad);
     assert!(matches!(r, Err(MotionError::InvalidInput { .. })), "{r:?}");
 }

@@ -7,10 +7,10 @@
 use crate::score::{GraphScore, scene_graph_errors, score_generated};
 use graspgraph_cognitive::goal::{self, QuestionAnswerer};
 use graspgraph_cognitive::{Plan, SymbolicState, ToolName, ToolSet, verify};
-use graspgraph_execution::{Executor, ObstacleMode, RobotModel};
+use graspgraph_execution::{Executor, RobotModel};
 use graspgraph_interaction::{
     AlwaysConfirm, Budgets, Confirmer, Ending, GenerateOptions, GoAheadUser, GoalPlanner,
-    Localiser, NoProgress, PerceptionScan, PlanRun, Progress, RobotCell, TaskPlanner,
+    Localiser, NoProgress, Obstacles, PerceptionScan, PlanRun, Progress, RobotCell, TaskPlanner,
     ToolCallRecord, Toolbox, ToolboxParts, User, generate_scene_graph, run_plan, run_session,
 };
 use graspgraph_perception::PerceptionError;
@@ -128,8 +128,9 @@ pub struct EpisodeSpec {
     pub seed: u64,
     /// The request; `None` takes the scenario's request variant `seed % variants`.
     pub request: Option<String>,
-    /// Whether manipulable bodies are obstacles for the planner (the paper's planner ignored them).
-    pub obstacles: ObstacleMode,
+    /// Where the motion planner's obstacles come from: what the camera saw (the default), the
+    /// simulator's ground truth, or its fixed bodies only (as the paper's planner).
+    pub obstacles: Obstacles,
     /// What the scan tool localises with.
     pub perception: PerceptionMode,
     /// The VLM; `None` uses the simulator's stand-in VLM.
@@ -147,14 +148,14 @@ pub struct EpisodeSpec {
 }
 
 impl EpisodeSpec {
-    /// A spec with defaults: first configuration, simulator VLM, dynamic obstacles, `--yes`.
+    /// A spec with defaults: first configuration, simulator VLM, perceived obstacles, `--yes`.
     pub fn new(scenario: Scenario, seed: u64) -> Self {
         Self {
             scenario,
             configuration: 0,
             seed,
             request: None,
-            obstacles: ObstacleMode::AllBodies,
+            obstacles: Obstacles::default(),
             perception: PerceptionMode::Vlm,
             vlm: None,
             confirmer: Box::new(AlwaysConfirm),
@@ -196,6 +197,9 @@ pub struct EpisodeReport {
     pub scene_graph_errors: Vec<String>,
     /// Every tool call.
     pub tool_calls: Vec<ToolCallRecord>,
+    /// The bodies (and `table`) the arm, the gripper or the held body touched during executed
+    /// motions, one entry per body per motion, as the simulator counted them.
+    pub collisions: Vec<String>,
     /// The goal the request was read as, in plain words with the answers it rests on (the
     /// symbolic route from a request only).
     pub goal: Option<String>,
@@ -335,9 +339,13 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
     });
     let robot = trial.robot(spec.seed);
     let mut executor = Executor::new(RobotModel::ur10e());
-    executor.config.collision.mode = spec.obstacles;
     executor.config.planner.seed = spec.seed;
-    let mut cell = RobotCell::new(Box::new(robot), executor, trial.vantage_points.clone());
+    let mut cell = RobotCell::new(
+        Box::new(robot),
+        executor,
+        trial.vantage_points.clone(),
+        spec.obstacles.clone(),
+    );
     let mut vlm = spec
         .vlm
         .unwrap_or_else(|| Box::new(simulator_vlm(&trial.world)));
@@ -514,6 +522,7 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         scene_graph_correct: scene_graph_errors.is_empty(),
         scene_graph_errors,
         tool_calls: toolbox.records().to_vec(),
+        collisions: world.collisions().into_iter().map(str::to_string).collect(),
         ending,
         final_message,
         wall_s: started.elapsed().as_secs_f64(),
@@ -571,6 +580,7 @@ fn generate_start(
     };
     Ok(match generate_scene_graph(cell, vlm, model, &options) {
         Ok(generated) => {
+            cell.observe(&generated.scan);
             let score = score_generated(
                 &generated.graph,
                 cell_world(cell, trial)?,

@@ -1,9 +1,21 @@
-//! The robot cell: the arm with its wrist camera, the execution layer's primitives, and the
-//! vantage points of a scan. It is what the perception layer sees as [`Viewpoints`].
+//! The robot cell: the arm with its wrist camera, the execution layer's primitives, the
+//! vantage points of a scan, and what the motion planner avoids. It is what the perception layer
+//! sees as [`Viewpoints`].
+//!
+//! The planner's obstacles come from the camera by default ([`Obstacles::Perceived`]): before the
+//! arm first moves the cell looks from where it stands, and every scan replaces that look
+//! ([`RobotCell::observe`]); bodies the scene graph knows name the depth at their coordinates
+//! ([`RobotCell::know`]); a picked body travels with the hand and a placed one rests where the
+//! robot reported it. A simulator can instead be asked for its ground truth.
 
-use graspgraph_execution::{Executor, MotionError, PlaceTarget, Point3};
-use graspgraph_perception::{CaptureError, Viewpoints};
-use graspgraph_types::{Frame, GraspReport, ReleaseReport, Robot, VantagePoint, WristCamera};
+use graspgraph_execution::{Executor, MotionError, ObstacleMode, PlaceTarget, Point3};
+use graspgraph_perception::cloud::CloudConfig;
+use graspgraph_perception::{
+    CaptureError, ObstacleConfig, PerceivedScene, PerceptionError, ScanReport, Viewpoints, observe,
+};
+use graspgraph_types::{
+    Frame, GraspReport, PlanningScene, ReleaseReport, Robot, VantagePoint, WristCamera,
+};
 
 /// A robot with a wrist camera: what the interaction layer drives. The simulator is the first
 /// backend; a real arm implements the same two traits.
@@ -19,25 +31,76 @@ impl<T: Robot + WristCamera + Send + 'static> RobotBackend for T {
     }
 }
 
-/// The arm, its primitives and the vantage points it scans from.
+/// Where the motion planner's obstacles come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Obstacles {
+    /// What the camera saw ([`PerceivedScene`]), with these settings: what a real robot has.
+    Perceived(ObstacleConfig),
+    /// The robot's own world model ([`Robot::planning_scene`]: a simulator's ground truth),
+    /// every body an obstacle.
+    GroundTruth,
+    /// The robot's own world model, fixed bodies only (table, container walls), as the paper's
+    /// planner did: it lets the arm plough through clutter.
+    Static,
+}
+
+impl Default for Obstacles {
+    fn default() -> Self {
+        Obstacles::Perceived(ObstacleConfig::default())
+    }
+}
+
+/// Why the cell did not move.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CellError {
+    /// The execution layer refused or failed the motion.
+    #[error(transparent)]
+    Motion(#[from] MotionError),
+    /// The first look for obstacles, from where the arm stands, failed.
+    #[error("the camera could not see what surrounds the arm before it moves ({0}). Nothing moved")]
+    Look(String),
+    /// Ground-truth obstacles were asked of a robot that has no world model of its own.
+    #[error(
+        "this robot has no world model of its own to plan on ground truth. Nothing moved; plan on perceived obstacles"
+    )]
+    NoGroundTruth,
+}
+
+/// The arm, its primitives, the vantage points it scans from and what it avoids.
 pub struct RobotCell {
     robot: Box<dyn RobotBackend>,
     executor: Executor,
     vantage_points: Vec<VantagePoint>,
+    obstacles: Obstacles,
+    /// The perceived scene, once the camera has looked ([`Obstacles::Perceived`] only).
+    perceived: Option<PerceivedScene>,
+    /// The bodies the scene graph knows, with their coordinates (see [`RobotCell::know`]).
+    known: Vec<(String, [f64; 3])>,
 }
 
 impl RobotCell {
     /// Builds a cell from a backend, the execution layer's executor (robot model and planner
-    /// settings) and the scan's vantage points (the one named `top` is the top view).
+    /// settings), the scan's vantage points (the one named `top` is the top view) and where the
+    /// planner's obstacles come from ([`Obstacles::Static`] sets the executor to fixed bodies
+    /// only).
     pub fn new(
         robot: Box<dyn RobotBackend>,
-        executor: Executor,
+        mut executor: Executor,
         vantage_points: Vec<VantagePoint>,
+        obstacles: Obstacles,
     ) -> Self {
+        executor.config.collision.mode = match obstacles {
+            Obstacles::Static => ObstacleMode::StaticOnly,
+            Obstacles::Perceived(_) | Obstacles::GroundTruth => ObstacleMode::AllBodies,
+        };
         Self {
             robot,
             executor,
             vantage_points,
+            obstacles,
+            perceived: None,
+            known: Vec::new(),
         }
     }
 
@@ -46,38 +109,130 @@ impl RobotCell {
         self.robot.as_ref()
     }
 
+    /// Where the planner's obstacles come from.
+    pub fn obstacles(&self) -> &Obstacles {
+        &self.obstacles
+    }
+
+    /// What the planner avoids now: the perceived scene (`None` before the camera first
+    /// looked), or the robot's world model.
+    pub fn planning_scene(&self) -> Option<PlanningScene> {
+        match self.obstacles {
+            Obstacles::Perceived(_) => self.perceived.as_ref().map(|p| p.planning_scene().clone()),
+            Obstacles::GroundTruth | Obstacles::Static => self.robot.planning_scene(),
+        }
+    }
+
+    /// Takes in what a scan saw: with perceived obstacles, its observation replaces the scene
+    /// (the held object stays in the hand), named after the bodies the scene graph knows.
+    pub fn observe(&mut self, report: &ScanReport) {
+        let (Obstacles::Perceived(config), Some(observation)) =
+            (&self.obstacles, report.observation.clone())
+        else {
+            return;
+        };
+        match &mut self.perceived {
+            Some(scene) => scene.observe(observation),
+            None => self.perceived = Some(PerceivedScene::new(observation, config)),
+        }
+        if let Some(scene) = &mut self.perceived {
+            scene.resolve(&self.known);
+        }
+    }
+
+    /// The bodies the scene graph knows and their coordinates (base frame, metres): depth the
+    /// camera saw at them is named after them, so that they can be picked and placed on.
+    pub fn know(&mut self, known: Vec<(String, [f64; 3])>) {
+        if known == self.known {
+            return;
+        }
+        self.known = known;
+        if let Some(scene) = &mut self.perceived {
+            scene.resolve(&self.known);
+        }
+    }
+
+    /// The scene to plan the next motion in; with perceived obstacles and no look yet, the
+    /// camera first looks from where the arm stands.
+    fn scene(&mut self) -> Result<PlanningScene, CellError> {
+        match &self.obstacles {
+            Obstacles::GroundTruth | Obstacles::Static => {
+                self.robot.planning_scene().ok_or(CellError::NoGroundTruth)
+            }
+            Obstacles::Perceived(config) => {
+                if self.perceived.is_none() {
+                    if let Some(held) = self.robot.held_object() {
+                        return Err(CellError::Look(format!(
+                            "the gripper holds '{held}' in front of the lens"
+                        )));
+                    }
+                    let frame = self
+                        .robot
+                        .capture()
+                        .map_err(|e| CellError::Look(e.to_string()))?;
+                    let observation = observe(&[frame], Vec::new(), &CloudConfig::default())
+                        .map_err(|e| CellError::Look(PerceptionError::from(e).to_string()))?;
+                    let mut scene = PerceivedScene::new(observation, config);
+                    scene.resolve(&self.known);
+                    self.perceived = Some(scene);
+                }
+                Ok(self
+                    .perceived
+                    .as_ref()
+                    .map(|p| p.planning_scene().clone())
+                    .unwrap_or_default())
+            }
+        }
+    }
+
+    /// Keeps what a motion changed in the scene (a body attached or let go), when perceived.
+    fn keep(&mut self, scene: PlanningScene) {
+        if let Some(perceived) = &mut self.perceived {
+            *perceived.planning_scene_mut() = scene;
+        }
+    }
+
     /// Picks `object` whose centroid is at `base_from_object_m` (base frame, metres).
     ///
     /// # Errors
-    /// The execution layer's [`MotionError`], written for the model.
+    /// [`CellError`], written for the model: the execution layer's refusal or failure, or no
+    /// obstacles to plan with.
     pub fn pick(
         &mut self,
         object: &str,
         base_from_object_m: [f64; 3],
-    ) -> Result<GraspReport, MotionError> {
+    ) -> Result<GraspReport, CellError> {
+        let mut scene = self.scene()?;
         let robot: &mut dyn Robot = self.robot.as_mut();
-        self.executor
-            .pick(robot, object, Point3::from(base_from_object_m))
+        let result =
+            self.executor
+                .pick(robot, &mut scene, object, Point3::from(base_from_object_m));
+        self.keep(scene);
+        Ok(result?)
     }
 
     /// Places the held object at `base_from_place_m` (base frame, metres), on or into `onto`
     /// when given.
     ///
     /// # Errors
-    /// The execution layer's [`MotionError`], written for the model.
+    /// [`CellError`], written for the model.
     pub fn place(
         &mut self,
         base_from_place_m: [f64; 3],
         onto: Option<String>,
-    ) -> Result<ReleaseReport, MotionError> {
+    ) -> Result<ReleaseReport, CellError> {
+        let mut scene = self.scene()?;
         let robot: &mut dyn Robot = self.robot.as_mut();
-        self.executor.place(
+        let result = self.executor.place(
             robot,
+            &mut scene,
             &PlaceTarget {
                 point: Point3::from(base_from_place_m),
                 onto,
             },
-        )
+        );
+        self.keep(scene);
+        Ok(result?)
     }
 }
 
@@ -91,14 +246,182 @@ impl Viewpoints for RobotCell {
     }
 
     fn capture_at(&mut self, view: &VantagePoint) -> Result<Frame, CaptureError> {
+        let unreachable = |reason: String| CaptureError::Unreachable {
+            view: view.name.clone(),
+            reason,
+        };
+        let scene = self.scene().map_err(|e| unreachable(e.to_string()))?;
         let mount = self.robot.mount();
         let robot: &mut dyn Robot = self.robot.as_mut();
         self.executor
-            .move_to_vantage(robot, &mount, view)
-            .map_err(|e| CaptureError::Unreachable {
-                view: view.name.clone(),
-                reason: e.to_string(),
-            })?;
+            .move_to_vantage(robot, &scene, &mount, view)
+            .map_err(|e| unreachable(e.to_string()))?;
         Ok(self.robot.capture()?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use graspgraph_execution::RobotModel;
+    use graspgraph_perception::scan::{PerceptionOptions, scan};
+    use graspgraph_perception::{SimulatorVlm, obstacles};
+    use graspgraph_sim::robot::SimRobot;
+    use graspgraph_sim::scenario::Scenario;
+    use graspgraph_types::{Isometry3, PlacedShape};
+
+    fn sim(cell: &RobotCell) -> &SimRobot {
+        cell.robot()
+            .as_any()
+            .downcast_ref::<SimRobot>()
+            .expect("the simulator")
+    }
+
+    /// Centre of the axis-aligned box around upright boxes (what a perceived body is made of).
+    fn centre(shapes: &[PlacedShape], frame: &Isometry3) -> [f64; 3] {
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for s in shapes {
+            let pose = frame * s.pose;
+            let h = match s.shape {
+                graspgraph_types::Shape::Box { half_extents } => half_extents,
+                other => panic!("perceived bodies are boxes, not {other:?}"),
+            };
+            let r = pose.rotation.to_rotation_matrix().matrix().abs() * h;
+            for i in 0..3 {
+                lo[i] = lo[i].min(pose.translation.vector[i] - r[i]);
+                hi[i] = hi[i].max(pose.translation.vector[i] + r[i]);
+            }
+        }
+        [0, 1, 2].map(|i| (lo[i] + hi[i]) / 2.0)
+    }
+
+    #[test]
+    fn on_perceived_obstacles_a_picked_body_travels_with_the_hand_and_rests_where_reported() {
+        let trial = Scenario::embedded("exp3a")
+            .and_then(|s| s.trial(0, 3))
+            .expect("exp3a lays out");
+        let mut cell = RobotCell::new(
+            Box::new(trial.robot(3)),
+            Executor::new(RobotModel::ur10e()),
+            trial.vantage_points.clone(),
+            Obstacles::default(),
+        );
+        assert!(cell.planning_scene().is_none(), "nothing seen yet");
+        let mut vlm = SimulatorVlm::new(trial.world.aliases());
+        let targets: Vec<String> = trial
+            .world
+            .bodies()
+            .iter()
+            .map(|b| b.name.clone())
+            .collect();
+        let report =
+            scan(&mut cell, &mut vlm, &targets, &PerceptionOptions::default()).expect("scan");
+        cell.observe(&report);
+        let scene = cell.planning_scene().expect("seen");
+        for name in &targets {
+            assert!(scene.obstacles.iter().any(|o| &o.name == name), "{name}");
+        }
+        assert!(scene.obstacles.iter().any(|o| o.name == obstacles::TABLE));
+
+        let orange = report
+            .located
+            .iter()
+            .find(|l| l.name == "orange")
+            .expect("located");
+        cell.pick("orange", orange.position).expect("pick");
+        let scene = cell.planning_scene().expect("seen");
+        assert!(scene.obstacles.iter().all(|o| o.name != "orange"));
+        let held = scene.attached.expect("the orange is in the hand");
+        assert_eq!(held.name, "orange");
+        // Where the hand is now, the perceived orange is where the simulator has it.
+        let at = centre(&held.shapes, &sim(&cell).base_from_tool());
+        let truth = sim(&cell).world().centroid("orange").expect("orange");
+        let off = (graspgraph_types::Point3::from(at) - truth).norm();
+        assert!(off < 0.01, "{:.1} mm", off * 1e3);
+
+        let bowl = sim(&cell).world().centroid("large_box").expect("box");
+        let released = cell
+            .place([bowl.x, bowl.y, bowl.z], Some("large_box".into()))
+            .expect("place into the large box");
+        let scene = cell.planning_scene().expect("seen");
+        assert!(scene.attached.is_none());
+        let placed = scene
+            .obstacles
+            .iter()
+            .find(|o| o.name == "orange")
+            .expect("placed");
+        let at = centre(&placed.shapes, &Isometry3::identity());
+        for i in 0..3 {
+            assert!((at[i] - released.position[i]).abs() < 1e-9, "{at:?}");
+        }
+        assert!(
+            sim(&cell).world().collisions().is_empty(),
+            "{:?}",
+            sim(&cell).world().collisions()
+        );
+    }
+
+    #[test]
+    fn ground_truth_obstacles_need_a_robot_that_knows_its_world() {
+        struct Blind;
+        impl Robot for Blind {
+            fn joint_positions(&self) -> Vec<f64> {
+                vec![0.0; 6]
+            }
+            fn execute(
+                &mut self,
+                _: &graspgraph_types::Trajectory,
+            ) -> Result<(), graspgraph_types::RobotError> {
+                Ok(())
+            }
+            fn close_gripper(&mut self) -> Result<GraspReport, graspgraph_types::RobotError> {
+                Err(graspgraph_types::RobotError::Fault("no gripper".into()))
+            }
+            fn open_gripper(
+                &mut self,
+                _: f64,
+            ) -> Result<Option<ReleaseReport>, graspgraph_types::RobotError> {
+                Ok(None)
+            }
+            fn held_object(&self) -> Option<String> {
+                None
+            }
+            fn planning_scene(&self) -> Option<PlanningScene> {
+                None
+            }
+        }
+        impl WristCamera for Blind {
+            fn mount(&self) -> graspgraph_types::CameraMount {
+                graspgraph_types::CameraMount {
+                    flange_from_camera: Isometry3::identity(),
+                    intrinsics: graspgraph_types::Intrinsics::small(),
+                }
+            }
+            fn capture(&mut self) -> Result<Frame, graspgraph_types::SensorError> {
+                Err(graspgraph_types::SensorError::Device("no camera".into()))
+            }
+        }
+        let executor = || Executor::new(RobotModel::ur10e());
+        let mut cell = RobotCell::new(
+            Box::new(Blind),
+            executor(),
+            Vec::new(),
+            Obstacles::GroundTruth,
+        );
+        assert_eq!(
+            cell.pick("cube", [0.5, 0.0, 0.02]),
+            Err(CellError::NoGroundTruth)
+        );
+        let mut cell = RobotCell::new(
+            Box::new(Blind),
+            executor(),
+            Vec::new(),
+            Obstacles::default(),
+        );
+        let refused = cell.pick("cube", [0.5, 0.0, 0.02]).expect_err("no look");
+        assert!(
+            matches!(refused, CellError::Look(ref why) if why.contains("no camera")),
+            "{refused}"
+        );
     }
 }

@@ -768,7 +768,7 @@ fn response_format(seen: &[String], outlines: &Outlines) -> ResponseFormat {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::RobotCell;
+    use crate::{Obstacles, RobotCell};
     use graspgraph_execution::{Executor, RobotModel};
     use graspgraph_perception::SimulatorVlm;
     use graspgraph_perception::parse::BoxDetection;
@@ -821,6 +821,7 @@ mod tests {
             Box::new(trial.robot(3)),
             Executor::new(RobotModel::ur10e()),
             trial.vantage_points.clone(),
+            Obstacles::default(),
         );
         let vlm = SimulatorVlm::new(trial.world.aliases());
         (trial, cell, vlm)

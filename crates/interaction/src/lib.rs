@@ -20,7 +20,7 @@ mod prompt;
 mod session;
 mod toolbox;
 
-pub use cell::{RobotBackend, RobotCell};
+pub use cell::{CellError, Obstacles, RobotBackend, RobotCell};
 pub use generate::{GenerateError, GenerateOptions, GeneratedGraph, generate_scene_graph};
 pub use plan_runner::{PlanRun, run_plan};
 pub use planner::GoalPlanner;

@@ -222,7 +222,7 @@ impl Toolbox {
     /// Assembles a toolbox. Nodes that already have coordinates count as freshly localised.
     pub fn new(parts: ToolboxParts) -> Self {
         let rules = SymbolicState::live(parts.graph.graph().clone());
-        Self {
+        let mut toolbox = Self {
             graph: parts.graph,
             cell: parts.cell,
             vlm: parts.vlm,
@@ -237,7 +237,28 @@ impl Toolbox {
             turn: 0,
             plans: Vec::new(),
             records: Vec::new(),
-        }
+        };
+        toolbox.tell_cell_the_bodies();
+        toolbox
+    }
+
+    /// Tells the robot cell which bodies the scene graph knows and where (objects with
+    /// coordinates, not the table nor the points added as places), so that the depth the camera
+    /// saw there is named after them.
+    fn tell_cell_the_bodies(&mut self) {
+        let graph = self.graph.graph();
+        let table = graph.default_container();
+        let known = graph
+            .object_names()
+            .filter(|n| *n != table && !self.rules.is_location(n))
+            .filter_map(|n| {
+                graph
+                    .node(n)
+                    .and_then(|node| node.coordinates)
+                    .map(|c| (n.to_string(), c))
+            })
+            .collect();
+        self.cell.know(known);
     }
 
     /// The live rules state: where bodies rest, what is held, whose coordinates are fresh.
@@ -370,6 +391,7 @@ impl Toolbox {
                 }
                 self.rules.observe(&step, &observed);
                 self.rules.know(self.graph.graph().clone());
+                self.tell_cell_the_bodies();
                 outcome
             }
             Err(text) => {
@@ -434,11 +456,8 @@ impl Toolbox {
         };
         let is_body = self
             .cell
-            .robot()
             .planning_scene()
-            .obstacles
-            .iter()
-            .any(|o| o.name == target);
+            .is_some_and(|scene| scene.obstacles.iter().any(|o| o.name == target));
         let report = self
             .cell
             .place(base_from_place_m, is_body.then(|| target.clone()))
@@ -506,6 +525,7 @@ impl Toolbox {
             .localiser
             .localise(&mut self.cell, self.vlm.as_mut(), &names, &self.perception)
             .map_err(|e| format!("scan failed: {e}"))?;
+        self.cell.observe(&report);
         for located in &report.located {
             self.graph
                 .set_coordinates(Origin::Perception, &located.name, Some(located.position))

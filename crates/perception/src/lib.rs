@@ -12,6 +12,10 @@
 //! - [`vqa`] (`ask_vqa_vlm`): one question, one image, no chat history;
 //! - [`visible_apriltags`] (`get_current_position_of_visible_apriltags`): tag36h11 detection.
 //!
+//! - [`obstacles`]: what the motion planner avoids, from what the camera saw: the table plane,
+//!   each located body's shapes from its cluster, and the depth no body explains as occupied
+//!   voxels ([`PerceivedScene`]).
+//!
 //! Every camera function refuses while the gripper holds an object. Moving the camera is the
 //! caller's job, through [`Viewpoints`]. The crate knows no simulator: [`SimulatorVlm`] reads
 //! the ground truth a simulator puts in a [`graspgraph_types::Frame`], and answers in a real
@@ -34,6 +38,7 @@ pub mod endpoint;
 pub mod error;
 pub mod geometry;
 pub mod locate;
+pub mod obstacles;
 pub mod parse;
 pub mod scan;
 pub mod simulator_vlm;
@@ -45,6 +50,7 @@ pub mod vlm;
 pub use apriltags::{TagSighting, detect_apriltags, visible_apriltags};
 pub use endpoint::EndpointVlm;
 pub use error::{AprilTagError, CaptureError, PerceptionError};
+pub use obstacles::{Observation, ObstacleConfig, PerceivedScene, observe};
 pub use scan::{LocatedObject, PerceptionOptions, PointAnswer, ScanReport, point, scan, vqa};
 pub use simulator_vlm::SimulatorVlm;
 pub use viewpoints::{Viewpoints, capture_top};

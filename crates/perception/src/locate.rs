@@ -42,6 +42,9 @@ pub struct Located {
     pub voxels: usize,
     /// Indices of the views whose boxes voted for it.
     pub views: Vec<usize>,
+    /// Centroids of the voxels assigned to it, base frame, metres (its shape, as seen).
+    #[serde(skip)]
+    pub members: Vec<[f64; 3]>,
 }
 
 /// An object whose lowest voxel is within this of the table plane stands on the table, metres.
@@ -189,6 +192,10 @@ pub fn locate(
                 position: centroid_estimate(fused, &members[target], standing[target]),
                 voxels: members[target].len(),
                 views: voted_views[target].clone(),
+                members: members[target]
+                    .iter()
+                    .map(|&j| fused.voxels[j].centroid)
+                    .collect(),
             });
         }
     }

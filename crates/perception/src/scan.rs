@@ -8,6 +8,7 @@ use crate::cloud::{CloudConfig, Plane, StageTimings, fuse_views_in_boxes, ms};
 use crate::error::{CaptureError, PerceptionError};
 use crate::geometry::lift_pixel;
 use crate::locate::{Located, ViewBoxes, locate};
+use crate::obstacles::{Observation, observe};
 use crate::parse::{parse_boxes, parse_point, parse_presence};
 use crate::viewpoints::{Viewpoints, capture, ensure_camera_free, top_view};
 use crate::vlm::{Vlm, VlmQuery};
@@ -72,6 +73,13 @@ pub struct ScanReport {
     pub vlm_ms: f64,
     /// Time spent moving and capturing, milliseconds.
     pub capture_ms: f64,
+    /// Time spent fusing the whole views for the obstacles ([`crate::obstacles::observe`]),
+    /// milliseconds.
+    pub obstacles_ms: f64,
+    /// What the views showed, for the planning scene: the table, the located bodies' voxels
+    /// and the depth no located body explains.
+    #[serde(skip)]
+    pub observation: Option<Observation>,
 }
 
 impl ScanReport {
@@ -190,6 +198,7 @@ fn drop_below_table(
 /// is present and for the boxes of those that are, fuses the views' clouds, and returns the
 /// centroid of the cluster matched to each target's boxes. Targets no view saw are reported as
 /// not seen, never guessed; a centre found below the table plane is reported unlocated, with a note.
+/// The whole views are fused once more for the planning scene ([`ScanReport::observation`]).
 ///
 /// # Errors
 /// [`PerceptionError::CameraBlocked`] while holding an object; capture, VLM transport and cloud
@@ -294,6 +303,14 @@ pub fn scan(
     );
     drop_below_table(&mut located, &fused.plane, targets, &mut report.notes);
     report.timings.match_ms = ms(clock);
+    let clock = Instant::now();
+    let bodies = targets
+        .iter()
+        .zip(&located)
+        .filter_map(|(target, found)| found.as_ref().map(|f| (target.clone(), f.members.clone())))
+        .collect();
+    report.observation = Some(observe(&frames, bodies, &options.cloud)?);
+    report.obstacles_ms = ms(clock);
     for (t, target) in targets.iter().enumerate() {
         match &located[t] {
             Some(found) => report.located.push(LocatedObject {
@@ -596,6 +613,7 @@ mod tests {
                 position,
                 voxels: 50,
                 views: vec![0],
+                members: Vec::new(),
             })
         };
         let table_z = plane.z_at(0.5, 0.0);

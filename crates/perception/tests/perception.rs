@@ -472,3 +472,185 @@ fn a_screwdriver_in_an_open_container_or_across_its_wall_is_located() {
         assert_located_within(&views, &report, &targets, 0.01, 0.005);
     }
 }
+
+/// Lower and upper corners of the axis-aligned box around placed shapes (the corners of each
+/// shape's own bounding box, moved by its pose), base frame.
+fn aabb_of(shapes: &[graspgraph_types::PlacedShape]) -> ([f64; 3], [f64; 3]) {
+    use graspgraph_types::{Shape, Vector3};
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for s in shapes {
+        let half = match s.shape {
+            Shape::Box { half_extents } => half_extents,
+            Shape::Cylinder {
+                radius,
+                half_height,
+            } => Vector3::new(radius, radius, half_height),
+            Shape::Sphere { radius } => Vector3::repeat(radius),
+            Shape::Capsule {
+                radius,
+                half_height,
+            } => Vector3::new(radius, radius, half_height + radius),
+        };
+        for corner in 0..8 {
+            let sign = |bit: usize| if corner & bit == 0 { -1.0 } else { 1.0 };
+            let local = Point3::new(sign(1) * half.x, sign(2) * half.y, sign(4) * half.z);
+            let p = s.pose * local;
+            for i in 0..3 {
+                lo[i] = lo[i].min(p[i]);
+                hi[i] = hi[i].max(p[i]);
+            }
+        }
+    }
+    (lo, hi)
+}
+
+/// Whether `point` lies in one of the shapes (boxes only: what a perceived scene is made of).
+fn inside_boxes(shapes: &[graspgraph_types::PlacedShape], point: &Point3) -> bool {
+    shapes.iter().any(|s| match s.shape {
+        graspgraph_types::Shape::Box { half_extents } => {
+            let local = s.pose.inverse_transform_point(point);
+            (0..3).all(|i| local[i].abs() <= half_extents[i])
+        }
+        _ => false,
+    })
+}
+
+#[test]
+fn a_perceived_scene_holds_a_box_around_each_scanned_object_within_the_margin() {
+    use graspgraph_perception::obstacles::{TABLE, UNEXPLAINED};
+    use graspgraph_perception::{ObstacleConfig, PerceivedScene};
+    let mut views = SimViews::new("exp3a");
+    let mut vlm = views.vlm();
+    let targets = views.bodies();
+    let report = scan(
+        &mut views,
+        &mut vlm,
+        &targets,
+        &PerceptionOptions::default(),
+    )
+    .expect("scan");
+    let config = ObstacleConfig::default();
+    let scene = PerceivedScene::new(report.observation.clone().expect("observed"), &config);
+    let scene = scene.planning_scene();
+    let truth = views
+        .world
+        .planning_scene(&graspgraph_types::Isometry3::identity());
+    for body in truth.obstacles.iter().filter(|o| o.name != "table") {
+        let seen = scene
+            .obstacles
+            .iter()
+            .find(|o| o.name == body.name)
+            .unwrap_or_else(|| panic!("{} is in the perceived scene", body.name));
+        assert_eq!(seen.margin_m, config.margin_m);
+        let (true_lo, true_hi) = aabb_of(&body.shapes);
+        let (seen_lo, seen_hi) = aabb_of(&seen.shapes);
+        for i in 0..3 {
+            // The body lies within its shapes grown by the margin, and they reach no further.
+            assert!(
+                seen_lo[i] - config.margin_m <= true_lo[i]
+                    && seen_hi[i] + config.margin_m >= true_hi[i],
+                "{}: axis {i}: seen [{:.3}, {:.3}], truth [{:.3}, {:.3}]",
+                body.name,
+                seen_lo[i],
+                seen_hi[i],
+                true_lo[i],
+                true_hi[i]
+            );
+            assert!(
+                true_lo[i] - config.margin_m <= seen_lo[i]
+                    && true_hi[i] + config.margin_m >= seen_hi[i],
+                "{}: axis {i} too loose: seen [{:.3}, {:.3}], truth [{:.3}, {:.3}]",
+                body.name,
+                seen_lo[i],
+                seen_hi[i],
+                true_lo[i],
+                true_hi[i]
+            );
+        }
+    }
+    // The open boxes keep their walls and an empty middle to put things in.
+    for container in ["small_box", "large_box"] {
+        let seen = scene
+            .obstacles
+            .iter()
+            .find(|o| o.name == container)
+            .expect("container");
+        assert!(seen.shapes.len() > 4, "{container}: {:?}", seen.shapes);
+        let c = views.world.centroid(container).expect("container");
+        assert!(
+            !inside_boxes(&seen.shapes, &Point3::new(c.x, c.y, 0.05)),
+            "{container}: the middle is free"
+        );
+        let radius = views
+            .world
+            .body(container)
+            .expect("body")
+            .shape
+            .footprint_half_m()[0];
+        assert!(
+            inside_boxes(&seen.shapes, &Point3::new(c.x + radius - 0.003, c.y, 0.06)),
+            "{container}: a wall stands at its rim"
+        );
+    }
+    assert!(scene.obstacles.iter().any(|o| o.name == TABLE));
+    assert!(
+        scene.obstacles.iter().all(|o| o.name != UNEXPLAINED),
+        "everything the views showed is a scanned body"
+    );
+}
+
+#[test]
+fn depth_no_scanned_body_explains_is_occupied_until_the_graph_names_it() {
+    use graspgraph_perception::obstacles::UNEXPLAINED;
+    use graspgraph_perception::{ObstacleConfig, PerceivedScene};
+    let mut views = SimViews::new("exp3a");
+    let mut vlm = views.vlm();
+    // The orange is not asked for: as an object the scene graph does not hold.
+    let targets: Vec<String> = views
+        .bodies()
+        .into_iter()
+        .filter(|b| b != "orange")
+        .collect();
+    let report = scan(
+        &mut views,
+        &mut vlm,
+        &targets,
+        &PerceptionOptions::default(),
+    )
+    .expect("scan");
+    let mut perceived = PerceivedScene::new(
+        report.observation.clone().expect("observed"),
+        &ObstacleConfig::default(),
+    );
+    let orange = views.world.centroid("orange").expect("orange");
+    let voxels = |scene: &PerceivedScene| {
+        scene
+            .planning_scene()
+            .obstacles
+            .iter()
+            .find(|o| o.name == UNEXPLAINED)
+            .map(|o| o.shapes.clone())
+            .unwrap_or_default()
+    };
+    let occupied = voxels(&perceived);
+    assert!(
+        inside_boxes(&occupied, &orange),
+        "the orange's centre is occupied"
+    );
+    let top = Point3::new(orange.x, orange.y, orange.z + 0.03);
+    assert!(inside_boxes(&occupied, &top), "up to its top");
+    assert!(
+        !inside_boxes(&occupied, &Point3::new(orange.x, orange.y, orange.z + 0.08)),
+        "not far above it"
+    );
+    // Once the scene graph knows an orange there, the depth is the orange.
+    perceived.resolve(&[("orange".to_string(), [orange.x, orange.y, orange.z])]);
+    let scene = perceived.planning_scene();
+    let body = scene
+        .obstacles
+        .iter()
+        .find(|o| o.name == "orange")
+        .expect("named");
+    assert!(inside_boxes(&body.shapes, &orange));
+    assert!(!inside_boxes(&voxels(&perceived), &orange));
+}

@@ -8,7 +8,7 @@
 
 use crate::geometry::Capsule;
 use crate::render::{self, RenderOptions};
-use crate::world::{Gripper, World};
+use crate::world::{Contacts, Gripper, World};
 use graspgraph_execution::{DOF, JointVector, RobotModel, top_down};
 use graspgraph_types::{
     CameraMount, Frame, GraspFailure, GraspReport, Intrinsics, Isometry3, PlanningScene,
@@ -212,27 +212,35 @@ impl SimRobot {
         Ok(())
     }
 
-    /// Moves the arm to `q`, carrying the held body and sweeping bodies out of the way.
-    fn step_to(&mut self, q: JointVector) {
+    /// Moves the arm to `q`, carrying the held body and sweeping bodies out of the way; adds
+    /// what it touched on the way to `touched`.
+    fn step_to(&mut self, q: JointVector, touched: &mut Contacts) {
         self.joints = q;
         let tool = self.base_from_tool();
         self.world.carry(&tool);
-        let (mut arm, mut gripper) = (Vec::new(), Vec::new());
+        let (mut base, mut arm, mut gripper) = (Vec::new(), Vec::new(), Vec::new());
         for c in self.fingers.link_capsules(&q) {
             let capsule = Capsule {
                 a: c.a,
                 b: c.b,
                 radius: c.radius,
             };
-            // What the flange carries (the gripper and its fingers).
-            if self.fingers.links[c.link].frame == DOF + 1 {
-                gripper.push(capsule);
-            } else {
-                arm.push(capsule);
+            // What the flange carries (the gripper and its fingers); the base stands on the
+            // table.
+            match self.fingers.links[c.link].frame {
+                0 => base.push(capsule),
+                f if f == DOF + 1 => gripper.push(capsule),
+                _ => arm.push(capsule),
             }
         }
-        let tcp = tool.translation.vector;
-        self.world.sweep(&arm, &gripper, [tcp.x, tcp.y]);
+        let tcp = [tool.translation.vector.x, tool.translation.vector.y];
+        for body in self.world.contacts(&arm, &gripper, tcp) {
+            if !touched.contains(&body) {
+                touched.push(body);
+            }
+        }
+        arm.extend(base);
+        self.world.sweep(&arm, &gripper, tcp);
     }
 }
 
@@ -243,6 +251,7 @@ impl Robot for SimRobot {
 
     fn execute(&mut self, trajectory: &Trajectory) -> Result<(), RobotError> {
         self.check(trajectory)?;
+        let mut touched = Contacts::new();
         let mut current = self.joints;
         for p in &trajectory.points {
             let mut target = [0.0; DOF];
@@ -257,10 +266,11 @@ impl Robot for SimRobot {
                 for i in 0..DOF {
                     q[i] = current[i] + (target[i] - current[i]) * f;
                 }
-                self.step_to(q);
+                self.step_to(q, &mut touched);
             }
             current = target;
         }
+        self.world.record_collisions(touched);
         Ok(())
     }
 
@@ -307,8 +317,9 @@ impl Robot for SimRobot {
         self.world.held().map(str::to_string)
     }
 
-    fn planning_scene(&self) -> PlanningScene {
-        self.world.planning_scene(&self.base_from_tool())
+    /// The simulator's ground truth.
+    fn planning_scene(&self) -> Option<PlanningScene> {
+        Some(self.world.planning_scene(&self.base_from_tool()))
     }
 }
 

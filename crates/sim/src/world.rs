@@ -114,7 +114,21 @@ pub enum Event {
         /// Whether it was knocked over.
         toppled: bool,
     },
+    /// During one executed motion the arm, the gripper or the held body touched a body (pushed
+    /// or not: fixed bodies and the table are counted too). One entry per body per motion.
+    Collided {
+        /// The body touched (`table` for the table).
+        body: String,
+    },
 }
+
+/// How deep a capsule of the arm, the gripper or the held body must reach into a body to touch
+/// it, metres (below this, sampling and rounding).
+const CONTACT_M: f64 = 0.002;
+
+/// What touched the bodies of the world at one arm pose: the names of the bodies (and `table`)
+/// touched, without repeats.
+pub type Contacts = Vec<String>;
 
 /// One entry of the episode log: an event and every resting body's support after it.
 #[derive(Debug, Clone, PartialEq)]
@@ -915,11 +929,70 @@ impl World {
 
     // ---- the arm sweeping through bodies ----
 
-    /// Pushes aside (or knocks over) every body that the arm's capsules, the gripper's capsules
-    /// or the held body pass through. The gripper does not push the body standing between its
-    /// fingers under the tool centre at `tcp_xy` (the one it is about to grasp). Returns the
-    /// names of the bodies moved.
-    pub fn sweep(&mut self, arm: &[Capsule], gripper: &[Capsule], tcp_xy: [f64; 2]) -> Vec<String> {
+    /// Every body (fixed ones included) and the table that the arm's capsules, the gripper's
+    /// capsules or the held body reach into at this pose, as [`World::sweep`] judges contact
+    /// (the body standing between the fingers under the tool centre at `tcp_xy` is not touched
+    /// by the gripper; what presses on a body from above does not count). `arm` holds only the
+    /// links that move: the base stands on the table.
+    pub fn contacts(&self, arm: &[Capsule], gripper: &[Capsule], tcp_xy: [f64; 2]) -> Contacts {
+        let carried = self.carried_capsules();
+        let mut touched = Vec::new();
+        let riding = |i: usize| {
+            self.held
+                .as_ref()
+                .is_some_and(|h| h.riders.iter().any(|&(r, _)| r == i))
+        };
+        for i in 0..self.bodies.len() {
+            if matches!(self.rests[i], Rest::Held) || riding(i) {
+                continue;
+            }
+            let sweepers: Vec<Capsule> = arm
+                .iter()
+                .chain(carried.iter())
+                .chain(gripper.iter().filter(|_| !self.straddled(i, tcp_xy)))
+                .copied()
+                .collect();
+            if self.deepest_contact(i, &sweepers).is_some() {
+                touched.push(self.bodies[i].name.clone());
+            }
+        }
+        let t = &self.table;
+        let on_table = |p: &Point3| {
+            (p.x - t.centre_xy[0]).abs() <= t.size_m[0] / 2.0
+                && (p.y - t.centre_xy[1]).abs() <= t.size_m[1] / 2.0
+        };
+        let below_top = arm
+            .iter()
+            .chain(gripper)
+            .chain(carried.iter())
+            .flat_map(|c| c.samples().into_iter().map(move |p| (p, c.radius)))
+            .any(|(p, r)| on_table(&p) && p.z - r < t.height_m - CONTACT_M);
+        if below_top {
+            touched.push("table".to_string());
+        }
+        touched
+    }
+
+    /// Records that one executed motion touched `bodies` (see [`Event::Collided`]).
+    pub fn record_collisions(&mut self, bodies: Contacts) {
+        for body in bodies {
+            self.record(Event::Collided { body });
+        }
+    }
+
+    /// The bodies touched, one entry per body per executed motion, in order.
+    pub fn collisions(&self) -> Vec<&str> {
+        self.log
+            .iter()
+            .filter_map(|e| match &e.event {
+                Event::Collided { body } => Some(body.as_str()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// The capsules of the held body and what it carries.
+    fn carried_capsules(&self) -> Vec<Capsule> {
         let mut carried: Vec<Capsule> = Vec::new();
         if let Some(h) = &self.held {
             carried.push(self.body_capsule(h.index));
@@ -927,14 +1000,28 @@ impl World {
                 carried.push(self.body_capsule(r));
             }
         }
+        carried
+    }
+
+    /// Whether body `i` stands between the fingers under the tool centre at `tcp_xy`.
+    fn straddled(&self, i: usize, tcp_xy: [f64; 2]) -> bool {
+        let centre = self.centroid_of(i);
+        (centre.x - tcp_xy[0]).hypot(centre.y - tcp_xy[1])
+            <= self.bodies[i].shape.grasp_width_m() / 2.0 + 0.015
+    }
+
+    /// Pushes aside (or knocks over) every body that the arm's capsules, the gripper's capsules
+    /// or the held body pass through. The gripper does not push the body standing between its
+    /// fingers under the tool centre at `tcp_xy` (the one it is about to grasp). Returns the
+    /// names of the bodies moved.
+    pub fn sweep(&mut self, arm: &[Capsule], gripper: &[Capsule], tcp_xy: [f64; 2]) -> Vec<String> {
+        let carried = self.carried_capsules();
         let mut moved = Vec::new();
         for i in 0..self.bodies.len() {
             if self.bodies[i].fixed || matches!(self.rests[i], Rest::Held) {
                 continue;
             }
-            let centre = self.centroid_of(i);
-            let straddled = (centre.x - tcp_xy[0]).hypot(centre.y - tcp_xy[1])
-                <= self.bodies[i].shape.grasp_width_m() / 2.0 + 0.015;
+            let straddled = self.straddled(i, tcp_xy);
             let sweepers: Vec<Capsule> = arm
                 .iter()
                 .chain(carried.iter())
@@ -1008,7 +1095,7 @@ impl World {
                     .map(|part| part.signed_distance(&(local.coords - part.offset)))
                     .fold(f64::INFINITY, f64::min);
                 let depth = capsule.radius - d;
-                if depth > 0.002 && best.is_none_or(|(_, b)| depth > b) {
+                if depth > CONTACT_M && best.is_none_or(|(_, b)| depth > b) {
                     let mut dir = Vector3::new(centre.x - p.x, centre.y - p.y, 0.0);
                     if dir.norm() < 1e-6 {
                         dir = Vector3::x();
@@ -1060,6 +1147,7 @@ impl World {
                 ),
             )],
             manipulable: false,
+            margin_m: 0.0,
         }];
         obstacles.extend(
             (0..self.bodies.len())
@@ -1068,6 +1156,7 @@ impl World {
                     name: self.bodies[i].name.clone(),
                     shapes: shapes_of(i, &identity),
                     manipulable: !self.bodies[i].fixed,
+                    margin_m: 0.0,
                 }),
         );
         let attached = self.held.as_ref().map(|h| {
@@ -1079,6 +1168,7 @@ impl World {
                     .flat_map(|&i| shapes_of(i, &tool_from_base))
                     .collect(),
                 manipulable: true,
+                margin_m: 0.0,
             }
         });
         PlanningScene {

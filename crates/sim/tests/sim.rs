@@ -464,6 +464,64 @@ fn the_robot_refuses_bad_trajectories_and_knocks_over_what_it_sweeps() {
     assert!(robot.world().pose("bottle").expect("bottle").translation.x > 0.15);
     let tcp = robot.base_from_tool().translation.vector;
     assert!((tcp.x - 0.3).abs() < 1e-6);
+    assert_eq!(
+        robot.world().collisions(),
+        ["bottle"],
+        "one motion touched the bottle: one collision"
+    );
+}
+
+#[test]
+fn collisions_with_fixed_bodies_and_the_table_are_counted_once_per_motion() {
+    let mut world = World::new(table());
+    let mut post = body(
+        "post",
+        BodyShape::Box {
+            size_m: [0.04, 0.04, 0.2],
+        },
+    );
+    post.fixed = true;
+    world.add_body(post, on_table([0.15, -0.7])).expect("fits");
+    let low = joints_at([0.0, -0.7, 0.05]);
+    let high = joints_at([0.3, -0.7, 0.05]);
+    let mut robot = SimRobot::new(world, 1).with_joints(low);
+    let start = robot.joint_positions();
+    robot
+        .execute(&trajectory(&start, &high, 4.0))
+        .expect("within limits");
+    assert_eq!(robot.world().collisions(), ["post"]);
+    assert!(
+        robot.world().pose("post").expect("post").translation.x == 0.15,
+        "a fixed body is not pushed"
+    );
+    // Back the same way: the second motion touches it again; then down into the table.
+    let here = robot.joint_positions();
+    robot
+        .execute(&trajectory(&here, &low, 4.0))
+        .expect("within limits");
+    assert_eq!(robot.world().collisions(), ["post", "post"]);
+    let here = robot.joint_positions();
+    let into_table = joints_at([0.0, -0.7, -0.03]);
+    robot
+        .execute(&trajectory(&here, &into_table, 4.0))
+        .expect("within limits");
+    let counted = robot.world().collisions().len();
+    assert_eq!(robot.world().collisions()[counted - 1], "table");
+    // Up, well above everything: the fingers leave the table, and nothing else is touched.
+    let here = robot.joint_positions();
+    let clear = joints_at([-0.2, -0.6, 0.4]);
+    robot
+        .execute(&trajectory(&here, &clear, 4.0))
+        .expect("within limits");
+    let here = robot.joint_positions();
+    robot
+        .execute(&trajectory(&here, &joints_at([-0.3, -0.6, 0.4]), 2.0))
+        .expect("within limits");
+    assert_eq!(
+        robot.world().collisions().len(),
+        counted + 1,
+        "leaving the table counts once"
+    );
 }
 
 #[test]
@@ -483,7 +541,9 @@ fn the_robot_picks_carries_and_places_and_the_camera_sees_the_held_body() {
         "the fingers close on the orange's diameter"
     );
     assert_eq!(robot.held_object().as_deref(), Some("orange"));
-    let scene = robot.planning_scene();
+    let scene = robot
+        .planning_scene()
+        .expect("the simulator knows its world");
     assert!(scene.obstacles.iter().all(|o| o.name != "orange"));
     assert_eq!(
         scene.attached.as_ref().map(|a| a.name.as_str()),

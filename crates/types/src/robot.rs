@@ -38,6 +38,12 @@ pub struct NamedObstacle {
     pub shapes: Vec<PlacedShape>,
     /// Whether the body can be moved by the robot (objects) rather than fixed (table, walls).
     pub manipulable: bool,
+    /// Clearance the planner keeps from this body on top of its own margin, metres: how far a
+    /// body seen by the camera may reach beyond its perceived shapes (0 for a body known
+    /// exactly, as a simulator's ground truth). The shapes themselves stay as perceived, so
+    /// that grasp widths and support heights are read from them unchanged.
+    #[serde(default)]
+    pub margin_m: f64,
 }
 
 /// What the planner must avoid, in the base frame.
@@ -182,6 +188,9 @@ pub trait Robot {
     fn open_gripper(&mut self, width_m: f64) -> Result<Option<ReleaseReport>, RobotError>;
     /// Name of the held body, if any.
     fn held_object(&self) -> Option<String>;
-    /// The bodies the planner must avoid, as the robot's world model knows them now.
-    fn planning_scene(&self) -> PlanningScene;
+    /// The bodies around the arm as the robot's own world model knows them now, where it has
+    /// one: a simulator answers with its ground truth (for the `ground-truth` obstacle mode and
+    /// for scoring); a real arm knows no such thing and answers `None`, and the planner then
+    /// avoids what the camera saw.
+    fn planning_scene(&self) -> Option<PlanningScene>;
 }

@@ -116,6 +116,7 @@ fn trial(pf: bool, tcr: bool, sgh: bool) -> TrialResult {
         failure: (!(pf && tcr && sgh)).then(|| "tcr: a \"quoted\" reason".into()),
         tool_calls: 3,
         tool_calls_failed: 0,
+        collisions: 0,
         usage: BTreeMap::new(),
         seconds: 1.0,
     }

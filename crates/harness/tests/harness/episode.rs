@@ -16,15 +16,17 @@ fn reference_run(id: &str, seed: u64) -> graspgraph_harness::episode::EpisodeRep
     run_episode(EpisodeSpec::new(scenario, seed), Driver::ReferencePlan).expect("episode runs")
 }
 
+/// On the default obstacles, what the camera saw, every reference plan completes without the
+/// arm, the gripper or the held body touching anything on the way.
 #[test]
-fn reference_plans_complete_with_a_correct_scene_graph() {
+fn reference_plans_complete_with_a_correct_scene_graph_and_no_collision() {
     let mut failures = Vec::new();
     for id in graspgraph_sim::scenario::EMBEDDED_IDS {
         let r = reference_run(id, 1);
-        if r.completed != Some(true) || !r.scene_graph_correct {
+        if r.completed != Some(true) || !r.scene_graph_correct || !r.collisions.is_empty() {
             failures.push(format!(
-                "{id}: completed={:?} ending={} msg={} unmet={:?} sg={:?}",
-                r.completed, r.ending, r.final_message, r.unmet, r.scene_graph_errors
+                "{id}: completed={:?} ending={} msg={} unmet={:?} sg={:?} collisions={:?}",
+                r.completed, r.ending, r.final_message, r.unmet, r.scene_graph_errors, r.collisions
             ));
         }
     }

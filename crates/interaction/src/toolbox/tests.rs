@@ -19,7 +19,7 @@ use graspgraph_types::{
 use serde_json::json;
 
 use super::*;
-use crate::cell::RobotCell;
+use crate::cell::{Obstacles, RobotCell};
 
 /// An arm that executes every trajectory it is given (counting them), grasps the objects it is
 /// scripted to grasp and releases onto the table.
@@ -72,11 +72,11 @@ impl Robot for FakeArm {
         self.held.clone()
     }
 
-    fn planning_scene(&self) -> PlanningScene {
+    fn planning_scene(&self) -> Option<PlanningScene> {
         let cube = Shape::Box {
             half_extents: [0.02; 3].into(),
         };
-        PlanningScene {
+        Some(PlanningScene {
             obstacles: self
                 .objects
                 .iter()
@@ -85,14 +85,16 @@ impl Robot for FakeArm {
                     name: name.clone(),
                     shapes: vec![PlacedShape::new(cube, Isometry3::translation(*x, *y, *z))],
                     manipulable: true,
+                    margin_m: 0.0,
                 })
                 .collect(),
             attached: self.held.as_ref().map(|name| NamedObstacle {
                 name: name.clone(),
                 shapes: vec![PlacedShape::new(cube, Isometry3::identity())],
                 manipulable: true,
+                margin_m: 0.0,
             }),
-        }
+        })
     }
 }
 
@@ -241,10 +243,12 @@ impl Rig {
         let shown = Arc::new(Mutex::new(Vec::new()));
         let toolbox = Toolbox::new(ToolboxParts {
             graph: JournaledGraph::in_memory(graph),
+            // The fake arm knows its world; it has no camera to look with.
             cell: RobotCell::new(
                 Box::new(arm),
                 Executor::new(RobotModel::ur10e()),
                 Vec::new(),
+                Obstacles::GroundTruth,
             ),
             vlm: Box::new(NoVlm(ModelProfile::qwen2_5_vl())),
             localiser: Box::new(FakeScan(scans.clone())),

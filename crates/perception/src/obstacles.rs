@@ -1,0 +1,674 @@
+//! Obstacles from what the camera saw: the planning scene of the perceived world.
+//!
+//! A real robot cannot ask its world where the bodies are; the motion planner avoids what the
+//! wrist camera saw instead. One look ([`observe`]: the frames of a scan, or a single frame
+//! from where the arm stands) gives an [`Observation`]:
+//! - the table: the fitted plane, as a slab under it over the part of the table the views saw;
+//! - each located body's voxels (the scan's fused cluster matched to its boxes);
+//! - the rest of the depth above the table, every voxel of the whole views' fused cloud that no
+//!   located body explains, in connected groups.
+//!
+//! A [`PerceivedScene`] turns an observation into a [`PlanningScene`] and keeps it in step with
+//! the scene graph and the robot: the bodies' shapes are read from their voxels (a box from the
+//! table up to the top seen; an open container's floor and the walls where its cluster shows
+//! them; a lid's plate and knob), groups of unexplained depth that hold the coordinates of a body
+//! the scene graph knows ([`PerceivedScene::resolve`]) become that body, and the rest stays
+//! occupied space: columns of voxels from the table up to the depth seen. Every perceived body
+//! and voxel carries the safety margin ([`ObstacleConfig::margin_m`]) as
+//! [`NamedObstacle::margin_m`], so that the planner keeps clear of it while grasp widths and
+//! support heights are read from the shapes as seen. The execution layer moves a picked body to
+//! the hand and puts a placed one where the robot reports it came to rest
+//! ([`PerceivedScene::planning_scene_mut`]); the next look replaces the rest.
+
+use crate::cloud::{CloudConfig, CloudError, Plane, fuse_views};
+use crate::geometry::pixel_to_ray;
+use graspgraph_types::{
+    Frame, Isometry3, NamedObstacle, PlacedShape, PlanningScene, Shape, UnitQuaternion, Vector3,
+};
+use serde::{Deserialize, Serialize};
+use std::collections::HashSet;
+
+/// Tunables of the perceived planning scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObstacleConfig {
+    /// Clearance the planner keeps from every perceived body and occupied voxel, on top of its
+    /// own collision margin, metres (what the camera may have missed: unseen sides, noise).
+    pub margin_m: f64,
+    /// Edge of the occupancy columns for depth that no body explains, metres.
+    pub voxel_m: f64,
+    /// Edge of the height-map cells a body's shapes are read from, metres.
+    pub cell_m: f64,
+}
+
+impl Default for ObstacleConfig {
+    fn default() -> Self {
+        Self {
+            margin_m: 0.02,
+            voxel_m: 0.02,
+            cell_m: 0.01,
+        }
+    }
+}
+
+/// Name of the table in a perceived scene.
+pub const TABLE: &str = "table";
+
+/// Name of the obstacle made of the occupied voxels that no body explains.
+pub const UNEXPLAINED: &str = "unexplained depth";
+
+/// Half the thickness of the slab that stands for the table under its plane, metres.
+const TABLE_HALF_THICKNESS_M: f64 = 0.02;
+
+/// A body whose lowest voxel is within this of the table plane stands on the table, metres
+/// (its box then reaches down to the plane: the camera never sees the underside).
+const STANDING_GAP_M: f64 = 0.03;
+
+/// Pixel stride of the sample that finds how far the table reaches.
+const TABLE_SAMPLE_STRIDE: usize = 4;
+
+/// What one look around the table showed, before any of it is named after the scene graph.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    /// The table plane.
+    pub plane: Plane,
+    /// The table: a slab under the plane over the part of it the views saw.
+    pub table: PlacedShape,
+    /// The located bodies by name, each with the centroids of its voxels (base frame, metres).
+    pub located: Vec<(String, Vec<[f64; 3]>)>,
+    /// The voxels above the table that no located body explains, in connected groups.
+    pub unexplained: Vec<Vec<[f64; 3]>>,
+    /// Edge of the voxels, metres.
+    pub voxel_m: f64,
+}
+
+/// Fuses the whole of every frame (not only the VLM's boxes) into one cloud above the table and
+/// sorts its voxels: those of the `located` bodies (name and voxel centroids, as the scan
+/// matched them) and those that no located body explains (farther than one voxel from all of
+/// theirs).
+///
+/// # Errors
+/// [`CloudError`] when there are no frames, a frame is malformed, or no table plane is seen.
+pub fn observe(
+    frames: &[Frame],
+    located: Vec<(String, Vec<[f64; 3]>)>,
+    cloud: &CloudConfig,
+) -> Result<Observation, CloudError> {
+    let fused = fuse_views(frames, cloud)?;
+    let voxel_m = cloud.voxel_m;
+    let key = |p: &[f64; 3]| {
+        // Within the workspace the cast keeps the voxel index.
+        (
+            (p[0] / voxel_m).floor() as i64,
+            (p[1] / voxel_m).floor() as i64,
+            (p[2] / voxel_m).floor() as i64,
+        )
+    };
+    let mut claimed: HashSet<(i64, i64, i64)> = HashSet::new();
+    for (_, points) in &located {
+        for p in points {
+            let (x, y, z) = key(p);
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        claimed.insert((x + dx, y + dy, z + dz));
+                    }
+                }
+            }
+        }
+    }
+    let unexplained = fused
+        .clusters
+        .iter()
+        .map(|members| {
+            members
+                .iter()
+                .map(|&j| fused.voxels[j].centroid)
+                .filter(|p| !claimed.contains(&key(p)))
+                .collect::<Vec<_>>()
+        })
+        .filter(|group| group.len() >= cloud.min_cluster_voxels)
+        .collect();
+    Ok(Observation {
+        plane: fused.plane,
+        table: table_slab(frames, &fused.plane, cloud),
+        located,
+        unexplained,
+        voxel_m,
+    })
+}
+
+/// The table as a slab under its plane, over the horizontal extent of the points on the plane
+/// in a strided sample of every frame.
+fn table_slab(frames: &[Frame], plane: &Plane, cloud: &CloudConfig) -> PlacedShape {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for frame in frames {
+        let (w, h) = (frame.depth.width, frame.depth.height);
+        for v in (0..h).step_by(TABLE_SAMPLE_STRIDE) {
+            for u in (0..w).step_by(TABLE_SAMPLE_STRIDE) {
+                let Some(d) = frame.depth.get(u, v).map(f64::from) else {
+                    continue;
+                };
+                let (x, y) = pixel_to_ray(&frame.intrinsics, f64::from(u), f64::from(v));
+                let p = frame.base_from_camera * graspgraph_types::Point3::new(x * d, y * d, d);
+                if plane.distance(&[p.x, p.y, p.z]).abs() < cloud.plane_threshold_m {
+                    lo = [lo[0].min(p.x), lo[1].min(p.y)];
+                    hi = [hi[0].max(p.x), hi[1].max(p.y)];
+                }
+            }
+        }
+    }
+    if lo[0] > hi[0] {
+        // The plane was fitted, so some points lie on it; keep a degenerate slab regardless.
+        lo = [0.0; 2];
+        hi = [0.0; 2];
+    }
+    let (cx, cy) = ((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0);
+    let normal = Vector3::from(plane.normal);
+    let rotation = UnitQuaternion::rotation_between(&Vector3::z(), &normal)
+        .unwrap_or_else(UnitQuaternion::identity);
+    let top = Vector3::new(cx, cy, plane.z_at(cx, cy));
+    let centre = top - normal * TABLE_HALF_THICKNESS_M;
+    PlacedShape::new(
+        Shape::Box {
+            half_extents: Vector3::new(
+                (hi[0] - lo[0]) / 2.0,
+                (hi[1] - lo[1]) / 2.0,
+                TABLE_HALF_THICKNESS_M,
+            ),
+        },
+        Isometry3::from_parts(centre.into(), rotation),
+    )
+}
+
+/// The planning scene of what the camera saw, kept in step with the scene graph and the robot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PerceivedScene {
+    scene: PlanningScene,
+    plane: Plane,
+    voxel_m: f64,
+    /// Groups of unexplained voxels not (yet) named after a body of the scene graph.
+    unexplained: Vec<Vec<[f64; 3]>>,
+    config: ObstacleConfig,
+}
+
+impl PerceivedScene {
+    /// The scene of one look: the table, a body per located target, and the unexplained depth
+    /// as occupied voxels (see [`PerceivedScene::resolve`] to name groups of it).
+    pub fn new(observation: Observation, config: &ObstacleConfig) -> Self {
+        let Observation {
+            plane,
+            table,
+            located,
+            unexplained,
+            voxel_m,
+        } = observation;
+        let mut scene = PlanningScene {
+            obstacles: vec![NamedObstacle {
+                name: TABLE.to_string(),
+                shapes: vec![table],
+                manipulable: false,
+                margin_m: 0.0,
+            }],
+            attached: None,
+        };
+        for (name, points) in located {
+            let shapes = body_shapes(&points, &plane, voxel_m, config.cell_m);
+            if !shapes.is_empty() {
+                scene.obstacles.push(NamedObstacle {
+                    name,
+                    shapes,
+                    manipulable: true,
+                    margin_m: config.margin_m,
+                });
+            }
+        }
+        let mut out = Self {
+            scene,
+            plane,
+            voxel_m,
+            unexplained,
+            config: config.clone(),
+        };
+        out.rebuild_unexplained();
+        out
+    }
+
+    /// A new look replaces everything seen before; the held object stays in the hand.
+    pub fn observe(&mut self, observation: Observation) {
+        let attached = self.scene.attached.take();
+        *self = Self::new(observation, &self.config);
+        self.scene.obstacles.retain(|o| {
+            attached
+                .as_ref()
+                .is_none_or(|held: &NamedObstacle| held.name != o.name)
+        });
+        self.scene.attached = attached;
+    }
+
+    /// Names the groups of unexplained depth after the bodies the scene graph knows: a group
+    /// whose extent holds the coordinates of one or more of `known` (node name and centroid,
+    /// base frame) becomes those bodies, its voxels shared out to the nearest of them. Bodies
+    /// the scene already holds (located, or held) are left as they are.
+    pub fn resolve(&mut self, known: &[(String, [f64; 3])]) {
+        let present = |name: &str| {
+            self.scene.obstacles.iter().any(|o| o.name == name)
+                || self.scene.attached.as_ref().is_some_and(|a| a.name == name)
+        };
+        let known: Vec<&(String, [f64; 3])> = known
+            .iter()
+            .filter(|(name, c)| !present(name) && c.iter().all(|v| v.is_finite()))
+            .collect();
+        if known.is_empty() {
+            return;
+        }
+        let reach = 2.0 * self.voxel_m.max(self.config.cell_m);
+        let mut bodies: Vec<NamedObstacle> = Vec::new();
+        let mut named_any = false;
+        let groups = std::mem::take(&mut self.unexplained);
+        for group in groups {
+            let (lo, hi) = bounds3(&group);
+            let within = |c: &[f64; 3]| {
+                (0..2).all(|i| c[i] >= lo[i] - reach && c[i] <= hi[i] + reach)
+                    && c[2] >= self.plane.z_at(c[0], c[1]) - reach
+                    && c[2] <= hi[2] + reach
+            };
+            let candidates: Vec<&(String, [f64; 3])> = known
+                .iter()
+                .copied()
+                .filter(|(name, c)| within(c) && !bodies.iter().any(|b| &b.name == name))
+                .collect();
+            if candidates.is_empty() {
+                self.unexplained.push(group);
+                continue;
+            }
+            named_any = true;
+            let mut shares: Vec<Vec<[f64; 3]>> = vec![Vec::new(); candidates.len()];
+            for p in group {
+                // A surface between two stacked bodies' centres is the top of the lower one.
+                let cost =
+                    |c: &[f64; 3]| distance2(&p, c) + if c[2] > p[2] { STACK_BIAS_M2 } else { 0.0 };
+                let nearest = candidates
+                    .iter()
+                    .enumerate()
+                    .map(|(k, (_, c))| (k, cost(c)))
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .map_or(0, |(k, _)| k);
+                shares[nearest].push(p);
+            }
+            for ((name, _), points) in candidates.iter().zip(shares) {
+                let shapes = body_shapes(&points, &self.plane, self.voxel_m, self.config.cell_m);
+                if !shapes.is_empty() {
+                    bodies.push(NamedObstacle {
+                        name: name.clone(),
+                        shapes,
+                        manipulable: true,
+                        margin_m: self.config.margin_m,
+                    });
+                }
+            }
+        }
+        if named_any {
+            self.scene.obstacles.extend(bodies);
+            self.rebuild_unexplained();
+        }
+    }
+
+    /// The planning scene: the table, the perceived bodies, the occupied voxels and the held
+    /// object.
+    pub fn planning_scene(&self) -> &PlanningScene {
+        &self.scene
+    }
+
+    /// The planning scene for the execution layer to update: a picked body attached to the
+    /// tool, a placed one where it came to rest.
+    pub fn planning_scene_mut(&mut self) -> &mut PlanningScene {
+        &mut self.scene
+    }
+
+    /// The settings the scene was built with.
+    pub fn config(&self) -> &ObstacleConfig {
+        &self.config
+    }
+
+    /// Replaces the obstacle of unexplained depth with columns over the groups left.
+    fn rebuild_unexplained(&mut self) {
+        self.scene.obstacles.retain(|o| o.name != UNEXPLAINED);
+        let points: Vec<[f64; 3]> = self.unexplained.iter().flatten().copied().collect();
+        let shapes = occupancy_columns(&points, &self.plane, self.config.voxel_m, self.voxel_m);
+        if !shapes.is_empty() {
+            self.scene.obstacles.push(NamedObstacle {
+                name: UNEXPLAINED.to_string(),
+                shapes,
+                manipulable: false,
+                margin_m: self.config.margin_m,
+            });
+        }
+    }
+}
+
+/// What a body whose centre lies above a voxel adds to the voxel's squared distance from it, when
+/// the voxels of one group are shared out, square metres: the top face of a disc lies as far
+/// from its own centre as from the centre of the disc stacked on it, and belongs to the lower.
+const STACK_BIAS_M2: f64 = 1e-5;
+
+fn distance2(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    (0..3).map(|i| (a[i] - b[i]).powi(2)).sum()
+}
+
+fn bounds3(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+    points.iter().fold(
+        ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+        |(lo, hi), p| {
+            (
+                [lo[0].min(p[0]), lo[1].min(p[1]), lo[2].min(p[2])],
+                [hi[0].max(p[0]), hi[1].max(p[1]), hi[2].max(p[2])],
+            )
+        },
+    )
+}
+
+/// Columns from the table plane up to the highest voxel in each `edge_m` square of the grid,
+/// runs of neighbouring squares along x merged into one box. `voxel_m` is the edge of the
+/// voxels whose centroids `points` are (a column reaches half of one above the highest).
+fn occupancy_columns(
+    points: &[[f64; 3]],
+    plane: &Plane,
+    edge_m: f64,
+    voxel_m: f64,
+) -> Vec<PlacedShape> {
+    let mut top: std::collections::BTreeMap<(i64, i64), f64> = std::collections::BTreeMap::new();
+    for p in points {
+        // Within the workspace the casts keep the cell index.
+        let cell = (
+            (p[1] / edge_m).floor() as i64,
+            (p[0] / edge_m).floor() as i64,
+        );
+        let h = plane.distance(p) + voxel_m / 2.0;
+        let entry = top.entry(cell).or_insert(h);
+        *entry = entry.max(h);
+    }
+    let mut out = Vec::new();
+    let mut run: Option<(i64, i64, i64, f64)> = None; // (row, first column, last column, top)
+    let close = |run: (i64, i64, i64, f64), out: &mut Vec<PlacedShape>| {
+        let (row, first, last, h) = run;
+        let x0 = first as f64 * edge_m;
+        let x1 = (last + 1) as f64 * edge_m;
+        let y0 = row as f64 * edge_m;
+        out.push(upright_box(
+            plane,
+            0.0,
+            [(x0 + x1) / 2.0, y0 + edge_m / 2.0],
+            [(x1 - x0) / 2.0, edge_m / 2.0],
+            [0.0, h],
+        ));
+    };
+    for (&(row, column), &h) in &top {
+        run = match run {
+            Some((r, first, last, t)) if r == row && last + 1 == column => {
+                Some((r, first, column, t.max(h)))
+            }
+            Some(done) => {
+                close(done, &mut out);
+                Some((row, column, column, h))
+            }
+            None => Some((row, column, column, h)),
+        };
+    }
+    if let Some(done) = run {
+        close(done, &mut out);
+    }
+    out
+}
+
+/// A box upright on the table plane, yawed by `yaw` about the base z axis: centre `xy` and half
+/// extents along its own x and y, from `heights[0]` to `heights[1]` above the plane.
+fn upright_box(
+    plane: &Plane,
+    yaw: f64,
+    xy: [f64; 2],
+    half_xy: [f64; 2],
+    heights: [f64; 2],
+) -> PlacedShape {
+    let z = plane.z_at(xy[0], xy[1]) + (heights[0] + heights[1]) / 2.0;
+    PlacedShape::new(
+        Shape::Box {
+            half_extents: Vector3::new(
+                half_xy[0],
+                half_xy[1],
+                ((heights[1] - heights[0]) / 2.0).max(1e-4),
+            ),
+        },
+        Isometry3::from_parts(
+            Vector3::new(xy[0], xy[1], z).into(),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        ),
+    )
+}
+
+/// Yaw steps searched for a body's tightest footprint rectangle.
+const YAW_STEPS: usize = 45;
+
+/// The yaw in [0, π/2) whose rectangle around the points' footprint has the least area.
+fn tightest_yaw(points: &[[f64; 3]]) -> f64 {
+    (0..YAW_STEPS)
+        .map(|k| k as f64 * std::f64::consts::FRAC_PI_2 / YAW_STEPS as f64)
+        .map(|yaw| {
+            let (lo, hi) = footprint_bounds(points, yaw);
+            (yaw, (hi[0] - lo[0]) * (hi[1] - lo[1]))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or(0.0, |(yaw, _)| yaw)
+}
+
+/// The point's coordinates in the frame yawed by `yaw` about z.
+fn yawed(p: &[f64; 3], yaw: f64) -> [f64; 2] {
+    let (s, c) = yaw.sin_cos();
+    [c * p[0] + s * p[1], -s * p[0] + c * p[1]]
+}
+
+fn footprint_bounds(points: &[[f64; 3]], yaw: f64) -> ([f64; 2], [f64; 2]) {
+    points.iter().fold(
+        ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+        |(lo, hi), p| {
+            let q = yawed(p, yaw);
+            (
+                [lo[0].min(q[0]), lo[1].min(q[1])],
+                [hi[0].max(q[0]), hi[1].max(q[1])],
+            )
+        },
+    )
+}
+
+/// A body's shapes from its voxels (centroids, voxels `voxel_m` wide), read from a height map of
+/// `cell_m` squares over its tightest footprint rectangle:
+/// - an open container (a rim all round, the middle low): its floor over the whole footprint and
+///   its walls, a box per run of high squares along each row of the map;
+/// - a lid (a small high part, the knob, over a low wide one, the plate): both, one box each;
+/// - anything else: one box from the table (or its lowest voxel, when it stands on something
+///   else) up to the top seen.
+///
+/// No points, no shapes.
+pub fn body_shapes(
+    points: &[[f64; 3]],
+    plane: &Plane,
+    voxel_m: f64,
+    cell_m: f64,
+) -> Vec<PlacedShape> {
+    if points.is_empty() {
+        return Vec::new();
+    }
+    let yaw = tightest_yaw(points);
+    let (mut lo, mut hi) = footprint_bounds(points, yaw);
+    let half_voxel = voxel_m / 2.0;
+    lo = [lo[0] - half_voxel, lo[1] - half_voxel];
+    hi = [hi[0] + half_voxel, hi[1] + half_voxel];
+    let heights: Vec<f64> = points.iter().map(|p| plane.distance(p)).collect();
+    let top = heights.iter().copied().fold(f64::NEG_INFINITY, f64::max) + half_voxel;
+    let lowest = heights.iter().copied().fold(f64::INFINITY, f64::min) - half_voxel;
+    let bottom = if lowest < STANDING_GAP_M { 0.0 } else { lowest };
+    // Back from the yawed frame to the base frame.
+    let (s, c) = yaw.sin_cos();
+    let to_base = |q: [f64; 2]| [c * q[0] - s * q[1], s * q[0] + c * q[1]];
+    let shape = |x: [f64; 2], y: [f64; 2], z: [f64; 2]| {
+        upright_box(
+            plane,
+            yaw,
+            to_base([(x[0] + x[1]) / 2.0, (y[0] + y[1]) / 2.0]),
+            [(x[1] - x[0]) / 2.0, (y[1] - y[0]) / 2.0],
+            z,
+        )
+    };
+    let whole = || vec![shape([lo[0], hi[0]], [lo[1], hi[1]], [bottom, top])];
+    if top - bottom <= 0.0 {
+        return whole();
+    }
+    // The height map: the highest height in each square (NaN where nothing was seen).
+    // Non-negative and bounded by the footprint: the casts keep the square's index.
+    let nx = (((hi[0] - lo[0]) / cell_m).ceil() as usize).max(1);
+    let ny = (((hi[1] - lo[1]) / cell_m).ceil() as usize).max(1);
+    let mut grid = vec![f64::NAN; nx * ny];
+    for (p, &h) in points.iter().zip(&heights) {
+        let q = yawed(p, yaw);
+        let i = (((q[0] - lo[0]) / cell_m) as usize).min(nx - 1);
+        let j = (((q[1] - lo[1]) / cell_m) as usize).min(ny - 1);
+        let m = &mut grid[j * nx + i];
+        *m = if m.is_nan() { h } else { m.max(h) };
+    }
+    let relative = |h: f64| (h - bottom) / (top - bottom);
+    let square = |i: usize, j: usize| -> ([f64; 2], [f64; 2]) {
+        (
+            [lo[0] + i as f64 * cell_m, lo[0] + (i + 1) as f64 * cell_m],
+            [lo[1] + j as f64 * cell_m, lo[1] + (j + 1) as f64 * cell_m],
+        )
+    };
+    if let Some(shapes) = container_floor(&grid, nx, ny, &relative, top - bottom).map(|floor_h| {
+        let floor_top = (bottom + floor_h).max(bottom + voxel_m);
+        let mut shapes = vec![shape([lo[0], hi[0]], [lo[1], hi[1]], [bottom, floor_top])];
+        for j in 0..ny {
+            let mut i = 0;
+            while i < nx {
+                let high = |i: usize| {
+                    let h = grid[j * nx + i];
+                    !h.is_nan() && relative(h) >= WALL_FRACTION
+                };
+                if !high(i) {
+                    i += 1;
+                    continue;
+                }
+                let first = i;
+                let mut wall_top = f64::NEG_INFINITY;
+                while i < nx && high(i) {
+                    wall_top = wall_top.max(grid[j * nx + i] + half_voxel);
+                    i += 1;
+                }
+                let (x0, y) = square(first, j);
+                let (x1, _) = square(i - 1, j);
+                shapes.push(shape([x0[0], x1[1]], y, [bottom, wall_top.min(top)]));
+            }
+        }
+        shapes
+    }) {
+        return shapes;
+    }
+    // A lid: few high squares (the knob) over a low, wide plate.
+    let seen: Vec<(usize, usize, f64)> = (0..ny)
+        .flat_map(|j| (0..nx).map(move |i| (i, j)))
+        .filter_map(|(i, j)| {
+            let h = grid[j * nx + i];
+            (!h.is_nan()).then_some((i, j, h))
+        })
+        .collect();
+    let knob: Vec<&(usize, usize, f64)> = seen
+        .iter()
+        .filter(|(_, _, h)| relative(*h) >= KNOB_FRACTION)
+        .collect();
+    let plate_top = seen
+        .iter()
+        .filter(|(_, _, h)| relative(*h) < KNOB_FRACTION)
+        .map(|(_, _, h)| h + half_voxel)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let is_lid = seen.len() >= LID_MIN_SQUARES
+        && !knob.is_empty()
+        && (knob.len() as f64) < KNOB_SHARE * seen.len() as f64
+        && top - plate_top > voxel_m;
+    if is_lid {
+        let (i0, i1) = knob
+            .iter()
+            .fold((usize::MAX, 0), |(a, b), k| (a.min(k.0), b.max(k.0)));
+        let (j0, j1) = knob
+            .iter()
+            .fold((usize::MAX, 0), |(a, b), k| (a.min(k.1), b.max(k.1)));
+        let (x0, y0) = square(i0, j0);
+        let (x1, y1) = square(i1, j1);
+        return vec![
+            shape([lo[0], hi[0]], [lo[1], hi[1]], [bottom, plate_top]),
+            shape([x0[0], x1[1]], [y0[0], y1[1]], [plate_top, top]),
+        ];
+    }
+    whole()
+}
+
+/// A container's walls rise to at least this share of its height.
+const WALL_FRACTION: f64 = 0.5;
+/// An open container's middle stays below this share of its height.
+const CONTAINER_MIDDLE_FRACTION: f64 = 0.4;
+/// Squares of a container's rim (at [`WALL_FRACTION`] or higher) seen in each quarter band.
+const RIM_SQUARES_PER_SIDE: usize = 2;
+/// A container is at least this many squares across.
+const CONTAINER_MIN_SQUARES: usize = 8;
+/// A container is at least this tall, metres.
+const CONTAINER_MIN_HEIGHT_M: f64 = 0.04;
+/// A knob rises above this share of a lid's height...
+const KNOB_FRACTION: f64 = 0.6;
+/// ...over at most this share of the squares seen.
+const KNOB_SHARE: f64 = 0.15;
+/// A lid's plate covers at least this many squares.
+const LID_MIN_SQUARES: usize = 16;
+
+/// Whether the height map is an open container's (a rim in each quarter band along the four
+/// sides, the middle half low): the height of its floor above the bottom, if so.
+fn container_floor(
+    map: &[f64],
+    nx: usize,
+    ny: usize,
+    relative: &dyn Fn(f64) -> f64,
+    height_m: f64,
+) -> Option<f64> {
+    if nx < CONTAINER_MIN_SQUARES || ny < CONTAINER_MIN_SQUARES || height_m < CONTAINER_MIN_HEIGHT_M
+    {
+        return None;
+    }
+    let (qx, qy) = (nx / 4, ny / 4);
+    let at = |i: usize, j: usize| map[j * nx + i];
+    let middle = (qy..ny - qy)
+        .flat_map(|j| (qx..nx - qx).map(move |i| (i, j)))
+        .map(|(i, j)| at(i, j))
+        .filter(|h| !h.is_nan())
+        .fold(None, |acc: Option<f64>, h| {
+            Some(acc.map_or(h, |a| a.max(h)))
+        });
+    if middle.is_some_and(|h| relative(h) >= CONTAINER_MIDDLE_FRACTION) {
+        return None;
+    }
+    let rim = |cells: &mut dyn Iterator<Item = (usize, usize)>| {
+        cells
+            .filter(|&(i, j)| {
+                let h = at(i, j);
+                !h.is_nan() && relative(h) >= WALL_FRACTION
+            })
+            .count()
+            >= RIM_SQUARES_PER_SIDE
+    };
+    let sides = [
+        rim(&mut (0..ny).flat_map(|j| (0..qx).map(move |i| (i, j)))),
+        rim(&mut (0..ny).flat_map(|j| (nx - qx..nx).map(move |i| (i, j)))),
+        rim(&mut (0..qy).flat_map(|j| (0..nx).map(move |i| (i, j)))),
+        rim(&mut (ny - qy..ny).flat_map(|j| (0..nx).map(move |i| (i, j)))),
+    ];
+    if !sides.iter().all(|&s| s) {
+        return None;
+    }
+    // The floor: as high as the middle was seen (a floor thinner than the table threshold is
+    // not seen at all; the caller keeps one voxel).
+    Some(middle.map_or(0.0, |h| (relative(h) * height_m).max(0.0)))
+}
