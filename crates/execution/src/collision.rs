@@ -141,12 +141,12 @@ struct Obstacle {
     aabb_max: Vector3,
 }
 
-/// A shape of the held object in the tool frame.
+/// A shape of the held object in the tool frame. Its body's margin
+/// ([`graspgraph_types::NamedObstacle::margin_m`]) does not apply while it is held: it is where
+/// the fingers hold it.
 #[derive(Debug, Clone)]
 struct AttachedShape {
     shape: PlacedShape,
-    /// The held body's margin ([`graspgraph_types::NamedObstacle::margin_m`]).
-    margin_m: f64,
 }
 
 /// Indices describing a contact, turned into names only when reported.
@@ -219,20 +219,11 @@ impl CollisionWorld {
         let attached: Vec<AttachedShape> = scene
             .attached
             .iter()
-            .flat_map(|a| {
-                a.shapes.iter().map(|&shape| AttachedShape {
-                    shape,
-                    margin_m: a.margin_m.max(0.0),
-                })
-            })
+            .flat_map(|a| a.shapes.iter().map(|&shape| AttachedShape { shape }))
             .collect();
         let attached_extent_m = attached
             .iter()
-            .map(|a| {
-                a.shape.pose.translation.vector.norm()
-                    + a.shape.shape.bounding_radius()
-                    + a.margin_m
-            })
+            .map(|a| a.shape.pose.translation.vector.norm() + a.shape.shape.bounding_radius())
             .fold(0.0, f64::max);
         Self {
             names,
@@ -283,7 +274,6 @@ impl CollisionWorld {
         let base_from_tool = poses.base_from_flange() * model.flange_from_tool;
         for a in &self.attached {
             let (core, swept) = core_of(&a.shape, &base_from_tool);
-            let swept = swept + a.margin_m;
             for o in &self.obstacles {
                 best = best.min((distance(&core, &o.core, f64::MAX) - o.swept_m - swept).max(0.0));
             }
@@ -367,7 +357,6 @@ impl CollisionWorld {
         let base_from_tool = poses.base_from_flange() * model.flange_from_tool;
         for a in &self.attached {
             let (core, swept) = core_of(&a.shape, &base_from_tool);
-            let swept = swept + a.margin_m;
             let centre = (base_from_tool * a.shape.pose).translation.vector;
             let bound = a.shape.shape.bounding_radius();
             if !self.options.workspace.contains(&Point3::from(centre)) {

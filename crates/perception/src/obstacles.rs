@@ -222,6 +222,23 @@ impl PerceivedScene {
                 });
             }
         }
+        // What the scan did not assign to a body but lies against it (a voxel of its side that
+        // one view saw outside its box) is that body's, not occupied space of its own.
+        let bodies = &scene.obstacles[1..];
+        let unexplained = unexplained
+            .into_iter()
+            .map(|group| {
+                group
+                    .into_iter()
+                    .filter(|p| {
+                        !bodies
+                            .iter()
+                            .any(|b| within_boxes(&b.shapes, p, ATTACHED_DEPTH_M))
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .filter(|group| !group.is_empty())
+            .collect();
         let mut out = Self {
             scene,
             plane,
@@ -344,6 +361,22 @@ impl PerceivedScene {
             });
         }
     }
+}
+
+/// Unexplained voxels this close to a located body's shapes are taken as its own, metres.
+const ATTACHED_DEPTH_M: f64 = 0.01;
+
+/// Whether `p` lies in one of the boxes grown by `grow_m` on every side.
+fn within_boxes(shapes: &[PlacedShape], p: &[f64; 3], grow_m: f64) -> bool {
+    shapes.iter().any(|s| match s.shape {
+        Shape::Box { half_extents } => {
+            let local = s
+                .pose
+                .inverse_transform_point(&graspgraph_types::Point3::new(p[0], p[1], p[2]));
+            (0..3).all(|i| local[i].abs() <= half_extents[i] + grow_m)
+        }
+        _ => false,
+    })
 }
 
 /// What a body whose centre lies above a voxel adds to the voxel's squared distance from it, when
