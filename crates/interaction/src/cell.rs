@@ -3,7 +3,8 @@
 //! sees as [`Viewpoints`].
 //!
 //! The planner's obstacles come from the camera by default ([`Obstacles::Perceived`]): before the
-//! arm first moves the cell looks from where it stands, and every scan replaces that look
+//! arm first moves the cell looks from where it stands, before the first pick or place it looks
+//! from every vantage point too (unless a scan has), and every scan replaces what it saw
 //! ([`RobotCell::observe`]); bodies the scene graph knows name the depth at their coordinates
 //! ([`RobotCell::know`]); a picked body travels with the hand and a placed one rests where the
 //! robot reported it. A simulator can instead be asked for its ground truth.
@@ -77,6 +78,8 @@ pub struct RobotCell {
     perceived: Option<PerceivedScene>,
     /// The bodies the scene graph knows, with their coordinates (see [`RobotCell::know`]).
     known: Vec<(String, [f64; 3])>,
+    /// Whether the perceived scene comes from every vantage point (a scan or a survey).
+    seen_all: bool,
 }
 
 impl RobotCell {
@@ -101,6 +104,7 @@ impl RobotCell {
             obstacles,
             perceived: None,
             known: Vec::new(),
+            seen_all: false,
         }
     }
 
@@ -138,6 +142,7 @@ impl RobotCell {
         if let Some(scene) = &mut self.perceived {
             scene.resolve(&self.known);
         }
+        self.seen_all = true;
     }
 
     /// The bodies the scene graph knows and their coordinates (base frame, metres): depth the
@@ -152,37 +157,80 @@ impl RobotCell {
         }
     }
 
-    /// The scene to plan the next motion in; with perceived obstacles and no look yet, the
-    /// camera first looks from where the arm stands.
-    fn scene(&mut self) -> Result<PlanningScene, CellError> {
-        match &self.obstacles {
+    /// The scene to plan the next motion in. With perceived obstacles the camera first looks
+    /// from where the arm stands, if it has not looked yet; for a pick or a place (`whole`) it
+    /// also looks from every vantage point, if no scan or survey has, so that the whole table
+    /// has been seen before anything is grasped.
+    fn scene(&mut self, whole: bool) -> Result<PlanningScene, CellError> {
+        let config = match &self.obstacles {
             Obstacles::GroundTruth | Obstacles::Static => {
-                self.robot.planning_scene().ok_or(CellError::NoGroundTruth)
+                return self.robot.planning_scene().ok_or(CellError::NoGroundTruth);
             }
-            Obstacles::Perceived(config) => {
-                if self.perceived.is_none() {
-                    if let Some(held) = self.robot.held_object() {
-                        return Err(CellError::Look(format!(
-                            "the gripper holds '{held}' in front of the lens"
-                        )));
-                    }
-                    let frame = self
-                        .robot
-                        .capture()
-                        .map_err(|e| CellError::Look(e.to_string()))?;
-                    let observation = observe(&[frame], Vec::new(), &CloudConfig::default())
-                        .map_err(|e| CellError::Look(PerceptionError::from(e).to_string()))?;
-                    let mut scene = PerceivedScene::new(observation, config);
-                    scene.resolve(&self.known);
-                    self.perceived = Some(scene);
-                }
-                Ok(self
-                    .perceived
-                    .as_ref()
-                    .map(|p| p.planning_scene().clone())
-                    .unwrap_or_default())
+            Obstacles::Perceived(config) => config.clone(),
+        };
+        if self.perceived.is_none() {
+            self.look(&config, false)?;
+        }
+        if whole && !self.seen_all {
+            self.look(&config, true)?;
+        }
+        Ok(self
+            .perceived
+            .as_ref()
+            .map(|p| p.planning_scene().clone())
+            .unwrap_or_default())
+    }
+
+    /// Looks for obstacles from where the arm stands and, with `survey`, from every vantage
+    /// point it can reach (planning each move in what it has seen so far).
+    fn look(&mut self, config: &ObstacleConfig, survey: bool) -> Result<(), CellError> {
+        if let Some(held) = self.robot.held_object() {
+            return Err(CellError::Look(format!(
+                "the gripper holds '{held}' in front of the lens"
+            )));
+        }
+        let capture = |robot: &mut Box<dyn RobotBackend>| {
+            robot.capture().map_err(|e| CellError::Look(e.to_string()))
+        };
+        let mut frames = vec![capture(&mut self.robot)?];
+        self.take_look(&frames, config)?;
+        if !survey {
+            return Ok(());
+        }
+        let mount = self.robot.mount();
+        for view in self.vantage_points.clone() {
+            let scene = self
+                .perceived
+                .as_ref()
+                .map(|p| p.planning_scene().clone())
+                .unwrap_or_default();
+            let robot: &mut dyn Robot = self.robot.as_mut();
+            // A vantage point the arm cannot reach is left out; the others see the table.
+            if self
+                .executor
+                .move_to_vantage(robot, &scene, &mount, &view)
+                .is_ok()
+            {
+                frames.push(capture(&mut self.robot)?);
+                self.take_look(&frames, config)?;
             }
         }
+        self.seen_all = true;
+        Ok(())
+    }
+
+    /// Makes `frames` the perceived scene, named after the bodies the scene graph knows.
+    fn take_look(&mut self, frames: &[Frame], config: &ObstacleConfig) -> Result<(), CellError> {
+        let observation = observe(frames, Vec::new(), &CloudConfig::default())
+            .map_err(|e| CellError::Look(PerceptionError::from(e).to_string()))?;
+        match &mut self.perceived {
+            Some(scene) => scene.observe(observation),
+            None => self.perceived = Some(PerceivedScene::new(observation, config)),
+        }
+        if let Some(scene) = &mut self.perceived {
+            scene.resolve(&self.known);
+        }
+        Ok(())
     }
 
     /// Keeps what a motion changed in the scene (a body attached or let go), when perceived.
@@ -202,7 +250,7 @@ impl RobotCell {
         object: &str,
         base_from_object_m: [f64; 3],
     ) -> Result<GraspReport, CellError> {
-        let mut scene = self.scene()?;
+        let mut scene = self.scene(true)?;
         let robot: &mut dyn Robot = self.robot.as_mut();
         let result =
             self.executor
@@ -221,7 +269,7 @@ impl RobotCell {
         base_from_place_m: [f64; 3],
         onto: Option<String>,
     ) -> Result<ReleaseReport, CellError> {
-        let mut scene = self.scene()?;
+        let mut scene = self.scene(true)?;
         let robot: &mut dyn Robot = self.robot.as_mut();
         let result = self.executor.place(
             robot,
@@ -250,7 +298,7 @@ impl Viewpoints for RobotCell {
             view: view.name.clone(),
             reason,
         };
-        let scene = self.scene().map_err(|e| unreachable(e.to_string()))?;
+        let scene = self.scene(false).map_err(|e| unreachable(e.to_string()))?;
         let mount = self.robot.mount();
         let robot: &mut dyn Robot = self.robot.as_mut();
         self.executor
