@@ -200,10 +200,10 @@ impl CollisionWorld {
             let index = names.len();
             names.push(body.name.clone());
             for shape in &body.shapes {
-                let (core, swept_m) = core_of(shape, &Isometry3::identity());
-                // A perceived body's margin sweeps a sphere over its shapes, as their own radius.
-                let swept_m = swept_m + body.margin_m.max(0.0);
-                let half = aabb_half_extents(shape) + Vector3::repeat(swept_m);
+                let (shape, extra_m) = grown_sideways(shape, body.margin_m.max(0.0));
+                let (core, swept_m) = core_of(&shape, &Isometry3::identity());
+                let swept_m = swept_m + extra_m;
+                let half = aabb_half_extents(&shape) + Vector3::repeat(swept_m);
                 let centre = shape.pose.translation.vector;
                 obstacles.push(Obstacle {
                     body: index,
@@ -420,6 +420,24 @@ impl CollisionWorld {
                 joint: model.joints[j].name.clone(),
             },
         }
+    }
+}
+
+/// A body's shape grown by its margin ([`graspgraph_types::NamedObstacle::margin_m`]): a box
+/// along its own x and y (the sides of an upright box, which a camera sees in part; its top it
+/// sees), any other shape all round (returned as the radius to sweep it by).
+fn grown_sideways(shape: &PlacedShape, margin_m: f64) -> (PlacedShape, f64) {
+    match shape.shape {
+        Shape::Box { half_extents } if margin_m > 0.0 => (
+            PlacedShape::new(
+                Shape::Box {
+                    half_extents: half_extents + Vector3::new(margin_m, margin_m, 0.0),
+                },
+                shape.pose,
+            ),
+            0.0,
+        ),
+        _ => (*shape, margin_m),
     }
 }
 

@@ -415,10 +415,23 @@ impl Executor {
             .fold(f64::INFINITY, f64::min);
         // The finger tips stay above the part's own bottom and above any other part of the
         // body beneath it (a lid's plate under its knob).
+        // ... and above whatever other body lies under the grasp axis below the part (the
+        // disc a disc is stacked on, as seen: a perceived top may stand a little proud of
+        // where the part's own bottom was seen).
         let floor = body
             .shapes
             .iter()
             .filter(|s| !std::ptr::eq(*s, part) && s.top_z() <= part.pose.translation.z)
+            .chain(
+                scene
+                    .obstacles
+                    .iter()
+                    .filter(|o| o.name != object)
+                    .flat_map(|o| o.shapes.iter())
+                    .filter(|s| {
+                        footprint_overlaps(s, &xy, 1e-9) && s.top_z() <= part.pose.translation.z
+                    }),
+            )
             .map(PlacedShape::top_z)
             .fold(part_bottom, f64::max);
         let lowest_tcp = floor

@@ -113,11 +113,6 @@ impl RobotCell {
         self.robot.as_ref()
     }
 
-    /// Where the planner's obstacles come from.
-    pub fn obstacles(&self) -> &Obstacles {
-        &self.obstacles
-    }
-
     /// What the planner avoids now: the perceived scene (`None` before the camera first
     /// looked), or the robot's world model.
     pub fn planning_scene(&self) -> Option<PlanningScene> {

@@ -43,9 +43,9 @@ pub struct ObstacleConfig {
 impl Default for ObstacleConfig {
     fn default() -> Self {
         Self {
-            margin_m: 0.02,
+            margin_m: 0.005,
             voxel_m: 0.02,
-            cell_m: 0.01,
+            cell_m: 0.005,
         }
     }
 }
@@ -560,12 +560,30 @@ pub fn body_shapes(
     let nx = (((hi[0] - lo[0]) / cell_m).ceil() as usize).max(1);
     let ny = (((hi[1] - lo[1]) / cell_m).ceil() as usize).max(1);
     let mut grid = vec![f64::NAN; nx * ny];
+    // The extent of the voxels seen in each square (lower x, lower y, upper x, upper y): walls
+    // are as thick as seen, not a whole square.
+    let mut seen_in = vec![
+        [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY
+        ];
+        nx * ny
+    ];
     for (p, &h) in points.iter().zip(&heights) {
         let q = yawed(p, yaw);
         let i = (((q[0] - lo[0]) / cell_m) as usize).min(nx - 1);
         let j = (((q[1] - lo[1]) / cell_m) as usize).min(ny - 1);
         let m = &mut grid[j * nx + i];
         *m = if m.is_nan() { h } else { m.max(h) };
+        let e = &mut seen_in[j * nx + i];
+        *e = [
+            e[0].min(q[0] - half_voxel),
+            e[1].min(q[1] - half_voxel),
+            e[2].max(q[0] + half_voxel),
+            e[3].max(q[1] + half_voxel),
+        ];
     }
     let relative = |h: f64| (h - bottom) / (top - bottom);
     let square = |i: usize, j: usize| -> ([f64; 2], [f64; 2]) {
@@ -588,15 +606,29 @@ pub fn body_shapes(
                     i += 1;
                     continue;
                 }
-                let first = i;
                 let mut wall_top = f64::NEG_INFINITY;
+                let mut extent = [
+                    f64::INFINITY,
+                    f64::INFINITY,
+                    f64::NEG_INFINITY,
+                    f64::NEG_INFINITY,
+                ];
                 while i < nx && high(i) {
                     wall_top = wall_top.max(grid[j * nx + i] + half_voxel);
+                    let e = seen_in[j * nx + i];
+                    extent = [
+                        extent[0].min(e[0]),
+                        extent[1].min(e[1]),
+                        extent[2].max(e[2]),
+                        extent[3].max(e[3]),
+                    ];
                     i += 1;
                 }
-                let (x0, y) = square(first, j);
-                let (x1, _) = square(i - 1, j);
-                shapes.push(shape([x0[0], x1[1]], y, [bottom, wall_top.min(top)]));
+                shapes.push(shape(
+                    [extent[0], extent[2]],
+                    [extent[1], extent[3]],
+                    [bottom, wall_top.min(top)],
+                ));
             }
         }
         shapes
@@ -633,8 +665,12 @@ pub fn body_shapes(
             .fold((usize::MAX, 0), |(a, b), k| (a.min(k.1), b.max(k.1)));
         let (x0, y0) = square(i0, j0);
         let (x1, y1) = square(i1, j1);
+        // The knob stands in the middle of its plate: the plate reaches as far on the side the
+        // views did not see (a lid over the table's edge) as on the side they did.
+        let (kx, ky) = ((x0[0] + x1[1]) / 2.0, (y0[0] + y1[1]) / 2.0);
+        let (dx, dy) = ((kx - lo[0]).max(hi[0] - kx), (ky - lo[1]).max(hi[1] - ky));
         return vec![
-            shape([lo[0], hi[0]], [lo[1], hi[1]], [bottom, plate_top]),
+            shape([kx - dx, kx + dx], [ky - dy, ky + dy], [bottom, plate_top]),
             shape([x0[0], x1[1]], [y0[0], y1[1]], [plate_top, top]),
         ];
     }

@@ -473,33 +473,37 @@ fn a_screwdriver_in_an_open_container_or_across_its_wall_is_located() {
     }
 }
 
-/// Lower and upper corners of the axis-aligned box around placed shapes (the corners of each
-/// shape's own bounding box, moved by its pose), base frame.
-fn aabb_of(shapes: &[graspgraph_types::PlacedShape]) -> ([f64; 3], [f64; 3]) {
+/// The range of `a · p` over the points `p` of the placed shapes (`a` a unit vector).
+fn extent_along(
+    shapes: &[graspgraph_types::PlacedShape],
+    a: &graspgraph_types::Vector3,
+) -> (f64, f64) {
     use graspgraph_types::{Shape, Vector3};
-    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for s in shapes {
-        let half = match s.shape {
-            Shape::Box { half_extents } => half_extents,
+        let centre = s.pose.translation.vector.dot(a);
+        let axis = |v: Vector3| (s.pose.rotation * v).dot(a).abs();
+        let reach = match s.shape {
+            Shape::Box { half_extents } => {
+                axis(Vector3::x()) * half_extents.x
+                    + axis(Vector3::y()) * half_extents.y
+                    + axis(Vector3::z()) * half_extents.z
+            }
+            Shape::Sphere { radius } => radius,
             Shape::Cylinder {
                 radius,
                 half_height,
-            } => Vector3::new(radius, radius, half_height),
-            Shape::Sphere { radius } => Vector3::repeat(radius),
+            } => {
+                let along = axis(Vector3::z());
+                radius * (1.0 - along * along).max(0.0).sqrt() + half_height * along
+            }
             Shape::Capsule {
                 radius,
                 half_height,
-            } => Vector3::new(radius, radius, half_height + radius),
+            } => radius + half_height * axis(Vector3::z()),
         };
-        for corner in 0..8 {
-            let sign = |bit: usize| if corner & bit == 0 { -1.0 } else { 1.0 };
-            let local = Point3::new(sign(1) * half.x, sign(2) * half.y, sign(4) * half.z);
-            let p = s.pose * local;
-            for i in 0..3 {
-                lo[i] = lo[i].min(p[i]);
-                hi[i] = hi[i].max(p[i]);
-            }
-        }
+        lo = lo.min(centre - reach);
+        hi = hi.max(centre + reach);
     }
     (lo, hi)
 }
@@ -542,29 +546,27 @@ fn a_perceived_scene_holds_a_box_around_each_scanned_object_within_the_margin() 
             .find(|o| o.name == body.name)
             .unwrap_or_else(|| panic!("{} is in the perceived scene", body.name));
         assert_eq!(seen.margin_m, config.margin_m);
-        let (true_lo, true_hi) = aabb_of(&body.shapes);
-        let (seen_lo, seen_hi) = aabb_of(&seen.shapes);
-        for i in 0..3 {
-            // The body lies within its shapes grown by the margin, and they reach no further.
+        // Along the perceived body's own axes (and up), the body lies within its shapes grown
+        // by the margin, and they reach no further than the margin beyond it.
+        let yaw = seen.shapes[0].pose.rotation;
+        let axes = [
+            yaw * graspgraph_types::Vector3::x(),
+            yaw * graspgraph_types::Vector3::y(),
+            graspgraph_types::Vector3::z(),
+        ];
+        for (i, a) in axes.iter().enumerate() {
+            let (true_lo, true_hi) = extent_along(&body.shapes, a);
+            let (seen_lo, seen_hi) = extent_along(&seen.shapes, a);
+            let m = config.margin_m;
             assert!(
-                seen_lo[i] - config.margin_m <= true_lo[i]
-                    && seen_hi[i] + config.margin_m >= true_hi[i],
-                "{}: axis {i}: seen [{:.3}, {:.3}], truth [{:.3}, {:.3}]",
-                body.name,
-                seen_lo[i],
-                seen_hi[i],
-                true_lo[i],
-                true_hi[i]
+                seen_lo - m <= true_lo && seen_hi + m >= true_hi,
+                "{}: axis {i}: seen [{seen_lo:.3}, {seen_hi:.3}], truth [{true_lo:.3}, {true_hi:.3}]",
+                body.name
             );
             assert!(
-                true_lo[i] - config.margin_m <= seen_lo[i]
-                    && true_hi[i] + config.margin_m >= seen_hi[i],
-                "{}: axis {i} too loose: seen [{:.3}, {:.3}], truth [{:.3}, {:.3}]",
-                body.name,
-                seen_lo[i],
-                seen_hi[i],
-                true_lo[i],
-                true_hi[i]
+                true_lo - m <= seen_lo && true_hi + m >= seen_hi,
+                "{}: axis {i} too loose: seen [{seen_lo:.3}, {seen_hi:.3}], truth [{true_lo:.3}, {true_hi:.3}]",
+                body.name
             );
         }
     }

@@ -40,7 +40,8 @@ pub struct NamedObstacle {
     pub manipulable: bool,
     /// Clearance the planner keeps from this body on top of its own margin, metres: how far a
     /// body seen by the camera may reach beyond its perceived shapes (0 for a body known
-    /// exactly, as a simulator's ground truth). The shapes themselves stay as perceived, so
+    /// exactly, as a simulator's ground truth). A box grows sideways by it (a camera sees the
+    /// top of what it looks down on, not every side), any other shape all round. The shapes themselves stay as perceived, so
     /// that grasp widths and support heights are read from them unchanged; while the body is
     /// held (attached) the margin does not apply: it is where the fingers hold it.
     #[serde(default)]
