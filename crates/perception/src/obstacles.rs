@@ -188,6 +188,10 @@ pub struct PerceivedScene {
     voxel_m: f64,
     /// Groups of unexplained voxels not (yet) named after a body of the scene graph.
     unexplained: Vec<Vec<[f64; 3]>>,
+    /// The bodies named from groups of unexplained voxels, with their voxels and the shapes
+    /// read from them: while a body still stands as seen, a body the scene graph comes to know
+    /// inside it (a fruit in a box) is shared out of its voxels again.
+    from_groups: Vec<(String, Vec<[f64; 3]>, Vec<PlacedShape>)>,
     config: ObstacleConfig,
 }
 
@@ -244,6 +248,7 @@ impl PerceivedScene {
             plane,
             voxel_m,
             unexplained,
+            from_groups: Vec::new(),
             config: config.clone(),
         };
         out.rebuild_unexplained();
@@ -267,6 +272,7 @@ impl PerceivedScene {
     /// base frame) becomes those bodies, its voxels shared out to the nearest of them. Bodies
     /// the scene already holds (located, or held) are left as they are.
     pub fn resolve(&mut self, known: &[(String, [f64; 3])]) {
+        self.reopen(known);
         let present = |name: &str| {
             self.scene.obstacles.iter().any(|o| o.name == name)
                 || self.scene.attached.as_ref().is_some_and(|a| a.name == name)
@@ -315,6 +321,8 @@ impl PerceivedScene {
             for ((name, _), points) in candidates.iter().zip(shares) {
                 let shapes = body_shapes(&points, &self.plane, self.voxel_m, self.config.cell_m);
                 if !shapes.is_empty() {
+                    self.from_groups
+                        .push((name.clone(), points, shapes.clone()));
                     bodies.push(NamedObstacle {
                         name: name.clone(),
                         shapes,
@@ -328,6 +336,43 @@ impl PerceivedScene {
             self.scene.obstacles.extend(bodies);
             self.rebuild_unexplained();
         }
+    }
+
+    /// Puts back among the unexplained groups the voxels of every body named from a group that
+    /// still stands as seen and holds the coordinates of a body of `known` the scene lacks, so
+    /// that [`PerceivedScene::resolve`] shares them out again.
+    fn reopen(&mut self, known: &[(String, [f64; 3])]) {
+        let missing: Vec<&[f64; 3]> = known
+            .iter()
+            .filter(|(name, _)| {
+                !self.scene.obstacles.iter().any(|o| &o.name == name)
+                    && self.scene.attached.as_ref().is_none_or(|a| &a.name != name)
+            })
+            .map(|(_, c)| c)
+            .collect();
+        if missing.is_empty() {
+            return;
+        }
+        let reach = 2.0 * self.voxel_m.max(self.config.cell_m);
+        let mut kept = Vec::new();
+        for (name, points, shapes) in std::mem::take(&mut self.from_groups) {
+            let (lo, hi) = bounds3(&points);
+            let holds = missing
+                .iter()
+                .any(|c| (0..3).all(|i| c[i] >= lo[i] - reach && c[i] <= hi[i] + reach));
+            let as_seen = self
+                .scene
+                .obstacles
+                .iter()
+                .any(|o| o.name == name && o.shapes == shapes);
+            if holds && as_seen {
+                self.scene.obstacles.retain(|o| o.name != name);
+                self.unexplained.push(points);
+            } else {
+                kept.push((name, points, shapes));
+            }
+        }
+        self.from_groups = kept;
     }
 
     /// The planning scene: the table, the perceived bodies, the occupied voxels and the held

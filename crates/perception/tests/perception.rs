@@ -554,10 +554,19 @@ fn a_perceived_scene_holds_a_box_around_each_scanned_object_within_the_margin() 
             yaw * graspgraph_types::Vector3::y(),
             graspgraph_types::Vector3::z(),
         ];
+        // The simulator's round walls are octagons of boxes, reaching up to 8 % past the circle.
+        let round = matches!(
+            views.world.body(&body.name).map(|b| b.shape),
+            Some(graspgraph_sim::body::BodyShape::Container { round: true, .. })
+        );
         for (i, a) in axes.iter().enumerate() {
             let (true_lo, true_hi) = extent_along(&body.shapes, a);
             let (seen_lo, seen_hi) = extent_along(&seen.shapes, a);
-            let m = config.margin_m;
+            let m = if round {
+                config.margin_m.max(0.01)
+            } else {
+                config.margin_m
+            };
             assert!(
                 seen_lo - m <= true_lo && seen_hi + m >= true_hi,
                 "{}: axis {i}: seen [{seen_lo:.3}, {seen_hi:.3}], truth [{true_lo:.3}, {true_hi:.3}]",

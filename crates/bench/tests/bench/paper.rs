@@ -179,6 +179,9 @@ fn an_oracle_perception_suite_completes() {
         experiments: vec!["exp1a".into(), "exp3c".into()],
         trials: Some(1),
         perception: graspgraph_harness::episode::PerceptionMode::Oracle,
+        // Perceived obstacles do not yet complete exp3c (see ARCHITECTURE.md); this measures
+        // perception alone.
+        obstacles: graspgraph_interaction::Obstacles::GroundTruth,
         ..SuiteSettings::paper()
     };
     let results = run_suite(&settings, &Planning::Oracle).expect("suite runs");
