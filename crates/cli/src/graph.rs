@@ -191,7 +191,7 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
         Box::new(trial.robot(args.seed)),
         executor,
         trial.vantage_points.clone(),
-        Obstacles::default(),
+        Obstacles::GroundTruth,
     );
     let mut options = GenerateOptions::default();
     options.perception.annotations = args.run_dir.as_ref().map(|d| d.join("images"));

@@ -544,6 +544,32 @@ fn place_onto_another_object_stacks_it() {
     assert!((report.position[2] - (0.06 + 0.025)).abs() < 1e-9);
 }
 
+#[test]
+fn a_place_over_the_edge_of_a_lower_neighbour_is_refused_and_nothing_moves() {
+    let exec = Executor::new(RobotModel::ur10e());
+    // A peg 1 cm thick: the held cube's footprint covers it from every candidate within the
+    // point's tolerance, and no candidate lies over it: the cube would rest tilted on it.
+    let mut bodies = clutter();
+    bodies.push(tall("peg", 0.5, 0.3, Vector3::new(0.005, 0.005, 0.04)));
+    let mut robot = FakeRobot::new(bodies);
+    robot.manipulated = Some("red_cube".into());
+    pick(&exec, &mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03)).expect("pick succeeds");
+    let moves = robot.executed;
+    let beside_the_peg = PlaceTarget {
+        point: Point3::new(0.51, 0.3, 0.0),
+        onto: None,
+    };
+    let err =
+        place(&exec, &mut robot, &beside_the_peg).expect_err("the cube cannot rest beside the peg");
+    assert!(
+        matches!(&err, MotionError::WouldTopple { object, on, .. } if object == "red_cube" && on == "peg"),
+        "{err}"
+    );
+    assert!(err.to_string().contains("Nothing moved"), "{err}");
+    assert_eq!(robot.executed, moves, "no motion");
+    assert_eq!(robot.held_object().as_deref(), Some("red_cube"));
+}
+
 /// An open bin: a floor and four walls 0.25 m high, as one body.
 fn bin(name: &str, x: f64, y: f64) -> NamedObstacle {
     let wall = |dx: f64, dy: f64, hx: f64, hy: f64| {
@@ -869,4 +895,44 @@ fn move_to_vantage_puts_the_camera_at_the_view() {
     };
     let r = move_to_vantage(&exec, &mut robot, &mount, &bad);
     assert!(matches!(r, Err(MotionError::InvalidInput { .. })), "{r:?}");
+}
+
+/// The URDF reader (any 6-DoF arm from a file), fuzzed (`graspgraph_fuzz`): mutations of the
+/// UR10e's URDF are refused with a reason or give a model whose forward kinematics work at
+/// the home pose. `./dev fuzz` runs it a million times.
+mod fuzz {
+    use super::*;
+    use graspgraph_fuzz::{Target, text};
+
+    #[test]
+    fn urdf() {
+        let gripper = RobotModel::ur10e().gripper;
+        Target::new("urdf", env!("CARGO_MANIFEST_DIR"))
+            .seeds([include_str!("../robots/ur10e.urdf")])
+            .words([
+                "<joint name=\"j\" type=\"revolute\"><parent link=\"flange\"/><child link=\"base_link\"/></joint>",
+                "<link name=\"flange\"/>",
+                "type=\"continuous\"",
+                "type=\"fixed\"",
+                "<limit lower=\"nan\" upper=\"inf\" effort=\"1\" velocity=\"-1\"/>",
+                "<axis xyz=\"0 0 0\"/>",
+                "<origin xyz=\"1e308 0 0\" rpy=\"nan 0 0\"/>",
+                "<capsule radius=\"0.05\" length=\"0.1\"/>",
+                "<box size=\"0 0 0\"/>",
+            ])
+            .cases(300)
+            .run(|input| {
+                let text = text(input);
+                for tip in ["flange", "wrist_3_link", "base_link"] {
+                    if let Ok(model) =
+                        RobotModel::from_urdf_str(&text, tip, Isometry3::identity(), gripper)
+                    {
+                        let home = [0.0; DOF];
+                        let _ = model.within_limits(&home);
+                        let _ = model.base_from_tool(&home);
+                        let _ = model.link_capsules(&home);
+                    }
+                }
+            });
+    }
 }

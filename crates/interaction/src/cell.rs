@@ -2,18 +2,27 @@
 //! vantage points of a scan, and what the motion planner avoids. It is what the perception layer
 //! sees as [`Viewpoints`].
 //!
-//! The planner's obstacles come from the camera by default ([`Obstacles::Perceived`]): before the
+//! The planner's obstacles come from the camera ([`Obstacles::Perceived`], what a real robot
+//! has) or from the robot's own world model (a simulator's ground truth). Perceived: before the
 //! arm first moves the cell looks from where it stands, before the first pick or place it looks
 //! from every vantage point too (unless a scan has), and every scan replaces what it saw
 //! ([`RobotCell::observe`]); bodies the scene graph knows name the depth at their coordinates
 //! ([`RobotCell::know`]); a picked body travels with the hand and a placed one rests where the
 //! robot reported it. A simulator can instead be asked for its ground truth.
+//!
+//! The run's stop request ([`RobotCell::set_stop`]) is checked before every motion (a pick, a
+//! place, each move to a vantage point, a survey's included): once it is raised no motion starts.
+//! A primitive already under way runs to its end — on the simulator a pick's approach, descent,
+//! grasp and lift, a place's approach, descent, release and retreat — so that the arm stops in a
+//! state the scene graph can record, not half-way down to an object.
 
 use graspgraph_execution::{Executor, MotionError, ObstacleMode, PlaceTarget, Point3};
 use graspgraph_perception::cloud::CloudConfig;
 use graspgraph_perception::{
-    CaptureError, ObstacleConfig, PerceivedScene, PerceptionError, ScanReport, Viewpoints, observe,
+    CaptureError, KnownBody, ObstacleConfig, PerceivedScene, PerceptionError, ScanReport,
+    Viewpoints, observe,
 };
+use graspgraph_providers::Stop;
 use graspgraph_types::{
     Frame, GraspReport, PlanningScene, ReleaseReport, Robot, VantagePoint, WristCamera,
 };
@@ -45,12 +54,6 @@ pub enum Obstacles {
     Static,
 }
 
-impl Default for Obstacles {
-    fn default() -> Self {
-        Obstacles::Perceived(ObstacleConfig::default())
-    }
-}
-
 /// Why the cell did not move.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -77,9 +80,13 @@ pub struct RobotCell {
     /// The perceived scene, once the camera has looked ([`Obstacles::Perceived`] only).
     perceived: Option<PerceivedScene>,
     /// The bodies the scene graph knows, with their coordinates (see [`RobotCell::know`]).
-    known: Vec<(String, [f64; 3])>,
+    known: Vec<KnownBody>,
     /// Whether the perceived scene comes from every vantage point (a scan or a survey).
     seen_all: bool,
+    /// The run's stop request: no motion starts once it is raised.
+    stop: Stop,
+    /// Motions begun so far (picks, places, moves to vantage points).
+    motions: usize,
 }
 
 impl RobotCell {
@@ -105,7 +112,28 @@ impl RobotCell {
             perceived: None,
             known: Vec::new(),
             seen_all: false,
+            stop: Stop::new(),
+            motions: 0,
         }
+    }
+
+    /// Checks `stop` before every motion from now on.
+    pub fn set_stop(&mut self, stop: Stop) {
+        self.stop = stop;
+    }
+
+    /// Motions begun so far: picks, places and moves to vantage points (a scan makes several).
+    pub fn motions(&self) -> usize {
+        self.motions
+    }
+
+    /// Counts a motion about to begin, unless the run's stop request is raised.
+    fn begin_motion(&mut self) -> Result<(), MotionError> {
+        if self.stop.is_raised() {
+            return Err(MotionError::Stopped);
+        }
+        self.motions += 1;
+        Ok(())
     }
 
     /// The backend, for reading its state.
@@ -142,7 +170,7 @@ impl RobotCell {
 
     /// The bodies the scene graph knows and their coordinates (base frame, metres): depth the
     /// camera saw at them is named after them, so that they can be picked and placed on.
-    pub fn know(&mut self, known: Vec<(String, [f64; 3])>) {
+    pub fn know(&mut self, known: Vec<KnownBody>) {
         if known == self.known {
             return;
         }
@@ -150,6 +178,23 @@ impl RobotCell {
         if let Some(scene) = &mut self.perceived {
             scene.resolve(&self.known);
         }
+    }
+
+    /// Adds one body the scene graph knows, or moves it to `at`, in or on `inside` (see
+    /// [`RobotCell::know`]).
+    pub(crate) fn know_at(&mut self, name: &str, at: [f64; 3], inside: Option<&str>) {
+        let mut known = self.known.clone();
+        known.retain(|k| k.name != name);
+        known.push(KnownBody::new(name, at, inside));
+        self.know(known);
+    }
+
+    /// What the scene graph puts `name` in or on, as the cell was told.
+    pub(crate) fn known_inside(&self, name: &str) -> Option<String> {
+        self.known
+            .iter()
+            .find(|k| k.name == name)
+            .and_then(|k| k.inside.clone())
     }
 
     /// The scene to plan the next motion in. With perceived obstacles the camera first looks
@@ -194,6 +239,7 @@ impl RobotCell {
         }
         let mount = self.robot.mount();
         for view in self.vantage_points.clone() {
+            self.begin_motion()?;
             let scene = self
                 .perceived
                 .as_ref()
@@ -245,6 +291,7 @@ impl RobotCell {
         object: &str,
         base_from_object_m: [f64; 3],
     ) -> Result<GraspReport, CellError> {
+        self.begin_motion()?;
         let mut scene = self.scene(true)?;
         let robot: &mut dyn Robot = self.robot.as_mut();
         let result =
@@ -264,6 +311,7 @@ impl RobotCell {
         base_from_place_m: [f64; 3],
         onto: Option<String>,
     ) -> Result<ReleaseReport, CellError> {
+        self.begin_motion()?;
         let mut scene = self.scene(true)?;
         let robot: &mut dyn Robot = self.robot.as_mut();
         let result = self.executor.place(
@@ -289,6 +337,9 @@ impl Viewpoints for RobotCell {
     }
 
     fn capture_at(&mut self, view: &VantagePoint) -> Result<Frame, CaptureError> {
+        self.begin_motion().map_err(|_| CaptureError::Stopped {
+            view: view.name.clone(),
+        })?;
         let unreachable = |reason: String| CaptureError::Unreachable {
             view: view.name.clone(),
             reason,
@@ -347,7 +398,7 @@ mod tests {
             Box::new(trial.robot(3)),
             Executor::new(RobotModel::ur10e()),
             trial.vantage_points.clone(),
-            Obstacles::default(),
+            Obstacles::Perceived(ObstacleConfig::default()),
         );
         assert!(cell.planning_scene().is_none(), "nothing seen yet");
         let mut vlm = SimulatorVlm::new(trial.world.aliases());
@@ -459,7 +510,7 @@ mod tests {
             Box::new(Blind),
             executor(),
             Vec::new(),
-            Obstacles::default(),
+            Obstacles::Perceived(ObstacleConfig::default()),
         );
         let refused = cell.pick("cube", [0.5, 0.0, 0.02]).expect_err("no look");
         assert!(

@@ -44,7 +44,7 @@ impl Default for ObstacleConfig {
     fn default() -> Self {
         Self {
             margin_m: 0.005,
-            voxel_m: 0.02,
+            voxel_m: 0.01,
             cell_m: 0.005,
         }
     }
@@ -180,6 +180,28 @@ fn table_slab(frames: &[Frame], plane: &Plane, cloud: &CloudConfig) -> PlacedSha
     )
 }
 
+/// A body the scene graph knows: what depth the camera saw at its coordinates is named after.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KnownBody {
+    /// Its node name.
+    pub name: String,
+    /// Its centroid, base frame, metres.
+    pub centroid_m: [f64; 3],
+    /// The body the scene graph puts it in or on, other than the table.
+    pub inside: Option<String>,
+}
+
+impl KnownBody {
+    /// A body at `centroid_m`, inside `inside` when given.
+    pub fn new(name: &str, centroid_m: [f64; 3], inside: Option<&str>) -> Self {
+        Self {
+            name: name.to_string(),
+            centroid_m,
+            inside: inside.map(str::to_string),
+        }
+    }
+}
+
 /// The planning scene of what the camera saw, kept in step with the scene graph and the robot.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PerceivedScene {
@@ -268,18 +290,18 @@ impl PerceivedScene {
     }
 
     /// Names the groups of unexplained depth after the bodies the scene graph knows: a group
-    /// whose extent holds the coordinates of one or more of `known` (node name and centroid,
-    /// base frame) becomes those bodies, its voxels shared out to the nearest of them. Bodies
-    /// the scene already holds (located, or held) are left as they are.
-    pub fn resolve(&mut self, known: &[(String, [f64; 3])]) {
+    /// whose extent holds the coordinates of one or more of `known` becomes those bodies, its
+    /// voxels shared out among them ([`share_out`]). Bodies the scene already holds (located, or
+    /// held) are left as they are.
+    pub fn resolve(&mut self, known: &[KnownBody]) {
         self.reopen(known);
         let present = |name: &str| {
             self.scene.obstacles.iter().any(|o| o.name == name)
                 || self.scene.attached.as_ref().is_some_and(|a| a.name == name)
         };
-        let known: Vec<&(String, [f64; 3])> = known
+        let known: Vec<&KnownBody> = known
             .iter()
-            .filter(|(name, c)| !present(name) && c.iter().all(|v| v.is_finite()))
+            .filter(|k| !present(&k.name) && k.centroid_m.iter().all(|v| v.is_finite()))
             .collect();
         if known.is_empty() {
             return;
@@ -295,36 +317,24 @@ impl PerceivedScene {
                     && c[2] >= self.plane.z_at(c[0], c[1]) - reach
                     && c[2] <= hi[2] + reach
             };
-            let candidates: Vec<&(String, [f64; 3])> = known
+            let candidates: Vec<&KnownBody> = known
                 .iter()
                 .copied()
-                .filter(|(name, c)| within(c) && !bodies.iter().any(|b| &b.name == name))
+                .filter(|k| within(&k.centroid_m) && !bodies.iter().any(|b| b.name == k.name))
                 .collect();
             if candidates.is_empty() {
                 self.unexplained.push(group);
                 continue;
             }
             named_any = true;
-            let mut shares: Vec<Vec<[f64; 3]>> = vec![Vec::new(); candidates.len()];
-            for p in group {
-                // A surface between two stacked bodies' centres is the top of the lower one.
-                let cost =
-                    |c: &[f64; 3]| distance2(&p, c) + if c[2] > p[2] { STACK_BIAS_M2 } else { 0.0 };
-                let nearest = candidates
-                    .iter()
-                    .enumerate()
-                    .map(|(k, (_, c))| (k, cost(c)))
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
-                    .map_or(0, |(k, _)| k);
-                shares[nearest].push(p);
-            }
-            for ((name, _), points) in candidates.iter().zip(shares) {
+            let shares = share_out(group, &candidates, &self.plane);
+            for (body, points) in candidates.iter().zip(shares) {
                 let shapes = body_shapes(&points, &self.plane, self.voxel_m, self.config.cell_m);
                 if !shapes.is_empty() {
                     self.from_groups
-                        .push((name.clone(), points, shapes.clone()));
+                        .push((body.name.clone(), points, shapes.clone()));
                     bodies.push(NamedObstacle {
-                        name: name.clone(),
+                        name: body.name.clone(),
                         shapes,
                         manipulable: true,
                         margin_m: self.config.margin_m,
@@ -341,14 +351,18 @@ impl PerceivedScene {
     /// Puts back among the unexplained groups the voxels of every body named from a group that
     /// still stands as seen and holds the coordinates of a body of `known` the scene lacks, so
     /// that [`PerceivedScene::resolve`] shares them out again.
-    fn reopen(&mut self, known: &[(String, [f64; 3])]) {
+    fn reopen(&mut self, known: &[KnownBody]) {
         let missing: Vec<&[f64; 3]> = known
             .iter()
-            .filter(|(name, _)| {
-                !self.scene.obstacles.iter().any(|o| &o.name == name)
-                    && self.scene.attached.as_ref().is_none_or(|a| &a.name != name)
+            .filter(|k| {
+                !self.scene.obstacles.iter().any(|o| o.name == k.name)
+                    && self
+                        .scene
+                        .attached
+                        .as_ref()
+                        .is_none_or(|a| a.name != k.name)
             })
-            .map(|(_, c)| c)
+            .map(|k| &k.centroid_m)
             .collect();
         if missing.is_empty() {
             return;
@@ -406,6 +420,115 @@ impl PerceivedScene {
             });
         }
     }
+}
+
+/// Shares the voxels of one group out among the known bodies whose coordinates it holds, one
+/// share per body in order:
+/// - each voxel goes to the nearest body centre, a body centred above the voxel counting a
+///   little farther ([`STACK_BIAS_M2`]: the surface between two stacked bodies is the lower
+///   one's top);
+/// - then the contents of a container (bodies the scene graph puts in it whose centre lies
+///   below its centre: not a lid or a disc stacked on it) take from its share the voxels nearer
+///   their centre than the container's outline or bottom, so that its walls and floor stay its
+///   own however close its contents lie to them.
+fn share_out(group: Vec<[f64; 3]>, bodies: &[&KnownBody], plane: &Plane) -> Vec<Vec<[f64; 3]>> {
+    let index = |name: &str| bodies.iter().position(|b| b.name == name);
+    let container_of = |b: &KnownBody| {
+        let c = index(b.inside.as_deref()?)?;
+        (b.centroid_m[2] < bodies[c].centroid_m[2]).then_some(c)
+    };
+    let contents: Vec<Option<usize>> = bodies.iter().map(|b| container_of(b)).collect();
+    let mut shares: Vec<Vec<[f64; 3]>> = vec![Vec::new(); bodies.len()];
+    for p in group {
+        let cost = |c: &[f64; 3]| distance2(&p, c) + if c[2] > p[2] { STACK_BIAS_M2 } else { 0.0 };
+        let nearest = bodies
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| contents[*k].is_none())
+            .map(|(k, b)| (k, cost(&b.centroid_m)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map_or(0, |(k, _)| k);
+        shares[nearest].push(p);
+    }
+    for c in 0..bodies.len() {
+        let inner: Vec<usize> = (0..bodies.len())
+            .filter(|k| contents[*k] == Some(c))
+            .collect();
+        if inner.is_empty() || shares[c].is_empty() {
+            continue;
+        }
+        let outline = convex_hull(&shares[c]);
+        let (kept, taken): (Vec<_>, Vec<_>) = std::mem::take(&mut shares[c])
+            .into_iter()
+            .map(|p| {
+                let to_shell = distance_to_outline(&outline, &p).min(p[2] - plane.z_at(p[0], p[1]));
+                let to_inner = inner
+                    .iter()
+                    .map(|&k| (k, distance2(&p, &bodies[k].centroid_m).sqrt()))
+                    .min_by(|a, b| a.1.total_cmp(&b.1));
+                match to_inner {
+                    Some((k, d)) if d < to_shell => (p, Some(k)),
+                    _ => (p, None),
+                }
+            })
+            .partition(|(_, to)| to.is_none());
+        shares[c] = kept.into_iter().map(|(p, _)| p).collect();
+        for (p, k) in taken {
+            if let Some(k) = k {
+                shares[k].push(p);
+            }
+        }
+    }
+    shares
+}
+
+/// The convex outline of the points seen from above, counter-clockwise (Andrew's monotone
+/// chain: a few lines, where a 2D geometry crate would be a dependency for one function).
+fn convex_hull(points: &[[f64; 3]]) -> Vec<[f64; 2]> {
+    let mut p: Vec<[f64; 2]> = points.iter().map(|q| [q[0], q[1]]).collect();
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    p.dedup();
+    if p.len() < 3 {
+        return p;
+    }
+    let cross = |o: &[f64; 2], a: &[f64; 2], b: &[f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
+    for pass in [p.clone(), p.into_iter().rev().collect()] {
+        let floor = hull.len();
+        for q in pass {
+            while hull.len() >= floor + 2
+                && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], &q) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(q);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// How far `p` lies inside the outline (0 on or outside it), seen from above, metres.
+fn distance_to_outline(outline: &[[f64; 2]], p: &[f64; 3]) -> f64 {
+    let n = outline.len();
+    if n < 3 {
+        return 0.0;
+    }
+    (0..n)
+        .map(|i| {
+            let (a, b) = (outline[i], outline[(i + 1) % n]);
+            let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+            let len = ex.hypot(ey);
+            if len == 0.0 {
+                return f64::INFINITY;
+            }
+            // Signed distance to the edge's line, positive inside a counter-clockwise outline.
+            (ex * (p[1] - a[1]) - ey * (p[0] - a[0])) / len
+        })
+        .fold(f64::INFINITY, f64::min)
+        .max(0.0)
 }
 
 /// Unexplained voxels this close to a located body's shapes are taken as its own, metres.

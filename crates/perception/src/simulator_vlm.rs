@@ -12,24 +12,28 @@
 //! - points, for these requests (case-insensitive; objects named by node name or alias):
 //!   - "between A and B": the free table spot nearest the midpoint of A and B in the image;
 //!   - "near A" / "next to A" / "beside A" / "close to A": the free table spot nearest A; with
-//!     several objects named ("next to the apple, the orange and the peach"), nearest the
-//!     middle of the group;
+//!     several objects named ("next to the apple, the orange and the peach"), the one whose
+//!     farthest member of the group is nearest;
 //!   - "free spot in C" / "empty space inside C" (C a container): the point of C's visible pixels
 //!     farthest from anything else;
 //!   - "free spot on the table" (or any request with free/empty/clear/space and no object): the
 //!     table pixel farthest from every object and from the table's edge;
 //!   - "... room for A" / "space for A" / "enough for A" with a free spot asked for: the table
-//!     spot nearest the image centre that leaves A's half size (from its box in the image) plus
-//!     a margin to every other body and lies a little inside the table's edge (else the table
-//!     spot farthest from the bodies); in "between" and "near" requests, that clearance instead
-//!     of the default;
+//!     spot nearest the image centre that leaves half the diagonal of A's box in the image plus
+//!     a margin to every other body and to the robot's base and lies a little inside the table's
+//!     edge (else the table spot farthest from the bodies); in "between" and "near" requests
+//!     (the "with room for A" clause left out of their places), half the larger side of A's box
+//!     plus the margin instead of the default clearance;
 //!   - "the knob (or handle) on/of A": the visible pixel of A's highest point;
 //!   - "on top of A" / "on A": the centre of A's visible pixels;
 //!
 //!   where a free table spot leaves `clearance_m` to every object (a search over a 4× downsampled
 //!   distance transform of the table pixels). Anything else gets "I cannot tell where that is.";
 //! - visual questions about presence ("is there…", "do you see…"), count ("how many…") and colour
-//!   ("what colour is…"), and a request to list what it sees ("list…", "what objects…"): one
+//!   ("what colour is…"); which of the objects listed after a colon stands in the centre (the one
+//!   nearest the middle of their image positions) or lies apart (the one whose nearest other is
+//!   farthest): "Which of these stands in the centre: the cube a, the cube b and the cube c?";
+//!   and a request to list what it sees ("list…", "what objects…"): one
 //!   line per visible body, `name: where`, the body's name in words and where the image shows it:
 //!   among the larger bodies whose outline holds its own, `inside the X` for the smallest whose
 //!   top rises above its top, else `on top of the X` for the highest below it, else `on the
@@ -71,20 +75,28 @@ impl BodyView {
         [self.sum_uv[0] / n, self.sum_uv[1] / n]
     }
 
-    /// Half the larger side of the body's box in the image, in metres at the depth of its
-    /// centre: the room it needs on the table.
-    fn radius_m(&self, frame: &Frame) -> f64 {
+    /// Half the larger side and half the diagonal of the body's box in the image, in metres at
+    /// the depth of its centre: the room it needs on the table put down as it lies now, and
+    /// whichever way it is turned.
+    fn half_size_m(&self, frame: &Frame) -> [f64; 2] {
         let [u0, v0, u1, v1] = self.bbox;
-        let side_px = f64::from(u1.saturating_sub(u0).max(v1.saturating_sub(v0)));
+        let (w, h) = (
+            f64::from(u1.saturating_sub(u0)),
+            f64::from(v1.saturating_sub(v0)),
+        );
         let [u, v] = self.centre();
         // The centre pixel lies in the image: its coordinates are below width and height.
         let depth = frame.depth.get(u as u32, v as u32).map_or(0.0, f64::from);
-        side_px * depth / frame.intrinsics.fx.max(1e-9) / 2.0
+        let metres = depth / frame.intrinsics.fx.max(1e-9) / 2.0;
+        [w.max(h) * metres, w.hypot(h) * metres]
     }
 }
 
 /// Clearance kept around an object a free spot is asked "room for", beyond its half size.
 const ROOM_MARGIN_M: f64 = 0.03;
+/// The robot's base and shoulder as a body on the table: the radius around the base axis they
+/// take, with the room the shoulder sweeps, metres (the UR10e's base is 0.19 m across).
+const ROBOT_BASE_M: f64 = 0.15;
 /// How far inside the table's edge a spot asked "room for" lies at least.
 const EDGE_MARGIN_M: f64 = 0.06;
 
@@ -129,6 +141,11 @@ static NEAR: LazyLock<Regex> = LazyLock::new(|| {
 static ROOM: LazyLock<Regex> = LazyLock::new(|| {
     Regex::new(r"(?i)\b(?:room|space|enough)\s+for\s+(.+)").expect("constant regex")
 });
+/// The whole "with room for A" clause, up to the next comma or stop.
+static ROOM_CLAUSE: LazyLock<Regex> = LazyLock::new(|| {
+    Regex::new(r"(?i),?\s*\b(?:with\s+)?(?:room|space|enough)\s+for\s+[^,;.]*")
+        .expect("constant regex")
+});
 static INSIDE: LazyLock<Regex> =
     LazyLock::new(|| Regex::new(r"(?i)\b(?:in|inside|into)\s+(.+)").expect("constant regex"));
 static KNOB: LazyLock<Regex> = LazyLock::new(|| {
@@ -149,6 +166,15 @@ static COLOUR: LazyLock<Regex> = LazyLock::new(|| {
 static LIST: LazyLock<Regex> = LazyLock::new(|| {
     Regex::new(r"(?i)^\s*(?:please\s+)?(?:list|name|enumerate)\b|\b(?:what|which)\s+(?:objects|things|items)\b")
         .expect("constant regex")
+});
+static WHICH: LazyLock<Regex> = LazyLock::new(|| {
+    Regex::new(r"(?i)\bwhich\s+of\s+(?:these|them|the\s+following)\b([^:]*):\s*([^?]+)")
+        .expect("constant regex")
+});
+static CENTRE: LazyLock<Regex> =
+    LazyLock::new(|| Regex::new(r"(?i)\b(?:cent(?:re|er)|middle)\b").expect("constant regex"));
+static APART: LazyLock<Regex> = LazyLock::new(|| {
+    Regex::new(r"(?i)\b(?:apart|alone|away|isolated|odd)\b").expect("constant regex")
 });
 static PRESENCE: LazyLock<Regex> = LazyLock::new(|| {
     Regex::new(r"(?i)^\s*(?:is there|are there|do you see|can you see|is|are)\s+(.+?)\??$")
@@ -338,20 +364,26 @@ impl SimulatorVlm {
     ) -> String {
         let grid = FreeGrid::new(frame, gt, self, FREE_GRID_STEP);
         let lower = request.to_lowercase();
-        // "room for the lid": a free spot must keep the clearance that object needs.
+        // "room for the lid": a free spot must keep the clearance that object needs; next to
+        // or between objects as it lies now (closeness matters there), elsewhere turned any way.
         let room = ROOM
             .captures(&lower)
             .and_then(|c| self.mentioned(views, &c[1]))
-            .map(|view| view.radius_m(frame));
-        let clearance_m = room.map_or(self.clearance_m, |r| {
-            self.clearance_m.max(r + ROOM_MARGIN_M)
-        });
+            .map(|view| view.half_size_m(frame));
+        let clearance = |r: f64| self.clearance_m.max(r + ROOM_MARGIN_M);
+        let clearance_m = room.map_or(self.clearance_m, |[side, _]| clearance(side));
+        // Where the spot is, without the clause naming what it needs room for ("next to the
+        // apple, with room for the lemon": the lemon is not a neighbour).
+        let lower = ROOM_CLAUSE.replace(&lower, "");
         let pixel = if let Some(c) = BETWEEN.captures(&lower) {
             let a = self.mentioned(views, &c[1]);
             let b = self.mentioned(views, &c[2]);
             a.zip(b).and_then(|(a, b)| {
                 let (ca, cb) = (a.centre(), b.centre());
-                grid.free_nearest([(ca[0] + cb[0]) / 2.0, (ca[1] + cb[1]) / 2.0], clearance_m)
+                grid.free_nearest(
+                    &[[(ca[0] + cb[0]) / 2.0, (ca[1] + cb[1]) / 2.0]],
+                    clearance_m,
+                )
             })
         } else if let Some(c) = NEAR.captures(&lower) {
             let group: Vec<[f64; 2]> = views
@@ -360,21 +392,16 @@ impl SimulatorVlm {
                 .filter(|v| self.mention_length(&c[1], &v.body).is_some())
                 .map(BodyView::centre)
                 .collect();
-            let n = group.len() as f64;
-            (n > 0.0)
-                .then(|| {
-                    let sum = group
-                        .iter()
-                        .fold([0.0, 0.0], |a, c| [a[0] + c[0], a[1] + c[1]]);
-                    [sum[0] / n, sum[1] / n]
-                })
-                .and_then(|centre| grid.free_nearest(centre, clearance_m))
+            (!group.is_empty())
+                .then(|| grid.free_nearest(&group, clearance_m))
+                .flatten()
         } else if room.is_some() && FREE.is_match(&lower) {
             let centre = [
                 f64::from(frame.depth.width) / 2.0,
                 f64::from(frame.depth.height) / 2.0,
             ];
-            grid.roomy_nearest(centre, clearance_m)
+            let diagonal = room.map_or(self.clearance_m, |[_, diagonal]| clearance(diagonal));
+            grid.roomy_nearest(centre, diagonal)
         } else if let Some(container) = INSIDE
             .captures(&lower)
             .and_then(|c| self.mentioned(views, &c[1]))
@@ -411,6 +438,50 @@ impl SimulatorVlm {
             }
             None => "I cannot tell where that is.".to_string(),
         }
+    }
+
+    /// Which of the objects in `list` ("the cube a, the cube b and the cube c") fits
+    /// `criterion` (in the centre, apart from the others), by their image positions.
+    fn which(&self, views: &[BodyView], criterion: &str, list: &str) -> String {
+        let phrases: Vec<&str> = list
+            .split([',', ';'])
+            .flat_map(|p| p.split(" and "))
+            .flat_map(|p| p.split(" or "))
+            .map(str::trim)
+            .filter(|p| !p.is_empty())
+            .collect();
+        let found: Option<Vec<&BodyView>> =
+            phrases.iter().map(|p| self.mentioned(views, p)).collect();
+        let Some(found) = found.filter(|f| f.len() >= 2) else {
+            return "I cannot tell.".to_string();
+        };
+        let centres: Vec<[f64; 2]> = found.iter().map(|v| v.centre()).collect();
+        let distance = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+        let n = centres.len() as f64;
+        let middle = centres
+            .iter()
+            .fold([0.0, 0.0], |m, c| [m[0] + c[0] / n, m[1] + c[1] / n]);
+        let isolation = |i: usize| {
+            centres
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, c)| distance(*c, centres[i]))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let best = if CENTRE.is_match(criterion) {
+            (0..centres.len()).min_by(|&a, &b| {
+                distance(centres[a], middle).total_cmp(&distance(centres[b], middle))
+            })
+        } else if APART.is_match(criterion) {
+            (0..centres.len()).max_by(|&a, &b| isolation(a).total_cmp(&isolation(b)))
+        } else {
+            None
+        };
+        best.map_or_else(
+            || "I cannot tell.".to_string(),
+            |i| format!("The {}.", spoken(&found[i].body)),
+        )
     }
 
     /// One line per visible body, `name: where` (see the module doc).
@@ -457,6 +528,9 @@ impl SimulatorVlm {
     }
 
     fn vqa(&self, gt: &GroundTruthSegmentation, views: &[BodyView], question: &str) -> String {
+        if let Some(c) = WHICH.captures(question) {
+            return self.which(views, &c[1], &c[2]);
+        }
         if LIST.is_match(question) {
             return self.inventory(views);
         }
@@ -531,6 +605,8 @@ struct FreeGrid<'a> {
     cells: Vec<Option<&'a str>>,
     /// Depth per cell, metres (0 where unknown).
     depth: Vec<f32>,
+    /// Horizontal distance per cell from the robot's base axis, metres (the base frame's z axis).
+    from_base: Vec<f64>,
     fx: f64,
 }
 
@@ -542,6 +618,7 @@ impl<'a> FreeGrid<'a> {
         let mut cells = Vec::with_capacity(cols * rows);
         let mut depth = Vec::with_capacity(cols * rows);
         let mut heights = Vec::with_capacity(cols * rows);
+        let mut from_base = Vec::with_capacity(cols * rows);
         for r in 0..rows as u32 {
             for c in 0..cols as u32 {
                 let (u, v) = ((c * step).min(w - 1), (r * step).min(h - 1));
@@ -556,7 +633,9 @@ impl<'a> FreeGrid<'a> {
                 let d = frame.depth.get(u, v).unwrap_or(0.0);
                 let (x, y) = pixel_to_ray(&frame.intrinsics, f64::from(u), f64::from(v));
                 let d64 = f64::from(d);
-                let z = (frame.base_from_camera * Point3::new(x * d64, y * d64, d64)).z;
+                let p = frame.base_from_camera * Point3::new(x * d64, y * d64, d64);
+                let z = p.z;
+                from_base.push(p.x.hypot(p.y));
                 cells.push(body);
                 depth.push(d);
                 heights.push((id == 0 && d > 0.0).then_some(z));
@@ -580,6 +659,7 @@ impl<'a> FreeGrid<'a> {
             rows,
             cells,
             depth,
+            from_base,
             fx: frame.intrinsics.fx,
         }
     }
@@ -656,14 +736,18 @@ impl<'a> FreeGrid<'a> {
             .map(|(i, _)| self.pixel(i))
     }
 
-    /// The table cell nearest `target` that leaves `clearance_m` to every object; when none
-    /// does, the table cell with the most clearance near it.
-    fn free_nearest(&self, target: [f64; 2], clearance_m: f64) -> Option<[f64; 2]> {
+    /// The table cell that leaves `clearance_m` to every object and whose farthest `targets`
+    /// is nearest (next to all of them); when none leaves that clearance, the table cell with
+    /// the most clearance near them.
+    fn free_nearest(&self, targets: &[[f64; 2]], clearance_m: f64) -> Option<[f64; 2]> {
         let d = self.distance_within(TABLE);
         let step = f64::from(self.step);
         let distance_to = |i: usize| {
             let p = self.pixel(i);
-            (p[0] - target[0]).hypot(p[1] - target[1])
+            targets
+                .iter()
+                .map(|t| (p[0] - t[0]).hypot(p[1] - t[1]))
+                .fold(0.0, f64::max)
         };
         let roomy = (0..d.len())
             .filter(|&i| {
@@ -681,9 +765,10 @@ impl<'a> FreeGrid<'a> {
             .map(|i| self.pixel(i))
     }
 
-    /// The table cell nearest `target` with `clearance_m` to every other body and at least
-    /// [`EDGE_MARGIN_M`] to the table's edge (an object may overhang the edge a little, not lie
-    /// on another); when none has, the table cell farthest from the bodies.
+    /// The table cell nearest `target` with `clearance_m` to every other body and to the robot's
+    /// base ([`ROBOT_BASE_M`] around its axis: the robot stands in the view as a body does), and
+    /// at least [`EDGE_MARGIN_M`] to the table's edge (an object may overhang the edge a little,
+    /// not lie on another); when none has, the table cell farthest from the bodies.
     fn roomy_nearest(&self, target: [f64; 2], clearance_m: f64) -> Option<[f64; 2]> {
         let bodies = self.distance_to_bodies();
         let edge = self.distance_within(TABLE);
@@ -699,7 +784,11 @@ impl<'a> FreeGrid<'a> {
             (p[0] - target[0]).hypot(p[1] - target[1])
         };
         (0..self.cells.len())
-            .filter(|&i| on_table(i) && metres(bodies[i], i) >= clearance_m)
+            .filter(|&i| {
+                on_table(i)
+                    && metres(bodies[i], i) >= clearance_m
+                    && self.from_base[i] >= ROBOT_BASE_M + clearance_m
+            })
             .min_by(|&a, &b| distance_to(a).total_cmp(&distance_to(b)))
             .or_else(|| {
                 (0..self.cells.len())
@@ -890,6 +979,28 @@ mod tests {
         assert_eq!(vqa("What color is the apple?"), "It is red.");
         assert_eq!(vqa("What colour is the big box?"), "It is blue.");
         assert_eq!(vqa("Why is the sky blue?"), "I cannot tell.");
+    }
+
+    #[test]
+    fn which_of_several_stands_in_the_centre_or_lies_apart() {
+        let frame = &scene().frames(0.0, 1)[0];
+        let vqa = |q: &str| ask(frame, VlmQuery::Vqa { question: q.into() });
+        // The apple (0.45, -0.15), the orange (0.55, 0.15) and the box (0.7, 0.0): the box is
+        // nearest their middle (0.13 m), the apple farthest from its nearest neighbour (0.29 m).
+        assert_eq!(
+            vqa("Which of these stands in the centre: apple, orange, large box?"),
+            "The large box."
+        );
+        assert_eq!(
+            vqa(
+                "Which of these lies apart from the others: the apple, the orange and the big box?"
+            ),
+            "The apple."
+        );
+        assert_eq!(
+            vqa("Which of these stands in the centre: apple, yarn?"),
+            "I cannot tell."
+        );
     }
 
     #[test]

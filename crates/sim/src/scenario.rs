@@ -70,12 +70,12 @@ use crate::body::{AprilTag, Body, BodyShape};
 use crate::goal::{self, GoalError};
 use crate::robot::SimRobot;
 use crate::world::{Placement, Table, World, WorldError};
-use graspgraph_scene_graph::{Node, SceneGraph};
+use graspgraph_scene_graph::{DEFAULT_CONTAINER as TABLE, Node, ROOT, SceneGraph};
 use graspgraph_types::{Predicate, Support, ToolCall, ToolSet, VantagePoint};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::Path;
 
 /// The scenario file format version this crate reads.
@@ -695,6 +695,12 @@ impl Scenario {
 /// The most bodies a scenario may have: layout is quadratic in the count (each body lands on
 /// the highest of those under it), and a tabletop scene of pick-and-place has a few dozen.
 pub const MAX_BODIES: usize = 256;
+/// The most configurations a scenario may have: each is a copy of the bodies with its own
+/// placements and is laid out several times by [`Scenario::validate`]; the paper's scenarios
+/// have at most three.
+pub const MAX_CONFIGURATIONS: usize = 64;
+/// The most vantage points a scenario may list (a scan visits every one).
+pub const MAX_VANTAGE_POINTS: usize = 64;
 /// The horizontal reach of the UR10e from its base axis (rated 1300 mm): a body placed farther
 /// from the base than this could never be picked.
 pub const REACH_M: f64 = 1.3;
@@ -752,6 +758,38 @@ fn check_numbers(file: &ScenarioFile) -> Result<(), (String, String)> {
             format!(
                 "{} bodies; a scenario has at most {MAX_BODIES}",
                 file.bodies.len()
+            ),
+        ));
+    }
+    if file.configurations.len() > MAX_CONFIGURATIONS {
+        return Err((
+            "configurations".into(),
+            format!(
+                "{} configurations; a scenario has at most {MAX_CONFIGURATIONS}",
+                file.configurations.len()
+            ),
+        ));
+    }
+    if let Some((k, c)) = file
+        .configurations
+        .iter()
+        .enumerate()
+        .find(|(_, c)| c.placements.len() > MAX_BODIES)
+    {
+        return Err((
+            format!("configurations[{k}].placements"),
+            format!(
+                "{} placements; a configuration places each of at most {MAX_BODIES} bodies once",
+                c.placements.len()
+            ),
+        ));
+    }
+    if file.vantage_points.len() > MAX_VANTAGE_POINTS {
+        return Err((
+            "vantage_points".into(),
+            format!(
+                "{} vantage points; a scenario has at most {MAX_VANTAGE_POINTS}",
+                file.vantage_points.len()
             ),
         ));
     }
@@ -880,16 +918,28 @@ fn check_numbers(file: &ScenarioFile) -> Result<(), (String, String)> {
 /// Orders bodies so every body comes after the body it stands on or in (a configuration may put
 /// a body on one defined later in the file).
 fn placement_order(mut bodies: Vec<BodySpec>) -> Vec<BodySpec> {
+    // How many bodies of each name are still to be placed, and the names placed: each check is
+    // a lookup, so ordering is quadratic in the count, not cubic.
+    let mut left: HashMap<String, usize> = HashMap::new();
+    for body in &bodies {
+        *left.entry(body.name.clone()).or_default() += 1;
+    }
+    let mut placed: HashSet<String> = HashSet::new();
     let mut out: Vec<BodySpec> = Vec::with_capacity(bodies.len());
     while !bodies.is_empty() {
         let ready = bodies.iter().position(|b| {
             let under = b.on.as_ref().or(b.inside.as_ref());
-            under.is_none_or(|u| {
-                out.iter().any(|o| &o.name == u) || !bodies.iter().any(|x| &x.name == u)
-            })
+            under.is_none_or(|u| placed.contains(u) || left.get(u).is_none_or(|n| *n == 0))
         });
         match ready {
-            Some(i) => out.push(bodies.remove(i)),
+            Some(i) => {
+                let body = bodies.remove(i);
+                if let Some(n) = left.get_mut(&body.name) {
+                    *n -= 1;
+                }
+                placed.insert(body.name.clone());
+                out.push(body);
+            }
             // A cycle: keep the file's order and let placement report the missing reference.
             None => out.append(&mut bodies),
         }
@@ -917,7 +967,7 @@ pub fn default_vantage_points(table: &Table) -> Vec<VantagePoint> {
 /// The scene-graph parent of a body in the world: its container, the body it stands on, or the table.
 fn world_parent(world: &World, name: &str) -> String {
     match world.support(name) {
-        Some(Support::Table) | None => "table".to_string(),
+        Some(Support::Table) | None => TABLE.to_string(),
         Some(Support::Body(b) | Support::Container(b)) => b.clone(),
     }
 }
@@ -925,12 +975,12 @@ fn world_parent(world: &World, name: &str) -> String {
 /// The initial scene graph in the paper's format, generated from the world and the bodies' node
 /// attributes: `workspace` holds `table`, which holds what stands on it.
 pub fn generate_scene_graph(world: &World, bodies: &[BodySpec]) -> Result<SceneGraph, String> {
-    let mut workspace = Node::new("workspace");
+    let mut workspace = Node::new(ROOT);
     workspace.affordance = vec!["None".to_string()];
-    workspace.contains = vec!["table".to_string()];
+    workspace.contains = vec![TABLE.to_string()];
     workspace.position_in_cartesian_space = "irrelevant".to_string();
     workspace.things_to_know = "None".to_string();
-    let mut table = Node::new("table");
+    let mut table = Node::new(TABLE);
     table.affordance = vec!["fixed in space".to_string()];
     table.position_in_cartesian_space = "irrelevant: the table is the whole reachable workspace and has no single coordinate. To put something on the table, get a specific free point on it first.".to_string();
     table.things_to_know = "None".to_string();
@@ -955,7 +1005,7 @@ pub fn generate_scene_graph(world: &World, bodies: &[BodySpec]) -> Result<SceneG
     }
     table.contains = bodies
         .iter()
-        .filter(|b| world_parent(world, &b.name) == "table")
+        .filter(|b| world_parent(world, &b.name) == TABLE)
         .map(|b| b.name.clone())
         .collect();
     SceneGraph::from_nodes([workspace, table].into_iter().chain(nodes)).map_err(|e| e.to_string())
@@ -978,20 +1028,20 @@ pub fn check_graph_against_world(graph: &SceneGraph, world: &World) -> Result<()
         }
     }
     for name in graph.names() {
-        if name != "workspace" && name != "table" && world.body(name).is_none() {
+        if name != ROOT && name != TABLE && world.body(name).is_none() {
             return Err(format!("node '{name}' is not a body of the world"));
         }
     }
     for body in world.bodies() {
         let name = body.name.as_str();
-        let parent = graph.parent(name).unwrap_or("workspace");
+        let parent = graph.parent(name).unwrap_or(ROOT);
         // What the body rests on, down to the table.
         let mut chain = Vec::new();
         let mut current = name.to_string();
         while chain.len() <= world.bodies().len() {
             let under = world_parent(world, &current);
             chain.push(under.clone());
-            if under == "table" {
+            if under == TABLE {
                 break;
             }
             current = under;
@@ -1004,7 +1054,7 @@ pub fn check_graph_against_world(graph: &SceneGraph, world: &World) -> Result<()
         if !in_chain || !container_ok {
             let truth = match world.inside(name) {
                 Some(c) => format!("inside '{c}'"),
-                None => format!("on '{}'", chain.first().map_or("table", String::as_str)),
+                None => format!("on '{}'", chain.first().map_or(TABLE, String::as_str)),
             };
             return Err(format!(
                 "the scene graph puts body '{name}' in '{parent}', but in the world it is {truth}"

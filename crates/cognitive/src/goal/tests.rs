@@ -330,6 +330,34 @@ fn sorting_into_unlabelled_boxes_puts_the_bigger_group_in_the_bigger_box() {
 }
 
 #[test]
+fn putting_things_away_into_bins_is_a_sort_not_a_lone_member() {
+    let graph = graph(&[
+        ("bin_a", "table", P, "The bigger bin.", None),
+        ("bin_b", "table", P, "The small bin.", None),
+        ("hammer", "table", P, "A hammer.", None),
+        ("pliers", "table", P, "Pliers.", None),
+        ("yoyo", "table", P, "A yo-yo.", None),
+    ]);
+    let mut model = Scripted::new(&[("hammer", "tool"), ("pliers", "tool"), ("yoyo", "toy")]);
+    let t = translate(
+        "Tidy these things away into the bins, like with like",
+        &graph,
+        &mut model,
+    )
+    .expect("a goal");
+    let Predicate::All { predicates } = &t.goal else {
+        panic!("{:?}", t.goal)
+    };
+    assert_eq!(predicates.len(), 3, "{predicates:?}");
+    assert!(
+        predicates
+            .iter()
+            .all(|p| matches!(p, Predicate::Inside { .. })),
+        "{predicates:?}"
+    );
+}
+
+#[test]
 fn a_stack_on_a_named_base_and_a_tower_in_any_order() {
     let graph = graph(&[
         (
@@ -494,6 +522,103 @@ fn tower_of_hanoi_orders_discs_by_size_and_targets_the_named_peg() {
                 },
             ]
         }
+    );
+}
+
+#[test]
+fn a_tower_moved_without_naming_the_puzzle_keeps_its_order_and_the_rule_when_stated() {
+    let graph = graph(&[
+        ("stand_left", "table", FIXED, "A stand.", None),
+        ("stand_right", "table", FIXED, "A stand.", None),
+        (
+            "disk_wide",
+            "stand_left",
+            &["pickable"],
+            "A disk 12 cm across.",
+            None,
+        ),
+        (
+            "disk_narrow",
+            "disk_wide",
+            &["pickable"],
+            "A disk 6 cm across.",
+            None,
+        ),
+    ]);
+    let on = |object: &str, support: &str| Predicate::On {
+        object: object.into(),
+        support: support.into(),
+    };
+    let mut none = Scripted::new(&[]);
+    let t = translate(
+        "Carry the pile of disks from stand left over to stand right, a bigger disk never resting on a smaller one",
+        &graph,
+        &mut none,
+    )
+    .expect("a goal");
+    assert_eq!(
+        t.goal,
+        Predicate::All {
+            predicates: vec![
+                on("disk_wide", "stand_right"),
+                on("disk_narrow", "disk_wide"),
+                Predicate::HanoiRule {
+                    discs: vec!["disk_narrow".into(), "disk_wide".into()]
+                },
+            ]
+        }
+    );
+    // Without the rule in words, only the tower's order is asked for.
+    let t = translate(
+        "Move the disks from stand left to stand right",
+        &graph,
+        &mut none,
+    )
+    .expect("a goal");
+    assert_eq!(
+        t.goal,
+        Predicate::All {
+            predicates: vec![
+                on("disk_wide", "stand_right"),
+                on("disk_narrow", "disk_wide")
+            ]
+        }
+    );
+    // One disk of the tower is one relation, not the tower.
+    let t = translate(
+        "Put the narrow disk from stand left on stand right",
+        &graph,
+        &mut none,
+    )
+    .expect("a goal");
+    assert_eq!(t.goal, on("disk_narrow", "stand_right"));
+}
+
+#[test]
+fn a_sentence_without_a_verb_of_moving_is_context_not_an_instruction() {
+    let graph = graph(&[
+        ("basket", "table", FIXED, "A basket.", None),
+        ("noodles", "table", PE, "A pack of noodles.", None),
+        ("garlic", "table", PE, "A bulb of garlic.", None),
+    ]);
+    let mut none = Scripted::new(&[]);
+    let t = translate(
+        "I want to cook fried noodles tonight. Put the garlic into the basket.",
+        &graph,
+        &mut none,
+    )
+    .expect("a goal");
+    assert_eq!(
+        t.goal,
+        Predicate::Inside {
+            object: "garlic".into(),
+            container: "basket".into()
+        }
+    );
+    // A decimal point ends no sentence.
+    assert_eq!(
+        super::families::sentence_starts("Move it 0.5 m. Then stop"),
+        vec![5]
     );
 }
 
@@ -697,5 +822,54 @@ fn a_request_with_no_relation_says_what_is_missing() {
     let graph = kitchen();
     let mut none = Scripted::new(&[]);
     let error = translate("the mug please", &graph, &mut none).expect_err("no relation");
+    assert!(matches!(error, GoalError::Missing { .. }), "{error}");
+}
+
+/// Regression (fuzzing): the check for a cycle of `on` walked the whole chain from every object
+/// and looked each step up in the chain so far (cubic in its length), and each literal was
+/// compared with every earlier one: some 10^12 steps for a goal stacking 20,000 blocks. Both
+/// are linear now, and the cycle is still reported from its first object.
+#[test]
+fn a_goal_of_a_long_chain_of_on_validates_in_one_pass() {
+    let n = 20_000;
+    let name = |i: usize| format!("block_{i}");
+    let mut workspace = Node::new("workspace");
+    workspace.contains = vec!["table".into()];
+    let mut table = Node::new("table");
+    table.affordance = vec!["fixed in space".into()];
+    table.contains = (0..n).map(name).collect();
+    let blocks = (0..n).map(|i| {
+        let mut block = Node::new(name(i));
+        block.affordance = vec!["pickable".into()];
+        block
+    });
+    let graph = SceneGraph::from_nodes([workspace, table].into_iter().chain(blocks))
+        .expect("a valid graph");
+    let on = |i: usize, j: usize| Predicate::On {
+        object: name(i),
+        support: name(j),
+    };
+    let mut predicates: Vec<Predicate> = (0..n - 1).map(|i| on(i, i + 1)).collect();
+    let chain = Predicate::All {
+        predicates: predicates.clone(),
+    };
+    assert_eq!(validate(&chain, &graph), Ok(()));
+    predicates.push(on(n - 1, 0));
+    let error = validate(&Predicate::All { predicates }, &graph).expect_err("a cycle");
+    assert!(
+        matches!(&error, GoalInvalid::Cycle { cycle } if cycle.starts_with("block 0, block 1, block 2,")),
+        "{}",
+        &error.to_string()[..200]
+    );
+}
+
+/// Regression (fuzzing): each clause looked at every mention for every word, and at every word
+/// for each `from`: quadratic (a request of 512 kB took 7.2 s, four times as long as one of
+/// 256 kB; this one is 1 MB). It is read in one pass now, and still refused for want of a
+/// relation.
+#[test]
+fn a_request_of_many_words_is_read_in_one_pass() {
+    let request = "the mug and the teapot then the spoon from ".repeat(25_000);
+    let error = translate(&request, &kitchen(), &mut Scripted::new(&[])).expect_err("no relation");
     assert!(matches!(error, GoalError::Missing { .. }), "{error}");
 }

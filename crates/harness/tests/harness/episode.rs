@@ -13,7 +13,7 @@ fn given(id: &str) -> Scenario {
 
 fn reference_run(id: &str, seed: u64) -> graspgraph_harness::episode::EpisodeReport {
     let scenario = Scenario::embedded(id).expect("embedded scenario");
-    run_episode(EpisodeSpec::new(scenario, seed), Driver::ReferencePlan).expect("episode runs")
+    run_episode(EpisodeSpec::new(scenario, seed), Driver::reference_plan()).expect("episode runs")
 }
 
 fn reference_run_on(
@@ -24,7 +24,7 @@ fn reference_run_on(
     let scenario = Scenario::embedded(id).expect("embedded scenario");
     let mut spec = EpisodeSpec::new(scenario, seed);
     spec.obstacles = obstacles;
-    run_episode(spec, Driver::ReferencePlan).expect("episode runs")
+    run_episode(spec, Driver::reference_plan()).expect("episode runs")
 }
 
 /// What went wrong with a reference run, if it did not complete with a right scene graph and
@@ -45,7 +45,7 @@ fn reference_plans_complete_with_a_correct_scene_graph_and_no_collision() {
     let failures: Vec<String> = graspgraph_sim::scenario::EMBEDDED_IDS
         .iter()
         .filter_map(|id| {
-            let r = reference_run_on(id, 1, graspgraph_interaction::Obstacles::GroundTruth);
+            let r = reference_run(id, 1);
             reference_fault(id, &r)
         })
         .collect();
@@ -57,13 +57,18 @@ fn reference_plans_complete_with_a_correct_scene_graph_and_no_collision() {
 /// allow; in exp3c the toolbox lid comes to rest off the box. Unfinished: see ARCHITECTURE.md.
 const NOT_YET_ON_PERCEIVED: [&str; 2] = ["exp3a", "exp3c"];
 
-/// On what the camera saw (the default), the reference plans complete and nothing is touched.
+/// On what the camera saw, the reference plans complete and nothing is touched.
 #[test]
 fn on_perceived_obstacles_reference_plans_complete_without_a_collision() {
     let failures: Vec<String> = graspgraph_sim::scenario::EMBEDDED_IDS
         .iter()
         .filter(|id| !NOT_YET_ON_PERCEIVED.contains(id))
-        .filter_map(|id| reference_fault(id, &reference_run(id, 1)))
+        .filter_map(|id| {
+            let perceived = graspgraph_interaction::Obstacles::Perceived(
+                graspgraph_perception::ObstacleConfig::default(),
+            );
+            reference_fault(id, &reference_run_on(id, 1, perceived))
+        })
         .collect();
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
@@ -104,9 +109,8 @@ impl graspgraph_interaction::TaskPlanner for NoPlanner {
     fn plan(
         &mut self,
         _request: &str,
-        _graph: &graspgraph_scene_graph::SceneGraph,
+        _state: &graspgraph_cognitive::SymbolicState,
         _tools: &graspgraph_cognitive::ToolSet,
-        _holding: Option<&str>,
     ) -> Result<graspgraph_interaction::PlannedTask, String> {
         Err("no planner in this test".into())
     }
@@ -114,13 +118,13 @@ impl graspgraph_interaction::TaskPlanner for NoPlanner {
 
 /// A model that only ever picks the orange, with a planner that refuses.
 fn picks_the_orange_without_a_planner() -> Driver {
-    Driver::Model {
-        interaction: Box::new(Repeating {
+    Driver::model(
+        Box::new(Repeating {
             name: "pick_object",
             arguments: r#"{"object_name": "orange"}"#,
         }),
-        planner: Box::new(NoPlanner),
-    }
+        Box::new(NoPlanner),
+    )
 }
 
 #[test]
@@ -155,9 +159,8 @@ impl graspgraph_interaction::TaskPlanner for CountingPlanner {
     fn plan(
         &mut self,
         _request: &str,
-        _graph: &graspgraph_scene_graph::SceneGraph,
+        _state: &graspgraph_cognitive::SymbolicState,
         _tools: &graspgraph_cognitive::ToolSet,
-        _holding: Option<&str>,
     ) -> Result<graspgraph_interaction::PlannedTask, String> {
         self.calls.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         Ok(graspgraph_interaction::PlannedTask {
@@ -178,13 +181,13 @@ fn asking_the_planner_again_with_nothing_changed_is_refused_and_the_planner_is_a
         calls: calls.clone(),
     };
     let arguments = serde_json::json!({ "request_from_user": request }).to_string();
-    let driver = Driver::Model {
-        interaction: Box::new(Repeating {
+    let driver = Driver::model(
+        Box::new(Repeating {
             name: "plan_using_advanced_llm",
             arguments: Box::leak(arguments.into_boxed_str()),
         }),
-        planner: Box::new(planner),
-    };
+        Box::new(planner),
+    );
     let mut spec = EpisodeSpec::new(scenario, 1);
     spec.request = Some(request);
     let r = run_episode(spec, driver).expect("episode runs");
@@ -203,13 +206,13 @@ fn asking_the_planner_again_with_nothing_changed_is_refused_and_the_planner_is_a
 /// exp3c with the oracle's ground-truth scan, a model repeating one scan of `targets`.
 fn oracle_scan_of(targets: &str) -> EpisodeReport {
     let scenario = Scenario::embedded("exp3c").expect("embedded scenario");
-    let driver = Driver::Model {
-        interaction: Box::new(Repeating {
+    let driver = Driver::model(
+        Box::new(Repeating {
             name: "scan_and_update_coordinates_in_scene_graph",
             arguments: Box::leak(format!(r#"{{"targets_to_scan": {targets}}}"#).into_boxed_str()),
         }),
-        planner: Box::new(NoPlanner),
-    };
+        Box::new(NoPlanner),
+    );
     let mut spec = EpisodeSpec::new(scenario, 1);
     spec.perception = graspgraph_harness::episode::PerceptionMode::Oracle;
     run_episode(spec, driver).expect("episode runs")
@@ -288,13 +291,13 @@ impl graspgraph_interaction::Confirmer for Declines {
 #[test]
 fn declining_the_look_around_the_table_ends_the_episode_with_nothing_done() {
     let scenario = Scenario::embedded("exp2a").expect("embedded scenario");
-    let driver = Driver::Model {
-        interaction: Box::new(Repeating {
+    let driver = Driver::model(
+        Box::new(Repeating {
             name: "pick_object",
             arguments: r#"{"object_name": "red_block"}"#,
         }),
-        planner: Box::new(NoPlanner),
-    };
+        Box::new(NoPlanner),
+    );
     let mut spec = EpisodeSpec::new(scenario, 1);
     spec.confirmer = Box::new(Declines);
     let r = run_episode(spec, driver).expect("episode runs");
@@ -458,10 +461,7 @@ fn the_gate_on_the_simulator_refuses_exactly_what_the_verifier_refuses() {
                     (s.tool.as_str().to_owned(), arguments)
                 })
                 .collect();
-            let driver = Driver::Model {
-                interaction: Box::new(Sequence(calls)),
-                planner: Box::new(NoPlanner),
-            };
+            let driver = Driver::model(Box::new(Sequence(calls)), Box::new(NoPlanner));
             let mut spec = EpisodeSpec::new(scenario.clone(), seed);
             spec.perception = graspgraph_harness::episode::PerceptionMode::Oracle;
             let report = run_episode(spec, driver).expect("episode runs");
@@ -537,7 +537,7 @@ fn symbolic_run(
     goal: graspgraph_harness::episode::GoalSource,
 ) -> graspgraph_harness::episode::EpisodeReport {
     let scenario = Scenario::embedded(id).expect("embedded scenario");
-    run_episode(EpisodeSpec::new(scenario, seed), Driver::Symbolic { goal }).expect("episode runs")
+    run_episode(EpisodeSpec::new(scenario, seed), Driver::symbolic(goal)).expect("episode runs")
 }
 
 #[test]
@@ -562,6 +562,44 @@ fn the_symbolic_driver_with_the_oracle_goal_sorts_and_closes_exp3b() {
         .filter(|c| c.name == "pick_object" && c.ok)
         .count();
     assert_eq!(picks, 7, "five objects, two lids");
+}
+
+#[test]
+fn the_symbolic_driver_opens_sorts_and_closes_exp3c_with_the_lid_put_aside() {
+    // Layouts in which the lid's spot once lay over the apple (it toppled there) or beside the
+    // robot's base (the lid then hit the shoulder when carried): the spot must have room for the
+    // whole lid, away from the other objects and the robot.
+    for seed in [
+        8_203_526_170_400_874_635,
+        8_446_390_002_926_340_665,
+        17_832_004_024_220_337_107,
+    ] {
+        let r = symbolic_run(
+            "exp3c",
+            seed,
+            graspgraph_harness::episode::GoalSource::Oracle,
+        );
+        assert_eq!(
+            r.completed,
+            Some(true),
+            "seed {seed}: ending {} ({}); unmet {:?}",
+            r.ending,
+            r.final_message,
+            r.unmet
+        );
+        assert!(
+            r.scene_graph_correct,
+            "seed {seed}: {:?}",
+            r.scene_graph_errors
+        );
+        let failed: Vec<&str> = r
+            .tool_calls
+            .iter()
+            .filter(|c| !c.ok)
+            .map(|c| c.name.as_str())
+            .collect();
+        assert!(failed.is_empty(), "seed {seed}: failed calls {failed:?}");
+    }
 }
 
 #[test]
@@ -621,12 +659,9 @@ impl graspgraph_cognitive::goal::QuestionAnswerer for NoQuestions {
 fn request_run(id: &str, request: &str) -> EpisodeReport {
     let mut spec = EpisodeSpec::new(given(id), 2);
     spec.request = Some(request.into());
-    let driver = Driver::Symbolic {
-        goal: graspgraph_harness::episode::GoalSource::Request {
-            answerer: Box::new(NoQuestions),
-            writer: None,
-        },
-    };
+    let driver = Driver::symbolic(graspgraph_harness::episode::GoalSource::Request(Box::new(
+        NoQuestions,
+    )));
     run_episode(spec, driver).expect("episode runs")
 }
 
@@ -658,4 +693,120 @@ fn a_request_naming_nothing_in_the_scene_moves_nothing() {
         r.final_message
     );
     assert!(r.tool_calls.is_empty(), "{:?}", r.tool_calls);
+}
+
+/// Knows which objects are fruit and cannot see.
+struct KnowsFruit;
+
+impl graspgraph_cognitive::goal::QuestionAnswerer for KnowsFruit {
+    fn answer(
+        &mut self,
+        question: &graspgraph_cognitive::goal::Question,
+    ) -> Result<String, graspgraph_cognitive::goal::AnswerError> {
+        if question.visual {
+            return Err(graspgraph_cognitive::goal::AnswerError::CannotSee {
+                answerer: self.name(),
+                question: question.text.clone(),
+            });
+        }
+        let fruit = ["apple", "orange", "peach", "lemon"].contains(&question.subject.as_str());
+        // A kind ("fruit" / "vegetable" / ...) or a yes / no on membership.
+        let answer = match (fruit, question.options.iter().any(|o| o == "fruit")) {
+            (true, true) => "fruit",
+            (false, true) => "vegetable",
+            (true, false) => "yes",
+            (false, false) => "no",
+        };
+        assert!(question.options.iter().any(|o| o == answer), "{question:?}");
+        Ok(answer.to_owned())
+    }
+
+    fn name(&self) -> String {
+        "the script".into()
+    }
+}
+
+#[test]
+fn which_member_lies_apart_is_asked_of_the_vlm_when_the_graph_has_no_coordinates() {
+    // exp1b2's graph gives no coordinates: only the camera can tell which fruit lies apart.
+    let mut spec = EpisodeSpec::new(given("exp1b2"), 3);
+    spec.request =
+        Some("One of the fruits sits off on its own: put it with the other fruits".into());
+    let driver = Driver::symbolic(graspgraph_harness::episode::GoalSource::Request(Box::new(
+        KnowsFruit,
+    )));
+    let r = run_episode(spec, driver).expect("episode runs");
+    let words = r.goal.clone().expect("the goal in words");
+    assert!(words.contains("asked the VLM): lemon"), "{words}");
+    assert!(
+        r.goal_met,
+        "{} ({}); unmet {:?}",
+        r.ending, r.final_message, r.unmet
+    );
+    assert!(r.scene_graph_correct, "{:?}", r.scene_graph_errors);
+}
+
+/// Raises the run's stop request once a given tool has reported (an interruption at a known
+/// moment).
+struct StopAfter {
+    tool: &'static str,
+    stop: graspgraph_providers::Stop,
+}
+
+impl graspgraph_interaction::Progress for StopAfter {
+    fn report(&self, event: &graspgraph_interaction::Event<'_>) {
+        if let graspgraph_interaction::Event::ToolFinished { name, ok: true, .. } = event
+            && *name == self.tool
+        {
+            self.stop.raise();
+        }
+    }
+}
+
+/// An episode interrupted with the orange in the gripper is continued from its out folder: the
+/// pick is redone on a fresh simulator, the orange put back where it was picked, the table
+/// scanned again, and the goal planned and met.
+#[test]
+fn an_episode_interrupted_while_holding_is_resumed_to_the_goal() {
+    use graspgraph_harness::episode::GoalSource;
+    let out = tempfile::tempdir().expect("temporary directory");
+    let stop = graspgraph_providers::Stop::new();
+    let mut spec = EpisodeSpec::new(given("exp1a"), 1);
+    spec.out_dir = Some(out.path().to_owned());
+    spec.stop = stop.clone();
+    spec.progress = std::sync::Arc::new(StopAfter {
+        tool: "pick_object",
+        stop,
+    });
+    let first = run_episode(spec, Driver::symbolic(GoalSource::Oracle)).expect("episode runs");
+    assert_eq!(first.ending, "interrupted", "{}", first.final_message);
+    assert!(!first.goal_met);
+    let last = first.tool_calls.last().expect("calls");
+    assert_eq!(last.name, "pick_object", "nothing ran after the stop");
+
+    let mut spec = EpisodeSpec::new(given("exp1a"), 1);
+    spec.out_dir = Some(out.path().to_owned());
+    spec.resume = true;
+    let resumed = run_episode(spec, Driver::symbolic(GoalSource::Oracle)).expect("episode resumes");
+    assert!(resumed.goal_met, "{}: {:?}", resumed.ending, resumed.unmet);
+    let report = resumed.resumed.as_ref().expect("a resumed episode");
+    assert_eq!(
+        report.motions_redone,
+        vec!["pick_object(orange)".to_string()]
+    );
+    let names: Vec<&str> = resumed.tool_calls.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(
+        &names[..3],
+        &[
+            "add_object_to_scenegraph",
+            "place_object",
+            "scan_and_update_coordinates_in_scene_graph"
+        ],
+        "put back, then look again: {names:?}"
+    );
+    assert!(
+        resumed.scene_graph_correct,
+        "{:?}",
+        resumed.scene_graph_errors
+    );
 }

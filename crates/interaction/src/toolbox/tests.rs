@@ -6,7 +6,7 @@ use std::collections::VecDeque;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
-use graspgraph_cognitive::{Plan, Step, ToolName, ToolSet, Violation};
+use graspgraph_cognitive::{Plan, Step, SymbolicState, ToolName, ToolSet, Violation};
 use graspgraph_execution::{Executor, RobotModel};
 use graspgraph_perception::scan::{LocatedObject, PerceptionOptions, ScanReport};
 use graspgraph_perception::{ModelProfile, PerceptionError, Vlm, VlmError, VlmQuery};
@@ -162,9 +162,8 @@ impl TaskPlanner for FixedPlan {
     fn plan(
         &mut self,
         _request: &str,
-        _graph: &SceneGraph,
+        _state: &SymbolicState,
         _tools: &ToolSet,
-        _holding: Option<&str>,
     ) -> Result<PlannedTask, String> {
         Ok(PlannedTask {
             plan: self.0.clone(),
@@ -205,7 +204,10 @@ const GRAPH: &str = r#"{
 
 /// Where the fake world has each object (the lemon too, which the graph has not localised).
 fn position_of(name: &str) -> Option<[f64; 3]> {
-    let graph = SceneGraph::from_json_str(GRAPH).ok()?;
+    // Parsed once: the fuzz target builds a rig per input.
+    static PARSED: std::sync::LazyLock<Option<SceneGraph>> =
+        std::sync::LazyLock::new(|| SceneGraph::from_json_str(GRAPH).ok());
+    let graph = PARSED.as_ref()?;
     match name {
         "lemon" => Some([0.45, -0.5, 0.03]),
         _ => graph.node(name)?.coordinates,
@@ -599,4 +601,148 @@ fn confirmation_binds_to_the_plan() {
         json!({"node_name": "lemon", "attribute_name": "things_to_know", "value": "held"}),
     );
     assert!(edit.ok, "{}", edit.text);
+}
+
+#[test]
+fn once_the_run_is_interrupted_no_call_runs_and_nothing_moves() {
+    let plan = Plan::new(vec![pick("blue_block"), place("apple")]);
+    let mut rig = Rig::running(plan, &["blue_block"]);
+    let stop = graspgraph_providers::Stop::new();
+    rig.toolbox = rig.toolbox.with_stop(stop.clone());
+    let picked = rig.call(ToolName::PickObject, json!({"object_name": "blue_block"}));
+    assert!(picked.ok, "{}", picked.text);
+    let moved = rig.moves();
+    stop.raise();
+    assert!(rig.toolbox.interrupted());
+    let placed = rig.call(
+        ToolName::PlaceObject,
+        json!({"place_position_name": "apple"}),
+    );
+    assert!(!placed.ok);
+    assert_eq!(placed.text, INTERRUPTED);
+    let planned = rig.call(
+        ToolName::PlanUsingAdvancedLlm,
+        json!({"request_from_user": "x"}),
+    );
+    assert!(!planned.ok, "not even the planner runs");
+    assert_eq!(rig.moves(), moved, "nothing moved after the stop");
+    let last = rig.toolbox.records().last().expect("recorded");
+    assert_eq!(last.motions, 0);
+}
+
+#[test]
+fn a_completed_pick_and_place_are_journaled_each_in_one_entry_naming_the_motion() {
+    let plan = Plan::new(vec![pick("blue_block"), place("apple")]);
+    let mut rig = Rig::running(plan, &["blue_block"]);
+    let picked = rig.call(ToolName::PickObject, json!({"object_name": "blue_block"}));
+    assert!(picked.ok, "{}", picked.text);
+    let placed = rig.call(
+        ToolName::PlaceObject,
+        json!({"place_position_name": "apple"}),
+    );
+    assert!(placed.ok, "{}", placed.text);
+    let entries = rig.toolbox.journaled_graph().entries();
+    assert_eq!(entries.len(), 2, "one entry each: {entries:?}");
+    let motions = CompletedMotion::in_journal(entries);
+    assert_eq!(
+        motions,
+        vec![
+            CompletedMotion::PickObject {
+                object: "blue_block".into(),
+                point_m: position_of("blue_block").expect("in the fixture"),
+            },
+            CompletedMotion::PlaceObject {
+                target: "apple".into(),
+                point_m: position_of("apple").expect("in the fixture"),
+                onto: Some("apple".into()),
+            },
+        ]
+    );
+    let records = rig.toolbox.records();
+    assert!(records.iter().all(|r| r.motions == 1), "{records:?}");
+}
+
+mod fuzz {
+    use super::*;
+    use graspgraph_fuzz::{Target, join, split, text};
+
+    /// The toolbox's reading of a model's tool calls, fuzzed (`graspgraph_fuzz`): up to four calls
+    /// (name and argument text, joined by the separator) on a toolbox whose user declines every
+    /// plan. Whatever the model sends, nothing moves (not even the camera), a refused call leaves
+    /// the graph as it was, and the graph stays valid. `./dev fuzz` runs it a million times.
+    #[test]
+    fn tool_calls() {
+        let call =
+            |name: &str, arguments: serde_json::Value| [name.to_owned(), arguments.to_string()];
+        let seeds = [
+            [
+                call(
+                    "plan_using_advanced_llm",
+                    json!({"request_from_user": "the lemon"}),
+                ),
+                call(
+                    "scan_and_update_coordinates_in_scene_graph",
+                    json!({"targets_to_scan": ["lemon", "Lemon ", "{{step_1}}"]}),
+                ),
+            ],
+            [
+                call("pick_object", json!({"object_name": "apple"})),
+                call("place_object", json!({"place_position_name": "toolbox"})),
+            ],
+            [
+                call(
+                    "add_object_to_scenegraph",
+                    json!({"object_name": "spot", "coordinates": [0.2, -0.6, 0.0], "contains": []}),
+                ),
+                call(
+                    "edit_scenegraph",
+                    json!({"node_name": "red block", "attribute_name": "contains", "value": []}),
+                ),
+            ],
+            [
+                call("ask_vqa_vlm", json!({"question": "Is there a lemon?"})),
+                call(
+                    "get_a_specific_coordinate_point_using_vlm",
+                    json!({"prompt_to_vlm": "a free spot"}),
+                ),
+            ],
+            [
+                call("get_current_position_of_visible_apriltags", json!({})),
+                ["pick".to_owned(), "not json".to_owned()],
+            ],
+        ]
+        .map(|calls| join(calls.iter().flatten()));
+        let plan = Plan::new(vec![scan(&["lemon"]), pick("lemon")]);
+        Target::new("tool_calls", env!("CARGO_MANIFEST_DIR"))
+            .seeds(seeds)
+            .words(ToolName::ALL.iter().map(|tool| tool.as_str()))
+            .max_len(16 * 1024)
+            .cases(300)
+            .run(|input| {
+                let mut rig = Rig::new(plan.clone(), &[], &["lemon"], ToolSet::vlm());
+                let parts = split(input, 8);
+                for pair in parts.chunks(2) {
+                    let before = rig.toolbox.graph().clone();
+                    rig.toolbox.begin_turn();
+                    let outcome = rig.toolbox.call(&text(pair[0]), &text(pair[1]));
+                    assert!(!outcome.text.is_empty());
+                    if !outcome.ok {
+                        assert_eq!(rig.toolbox.graph(), &before, "{}", outcome.text);
+                    }
+                    let graph = rig.toolbox.graph();
+                    assert_eq!(
+                        SceneGraph::from_json_str(&graph.to_json_pretty())
+                            .ok()
+                            .as_ref(),
+                        Some(graph)
+                    );
+                    assert_eq!(rig.moves(), 0, "moved without confirmation");
+                    assert_eq!(
+                        rig.scans.load(Ordering::SeqCst),
+                        0,
+                        "scanned without confirmation"
+                    );
+                }
+            });
+    }
 }
