@@ -141,7 +141,9 @@ struct Obstacle {
     aabb_max: Vector3,
 }
 
-/// A shape of the held object in the tool frame.
+/// A shape of the held object in the tool frame. Its body's margin
+/// ([`graspgraph_types::NamedObstacle::margin_m`]) does not apply while it is held: it is where
+/// the fingers hold it.
 #[derive(Debug, Clone)]
 struct AttachedShape {
     shape: PlacedShape,
@@ -198,8 +200,10 @@ impl CollisionWorld {
             let index = names.len();
             names.push(body.name.clone());
             for shape in &body.shapes {
-                let (core, swept_m) = core_of(shape, &Isometry3::identity());
-                let half = aabb_half_extents(shape) + Vector3::repeat(swept_m);
+                let (shape, extra_m) = grown_sideways(shape, body.margin_m.max(0.0));
+                let (core, swept_m) = core_of(&shape, &Isometry3::identity());
+                let swept_m = swept_m + extra_m;
+                let half = aabb_half_extents(&shape) + Vector3::repeat(swept_m);
                 let centre = shape.pose.translation.vector;
                 obstacles.push(Obstacle {
                     body: index,
@@ -419,6 +423,32 @@ impl CollisionWorld {
     }
 }
 
+/// A body's shape grown by its margin ([`graspgraph_types::NamedObstacle::margin_m`]): a box
+/// along its own x and y (the sides of an upright box, which a camera sees in part; its top it
+/// sees), any other shape all round (returned as the radius to sweep it by).
+fn grown_sideways(shape: &PlacedShape, margin_m: f64) -> (PlacedShape, f64) {
+    match shape.shape {
+        Shape::Box { half_extents } if margin_m > 0.0 => (
+            PlacedShape::new(
+                Shape::Box {
+                    half_extents: half_extents + Vector3::new(margin_m, margin_m, 0.0),
+                },
+                shape.pose,
+            ),
+            0.0,
+        ),
+        _ => (*shape, margin_m),
+    }
+}
+
+/// Lower and upper corners of the axis-aligned box around a placed shape, base frame.
+pub(crate) fn shape_aabb(shape: &PlacedShape) -> (Vector3, Vector3) {
+    let (_, swept) = core_of(shape, &Isometry3::identity());
+    let half = aabb_half_extents(shape) + Vector3::repeat(swept);
+    let centre = shape.pose.translation.vector;
+    (centre - half, centre + half)
+}
+
 /// Half extents of the axis-aligned box around a placed shape's core (without swept radius).
 fn aabb_half_extents(shape: &PlacedShape) -> Vector3 {
     let r = shape.pose.rotation.to_rotation_matrix();
@@ -509,6 +539,7 @@ mod tests {
                 Isometry3::translation(0.0, 0.0, -0.02),
             )],
             manipulable: false,
+            margin_m: 0.0,
         }
     }
 
@@ -522,6 +553,7 @@ mod tests {
                 Isometry3::translation(x, y, z),
             )],
             manipulable: true,
+            margin_m: 0.0,
         }
     }
 
@@ -586,6 +618,7 @@ mod tests {
                 Isometry3::identity(),
             )],
             manipulable: true,
+            margin_m: 0.0,
         };
         // A block just below the held can's bottom (the tool z axis points down).
         let scene = PlanningScene {

@@ -19,11 +19,12 @@ use crate::seeing::SeeingAnswerer;
 use graspgraph_cognitive::Step;
 use graspgraph_cognitive::goal::{self, QuestionAnswerer};
 use graspgraph_cognitive::{Plan, SymbolicState, ToolName, ToolSet, verify};
-use graspgraph_execution::{Executor, ObstacleMode, RobotModel};
+use graspgraph_execution::{Executor, RobotModel};
 use graspgraph_interaction::{
     AlwaysConfirm, Budgets, CompletedMotion, Confirmer, Ending, GenerateOptions, GoAheadUser,
-    GoalPlanner, Localiser, NoProgress, PerceptionScan, PlanRun, Progress, RobotCell, TaskPlanner,
-    ToolCallRecord, Toolbox, ToolboxParts, User, generate_scene_graph, run_plan, run_session,
+    GoalPlanner, Localiser, NoProgress, Obstacles, PerceptionScan, PlanRun, Progress, RobotCell,
+    TaskPlanner, ToolCallRecord, Toolbox, ToolboxParts, User, generate_scene_graph, known_bodies,
+    run_plan, run_session,
 };
 use graspgraph_perception::PerceptionError;
 use graspgraph_perception::Vlm;
@@ -206,8 +207,10 @@ pub struct EpisodeSpec {
     pub seed: u64,
     /// The request; `None` takes the scenario's request variant `seed % variants`.
     pub request: Option<String>,
-    /// Whether manipulable bodies are obstacles for the planner (the paper's planner ignored them).
-    pub obstacles: ObstacleMode,
+    /// Where the motion planner's obstacles come from: the simulator's ground truth (the
+    /// default), what the camera saw, or the simulator's fixed bodies only (as the paper's
+    /// planner).
+    pub obstacles: Obstacles,
     /// What the scan tool localises with.
     pub perception: PerceptionMode,
     /// The chance that a grasp which took hold slips out while lifting (seeded by the trial's
@@ -234,14 +237,14 @@ pub struct EpisodeSpec {
 }
 
 impl EpisodeSpec {
-    /// A spec with defaults: first configuration, simulator VLM, dynamic obstacles, `--yes`.
+    /// A spec with defaults: first configuration, simulator VLM, ground-truth obstacles, `--yes`.
     pub fn new(scenario: Scenario, seed: u64) -> Self {
         Self {
             scenario,
             configuration: 0,
             seed,
             request: None,
-            obstacles: ObstacleMode::AllBodies,
+            obstacles: Obstacles::GroundTruth,
             perception: PerceptionMode::Vlm,
             slip_probability: 0.0,
             vlm: None,
@@ -286,6 +289,9 @@ pub struct EpisodeReport {
     pub scene_graph_errors: Vec<String>,
     /// Every tool call.
     pub tool_calls: Vec<ToolCallRecord>,
+    /// The bodies (and `table`) the arm, the gripper or the held body touched during executed
+    /// motions, one entry per body per motion, as the simulator counted them.
+    pub collisions: Vec<String>,
     /// The goal the request was read as, in plain words with the answers it rests on (the
     /// symbolic route from a request only).
     pub goal: Option<String>,
@@ -447,9 +453,13 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         .robot(spec.seed)
         .with_slip_probability(spec.slip_probability);
     let mut executor = Executor::new(RobotModel::ur10e());
-    executor.config.collision.mode = spec.obstacles;
     executor.config.planner.seed = spec.seed;
-    let mut cell = RobotCell::new(Box::new(robot), executor, trial.vantage_points.clone());
+    let mut cell = RobotCell::new(
+        Box::new(robot),
+        executor,
+        trial.vantage_points.clone(),
+        spec.obstacles.clone(),
+    );
     // An interrupted run's journal, its completed motions done again on the fresh world.
     let resumed = match &spec.out_dir {
         Some(dir) if spec.resume && dir.join(INITIAL_GRAPH_FILE).exists() => {
@@ -673,6 +683,7 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         scene_graph_correct: scene_graph_errors.is_empty(),
         scene_graph_errors,
         tool_calls: toolbox.records().to_vec(),
+        collisions: world.collisions().into_iter().map(str::to_string).collect(),
         ending,
         final_message,
         wall_s: started.elapsed().as_secs_f64(),
@@ -715,6 +726,21 @@ fn reopen(
     };
     let journal = JournaledGraph::open(dir.join(INITIAL_GRAPH_FILE))?;
     let motions = CompletedMotion::in_journal(journal.entries());
+    // The bodies where the journal leaves them, except that one it moves starts where its first
+    // pick went for it.
+    let graph = journal.graph();
+    let mut known = known_bodies(graph, &SymbolicState::live(graph.clone()));
+    for body in &mut known {
+        if let Some(point_m) = motions.iter().find_map(|m| match m {
+            CompletedMotion::PickObject { object, point_m } if *object == body.name => {
+                Some(point_m)
+            }
+            _ => None,
+        }) {
+            body.centroid_m = *point_m;
+        }
+    }
+    cell.know(known);
     for (index, motion) in motions.iter().enumerate() {
         cell.redo(motion).map_err(|e| {
             fail(format!(
@@ -874,6 +900,7 @@ fn generate_start(
     };
     Ok(match generate_scene_graph(cell, vlm, model, &options) {
         Ok(generated) => {
+            cell.observe(&generated.scan);
             let score = score_generated(
                 &generated.graph,
                 cell_world(cell, trial)?,

@@ -10,9 +10,10 @@
 //! interrupted run on the simulator, the harness lays the trial out again and has the arm do the
 //! journal's completed motions once more ([`RobotCell::redo`]), in order, before anything else.
 
-use crate::cell::RobotCell;
+use crate::cell::{CellError, RobotCell};
 use graspgraph_execution::MotionError;
 use graspgraph_scene_graph::{Edit, JournalEntry};
+use graspgraph_types::Support;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -68,14 +69,19 @@ impl std::fmt::Display for CompletedMotion {
 
 impl RobotCell {
     /// Does a completed motion again, as it was commanded (to bring a fresh simulated world to
-    /// the state a journal records).
+    /// the state a journal records). The picked body is known where the arm went for it and,
+    /// once placed, where it came to rest, so that perceived obstacles name it (the caller tells
+    /// the cell the other bodies first, [`RobotCell::know`]).
     ///
     /// # Errors
-    /// The motion's [`MotionError`]; a pick that grasps another body than the one recorded is
+    /// The motion's [`CellError`]; a pick that grasps another body than the one recorded is
     /// [`MotionError::InvalidInput`].
-    pub fn redo(&mut self, motion: &CompletedMotion) -> Result<(), MotionError> {
+    pub fn redo(&mut self, motion: &CompletedMotion) -> Result<(), CellError> {
         match motion {
             CompletedMotion::PickObject { object, point_m } => {
+                // The body lies where the arm went for it (in what the graph said it was in).
+                let inside = self.known_inside(object);
+                self.know_at(object, *point_m, inside.as_deref());
                 let report = self.pick(object, *point_m)?;
                 if &report.object != object {
                     return Err(MotionError::InvalidInput {
@@ -83,12 +89,19 @@ impl RobotCell {
                             "the pick of '{object}' grasped '{}' this time",
                             report.object
                         ),
-                    });
+                    }
+                    .into());
                 }
                 Ok(())
             }
             CompletedMotion::PlaceObject { point_m, onto, .. } => {
-                self.place(*point_m, onto.clone()).map(|_| ())
+                let report = self.place(*point_m, onto.clone())?;
+                let on = match &report.support {
+                    Support::Table => None,
+                    Support::Body(name) | Support::Container(name) => Some(name.as_str()),
+                };
+                self.know_at(&report.object, report.position, on);
+                Ok(())
             }
         }
     }

@@ -14,7 +14,7 @@ use graspgraph_cognitive::rules::{self, Observed, SymbolicState};
 use graspgraph_cognitive::{Plan, Step, ToolName, ToolSet, Violation};
 use graspgraph_perception::PerceptionError;
 use graspgraph_perception::scan::{self, PerceptionOptions, ScanReport};
-use graspgraph_perception::{Vlm, apriltags};
+use graspgraph_perception::{KnownBody, Vlm, apriltags};
 use graspgraph_providers::Stop;
 use graspgraph_scene_graph::journal::Batch;
 use graspgraph_scene_graph::{JournaledGraph, Origin, SceneGraph, SceneGraphError};
@@ -235,6 +235,24 @@ pub struct ToolboxParts {
     pub budgets: Budgets,
 }
 
+/// The bodies `graph` knows and where: its objects with coordinates, not the table nor the
+/// points added as places (`rules` tells which those are), each with what holds it. See
+/// [`RobotCell::know`].
+pub fn known_bodies(graph: &SceneGraph, rules: &SymbolicState) -> Vec<KnownBody> {
+    let table = graph.default_container();
+    graph
+        .object_names()
+        .filter(|n| *n != table && !rules.is_location(n))
+        .filter_map(|n| {
+            let inside = graph
+                .parent(n)
+                .filter(|p| *p != table && graph.parent(p).is_some());
+            let at = graph.node(n)?.coordinates?;
+            Some(KnownBody::new(n, at, inside))
+        })
+        .collect()
+}
+
 impl Toolbox {
     /// Assembles a toolbox. Nodes that already have coordinates count as freshly localised; an
     /// object the robot already holds (a resumed run) is in the hand.
@@ -243,7 +261,7 @@ impl Toolbox {
         if let Some(held) = parts.cell.robot().held_object() {
             rules = rules.with_holding(&held);
         }
-        Self {
+        let mut toolbox = Self {
             graph: parts.graph,
             cell: parts.cell,
             vlm: parts.vlm,
@@ -259,7 +277,17 @@ impl Toolbox {
             turn: 0,
             plans: Vec::new(),
             records: Vec::new(),
-        }
+        };
+        toolbox.tell_cell_the_bodies();
+        toolbox
+    }
+
+    /// Tells the robot cell which bodies the scene graph knows and where (objects with
+    /// coordinates, not the table nor the points added as places), so that the depth the camera
+    /// saw there is named after them.
+    fn tell_cell_the_bodies(&mut self) {
+        let known = known_bodies(self.graph.graph(), &self.rules);
+        self.cell.know(known);
     }
 
     /// Checks `stop` before every tool call and every motion: once it is raised, calls are
@@ -409,6 +437,7 @@ impl Toolbox {
                 }
                 self.rules.observe(&step, &observed);
                 self.rules.know(self.graph.graph().clone());
+                self.tell_cell_the_bodies();
                 outcome
             }
             Err(text) => {
@@ -472,11 +501,8 @@ impl Toolbox {
         };
         let is_body = self
             .cell
-            .robot()
             .planning_scene()
-            .obstacles
-            .iter()
-            .any(|o| o.name == target);
+            .is_some_and(|scene| scene.obstacles.iter().any(|o| o.name == target));
         let onto = is_body.then(|| target.clone());
         let report = self
             .cell
@@ -521,6 +547,7 @@ impl Toolbox {
             .localiser
             .localise(&mut self.cell, self.vlm.as_mut(), &names, &self.perception)
             .map_err(|e| format!("scan failed: {e}"))?;
+        self.cell.observe(&report);
         for located in &report.located {
             self.graph
                 .set_coordinates(Origin::Perception, &located.name, Some(located.position))
