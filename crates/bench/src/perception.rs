@@ -177,12 +177,7 @@ pub fn measure(
             )
         })
         .collect();
-    let targets: Vec<String> = trial
-        .world
-        .bodies()
-        .iter()
-        .map(|b| b.name.clone())
-        .collect();
+    let targets = trial.world.body_names();
     if let Some(dir) = export_ply {
         export(dir, &trial.vantage_points, &frames)?;
     }

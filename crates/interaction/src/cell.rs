@@ -402,12 +402,7 @@ mod tests {
         );
         assert!(cell.planning_scene().is_none(), "nothing seen yet");
         let mut vlm = SimulatorVlm::new(trial.world.aliases());
-        let targets: Vec<String> = trial
-            .world
-            .bodies()
-            .iter()
-            .map(|b| b.name.clone())
-            .collect();
+        let targets = trial.world.body_names();
         let report =
             scan(&mut cell, &mut vlm, &targets, &PerceptionOptions::default()).expect("scan");
         cell.observe(&report);

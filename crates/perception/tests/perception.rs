@@ -35,7 +35,13 @@ impl SimViews {
 
     /// Node names of every body but the table.
     fn bodies(&self) -> Vec<String> {
-        self.world.bodies().iter().map(|b| b.name.clone()).collect()
+        self.world.body_names()
+    }
+
+    /// Scans `targets` from every view with the stand-in VLM and the default options.
+    fn scan(&mut self, targets: &[String]) -> graspgraph_perception::ScanReport {
+        let mut vlm = self.vlm();
+        scan(self, &mut vlm, targets, &PerceptionOptions::default()).expect("scan")
     }
 
     /// The stand-in VLM with the bodies' aliases and categories.
@@ -89,15 +95,8 @@ fn error_m(world: &World, name: &str, position: [f64; 3]) -> f64 {
 #[test]
 fn every_object_of_exp3a_is_localised_within_5_mm() {
     let mut views = SimViews::new("exp3a");
-    let mut vlm = views.vlm();
     let targets = views.bodies();
-    let report = scan(
-        &mut views,
-        &mut vlm,
-        &targets,
-        &PerceptionOptions::default(),
-    )
-    .expect("scan");
+    let report = views.scan(&targets);
     assert!(
         report.not_seen.is_empty() && report.unlocated.is_empty(),
         "{report:?}"
@@ -112,7 +111,6 @@ fn every_object_of_exp3a_is_localised_within_5_mm() {
 #[test]
 fn objects_inside_a_closed_box_are_reported_not_seen() {
     let mut views = SimViews::new("exp3c");
-    let mut vlm = views.vlm();
     let hidden: Vec<String> = views
         .bodies()
         .into_iter()
@@ -127,7 +125,7 @@ fn objects_inside_a_closed_box_are_reported_not_seen() {
         !hidden.is_empty(),
         "exp3c starts with the toolbox closed over its contents"
     );
-    let report = scan(&mut views, &mut vlm, &hidden, &PerceptionOptions::default()).expect("scan");
+    let report = views.scan(&hidden);
     assert_eq!(report.not_seen, hidden);
     assert!(report.located.is_empty());
 }
@@ -285,8 +283,7 @@ fn scan_lids_with_toolbox_lid_at(xy: [f64; 2]) -> (SimViews, graspgraph_percepti
     };
     move_body(&mut views.world, "toolbox_lid", xy);
     let lids = ["toolbox_lid".to_string(), "food_items_box_lid".into()];
-    let mut vlm = views.vlm();
-    let report = scan(&mut views, &mut vlm, &lids, &PerceptionOptions::default()).expect("scan");
+    let report = views.scan(&lids);
     assert_eq!(report.located.len(), 2, "{report:?}");
     (views, report)
 }
@@ -525,15 +522,8 @@ fn a_perceived_scene_holds_a_box_around_each_scanned_object_within_the_margin() 
     use graspgraph_perception::obstacles::{TABLE, UNEXPLAINED};
     use graspgraph_perception::{ObstacleConfig, PerceivedScene};
     let mut views = SimViews::new("exp3a");
-    let mut vlm = views.vlm();
     let targets = views.bodies();
-    let report = scan(
-        &mut views,
-        &mut vlm,
-        &targets,
-        &PerceptionOptions::default(),
-    )
-    .expect("scan");
+    let report = views.scan(&targets);
     let config = ObstacleConfig::default();
     let scene = PerceivedScene::new(report.observation.clone().expect("observed"), &config);
     let scene = scene.planning_scene();
@@ -624,20 +614,13 @@ fn depth_no_scanned_body_explains_is_occupied_until_the_graph_names_it() {
     use graspgraph_perception::obstacles::UNEXPLAINED;
     use graspgraph_perception::{ObstacleConfig, PerceivedScene};
     let mut views = SimViews::new("exp3a");
-    let mut vlm = views.vlm();
     // The orange is not asked for: as an object the scene graph does not hold.
     let targets: Vec<String> = views
         .bodies()
         .into_iter()
         .filter(|b| b != "orange")
         .collect();
-    let report = scan(
-        &mut views,
-        &mut vlm,
-        &targets,
-        &PerceptionOptions::default(),
-    )
-    .expect("scan");
+    let report = views.scan(&targets);
     let mut perceived = PerceivedScene::new(
         report.observation.clone().expect("observed"),
         &ObstacleConfig::default(),
@@ -685,19 +668,12 @@ fn a_box_named_from_depth_keeps_its_walls_beside_what_the_graph_puts_in_it() {
     // exp3b: the lemon lies in the open toolbox, 2 cm from its wall; neither is scanned, so both
     // are depth that the scene graph names.
     let mut views = SimViews::new("exp3b");
-    let mut vlm = views.vlm();
     let targets: Vec<String> = views
         .bodies()
         .into_iter()
         .filter(|b| b != "toolbox" && b != "lemon")
         .collect();
-    let report = scan(
-        &mut views,
-        &mut vlm,
-        &targets,
-        &PerceptionOptions::default(),
-    )
-    .expect("scan");
+    let report = views.scan(&targets);
     let mut perceived = PerceivedScene::new(
         report.observation.clone().expect("observed"),
         &ObstacleConfig::default(),

@@ -297,6 +297,11 @@ impl World {
         &self.bodies
     }
 
+    /// The bodies' names, in order.
+    pub fn body_names(&self) -> Vec<String> {
+        self.bodies.iter().map(|b| b.name.clone()).collect()
+    }
+
     /// Every body's other names, by node name (what a stand-in VLM matches requests against).
     pub fn aliases(&self) -> HashMap<String, Vec<String>> {
         self.bodies
