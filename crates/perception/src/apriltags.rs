@@ -41,13 +41,22 @@ fn detector() -> Result<Detector, AprilTagError> {
 /// [`AprilTagError`] when the C library cannot allocate its image or detector.
 pub fn detect_apriltags(frame: &Frame) -> Result<Vec<TagSighting>, AprilTagError> {
     let (w, h) = (frame.rgb.width() as usize, frame.rgb.height() as usize);
-    let mut image = Image::zeros_with_alignment(w.max(1), h.max(1), 96)
-        .map_err(|e| AprilTagError(e.to_string()))?;
-    for (x, y, px) in frame.rgb.enumerate_pixels() {
-        let [r, g, b] = px.0;
-        // Rec. 601 luma.
-        let luma = (299 * u32::from(r) + 587 * u32::from(g) + 114 * u32::from(b)) / 1000;
-        image[(x as usize, y as usize)] = luma as u8;
+    if w == 0 || h == 0 {
+        return Ok(Vec::new());
+    }
+    let mut image =
+        Image::zeros_with_alignment(w, h, 96).map_err(|e| AprilTagError(e.to_string()))?;
+    // Rec. 601 luma in 8-bit fixed point (77, 150 and 29 of 256 sum to 256: white stays 255),
+    // row by row over both buffers: a shift instead of a division and no per-pixel indexing,
+    // so the loop vectorises.
+    let stride = image.stride();
+    let rows = image.as_slice_mut().chunks_exact_mut(stride);
+    for (row, rgb) in rows.zip(frame.rgb.as_raw().chunks_exact(3 * w)) {
+        for (grey, px) in row.iter_mut().zip(rgb.chunks_exact(3)) {
+            let luma = 77 * u32::from(px[0]) + 150 * u32::from(px[1]) + 29 * u32::from(px[2]);
+            // At most 255 · 256 before the shift: the cast keeps the value.
+            *grey = (luma >> 8) as u8;
+        }
     }
     let mut detector = detector()?;
     // The detector halves the image before finding quads by default, which loses tags of a few
@@ -144,5 +153,8 @@ mod tests {
     fn an_image_without_tags_reports_none() {
         let frame = SynthScene::table_with(0.0, vec![]).frames(0.0, 1).remove(0);
         assert!(detect_apriltags(&frame).expect("detector").is_empty());
+        let mut empty = frame.clone();
+        empty.rgb = image::RgbImage::new(0, 0);
+        assert!(detect_apriltags(&empty).expect("no pixels, no tags").is_empty());
     }
 }
