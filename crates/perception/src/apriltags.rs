@@ -155,6 +155,10 @@ mod tests {
         assert!(detect_apriltags(&frame).expect("detector").is_empty());
         let mut empty = frame.clone();
         empty.rgb = image::RgbImage::new(0, 0);
-        assert!(detect_apriltags(&empty).expect("no pixels, no tags").is_empty());
+        assert!(
+            detect_apriltags(&empty)
+                .expect("no pixels, no tags")
+                .is_empty()
+        );
     }
 }
