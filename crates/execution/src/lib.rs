@@ -47,6 +47,7 @@
 mod collision;
 mod gjk;
 mod ik;
+mod limits;
 mod model;
 mod planner;
 mod primitives;
@@ -55,6 +56,7 @@ mod urdf;
 
 pub use collision::{Collision, CollisionOptions, CollisionWorld, ObstacleMode, Workspace};
 pub use graspgraph_types::{Isometry3, Point3, Vector3};
+pub use limits::{START_TOLERANCE_RAD, check_trajectory};
 pub use model::{
     Capsule, CapsuleGeometry, ChainPoses, DOF, FINGERS_LINK, Gripper, Joint, JointVector, Link,
     RG6_TCP_FROM_FLANGE_M, RobotModel, UrDh,

@@ -15,8 +15,9 @@ use crate::planner::{MotionPlanner, PathError, PlannerConfig};
 use crate::timing::time_parameterize;
 use crate::{Isometry3, Point3, Vector3};
 use graspgraph_types::{
-    CameraMount, GraspFailure, GraspReport, NamedObstacle, PlacedShape, PlanningScene,
-    ReleaseReport, Robot, RobotError, Shape, Trajectory, UnitQuaternion, VantagePoint,
+    CameraMount, ExpectedGrasp, GraspFailure, GraspReport, NamedObstacle, PlacedShape,
+    PlanningScene, ReleaseReport, Robot, RobotError, Shape, Trajectory, UnitQuaternion,
+    VantagePoint,
 };
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 
@@ -751,7 +752,15 @@ impl Executor {
             .map_err(MotionError::Robot)?;
         execute(robot, &plan.approach)?;
         execute(robot, &plan.descend)?;
-        let report = match robot.close_gripper() {
+        // What the fingers should close on, for a backend that cannot see it: the planned part's
+        // width (the descent opening less its clearance; exact below the stroke's end).
+        let expected = ExpectedGrasp {
+            object: object.to_string(),
+            tool_from_object: plan.base_from_tool_grasp.inverse()
+                * Isometry3::translation(centroid.x, centroid.y, centroid.z),
+            width_m: (plan.finger_opening_m - 2.0 * FINGER_CLEARANCE_M).max(0.0),
+        };
+        let report = match robot.close_gripper(&expected) {
             Ok(r) => r,
             Err(RobotError::Grasp(failure)) => {
                 // Go back up empty-handed so the arm is clear for the next command.

@@ -11,9 +11,9 @@ use graspgraph_execution::{
     MotionPlanner, ObstacleMode, PlaceTarget, RobotModel, time_parameterize,
 };
 use graspgraph_types::{
-    CameraMount, GraspFailure, GraspReport, Intrinsics, Isometry3, NamedObstacle, PlacedShape,
-    PlanningScene, Point3, ReleaseReport, Robot, RobotError, Shape, Support, Trajectory,
-    VantagePoint, Vector3,
+    CameraMount, ExpectedGrasp, GraspFailure, GraspReport, Intrinsics, Isometry3, NamedObstacle,
+    PlacedShape, PlanningScene, Point3, ReleaseReport, Robot, RobotError, Shape, Support,
+    Trajectory, VantagePoint, Vector3,
 };
 
 /// Start pose: gripper down above the table in front of the robot (+x side).
@@ -305,7 +305,7 @@ impl Robot for FakeRobot {
         Ok(())
     }
 
-    fn close_gripper(&mut self) -> Result<GraspReport, RobotError> {
+    fn close_gripper(&mut self, _expected: &ExpectedGrasp) -> Result<GraspReport, RobotError> {
         if let Some(a) = &self.scene.attached {
             return Err(RobotError::AlreadyHolding(a.name.clone()));
         }

@@ -9,20 +9,16 @@
 use crate::geometry::Capsule;
 use crate::render::{self, RenderOptions};
 use crate::world::{Gripper, World};
-use graspgraph_execution::{DOF, JointVector, RobotModel, top_down};
+use graspgraph_execution::{DOF, JointVector, RobotModel, check_trajectory, top_down};
 use graspgraph_types::{
-    CameraMount, Frame, GraspFailure, GraspReport, Intrinsics, Isometry3, PlanningScene,
-    ReleaseReport, Robot, RobotError, SensorError, Trajectory, Vector3, WristCamera,
+    CameraMount, ExpectedGrasp, Frame, GraspFailure, GraspReport, Intrinsics, Isometry3,
+    PlanningScene, ReleaseReport, Robot, RobotError, SensorError, Trajectory, Vector3, WristCamera,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// Largest joint step between the arm poses at which sweeps are checked, radians.
 const SWEEP_STEP_RAD: f64 = 0.01;
-/// How far a trajectory may start from the current state, radians.
-const START_TOLERANCE_RAD: f64 = 1e-3;
-/// Slack on velocity limits for rounding in the time parameterisation.
-const VELOCITY_SLACK: f64 = 1.05;
 
 /// The wrist camera's default mounting: beside the gripper on the flange, 75 mm off the tool
 /// axis and 60 mm out from the flange plate, looking along the tool axis.
@@ -135,92 +131,6 @@ impl SimRobot {
         self.model.base_from_flange(&self.joints) * self.mount.flange_from_camera
     }
 
-    fn check(&self, trajectory: &Trajectory) -> Result<(), RobotError> {
-        let first = trajectory
-            .points
-            .first()
-            .ok_or_else(|| RobotError::Malformed("the trajectory has no points".to_string()))?;
-        if first.positions.len() == DOF {
-            let distance = first
-                .positions
-                .iter()
-                .zip(&self.joints)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
-            if distance > START_TOLERANCE_RAD {
-                return Err(RobotError::StartMismatch {
-                    distance_rad: distance,
-                });
-            }
-        }
-        let mut previous: Option<&graspgraph_types::TrajectoryPoint> = None;
-        for (k, p) in trajectory.points.iter().enumerate() {
-            if p.positions.len() != DOF || (!p.velocities.is_empty() && p.velocities.len() != DOF) {
-                return Err(RobotError::Malformed(format!(
-                    "point {k} has {} positions and {} velocities; the UR10e has {DOF} joints",
-                    p.positions.len(),
-                    p.velocities.len()
-                )));
-            }
-            if !p.time_from_start_s.is_finite()
-                || p.positions
-                    .iter()
-                    .chain(&p.velocities)
-                    .any(|v| !v.is_finite())
-            {
-                return Err(RobotError::Malformed(format!(
-                    "point {k} holds a non-finite value"
-                )));
-            }
-            for (i, joint) in self.model.joints.iter().enumerate() {
-                let q = p.positions[i];
-                if q < joint.lower_rad - 1e-9 || q > joint.upper_rad + 1e-9 {
-                    return Err(RobotError::LimitViolation {
-                        joint: i,
-                        detail: format!(
-                            "position {q:.4} rad at point {k} is outside [{:.4}, {:.4}]",
-                            joint.lower_rad, joint.upper_rad
-                        ),
-                    });
-                }
-                let limit = self.model.velocity_limit(i) * VELOCITY_SLACK;
-                if let Some(&v) = p.velocities.get(i)
-                    && v.abs() > limit
-                {
-                    return Err(RobotError::LimitViolation {
-                        joint: i,
-                        detail: format!(
-                            "velocity {v:.4} rad/s at point {k} exceeds {limit:.4} rad/s"
-                        ),
-                    });
-                }
-            }
-            if let Some(prev) = previous {
-                let dt = p.time_from_start_s - prev.time_from_start_s;
-                if dt <= 0.0 {
-                    return Err(RobotError::Malformed(format!(
-                        "time does not increase at point {k}"
-                    )));
-                }
-                for i in 0..DOF {
-                    let v = (p.positions[i] - prev.positions[i]).abs() / dt;
-                    let limit = self.model.velocity_limit(i) * VELOCITY_SLACK + 1e-6;
-                    if v > limit {
-                        return Err(RobotError::LimitViolation {
-                            joint: i,
-                            detail: format!(
-                                "moving {v:.4} rad/s between points {} and {k} exceeds {limit:.4} rad/s",
-                                k - 1
-                            ),
-                        });
-                    }
-                }
-            }
-            previous = Some(p);
-        }
-        Ok(())
-    }
-
     /// Moves the arm to `q`, carrying the held body and sweeping bodies out of the way.
     fn step_to(&mut self, q: JointVector) {
         self.joints = q;
@@ -251,7 +161,7 @@ impl Robot for SimRobot {
     }
 
     fn execute(&mut self, trajectory: &Trajectory) -> Result<(), RobotError> {
-        self.check(trajectory)?;
+        check_trajectory(&self.model, &self.joints, trajectory)?;
         self.trajectories += 1;
         let mut current = self.joints;
         for p in &trajectory.points {
@@ -274,7 +184,8 @@ impl Robot for SimRobot {
         Ok(())
     }
 
-    fn close_gripper(&mut self) -> Result<GraspReport, RobotError> {
+    /// Reports the body between the fingers, the ground truth, whatever `_expected` says.
+    fn close_gripper(&mut self, _expected: &ExpectedGrasp) -> Result<GraspReport, RobotError> {
         if let Some(held) = self.world.held() {
             return Err(RobotError::AlreadyHolding(held.to_string()));
         }

@@ -7,8 +7,8 @@ use graspgraph_sim::robot::SimRobot;
 use graspgraph_sim::scenario::{EMBEDDED_IDS, Scenario, ScenarioError, Trial};
 use graspgraph_sim::world::{Gripper, Placement, Table, World};
 use graspgraph_types::{
-    GraspFailure, Intrinsics, Isometry3, Predicate, Robot, RobotError, Support, ToolName,
-    Trajectory, TrajectoryPoint, UnitQuaternion, Vector3, WristCamera,
+    ExpectedGrasp, GraspFailure, Intrinsics, Isometry3, Predicate, Robot, RobotError, Support,
+    ToolName, Trajectory, TrajectoryPoint, UnitQuaternion, Vector3, WristCamera,
 };
 use std::collections::BTreeMap;
 
@@ -476,7 +476,15 @@ fn the_robot_picks_carries_and_places_and_the_camera_sees_the_held_body() {
     let lift_q = joints_at([0.1, -0.6, 0.3]);
     let place_q = joints_at([-0.2, -0.7, 0.04]);
     let mut robot = SimRobot::new(world, 3).with_joints(grasp_q);
-    let report = robot.close_gripper().expect("orange between the fingers");
+    // The simulator reports what it holds, whatever the grasp was planned for.
+    let planned_for = ExpectedGrasp {
+        object: "apple".into(),
+        tool_from_object: Isometry3::identity(),
+        width_m: 0.08,
+    };
+    let report = robot
+        .close_gripper(&planned_for)
+        .expect("orange between the fingers");
     assert_eq!(report.object, "orange");
     assert!(
         (report.width_m - 0.074).abs() < 1e-9,
@@ -551,7 +559,11 @@ fn slip_probability_one_always_slips() {
         .with_joints(joints_at([0.1, -0.6, 0.025]))
         .with_slip_probability(1.0);
     assert!(matches!(
-        robot.close_gripper(),
+        robot.close_gripper(&ExpectedGrasp {
+            object: "a".into(),
+            tool_from_object: Isometry3::identity(),
+            width_m: 0.05,
+        }),
         Err(RobotError::Grasp(GraspFailure::Slipped { .. }))
     ));
     assert_eq!(robot.held_object(), None);

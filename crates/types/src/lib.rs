@@ -28,8 +28,8 @@ pub use camera::{
 };
 pub use goal::Predicate;
 pub use robot::{
-    GraspFailure, GraspReport, NamedObstacle, PlanningScene, ReleaseReport, Robot, RobotError,
-    Support, Trajectory, TrajectoryPoint,
+    ExpectedGrasp, GraspFailure, GraspReport, NamedObstacle, PlanningScene, ReleaseReport, Robot,
+    RobotError, Support, Trajectory, TrajectoryPoint,
 };
 pub use shape::{PlacedShape, Shape};
 pub use tool::{ToolCall, ToolName, ToolSet, UnknownTool};

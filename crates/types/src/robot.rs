@@ -104,6 +104,20 @@ pub struct GraspReport {
     pub width_m: f64,
 }
 
+/// What the execution layer expects the fingers to close on: the object it planned the grasp
+/// for. A simulator knows what it holds and reports its ground truth; a real gripper only
+/// measures its finger gap, and its backend reports this expectation with that gap.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExpectedGrasp {
+    /// Name of the body the grasp was planned for (empty when the caller does not know, as
+    /// a served gripper command, which names no object).
+    pub object: String,
+    /// Where the body's centroid should sit in the tool (TCP) frame once held.
+    pub tool_from_object: Isometry3,
+    /// The width of the part the fingers close on, metres.
+    pub width_m: f64,
+}
+
 /// What supports a released body where it came to rest.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", content = "name", rename_all = "snake_case")]
@@ -161,6 +175,17 @@ pub enum RobotError {
     /// A grasp did not take hold.
     #[error(transparent)]
     Grasp(#[from] GraspFailure),
+    /// A trajectory sample puts the tool outside the workspace box.
+    #[error(
+        "trajectory point {point} puts the tool at ({:.3}, {:.3}, {:.3}) m, outside the workspace",
+        position[0], position[1], position[2]
+    )]
+    OutsideWorkspace {
+        /// Index of the sample.
+        point: usize,
+        /// The tool's position there, base frame, metres.
+        position: [f64; 3],
+    },
     /// Hardware or backend fault.
     #[error("robot fault: {0}")]
     Fault(String),
@@ -174,8 +199,9 @@ pub trait Robot {
     /// Executes a trajectory that starts at the current joint state. One movement at a time:
     /// the call returns when the motion is over.
     fn execute(&mut self, trajectory: &Trajectory) -> Result<(), RobotError>;
-    /// Closes the gripper and reports what it holds.
-    fn close_gripper(&mut self) -> Result<GraspReport, RobotError>;
+    /// Closes the gripper and reports what it holds; `expected` is what the grasp was planned
+    /// for (a backend that cannot see what it holds reports that, with its measured gap).
+    fn close_gripper(&mut self, expected: &ExpectedGrasp) -> Result<GraspReport, RobotError>;
     /// Opens the fingers `width_m` apart (at most the stroke). With a body held this lets it go
     /// and reports where it came to rest; with nothing held it only pre-shapes the fingers for
     /// the next grasp (`None`).

@@ -12,9 +12,9 @@ use graspgraph_perception::scan::{LocatedObject, PerceptionOptions, ScanReport};
 use graspgraph_perception::{ModelProfile, PerceptionError, Vlm, VlmError, VlmQuery};
 use graspgraph_scene_graph::{JournaledGraph, SceneGraph};
 use graspgraph_types::{
-    CameraMount, Frame, GraspReport, Intrinsics, Isometry3, NamedObstacle, PlacedShape,
-    PlanningScene, ReleaseReport, Robot, RobotError, SensorError, Shape, Support, Trajectory,
-    WristCamera,
+    CameraMount, ExpectedGrasp, Frame, GraspReport, Intrinsics, Isometry3, NamedObstacle,
+    PlacedShape, PlanningScene, ReleaseReport, Robot, RobotError, SensorError, Shape, Support,
+    Trajectory, WristCamera,
 };
 use serde_json::json;
 
@@ -45,7 +45,7 @@ impl Robot for FakeArm {
         Ok(())
     }
 
-    fn close_gripper(&mut self) -> Result<GraspReport, RobotError> {
+    fn close_gripper(&mut self, _expected: &ExpectedGrasp) -> Result<GraspReport, RobotError> {
         let object = self
             .grasps
             .pop_front()
