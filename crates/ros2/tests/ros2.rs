@@ -30,7 +30,9 @@ fn in_own_network(test: &str) -> bool {
     }
     // One namespace at a time: the DDS stacks of parallel tests would share two cores.
     static SERIAL: Mutex<()> = Mutex::new(());
-    let _one = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let exe = std::env::current_exe().expect("the test binary knows its path");
     let script = "ip link set lo up multicast on && ip route add 224.0.0.0/4 dev lo && exec \"$0\" --exact \"$1\" --nocapture --test-threads=1";
     let status = std::process::Command::new("unshare")
