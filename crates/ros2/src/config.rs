@@ -300,7 +300,8 @@ mod tests {
 
     #[test]
     fn a_bad_field_is_named() {
-        let cases: [(fn(&mut Ros2Config), &str); 5] = [
+        type Spoil = fn(&mut Ros2Config);
+        let cases: [(Spoil, &str); 5] = [
             (|c| c.joint_names.truncate(5), "joint_names"),
             (
                 |c| c.joint_names[3] = c.joint_names[0].clone(),

@@ -5,7 +5,7 @@ use crate::Ros2Error;
 use ros2_client::{Context, ContextOptions, Name, Node, NodeName, NodeOptions, QosProfile};
 use std::future::Future;
 use std::pin::pin;
-use std::task::{Context as TaskContext, Poll};
+use std::task::Context as TaskContext;
 use std::time::{Duration, Instant};
 
 /// How often the waiting loops look again.
@@ -53,7 +53,7 @@ pub(crate) fn wait_until<F: Future>(future: F, timeout: Duration) -> bool {
     let waker = futures::task::noop_waker();
     let mut cx = TaskContext::from_waker(&waker);
     loop {
-        if let Poll::Ready(_) = future.as_mut().poll(&mut cx) {
+        if future.as_mut().poll(&mut cx).is_ready() {
             return true;
         }
         if Instant::now() >= deadline {

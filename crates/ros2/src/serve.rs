@@ -243,7 +243,7 @@ where
     let (r, s, cfg) = (Arc::clone(&robot), Arc::clone(&stop), config.clone());
     threads.push(spawn("ros2-serve-gripper", move || {
         while let Some(Ok(handle)) = until_stopped(gripper.receive_new_goal(), &s) {
-            let Some(goal) = gripper.get_new_goal(handle.clone()) else {
+            let Some(goal) = gripper.get_new_goal(handle) else {
                 continue;
             };
             let gap_m = cfg.gripper_gap_m(goal.command.position);
