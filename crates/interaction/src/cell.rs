@@ -1,16 +1,31 @@
-//! The robot cell: the arm with its wrist camera, the execution layer's primitives, and the
-//! vantage points of a scan. It is what the perception layer sees as [`Viewpoints`].
+//! The robot cell: the arm with its wrist camera, the execution layer's primitives, the
+//! vantage points of a scan, and what the motion planner avoids. It is what the perception layer
+//! sees as [`Viewpoints`].
+//!
+//! The planner's obstacles come from the camera ([`Obstacles::Perceived`], what a real robot
+//! has) or from the robot's own world model (a simulator's ground truth). Perceived: before the
+//! arm first moves the cell looks from where it stands, before the first pick or place it looks
+//! from every vantage point too (unless a scan has), and every scan replaces what it saw
+//! ([`RobotCell::observe`]); bodies the scene graph knows name the depth at their coordinates
+//! ([`RobotCell::know`]); a picked body travels with the hand and a placed one rests where the
+//! robot reported it. A simulator can instead be asked for its ground truth.
 //!
 //! The run's stop request ([`RobotCell::set_stop`]) is checked before every motion (a pick, a
-//! place, each move to a vantage point): once it is raised no motion starts. A primitive already
-//! under way runs to its end — on the simulator a pick's approach, descent, grasp and lift, a
-//! place's approach, descent, release and retreat — so that the arm stops in a state the scene
-//! graph can record, not half-way down to an object.
+//! place, each move to a vantage point, a survey's included): once it is raised no motion starts.
+//! A primitive already under way runs to its end — on the simulator a pick's approach, descent,
+//! grasp and lift, a place's approach, descent, release and retreat — so that the arm stops in a
+//! state the scene graph can record, not half-way down to an object.
 
-use graspgraph_execution::{Executor, MotionError, PlaceTarget, Point3};
-use graspgraph_perception::{CaptureError, Viewpoints};
+use graspgraph_execution::{Executor, MotionError, ObstacleMode, PlaceTarget, Point3};
+use graspgraph_perception::cloud::CloudConfig;
+use graspgraph_perception::{
+    CaptureError, KnownBody, ObstacleConfig, PerceivedScene, PerceptionError, ScanReport,
+    Viewpoints, observe,
+};
 use graspgraph_providers::Stop;
-use graspgraph_types::{Frame, GraspReport, ReleaseReport, Robot, VantagePoint, WristCamera};
+use graspgraph_types::{
+    Frame, GraspReport, PlanningScene, ReleaseReport, Robot, VantagePoint, WristCamera,
+};
 
 /// A robot with a wrist camera: what the interaction layer drives. The simulator is the first
 /// backend; a real arm implements the same two traits.
@@ -26,11 +41,48 @@ impl<T: Robot + WristCamera + Send + 'static> RobotBackend for T {
     }
 }
 
-/// The arm, its primitives and the vantage points it scans from.
+/// Where the motion planner's obstacles come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Obstacles {
+    /// What the camera saw ([`PerceivedScene`]), with these settings: what a real robot has.
+    Perceived(ObstacleConfig),
+    /// The robot's own world model ([`Robot::planning_scene`]: a simulator's ground truth),
+    /// every body an obstacle.
+    GroundTruth,
+    /// The robot's own world model, fixed bodies only (table, container walls), as the paper's
+    /// planner did: it lets the arm plough through clutter.
+    Static,
+}
+
+/// Why the cell did not move.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CellError {
+    /// The execution layer refused or failed the motion.
+    #[error(transparent)]
+    Motion(#[from] MotionError),
+    /// The first look for obstacles, from where the arm stands, failed.
+    #[error("the camera could not see what surrounds the arm before it moves ({0}). Nothing moved")]
+    Look(String),
+    /// Ground-truth obstacles were asked of a robot that has no world model of its own.
+    #[error(
+        "this robot has no world model of its own to plan on ground truth. Nothing moved; plan on perceived obstacles"
+    )]
+    NoGroundTruth,
+}
+
+/// The arm, its primitives, the vantage points it scans from and what it avoids.
 pub struct RobotCell {
     robot: Box<dyn RobotBackend>,
     executor: Executor,
     vantage_points: Vec<VantagePoint>,
+    obstacles: Obstacles,
+    /// The perceived scene, once the camera has looked ([`Obstacles::Perceived`] only).
+    perceived: Option<PerceivedScene>,
+    /// The bodies the scene graph knows, with their coordinates (see [`RobotCell::know`]).
+    known: Vec<KnownBody>,
+    /// Whether the perceived scene comes from every vantage point (a scan or a survey).
+    seen_all: bool,
     /// The run's stop request: no motion starts once it is raised.
     stop: Stop,
     /// Motions begun so far (picks, places, moves to vantage points).
@@ -39,16 +91,27 @@ pub struct RobotCell {
 
 impl RobotCell {
     /// Builds a cell from a backend, the execution layer's executor (robot model and planner
-    /// settings) and the scan's vantage points (the one named `top` is the top view).
+    /// settings), the scan's vantage points (the one named `top` is the top view) and where the
+    /// planner's obstacles come from ([`Obstacles::Static`] sets the executor to fixed bodies
+    /// only).
     pub fn new(
         robot: Box<dyn RobotBackend>,
-        executor: Executor,
+        mut executor: Executor,
         vantage_points: Vec<VantagePoint>,
+        obstacles: Obstacles,
     ) -> Self {
+        executor.config.collision.mode = match obstacles {
+            Obstacles::Static => ObstacleMode::StaticOnly,
+            Obstacles::Perceived(_) | Obstacles::GroundTruth => ObstacleMode::AllBodies,
+        };
         Self {
             robot,
             executor,
             vantage_points,
+            obstacles,
+            perceived: None,
+            known: Vec::new(),
+            seen_all: false,
             stop: Stop::new(),
             motions: 0,
         }
@@ -78,40 +141,189 @@ impl RobotCell {
         self.robot.as_ref()
     }
 
+    /// What the planner avoids now: the perceived scene (`None` before the camera first
+    /// looked), or the robot's world model.
+    pub fn planning_scene(&self) -> Option<PlanningScene> {
+        match self.obstacles {
+            Obstacles::Perceived(_) => self.perceived.as_ref().map(|p| p.planning_scene().clone()),
+            Obstacles::GroundTruth | Obstacles::Static => self.robot.planning_scene(),
+        }
+    }
+
+    /// Takes in what a scan saw: with perceived obstacles, its observation replaces the scene
+    /// (the held object stays in the hand), named after the bodies the scene graph knows.
+    pub fn observe(&mut self, report: &ScanReport) {
+        let (Obstacles::Perceived(config), Some(observation)) =
+            (&self.obstacles, report.observation.clone())
+        else {
+            return;
+        };
+        match &mut self.perceived {
+            Some(scene) => scene.observe(observation),
+            None => self.perceived = Some(PerceivedScene::new(observation, config)),
+        }
+        if let Some(scene) = &mut self.perceived {
+            scene.resolve(&self.known);
+        }
+        self.seen_all = true;
+    }
+
+    /// The bodies the scene graph knows and their coordinates (base frame, metres): depth the
+    /// camera saw at them is named after them, so that they can be picked and placed on.
+    pub fn know(&mut self, known: Vec<KnownBody>) {
+        if known == self.known {
+            return;
+        }
+        self.known = known;
+        if let Some(scene) = &mut self.perceived {
+            scene.resolve(&self.known);
+        }
+    }
+
+    /// Adds one body the scene graph knows, or moves it to `at`, in or on `inside` (see
+    /// [`RobotCell::know`]).
+    pub(crate) fn know_at(&mut self, name: &str, at: [f64; 3], inside: Option<&str>) {
+        let mut known = self.known.clone();
+        known.retain(|k| k.name != name);
+        known.push(KnownBody::new(name, at, inside));
+        self.know(known);
+    }
+
+    /// What the scene graph puts `name` in or on, as the cell was told.
+    pub(crate) fn known_inside(&self, name: &str) -> Option<String> {
+        self.known
+            .iter()
+            .find(|k| k.name == name)
+            .and_then(|k| k.inside.clone())
+    }
+
+    /// The scene to plan the next motion in. With perceived obstacles the camera first looks
+    /// from where the arm stands, if it has not looked yet; for a pick or a place (`whole`) it
+    /// also looks from every vantage point, if no scan or survey has, so that the whole table
+    /// has been seen before anything is grasped.
+    fn scene(&mut self, whole: bool) -> Result<PlanningScene, CellError> {
+        let config = match &self.obstacles {
+            Obstacles::GroundTruth | Obstacles::Static => {
+                return self.robot.planning_scene().ok_or(CellError::NoGroundTruth);
+            }
+            Obstacles::Perceived(config) => config.clone(),
+        };
+        if self.perceived.is_none() {
+            self.look(&config, false)?;
+        }
+        if whole && !self.seen_all {
+            self.look(&config, true)?;
+        }
+        Ok(self
+            .perceived
+            .as_ref()
+            .map(|p| p.planning_scene().clone())
+            .unwrap_or_default())
+    }
+
+    /// Looks for obstacles from where the arm stands and, with `survey`, from every vantage
+    /// point it can reach (planning each move in what it has seen so far).
+    fn look(&mut self, config: &ObstacleConfig, survey: bool) -> Result<(), CellError> {
+        if let Some(held) = self.robot.held_object() {
+            return Err(CellError::Look(format!(
+                "the gripper holds '{held}' in front of the lens"
+            )));
+        }
+        let capture = |robot: &mut Box<dyn RobotBackend>| {
+            robot.capture().map_err(|e| CellError::Look(e.to_string()))
+        };
+        let mut frames = vec![capture(&mut self.robot)?];
+        self.take_look(&frames, config)?;
+        if !survey {
+            return Ok(());
+        }
+        let mount = self.robot.mount();
+        for view in self.vantage_points.clone() {
+            self.begin_motion()?;
+            let scene = self
+                .perceived
+                .as_ref()
+                .map(|p| p.planning_scene().clone())
+                .unwrap_or_default();
+            let robot: &mut dyn Robot = self.robot.as_mut();
+            // A vantage point the arm cannot reach is left out; the others see the table.
+            if self
+                .executor
+                .move_to_vantage(robot, &scene, &mount, &view)
+                .is_ok()
+            {
+                frames.push(capture(&mut self.robot)?);
+                self.take_look(&frames, config)?;
+            }
+        }
+        self.seen_all = true;
+        Ok(())
+    }
+
+    /// Makes `frames` the perceived scene, named after the bodies the scene graph knows.
+    fn take_look(&mut self, frames: &[Frame], config: &ObstacleConfig) -> Result<(), CellError> {
+        let observation = observe(frames, Vec::new(), &CloudConfig::default())
+            .map_err(|e| CellError::Look(PerceptionError::from(e).to_string()))?;
+        match &mut self.perceived {
+            Some(scene) => scene.observe(observation),
+            None => self.perceived = Some(PerceivedScene::new(observation, config)),
+        }
+        if let Some(scene) = &mut self.perceived {
+            scene.resolve(&self.known);
+        }
+        Ok(())
+    }
+
+    /// Keeps what a motion changed in the scene (a body attached or let go), when perceived.
+    fn keep(&mut self, scene: PlanningScene) {
+        if let Some(perceived) = &mut self.perceived {
+            *perceived.planning_scene_mut() = scene;
+        }
+    }
+
     /// Picks `object` whose centroid is at `base_from_object_m` (base frame, metres).
     ///
     /// # Errors
-    /// The execution layer's [`MotionError`], written for the model.
+    /// [`CellError`], written for the model: the execution layer's refusal or failure, or no
+    /// obstacles to plan with.
     pub fn pick(
         &mut self,
         object: &str,
         base_from_object_m: [f64; 3],
-    ) -> Result<GraspReport, MotionError> {
+    ) -> Result<GraspReport, CellError> {
         self.begin_motion()?;
+        let mut scene = self.scene(true)?;
         let robot: &mut dyn Robot = self.robot.as_mut();
-        self.executor
-            .pick(robot, object, Point3::from(base_from_object_m))
+        let result =
+            self.executor
+                .pick(robot, &mut scene, object, Point3::from(base_from_object_m));
+        self.keep(scene);
+        Ok(result?)
     }
 
     /// Places the held object at `base_from_place_m` (base frame, metres), on or into `onto`
     /// when given.
     ///
     /// # Errors
-    /// The execution layer's [`MotionError`], written for the model.
+    /// [`CellError`], written for the model.
     pub fn place(
         &mut self,
         base_from_place_m: [f64; 3],
         onto: Option<String>,
-    ) -> Result<ReleaseReport, MotionError> {
+    ) -> Result<ReleaseReport, CellError> {
         self.begin_motion()?;
+        let mut scene = self.scene(true)?;
         let robot: &mut dyn Robot = self.robot.as_mut();
-        self.executor.place(
+        let result = self.executor.place(
             robot,
+            &mut scene,
             &PlaceTarget {
                 point: Point3::from(base_from_place_m),
                 onto,
             },
-        )
+        );
+        self.keep(scene);
+        Ok(result?)
     }
 }
 
@@ -128,14 +340,185 @@ impl Viewpoints for RobotCell {
         self.begin_motion().map_err(|_| CaptureError::Stopped {
             view: view.name.clone(),
         })?;
+        let unreachable = |reason: String| CaptureError::Unreachable {
+            view: view.name.clone(),
+            reason,
+        };
+        let scene = self.scene(false).map_err(|e| unreachable(e.to_string()))?;
         let mount = self.robot.mount();
         let robot: &mut dyn Robot = self.robot.as_mut();
         self.executor
-            .move_to_vantage(robot, &mount, view)
-            .map_err(|e| CaptureError::Unreachable {
-                view: view.name.clone(),
-                reason: e.to_string(),
-            })?;
+            .move_to_vantage(robot, &scene, &mount, view)
+            .map_err(|e| unreachable(e.to_string()))?;
         Ok(self.robot.capture()?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use graspgraph_execution::RobotModel;
+    use graspgraph_perception::scan::{PerceptionOptions, scan};
+    use graspgraph_perception::{SimulatorVlm, obstacles};
+    use graspgraph_sim::robot::SimRobot;
+    use graspgraph_sim::scenario::Scenario;
+    use graspgraph_types::{Isometry3, PlacedShape};
+
+    fn sim(cell: &RobotCell) -> &SimRobot {
+        cell.robot()
+            .as_any()
+            .downcast_ref::<SimRobot>()
+            .expect("the simulator")
+    }
+
+    /// Centre of the axis-aligned box around upright boxes (what a perceived body is made of).
+    fn centre(shapes: &[PlacedShape], frame: &Isometry3) -> [f64; 3] {
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for s in shapes {
+            let pose = frame * s.pose;
+            let h = match s.shape {
+                graspgraph_types::Shape::Box { half_extents } => half_extents,
+                other => panic!("perceived bodies are boxes, not {other:?}"),
+            };
+            let r = pose.rotation.to_rotation_matrix().matrix().abs() * h;
+            for i in 0..3 {
+                lo[i] = lo[i].min(pose.translation.vector[i] - r[i]);
+                hi[i] = hi[i].max(pose.translation.vector[i] + r[i]);
+            }
+        }
+        [0, 1, 2].map(|i| (lo[i] + hi[i]) / 2.0)
+    }
+
+    #[test]
+    fn on_perceived_obstacles_a_picked_body_travels_with_the_hand_and_rests_where_reported() {
+        let trial = Scenario::embedded("exp3a")
+            .and_then(|s| s.trial(0, 3))
+            .expect("exp3a lays out");
+        let mut cell = RobotCell::new(
+            Box::new(trial.robot(3)),
+            Executor::new(RobotModel::ur10e()),
+            trial.vantage_points.clone(),
+            Obstacles::Perceived(ObstacleConfig::default()),
+        );
+        assert!(cell.planning_scene().is_none(), "nothing seen yet");
+        let mut vlm = SimulatorVlm::new(trial.world.aliases());
+        let targets: Vec<String> = trial
+            .world
+            .bodies()
+            .iter()
+            .map(|b| b.name.clone())
+            .collect();
+        let report =
+            scan(&mut cell, &mut vlm, &targets, &PerceptionOptions::default()).expect("scan");
+        cell.observe(&report);
+        let scene = cell.planning_scene().expect("seen");
+        for name in &targets {
+            assert!(scene.obstacles.iter().any(|o| &o.name == name), "{name}");
+        }
+        assert!(scene.obstacles.iter().any(|o| o.name == obstacles::TABLE));
+
+        let orange = report
+            .located
+            .iter()
+            .find(|l| l.name == "orange")
+            .expect("located");
+        cell.pick("orange", orange.position).expect("pick");
+        let scene = cell.planning_scene().expect("seen");
+        assert!(scene.obstacles.iter().all(|o| o.name != "orange"));
+        let held = scene.attached.expect("the orange is in the hand");
+        assert_eq!(held.name, "orange");
+        // Where the hand is now, the perceived orange is where the simulator has it.
+        let at = centre(&held.shapes, &sim(&cell).base_from_tool());
+        let truth = sim(&cell).world().centroid("orange").expect("orange");
+        let off = (graspgraph_types::Point3::from(at) - truth).norm();
+        assert!(off < 0.01, "{:.1} mm", off * 1e3);
+
+        let bowl = sim(&cell).world().centroid("large_box").expect("box");
+        let released = cell
+            .place([bowl.x, bowl.y, bowl.z], Some("large_box".into()))
+            .expect("place into the large box");
+        let scene = cell.planning_scene().expect("seen");
+        assert!(scene.attached.is_none());
+        let placed = scene
+            .obstacles
+            .iter()
+            .find(|o| o.name == "orange")
+            .expect("placed");
+        let at = centre(&placed.shapes, &Isometry3::identity());
+        for i in 0..3 {
+            assert!((at[i] - released.position[i]).abs() < 1e-9, "{at:?}");
+        }
+        assert!(
+            sim(&cell).world().collisions().is_empty(),
+            "{:?}",
+            sim(&cell).world().collisions()
+        );
+    }
+
+    #[test]
+    fn ground_truth_obstacles_need_a_robot_that_knows_its_world() {
+        struct Blind;
+        impl Robot for Blind {
+            fn joint_positions(&self) -> Vec<f64> {
+                vec![0.0; 6]
+            }
+            fn execute(
+                &mut self,
+                _: &graspgraph_types::Trajectory,
+            ) -> Result<(), graspgraph_types::RobotError> {
+                Ok(())
+            }
+            fn close_gripper(
+                &mut self,
+                _: &graspgraph_types::ExpectedGrasp,
+            ) -> Result<GraspReport, graspgraph_types::RobotError> {
+                Err(graspgraph_types::RobotError::Fault("no gripper".into()))
+            }
+            fn open_gripper(
+                &mut self,
+                _: f64,
+            ) -> Result<Option<ReleaseReport>, graspgraph_types::RobotError> {
+                Ok(None)
+            }
+            fn held_object(&self) -> Option<String> {
+                None
+            }
+            fn planning_scene(&self) -> Option<PlanningScene> {
+                None
+            }
+        }
+        impl WristCamera for Blind {
+            fn mount(&self) -> graspgraph_types::CameraMount {
+                graspgraph_types::CameraMount {
+                    flange_from_camera: Isometry3::identity(),
+                    intrinsics: graspgraph_types::Intrinsics::small(),
+                }
+            }
+            fn capture(&mut self) -> Result<Frame, graspgraph_types::SensorError> {
+                Err(graspgraph_types::SensorError::Device("no camera".into()))
+            }
+        }
+        let executor = || Executor::new(RobotModel::ur10e());
+        let mut cell = RobotCell::new(
+            Box::new(Blind),
+            executor(),
+            Vec::new(),
+            Obstacles::GroundTruth,
+        );
+        assert_eq!(
+            cell.pick("cube", [0.5, 0.0, 0.02]),
+            Err(CellError::NoGroundTruth)
+        );
+        let mut cell = RobotCell::new(
+            Box::new(Blind),
+            executor(),
+            Vec::new(),
+            Obstacles::Perceived(ObstacleConfig::default()),
+        );
+        let refused = cell.pick("cube", [0.5, 0.0, 0.02]).expect_err("no look");
+        assert!(
+            matches!(refused, CellError::Look(ref why) if why.contains("no camera")),
+            "{refused}"
+        );
     }
 }

@@ -26,7 +26,7 @@ mod prompt;
 mod session;
 mod toolbox;
 
-pub use cell::{RobotBackend, RobotCell};
+pub use cell::{CellError, Obstacles, RobotBackend, RobotCell};
 pub use generate::{GenerateError, GenerateOptions, GeneratedGraph, generate_scene_graph};
 pub use motions::CompletedMotion;
 pub use plan_runner::{PlanRun, run_plan};
@@ -36,5 +36,5 @@ pub use prompt::system_prompt;
 pub use session::{Ending, GoAheadUser, REPEATED_FAILURES, SessionOutcome, User, run_session};
 pub use toolbox::{
     AlwaysConfirm, Budgets, Confirmer, INTERRUPTED, Localiser, PerceptionScan, PlannedTask,
-    TaskPlanner, ToolCallRecord, ToolOutcome, Toolbox, ToolboxParts,
+    TaskPlanner, ToolCallRecord, ToolOutcome, Toolbox, ToolboxParts, known_bodies,
 };

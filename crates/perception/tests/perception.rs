@@ -2,8 +2,8 @@
 //! seen through the stand-in VLM's text answers, the parsers and the cloud pipeline.
 
 use graspgraph_perception::{
-    CaptureError, PerceptionError, PerceptionOptions, SimulatorVlm, Viewpoints, point, scan,
-    visible_apriltags, vqa,
+    CaptureError, KnownBody, PerceptionError, PerceptionOptions, SimulatorVlm, Viewpoints, point,
+    scan, visible_apriltags, vqa,
 };
 use graspgraph_sim::render::{RenderOptions, look_at, render};
 use graspgraph_sim::scenario::Scenario;
@@ -471,6 +471,279 @@ fn a_screwdriver_in_an_open_container_or_across_its_wall_is_located() {
         let (views, report) = scan_world(world, trial.vantage_points.clone(), &targets);
         assert_located_within(&views, &report, &targets, 0.01, 0.005);
     }
+}
+
+/// The range of `a · p` over the points `p` of the placed shapes (`a` a unit vector).
+fn extent_along(
+    shapes: &[graspgraph_types::PlacedShape],
+    a: &graspgraph_types::Vector3,
+) -> (f64, f64) {
+    use graspgraph_types::{Shape, Vector3};
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for s in shapes {
+        let centre = s.pose.translation.vector.dot(a);
+        let axis = |v: Vector3| (s.pose.rotation * v).dot(a).abs();
+        let reach = match s.shape {
+            Shape::Box { half_extents } => {
+                axis(Vector3::x()) * half_extents.x
+                    + axis(Vector3::y()) * half_extents.y
+                    + axis(Vector3::z()) * half_extents.z
+            }
+            Shape::Sphere { radius } => radius,
+            Shape::Cylinder {
+                radius,
+                half_height,
+            } => {
+                let along = axis(Vector3::z());
+                radius * (1.0 - along * along).max(0.0).sqrt() + half_height * along
+            }
+            Shape::Capsule {
+                radius,
+                half_height,
+            } => radius + half_height * axis(Vector3::z()),
+        };
+        lo = lo.min(centre - reach);
+        hi = hi.max(centre + reach);
+    }
+    (lo, hi)
+}
+
+/// Whether `point` lies in one of the shapes (boxes only: what a perceived scene is made of),
+/// faces included (a point on the face two neighbouring boxes share lies in both).
+fn inside_boxes(shapes: &[graspgraph_types::PlacedShape], point: &Point3) -> bool {
+    shapes.iter().any(|s| match s.shape {
+        graspgraph_types::Shape::Box { half_extents } => {
+            let local = s.pose.inverse_transform_point(point);
+            (0..3).all(|i| local[i].abs() <= half_extents[i] + 1e-9)
+        }
+        _ => false,
+    })
+}
+
+#[test]
+fn a_perceived_scene_holds_a_box_around_each_scanned_object_within_the_margin() {
+    use graspgraph_perception::obstacles::{TABLE, UNEXPLAINED};
+    use graspgraph_perception::{ObstacleConfig, PerceivedScene};
+    let mut views = SimViews::new("exp3a");
+    let mut vlm = views.vlm();
+    let targets = views.bodies();
+    let report = scan(
+        &mut views,
+        &mut vlm,
+        &targets,
+        &PerceptionOptions::default(),
+    )
+    .expect("scan");
+    let config = ObstacleConfig::default();
+    let scene = PerceivedScene::new(report.observation.clone().expect("observed"), &config);
+    let scene = scene.planning_scene();
+    let truth = views
+        .world
+        .planning_scene(&graspgraph_types::Isometry3::identity());
+    for body in truth.obstacles.iter().filter(|o| o.name != "table") {
+        let seen = scene
+            .obstacles
+            .iter()
+            .find(|o| o.name == body.name)
+            .unwrap_or_else(|| panic!("{} is in the perceived scene", body.name));
+        assert_eq!(seen.margin_m, config.margin_m);
+        // Along the perceived body's own axes (and up), the body lies within its shapes grown
+        // by the margin, and they reach no further than the margin beyond it.
+        let yaw = seen.shapes[0].pose.rotation;
+        let axes = [
+            yaw * graspgraph_types::Vector3::x(),
+            yaw * graspgraph_types::Vector3::y(),
+            graspgraph_types::Vector3::z(),
+        ];
+        // The simulator's round walls are octagons of boxes, whose corners reach past the circle
+        // by 1/cos(22.5°) - 1 (8.2 %) of its radius: where no view saw a corner, the perceived
+        // wall follows the circle.
+        let octagon_overshoot = match views.world.body(&body.name).map(|b| b.shape) {
+            Some(shape @ graspgraph_sim::body::BodyShape::Container { round: true, .. }) => {
+                shape.footprint_half_m()[0] * (1.0 / (std::f64::consts::PI / 8.0).cos() - 1.0)
+            }
+            _ => 0.0,
+        };
+        // Unfinished: a sphere's side facing away from every view lies in the shadow of its top,
+        // and is seen up to a third of its radius short (an exp3a apple: 11 mm), more than the
+        // margin. Growing unseen sides until a view saw the space beyond free is the next step.
+        let unseen_side = match views.world.body(&body.name).map(|b| b.shape) {
+            Some(graspgraph_sim::body::BodyShape::Sphere { radius_m }) => radius_m / 3.0,
+            _ => 0.0,
+        };
+        for (i, a) in axes.iter().enumerate() {
+            let (true_lo, true_hi) = extent_along(&body.shapes, a);
+            let (seen_lo, seen_hi) = extent_along(&seen.shapes, a);
+            let m = config.margin_m.max(octagon_overshoot);
+            let short = m.max(unseen_side);
+            assert!(
+                seen_lo - short <= true_lo && seen_hi + short >= true_hi,
+                "{}: axis {i}: seen [{seen_lo:.3}, {seen_hi:.3}], truth [{true_lo:.3}, {true_hi:.3}]",
+                body.name
+            );
+            assert!(
+                true_lo - m <= seen_lo && true_hi + m >= seen_hi,
+                "{}: axis {i} too loose: seen [{seen_lo:.3}, {seen_hi:.3}], truth [{true_lo:.3}, {true_hi:.3}]",
+                body.name
+            );
+        }
+    }
+    // The open boxes keep their walls and an empty middle to put things in.
+    for container in ["small_box", "large_box"] {
+        let seen = scene
+            .obstacles
+            .iter()
+            .find(|o| o.name == container)
+            .expect("container");
+        assert!(seen.shapes.len() > 4, "{container}: {:?}", seen.shapes);
+        let c = views.world.centroid(container).expect("container");
+        assert!(
+            !inside_boxes(&seen.shapes, &Point3::new(c.x, c.y, 0.05)),
+            "{container}: the middle is free"
+        );
+        let radius = views
+            .world
+            .body(container)
+            .expect("body")
+            .shape
+            .footprint_half_m()[0];
+        assert!(
+            inside_boxes(&seen.shapes, &Point3::new(c.x + radius - 0.003, c.y, 0.06)),
+            "{container}: a wall stands at its rim"
+        );
+    }
+    assert!(scene.obstacles.iter().any(|o| o.name == TABLE));
+    assert!(
+        scene.obstacles.iter().all(|o| o.name != UNEXPLAINED),
+        "everything the views showed is a scanned body"
+    );
+}
+
+#[test]
+fn depth_no_scanned_body_explains_is_occupied_until_the_graph_names_it() {
+    use graspgraph_perception::obstacles::UNEXPLAINED;
+    use graspgraph_perception::{ObstacleConfig, PerceivedScene};
+    let mut views = SimViews::new("exp3a");
+    let mut vlm = views.vlm();
+    // The orange is not asked for: as an object the scene graph does not hold.
+    let targets: Vec<String> = views
+        .bodies()
+        .into_iter()
+        .filter(|b| b != "orange")
+        .collect();
+    let report = scan(
+        &mut views,
+        &mut vlm,
+        &targets,
+        &PerceptionOptions::default(),
+    )
+    .expect("scan");
+    let mut perceived = PerceivedScene::new(
+        report.observation.clone().expect("observed"),
+        &ObstacleConfig::default(),
+    );
+    let orange = views.world.centroid("orange").expect("orange");
+    let voxels = |scene: &PerceivedScene| {
+        scene
+            .planning_scene()
+            .obstacles
+            .iter()
+            .find(|o| o.name == UNEXPLAINED)
+            .map(|o| o.shapes.clone())
+            .unwrap_or_default()
+    };
+    let occupied = voxels(&perceived);
+    assert!(
+        inside_boxes(&occupied, &orange),
+        "the orange's centre is occupied"
+    );
+    let top = Point3::new(orange.x, orange.y, orange.z + 0.03);
+    assert!(inside_boxes(&occupied, &top), "up to its top");
+    assert!(
+        !inside_boxes(&occupied, &Point3::new(orange.x, orange.y, orange.z + 0.08)),
+        "not far above it"
+    );
+    // Once the scene graph knows an orange there, the depth is the orange.
+    perceived.resolve(&[KnownBody::new(
+        "orange",
+        [orange.x, orange.y, orange.z],
+        None,
+    )]);
+    let scene = perceived.planning_scene();
+    let body = scene
+        .obstacles
+        .iter()
+        .find(|o| o.name == "orange")
+        .expect("named");
+    assert!(inside_boxes(&body.shapes, &orange));
+    assert!(!inside_boxes(&voxels(&perceived), &orange));
+}
+
+#[test]
+fn a_box_named_from_depth_keeps_its_walls_beside_what_the_graph_puts_in_it() {
+    use graspgraph_perception::{ObstacleConfig, PerceivedScene};
+    // exp3b: the lemon lies in the open toolbox, 2 cm from its wall; neither is scanned, so both
+    // are depth that the scene graph names.
+    let mut views = SimViews::new("exp3b");
+    let mut vlm = views.vlm();
+    let targets: Vec<String> = views
+        .bodies()
+        .into_iter()
+        .filter(|b| b != "toolbox" && b != "lemon")
+        .collect();
+    let report = scan(
+        &mut views,
+        &mut vlm,
+        &targets,
+        &PerceptionOptions::default(),
+    )
+    .expect("scan");
+    let mut perceived = PerceivedScene::new(
+        report.observation.clone().expect("observed"),
+        &ObstacleConfig::default(),
+    );
+    let at = |name: &str| {
+        let c = views.world.centroid(name).expect("body");
+        [c.x, c.y, c.z]
+    };
+    perceived.resolve(&[
+        KnownBody::new("toolbox", at("toolbox"), None),
+        KnownBody::new("lemon", at("lemon"), Some("toolbox")),
+    ]);
+    let scene = perceived.planning_scene();
+    let shapes = |name: &str| {
+        scene
+            .obstacles
+            .iter()
+            .find(|o| o.name == name)
+            .unwrap_or_else(|| panic!("{name} is named"))
+            .shapes
+            .clone()
+    };
+    let (toolbox, lemon) = (shapes("toolbox"), shapes("lemon"));
+    let [lx, ly, lz] = at("lemon");
+    let rim = at("toolbox")[0]
+        + views
+            .world
+            .body("toolbox")
+            .expect("body")
+            .shape
+            .footprint_half_m()[0];
+    // The wall the lemon lies against, at the lemon's side, half-way up the box.
+    let wall = Point3::new(rim - 0.003, ly, 0.06);
+    assert!(inside_boxes(&toolbox, &wall), "the wall stays the box's");
+    assert!(
+        !inside_boxes(&lemon, &wall),
+        "the lemon does not reach into the wall"
+    );
+    assert!(
+        inside_boxes(&lemon, &Point3::new(lx, ly, lz)),
+        "the lemon is where it lies"
+    );
+    assert!(
+        !inside_boxes(&toolbox, &Point3::new(lx, ly, lz)),
+        "the box's middle is free of the lemon"
+    );
 }
 
 /// The readers of VLM answers in each coordinate profile, and the stand-in VLM's readers of

@@ -655,9 +655,9 @@ impl Robot for Ros2Robot {
         self.held.as_ref().map(|h| h.object.clone())
     }
 
-    /// Empty: a real arm has no world model; the planner avoids what the camera saw.
-    fn planning_scene(&self) -> PlanningScene {
-        PlanningScene::default()
+    /// None: a real arm has no world model; the planner avoids what the camera saw.
+    fn planning_scene(&self) -> Option<PlanningScene> {
+        None
     }
 }
 

@@ -94,7 +94,7 @@ impl Robot for OnGroundTruth<'_> {
     fn held_object(&self) -> Option<String> {
         self.client.held_object()
     }
-    fn planning_scene(&self) -> PlanningScene {
+    fn planning_scene(&self) -> Option<PlanningScene> {
         self.sim.lock().expect("sim lock").planning_scene()
     }
 }
@@ -139,8 +139,12 @@ fn the_client_picks_and_places_on_the_served_simulator() {
         client: &mut client,
         sim: Arc::clone(&sim),
     };
+    // Planned on the simulator's ground truth: this test is about the wire, not perception.
+    let mut scene = robot
+        .planning_scene()
+        .expect("the simulator's ground truth");
     let grasp = executor
-        .pick(&mut robot, "orange", orange)
+        .pick(&mut robot, &mut scene, "orange", orange)
         .expect("picks over ROS 2");
     assert_eq!(grasp.object, "orange");
     assert!(
@@ -156,6 +160,7 @@ fn the_client_picks_and_places_on_the_served_simulator() {
     let release = executor
         .place(
             &mut robot,
+            &mut scene,
             &PlaceTarget {
                 point: target,
                 onto: None,

@@ -116,6 +116,7 @@ fn trial(pf: bool, tcr: bool, sgh: bool) -> TrialResult {
         failure: (!(pf && tcr && sgh)).then(|| "tcr: a \"quoted\" reason".into()),
         tool_calls: 3,
         tool_calls_failed: 0,
+        collisions: 0,
         usage: BTreeMap::new(),
         seconds: 1.0,
     }
@@ -180,6 +181,9 @@ fn an_oracle_perception_suite_completes() {
         experiments: vec!["exp1a".into(), "exp3c".into()],
         trials: Some(1),
         perception: graspgraph_harness::episode::PerceptionMode::Oracle,
+        // Perceived obstacles do not yet complete exp3c (see ARCHITECTURE.md); this measures
+        // perception alone.
+        obstacles: graspgraph_interaction::Obstacles::GroundTruth,
         ..SuiteSettings::paper()
     };
     let results = run_suite(&settings, &Planning::Oracle).expect("suite runs");
