@@ -172,16 +172,16 @@ impl Ros2Robot {
             name: name.to_string(),
             timeout_s,
         };
-        if !wait_until(arm.goal_client().wait_for_service(&node), left())
-            || !wait_until(arm.result_client().wait_for_service(&node), left())
+        if !wait_until(|| arm.goal_client().wait_for_service(&node), left())
+            || !wait_until(|| arm.result_client().wait_for_service(&node), left())
         {
             return Err(missing(
                 "the arm's FollowJointTrajectory action",
                 &config.arm_action,
             ));
         }
-        if !wait_until(gripper.goal_client().wait_for_service(&node), left())
-            || !wait_until(gripper.result_client().wait_for_service(&node), left())
+        if !wait_until(|| gripper.goal_client().wait_for_service(&node), left())
+            || !wait_until(|| gripper.result_client().wait_for_service(&node), left())
         {
             return Err(missing(
                 "the gripper's GripperCommand action",
@@ -189,7 +189,7 @@ impl Ros2Robot {
             ));
         }
         if let Some(capture) = &capture
-            && !wait_until(capture.wait_for_service(&node), left())
+            && !wait_until(|| capture.wait_for_service(&node), left())
         {
             return Err(missing(
                 "the camera's capture service",

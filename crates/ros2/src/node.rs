@@ -44,15 +44,17 @@ pub(crate) fn reliable(depth: usize) -> QosProfile {
         .history(History::KeepLast { depth })
 }
 
-/// Polls `future` until it is ready or `timeout` has passed; `false` on timeout. The futures
-/// waited on here (matching of remote endpoints) are woken by the spinner thread, so a plain
-/// poll loop serves without an async runtime.
-pub(crate) fn wait_until<F: Future>(future: F, timeout: Duration) -> bool {
+/// Polls a fresh future from `start` every [`POLL`] until one is ready at once or `timeout`
+/// has passed; `false` on timeout. The futures waited on here (matching of remote endpoints)
+/// check the match state when made and then wait for the node's status events; an event can be
+/// missed (the channel drops them when full), so a future is made anew each time rather than
+/// kept, and no async runtime is needed.
+pub(crate) fn wait_until<F: Future>(mut start: impl FnMut() -> F, timeout: Duration) -> bool {
     let deadline = Instant::now() + timeout;
-    let mut future = pin!(future);
     let waker = futures::task::noop_waker();
     let mut cx = TaskContext::from_waker(&waker);
     loop {
+        let mut future = pin!(start());
         if future.as_mut().poll(&mut cx).is_ready() {
             return true;
         }
