@@ -463,7 +463,10 @@ mod tests {
             ) -> Result<(), graspgraph_types::RobotError> {
                 Ok(())
             }
-            fn close_gripper(&mut self) -> Result<GraspReport, graspgraph_types::RobotError> {
+            fn close_gripper(
+                &mut self,
+                _: &graspgraph_types::ExpectedGrasp,
+            ) -> Result<GraspReport, graspgraph_types::RobotError> {
                 Err(graspgraph_types::RobotError::Fault("no gripper".into()))
             }
             fn open_gripper(
