@@ -19,8 +19,8 @@
 use graspgraph_execution::{Executor, MotionError, ObstacleMode, PlaceTarget, Point3};
 use graspgraph_perception::cloud::CloudConfig;
 use graspgraph_perception::{
-    CaptureError, KnownBody, ObstacleConfig, PerceivedScene, PerceptionError, ScanReport,
-    Viewpoints, observe,
+    CaptureError, KnownBody, Observation, ObstacleConfig, PerceivedScene, PerceptionError,
+    ScanReport, Viewpoints, observe,
 };
 use graspgraph_providers::Stop;
 use graspgraph_types::{
@@ -158,14 +158,30 @@ impl RobotCell {
         else {
             return;
         };
-        match &mut self.perceived {
-            Some(scene) => scene.observe(observation),
-            None => self.perceived = Some(PerceivedScene::new(observation, config)),
-        }
-        if let Some(scene) = &mut self.perceived {
-            scene.resolve(&self.known);
-        }
+        let config = config.clone();
+        self.take(observation, &config);
         self.seen_all = true;
+    }
+
+    /// Makes `observation` the perceived scene (the held object stays in the hand), named after
+    /// the bodies the scene graph knows.
+    fn take(&mut self, observation: Observation, config: &ObstacleConfig) {
+        let scene = match self.perceived.take() {
+            Some(mut scene) => {
+                scene.observe(observation);
+                scene
+            }
+            None => PerceivedScene::new(observation, config),
+        };
+        self.perceived.insert(scene).resolve(&self.known);
+    }
+
+    /// The perceived scene as the planner takes it: empty before the camera first looked.
+    fn perceived_scene(&self) -> PlanningScene {
+        self.perceived
+            .as_ref()
+            .map(|p| p.planning_scene().clone())
+            .unwrap_or_default()
     }
 
     /// The bodies the scene graph knows and their coordinates (base frame, metres): depth the
@@ -214,11 +230,7 @@ impl RobotCell {
         if whole && !self.seen_all {
             self.look(&config, true)?;
         }
-        Ok(self
-            .perceived
-            .as_ref()
-            .map(|p| p.planning_scene().clone())
-            .unwrap_or_default())
+        Ok(self.perceived_scene())
     }
 
     /// Looks for obstacles from where the arm stands and, with `survey`, from every vantage
@@ -240,11 +252,7 @@ impl RobotCell {
         let mount = self.robot.mount();
         for view in self.vantage_points.clone() {
             self.begin_motion()?;
-            let scene = self
-                .perceived
-                .as_ref()
-                .map(|p| p.planning_scene().clone())
-                .unwrap_or_default();
+            let scene = self.perceived_scene();
             let robot: &mut dyn Robot = self.robot.as_mut();
             // A vantage point the arm cannot reach is left out; the others see the table.
             if self
@@ -264,13 +272,7 @@ impl RobotCell {
     fn take_look(&mut self, frames: &[Frame], config: &ObstacleConfig) -> Result<(), CellError> {
         let observation = observe(frames, Vec::new(), &CloudConfig::default())
             .map_err(|e| CellError::Look(PerceptionError::from(e).to_string()))?;
-        match &mut self.perceived {
-            Some(scene) => scene.observe(observation),
-            None => self.perceived = Some(PerceivedScene::new(observation, config)),
-        }
-        if let Some(scene) = &mut self.perceived {
-            scene.resolve(&self.known);
-        }
+        self.take(observation, config);
         Ok(())
     }
 
