@@ -508,6 +508,11 @@ impl Toolbox {
             .cell
             .place(base_from_place_m, onto.clone())
             .map_err(|e| format!("place of '{held}' on '{target}' failed: {e}"))?;
+        let report = if self.cell.robot().observes_release() {
+            report
+        } else {
+            as_intended(self.graph.graph(), report, &target, onto.is_some())
+        };
         let motion = CompletedMotion::PlaceObject {
             target: target.clone(),
             point_m: base_from_place_m,
@@ -703,6 +708,28 @@ impl Toolbox {
             ToolOutcome::ok(planned.text, Value::Null),
             Observed::AsAsked,
         ))
+    }
+}
+
+/// A release as the place meant it, for a robot that cannot see what a body came to rest on:
+/// inside the target when the graph calls it a container, on it when it is another body, else
+/// on the table (a free spot).
+fn as_intended(
+    graph: &SceneGraph,
+    report: ReleaseReport,
+    target: &str,
+    onto_body: bool,
+) -> ReleaseReport {
+    let container = graph.node(target).is_some_and(rules::is_container);
+    let support = match (container, onto_body) {
+        (true, _) => Support::Container(target.to_string()),
+        (false, true) => Support::Body(target.to_string()),
+        (false, false) => Support::Table,
+    };
+    ReleaseReport {
+        support,
+        inside: container.then(|| target.to_string()),
+        ..report
     }
 }
 

@@ -1,6 +1,7 @@
 //! [`Ros2Robot`]: a [`Robot`] and [`WristCamera`] over ROS 2 — the arm through a
 //! FollowJointTrajectory action and `/joint_states`, the gripper through a GripperCommand
-//! action, the camera through colour, depth and camera-info topics.
+//! action, the camera through colour, depth and camera-info topics (and, from a served
+//! simulator, its ground-truth segmentation).
 //!
 //! Safety is checked here, before anything is sent: a trajectory must pass the arm model's
 //! position and velocity limits ([`check_trajectory`]) from a fresh, valid joint state, and keep
@@ -8,16 +9,16 @@
 //! aborts it stops the backend: every later motion is refused with the first fault, so the arm
 //! is not commanded further until the program is restarted.
 
-use crate::Ros2Error;
 use crate::config::Ros2Config;
 use crate::msg::{
     self, CameraInfo, FollowJointTrajectoryFeedback, FollowJointTrajectoryGoal,
     FollowJointTrajectoryResult, GripperCommand, GripperCommandGoal, GripperCommandResult, Header,
-    Image, JointState, JointTolerance, JointTrajectory, JointTrajectoryPoint, Time, TriggerRequest,
-    TriggerResponse, follow_joint_trajectory_error,
+    Image, JointState, JointTolerance, JointTrajectory, JointTrajectoryPoint, LabelInfo, Time,
+    TriggerRequest, TriggerResponse, follow_joint_trajectory_error,
 };
 use crate::node::{POLL, name, poll_for, reliable, secs, spinning_node, wait_until};
 use crate::wire;
+use crate::{GroundTruthReport, Ros2Error};
 use graspgraph_execution::{DOF, JointVector, RobotModel, check_trajectory};
 use graspgraph_types::{
     CameraMount, ExpectedGrasp, Frame, GraspFailure, GraspReport, Intrinsics, Isometry3,
@@ -52,6 +53,14 @@ struct Held {
     tool_from_object: Isometry3,
 }
 
+/// The label image and label info subscriptions, and whether the camera publishes them (seen
+/// at the first capture: a real camera does not).
+struct SegmentationTopics {
+    image: Subscription<Image>,
+    labels: Subscription<LabelInfo>,
+    published: bool,
+}
+
 /// A robot driven over ROS 2 (see the module docs).
 pub struct Ros2Robot {
     config: Ros2Config,
@@ -64,11 +73,13 @@ pub struct Ros2Robot {
     depth: Subscription<Image>,
     camera_info: Subscription<CameraInfo>,
     capture: Option<Client<TriggerRequest, TriggerResponse>>,
+    segmentation: Option<SegmentationTopics>,
+    ground_truth: Option<Client<TriggerRequest, TriggerResponse>>,
     intrinsics: Option<Intrinsics>,
     held: Option<Held>,
     fault: Option<String>,
     /// The node last: its endpoints above are dropped first.
-    _node: Node,
+    node: Node,
 }
 
 impl std::fmt::Debug for Ros2Robot {
@@ -94,6 +105,10 @@ fn action_qos() -> ActionClientQosPolicies {
             .history(History::KeepLast { depth: 1 }),
     }
 }
+
+/// How long after the first capture's camera info its label info may arrive, when the camera
+/// publishes segmentation at all.
+const SEGMENTATION_GRACE: Duration = Duration::from_millis(500);
 
 fn dds<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> Ros2Error + '_ {
     move |e| Ros2Error::Dds(format!("{what}: {e:?}"))
@@ -160,6 +175,41 @@ impl Ros2Robot {
                 .map_err(dds("capture service client"))?,
             )
         };
+        let ground_truth = if config.ground_truth_service.is_empty() {
+            None
+        } else {
+            Some(
+                node.create_client::<TriggerRequest, TriggerResponse>(
+                    ServiceMapping::Enhanced,
+                    &name(&config.ground_truth_service)?,
+                    &msg::names::trigger(),
+                    reliable(10),
+                    reliable(10),
+                )
+                .map_err(dds("ground truth service client"))?,
+            )
+        };
+        let segmentation = if config.segmentation_topic.is_empty() {
+            None
+        } else {
+            let image = node
+                .create_subscription(
+                    &image_topic(&node, &config.segmentation_topic)?,
+                    Some(reliable(2)),
+                )
+                .map_err(dds("segmentation subscription"))?;
+            let labels = node
+                .create_subscription(
+                    &topic(&node, &config.label_info_topic, msg::names::label_info())?,
+                    Some(reliable(2)),
+                )
+                .map_err(dds("label info subscription"))?;
+            Some(SegmentationTopics {
+                image,
+                labels,
+                published: false,
+            })
+        };
         let latest = Arc::new(Mutex::new(None));
         let stop = Arc::new(AtomicBool::new(false));
         spawn_state_reader(joint_states, config.joint_names.clone(), &latest, &stop)?;
@@ -207,10 +257,12 @@ impl Ros2Robot {
             depth,
             camera_info,
             capture,
+            segmentation,
+            ground_truth,
             intrinsics: None,
             held: None,
             fault: None,
-            _node: node,
+            node,
         };
         let first = poll_for(left(), || {
             Ok(robot.sample().filter(|s| s.joints.is_ok()).map(|_| ()))
@@ -236,7 +288,51 @@ impl Ros2Robot {
         })?
         .ok_or_else(|| missing("the camera info", &robot.config.camera_info_topic))?;
         robot.intrinsics = Some(wire::intrinsics(&info)?);
+        // A camera with segmentation published its label info with that first capture's images.
+        if let Some(topics) = &mut robot.segmentation {
+            let grace = SEGMENTATION_GRACE.min(left());
+            topics.published = poll_for(grace, || {
+                Ok(topics.labels.take().ok().flatten().map(|_| ()))
+            })?
+            .is_some();
+        }
         Ok(robot)
+    }
+
+    /// Asks a served simulator whether its goal holds on its ground truth
+    /// ([`Ros2Config::ground_truth_service`]); `None` when no such service answers (a real
+    /// robot), within `wait`.
+    ///
+    /// # Errors
+    /// A service that answers late or with something other than a [`GroundTruthReport`].
+    pub fn ground_truth(&self, wait: Duration) -> Result<Option<GroundTruthReport>, Ros2Error> {
+        let Some(client) = &self.ground_truth else {
+            return Ok(None);
+        };
+        if !wait_until(|| client.wait_for_service(&self.node), wait) {
+            return Ok(None);
+        }
+        let service = &self.config.ground_truth_service;
+        let id = client
+            .send_request(TriggerRequest::default())
+            .map_err(dds(service))?;
+        let timeout_s = self.config.capture_timeout_s;
+        let response = poll_for(secs(timeout_s), || {
+            Ok(match client.receive_response() {
+                Ok(Some((rid, r))) if rid == id => Some(r),
+                _ => None,
+            })
+        })?
+        .ok_or_else(|| Ros2Error::NotFound {
+            what: "the ground truth's answer".into(),
+            name: service.clone(),
+            timeout_s,
+        })?;
+        serde_json::from_str(&response.message).map_err(|e| {
+            Ros2Error::Dds(format!(
+                "{service} answered something other than a ground-truth report ({e})"
+            ))
+        })
     }
 
     fn sample(&self) -> Option<StateSample> {
@@ -659,6 +755,11 @@ impl Robot for Ros2Robot {
     fn planning_scene(&self) -> Option<PlanningScene> {
         None
     }
+
+    /// False: a gripper cannot see what a body came to rest on.
+    fn observes_release(&self) -> bool {
+        false
+    }
 }
 
 impl WristCamera for Ros2Robot {
@@ -679,8 +780,14 @@ impl WristCamera for Ros2Robot {
         // What arrived before this capture was seen from elsewhere.
         while let Ok(Some(_)) = self.colour.take() {}
         while let Ok(Some(_)) = self.depth.take() {}
+        if let Some(topics) = &self.segmentation {
+            while let Ok(Some(_)) = topics.image.take() {}
+            while let Ok(Some(_)) = topics.labels.take() {}
+        }
         self.trigger_capture()?;
         let (mut colour, mut depth): (Option<Image>, Option<Image>) = (None, None);
+        let (mut ids, mut labels): (Option<Image>, Option<LabelInfo>) = (None, None);
+        let wants_segmentation = self.segmentation.as_ref().is_some_and(|t| t.published);
         let pair = poll_for(secs(self.config.capture_timeout_s), || {
             while let Ok(Some((info, _))) = self.camera_info.take() {
                 self.intrinsics =
@@ -692,8 +799,23 @@ impl WristCamera for Ros2Robot {
             while let Ok(Some((image, _))) = self.depth.take() {
                 depth = Some(image);
             }
+            if let Some(topics) = &self.segmentation {
+                while let Ok(Some((image, _))) = topics.image.take() {
+                    ids = Some(image);
+                }
+                while let Ok(Some((info, _))) = topics.labels.take() {
+                    labels = Some(info);
+                }
+            }
+            let segmented = |stamp: &Time| {
+                !wants_segmentation
+                    || ids.as_ref().is_some_and(|i| i.header.stamp == *stamp)
+                        && labels.as_ref().is_some_and(|l| l.header.stamp == *stamp)
+            };
             Ok(match (&colour, &depth) {
-                (Some(c), Some(d)) if c.header.stamp == d.header.stamp => {
+                (Some(c), Some(d))
+                    if c.header.stamp == d.header.stamp && segmented(&c.header.stamp) =>
+                {
                     Some((c.clone(), d.clone()))
                 }
                 _ => None,
@@ -701,8 +823,16 @@ impl WristCamera for Ros2Robot {
         })
         .map_err(|e| SensorError::Device(e.to_string()))?;
         let (colour, depth) = pair.ok_or_else(|| {
+            let segmentation = if wants_segmentation {
+                format!(
+                    " (and the label image and info on {} and {})",
+                    self.config.segmentation_topic, self.config.label_info_topic
+                )
+            } else {
+                String::new()
+            };
             SensorError::Device(format!(
-                "no colour and depth images with the same stamp on {} and {} within {} s",
+                "no colour and depth images with the same stamp on {} and {}{segmentation} within {} s",
                 self.config.colour_topic, self.config.depth_topic, self.config.capture_timeout_s
             ))
         })?;
@@ -714,13 +844,19 @@ impl WristCamera for Ros2Robot {
         })?;
         let rgb = wire::colour_image(&colour, &intrinsics).map_err(device)?;
         let depth = wire::depth_image(&depth, &intrinsics).map_err(device)?;
+        let ground_truth = match (wants_segmentation, &ids, &labels) {
+            (true, Some(ids), Some(labels)) => {
+                Some(wire::segmentation(ids, labels, &intrinsics).map_err(device)?)
+            }
+            _ => None,
+        };
         Ok(Frame {
             rgb,
             depth,
             intrinsics,
             base_from_camera: self.model.base_from_flange(&q)
                 * self.config.flange_from_camera.flange_from_camera(),
-            ground_truth: None,
+            ground_truth,
         })
     }
 }

@@ -62,9 +62,21 @@ pub struct Ros2Config {
     pub depth_topic: String,
     /// `sensor_msgs/CameraInfo` of the colour image.
     pub camera_info_topic: String,
+    /// Instance segmentation `sensor_msgs/Image` (`16UC1` ids) registered to the colour image,
+    /// with the `vision_msgs/LabelInfo` of [`Ros2Config::label_info_topic`] naming each id: the
+    /// served simulator's ground truth, which only its stand-in VLM reads. A camera that
+    /// publishes no label info is taken without segmentation; empty: never subscribed.
+    pub segmentation_topic: String,
+    /// `vision_msgs/LabelInfo` of the segmentation (empty exactly when that topic is).
+    pub label_info_topic: String,
     /// A `std_srvs/srv/Trigger` service that makes the camera capture (a Zivid driver's
     /// `capture`); empty: the camera streams and the next frames are taken.
     pub capture_service: String,
+    /// A `std_srvs/srv/Trigger` service of a served simulator that answers whether its
+    /// scenario's goal holds on its ground truth ([`crate::GroundTruthReport`] as JSON in the
+    /// message); a real robot has none, and a run then judges nothing on ground truth. Empty:
+    /// never asked.
+    pub ground_truth_service: String,
     /// The camera's pose on the flange.
     pub flange_from_camera: HandEye,
     /// A joint state older than this refuses motion, seconds.
@@ -110,7 +122,10 @@ impl Default for Ros2Config {
             colour_topic: "/camera/color/image_raw".into(),
             depth_topic: "/camera/aligned_depth_to_color/image_raw".into(),
             camera_info_topic: "/camera/color/camera_info".into(),
+            segmentation_topic: "/camera/segmentation/image_raw".into(),
+            label_info_topic: "/camera/segmentation/label_info".into(),
             capture_service: "/camera/capture".into(),
+            ground_truth_service: "/graspgraph/ground_truth".into(),
             flange_from_camera: HandEye {
                 translation_m: [0.075, 0.0, 0.06],
                 rpy_rad: [0.0; 3],
@@ -188,6 +203,28 @@ impl Ros2Config {
                     format!("'{name}' is not an absolute ROS 2 name (like /joint_states)"),
                 );
             }
+        }
+        let optional = [
+            ("segmentation_topic", &self.segmentation_topic),
+            ("label_info_topic", &self.label_info_topic),
+            ("ground_truth_service", &self.ground_truth_service),
+        ];
+        for (field, name) in optional {
+            if !name.is_empty()
+                && (ros2_client::Name::parse(name).is_err() || !name.starts_with('/'))
+            {
+                return bad(
+                    field,
+                    format!("'{name}' is not an absolute ROS 2 name; leave it empty for none"),
+                );
+            }
+        }
+        if self.segmentation_topic.is_empty() != self.label_info_topic.is_empty() {
+            return bad(
+                "label_info_topic",
+                "the segmentation topic and its label info are given together or both left empty"
+                    .into(),
+            );
         }
         if !self.capture_service.is_empty()
             && (ros2_client::Name::parse(&self.capture_service).is_err()
@@ -301,7 +338,7 @@ mod tests {
     #[test]
     fn a_bad_field_is_named() {
         type Spoil = fn(&mut Ros2Config);
-        let cases: [(Spoil, &str); 5] = [
+        let cases: [(Spoil, &str); 6] = [
             (|c| c.joint_names.truncate(5), "joint_names"),
             (
                 |c| c.joint_names[3] = c.joint_names[0].clone(),
@@ -313,6 +350,7 @@ mod tests {
                 "joint_state_max_age_s",
             ),
             (|c| c.workspace_max_m[2] = -1.0, "workspace_min_m"),
+            (|c| c.label_info_topic.clear(), "label_info_topic"),
         ];
         for (spoil, field) in cases {
             let mut config = Ros2Config::default();

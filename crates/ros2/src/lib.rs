@@ -9,6 +9,8 @@
 //! - [`serve`]: any robot and camera (the simulator) served as a ROS 2 peer under the same
 //!   names, so the whole system runs over ROS 2 without hardware.
 //! - [`Ros2Config`]: the `[robot.ros2]` table both read.
+//! - [`GroundTruthReport`]: a served simulator's answer to "does the goal hold?", so that a run
+//!   over ROS 2 in another process is still scored on ground truth.
 //!
 //! Every DDS participant discovers its peers by multicast: on one machine, try it inside a
 //! network namespace with only loopback (see the README).
@@ -29,7 +31,22 @@ pub mod wire;
 
 pub use client::Ros2Robot;
 pub use config::{ConfigError, HandEye, Ros2Config, UR_JOINT_NAMES};
-pub use serve::{JOINT_STATE_RATE_HZ, Served, serve};
+pub use serve::{JOINT_STATE_RATE_HZ, Served, serve, serve_with_ground_truth};
+
+/// What a served simulator says of its own world when asked over its ground-truth service
+/// ([`Ros2Config::ground_truth_service`]): the scenario's goal judged on the simulator's
+/// ground truth, so that a run in another process is scored as one in process is.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GroundTruthReport {
+    /// Whether the goal holds.
+    pub goal_met: bool,
+    /// The goal's conjuncts that do not hold, one line each.
+    pub unmet: Vec<String>,
+    /// The bodies the arm, the gripper or a held body touched so far, one entry per body per
+    /// motion.
+    pub collisions: Vec<String>,
+}
 
 /// Why the ROS 2 backend could not start or serve.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -1,6 +1,7 @@
 //! The ROS 2 message, service and action types this crate speaks, as CDR structs: the fields of
 //! the `.msg`/`.action` definitions of `std_msgs`, `builtin_interfaces`, `sensor_msgs`,
-//! `geometry_msgs`, `trajectory_msgs`, `control_msgs` and `std_srvs` (ROS 2 Humble and later),
+//! `geometry_msgs`, `trajectory_msgs`, `control_msgs`, `vision_msgs` and `std_srvs` (ROS 2
+//! Humble and later),
 //! in their order, so that they read and write the bytes a ROS 2 node does.
 
 use ros2_client::{ActionTypeName, Message, MessageTypeName, ServiceTypeName};
@@ -88,6 +89,28 @@ pub struct Image {
     pub data: Vec<u8>,
 }
 impl Message for Image {}
+
+/// `vision_msgs/VisionClass`: one id of a label image and the class it stands for.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct VisionClass {
+    /// The id as stored in the label image's pixels.
+    pub class_id: u16,
+    /// What the id stands for (here a body's name).
+    pub class_name: String,
+}
+
+/// `vision_msgs/LabelInfo`: what the ids of a label image stand for. Published with the
+/// instance segmentation image of the same stamp (the served simulator's ground truth).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LabelInfo {
+    /// Stamp of the label image it describes.
+    pub header: Header,
+    /// Each non-zero id and its name.
+    pub class_map: Vec<VisionClass>,
+    /// The confidence threshold the labels passed (1 for ground truth).
+    pub threshold: f32,
+}
+impl Message for LabelInfo {}
 
 /// `sensor_msgs/RegionOfInterest`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -396,6 +419,9 @@ pub(crate) mod names {
     }
     pub fn camera_info() -> MessageTypeName {
         MessageTypeName::new("sensor_msgs", "CameraInfo")
+    }
+    pub fn label_info() -> MessageTypeName {
+        MessageTypeName::new("vision_msgs", "LabelInfo")
     }
     pub fn follow_joint_trajectory() -> ActionTypeName {
         ActionTypeName::new("control_msgs", "FollowJointTrajectory")

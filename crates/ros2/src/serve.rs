@@ -1,6 +1,7 @@
 //! [`serve`]: any [`Robot`] + [`WristCamera`] as a ROS 2 peer — the FollowJointTrajectory and
 //! GripperCommand action servers, `/joint_states`, and the camera's colour, depth and info
-//! topics published on each call of the capture service — under the same names a
+//! topics (and a simulator's ground-truth segmentation with its label info) published on each
+//! call of the capture service — under the same names a
 //! [`crate::Ros2Robot`] with the same config drives. The simulator needs no ROS code of its own.
 
 use crate::config::Ros2Config;
@@ -10,7 +11,7 @@ use crate::msg::{
     TriggerResponse, follow_joint_trajectory_error,
 };
 use crate::node::{POLL, name, reliable, spinning_node};
-use crate::{Ros2Error, wire};
+use crate::{GroundTruthReport, Ros2Error, wire};
 use graspgraph_types::{
     ExpectedGrasp, Isometry3, Robot, RobotError, Trajectory, TrajectoryPoint, WristCamera,
 };
@@ -108,6 +109,25 @@ pub fn serve<R>(robot: Arc<Mutex<R>>, config: &Ros2Config) -> Result<Served, Ros
 where
     R: Robot + WristCamera + Send + 'static,
 {
+    serve_with_ground_truth(robot, config, None)
+}
+
+/// A simulator's judge of its own world, for the ground-truth service.
+pub type GroundTruthJudge<R> = Box<dyn Fn(&R) -> GroundTruthReport + Send>;
+
+/// [`serve`], and with `judge` the ground-truth service
+/// ([`Ros2Config::ground_truth_service`]) answering what it says of the served robot.
+///
+/// # Errors
+/// An invalid config or DDS failing to set up.
+pub fn serve_with_ground_truth<R>(
+    robot: Arc<Mutex<R>>,
+    config: &Ros2Config,
+    judge: Option<GroundTruthJudge<R>>,
+) -> Result<Served, Ros2Error>
+where
+    R: Robot + WristCamera + Send + 'static,
+{
     config.validate()?;
     let mut node = spinning_node(config.domain_id, &format!("{}_served", config.node_name))?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -137,6 +157,24 @@ where
             Some(reliable(2)),
         )
         .map_err(dds("camera info publisher"))?;
+    // The simulator's ground-truth segmentation, for its stand-in VLM.
+    let segmentation = if config.segmentation_topic.is_empty() {
+        None
+    } else {
+        let image = node
+            .create_publisher(
+                &topic(&node, &config.segmentation_topic, msg::names::image())?,
+                Some(reliable(2)),
+            )
+            .map_err(dds("segmentation publisher"))?;
+        let labels = node
+            .create_publisher(
+                &topic(&node, &config.label_info_topic, msg::names::label_info())?,
+                Some(reliable(2)),
+            )
+            .map_err(dds("label info publisher"))?;
+        Some((image, labels))
+    };
     let capture = node
         .create_server::<TriggerRequest, TriggerResponse>(
             ServiceMapping::Enhanced,
@@ -164,8 +202,35 @@ where
         )
         .map_err(dds("gripper action server"))?,
     );
+    let ground_truth = match judge {
+        Some(judge) if !config.ground_truth_service.is_empty() => Some((
+            node.create_server::<TriggerRequest, TriggerResponse>(
+                ServiceMapping::Enhanced,
+                &name(&config.ground_truth_service)?,
+                &msg::names::trigger(),
+                reliable(10),
+                reliable(10),
+            )
+            .map_err(dds("ground truth service"))?,
+            judge,
+        )),
+        _ => None,
+    };
     let node = Arc::new(Mutex::new(node));
     let mut threads = Vec::new();
+    if let Some((server, judge)) = ground_truth {
+        let (r, s) = (Arc::clone(&robot), Arc::clone(&stop));
+        threads.push(spawn("ros2-serve-ground-truth", move || {
+            while let Some(Ok((id, _))) = until_stopped(server.async_receive_request(), &s) {
+                let report = judge(&lock(&r));
+                let response = TriggerResponse {
+                    success: report.goal_met,
+                    message: serde_json::to_string(&report).unwrap_or_default(),
+                };
+                drop(server.send_response(id, response));
+            }
+        })?);
+    }
 
     let (r, s, names) = (
         Arc::clone(&robot),
@@ -276,6 +341,19 @@ where
                     drop(
                         info.publish(wire::camera_info_message(header.clone(), &frame.intrinsics)),
                     );
+                    // Before the images: a client has the labels when the pair is complete.
+                    if let (Some((image, labels)), Some(truth)) =
+                        (&segmentation, &frame.ground_truth)
+                    {
+                        let (ids, names) = wire::segmentation_messages(
+                            header.clone(),
+                            frame.rgb.width(),
+                            frame.rgb.height(),
+                            truth,
+                        );
+                        drop(labels.publish(names));
+                        drop(image.publish(ids));
+                    }
                     drop(colour.publish(wire::colour_message(header.clone(), &frame.rgb)));
                     drop(depth.publish(wire::depth_message(header, &frame.depth)));
                     TriggerResponse {

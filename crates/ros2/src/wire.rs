@@ -2,8 +2,8 @@
 //! images and camera info decoded and checked field by field, and the reverse for the served
 //! simulator.
 
-use crate::msg::{CameraInfo, Header, Image, JointState};
-use graspgraph_types::{DepthImage, Intrinsics};
+use crate::msg::{CameraInfo, Header, Image, JointState, LabelInfo, VisionClass};
+use graspgraph_types::{DepthImage, GroundTruthSegmentation, Intrinsics, SegmentLabel};
 
 /// What is wrong with a received message, naming the topic's field.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -268,6 +268,102 @@ pub fn depth_image(image: &Image, intrinsics: &Intrinsics) -> Result<DepthImage,
     })
 }
 
+/// An instance segmentation from a `16UC1` (or `mono16`) label image and the label info of
+/// the same stamp, checked against the camera info's size.
+///
+/// # Errors
+/// Another encoding, a size, step or data length that does not agree, an id 0 or twice in the
+/// label map, or an empty name.
+pub fn segmentation(
+    image: &Image,
+    labels: &LabelInfo,
+    intrinsics: &Intrinsics,
+) -> Result<GroundTruthSegmentation, WireError> {
+    let what = "the label image";
+    if !matches!(image.encoding.as_str(), "16UC1" | "mono16") {
+        return Err(wire_error(
+            what,
+            "encoding",
+            format!(
+                "'{}' is not 16UC1 (one instance id per pixel)",
+                image.encoding.chars().take(32).collect::<String>()
+            ),
+        ));
+    }
+    check_layout(what, image, 2, intrinsics.width, intrinsics.height)?;
+    let mut map: Vec<SegmentLabel> = Vec::with_capacity(labels.class_map.len());
+    for class in &labels.class_map {
+        let bad = |detail: String| Err(wire_error("the label info", "class_map", detail));
+        if class.class_id == 0 {
+            return bad(format!(
+                "'{}' has id 0, which is the background",
+                class.class_name
+            ));
+        }
+        if class.class_name.trim().is_empty() {
+            return bad(format!("id {} has an empty name", class.class_id));
+        }
+        if map.iter().any(|l| l.id == class.class_id) {
+            return bad(format!("id {} is listed twice", class.class_id));
+        }
+        map.push(SegmentLabel {
+            id: class.class_id,
+            body: class.class_name.clone(),
+        });
+    }
+    let (w, big) = (intrinsics.width as usize, image.is_bigendian != 0);
+    let mut ids = Vec::with_capacity(w * intrinsics.height as usize);
+    for row in image
+        .data
+        .chunks(image.step as usize)
+        .take(intrinsics.height as usize)
+    {
+        ids.extend(row[..w * 2].chunks_exact(2).map(|px| {
+            if big {
+                u16::from_be_bytes([px[0], px[1]])
+            } else {
+                u16::from_le_bytes([px[0], px[1]])
+            }
+        }));
+    }
+    Ok(GroundTruthSegmentation { ids, labels: map })
+}
+
+/// A `16UC1` label image (little-endian) and its label info, both with `header`.
+pub fn segmentation_messages(
+    header: Header,
+    width: u32,
+    height: u32,
+    segmentation: &GroundTruthSegmentation,
+) -> (Image, LabelInfo) {
+    let image = Image {
+        header: header.clone(),
+        height,
+        width,
+        encoding: "16UC1".into(),
+        is_bigendian: 0,
+        step: width * 2,
+        data: segmentation
+            .ids
+            .iter()
+            .flat_map(|id| id.to_le_bytes())
+            .collect(),
+    };
+    let labels = LabelInfo {
+        header,
+        class_map: segmentation
+            .labels
+            .iter()
+            .map(|l| VisionClass {
+                class_id: l.id,
+                class_name: l.body.clone(),
+            })
+            .collect(),
+        threshold: 1.0,
+    };
+    (image, labels)
+}
+
 /// An `rgb8` image message.
 pub fn colour_message(header: Header, rgb: &image::RgbImage) -> Image {
     Image {
@@ -442,5 +538,45 @@ mod tests {
         let mut info = camera_info_message(Header::default(), &k);
         info.k[0] = f64::NAN;
         assert_eq!(intrinsics(&info).expect_err("NaN fx").field, "k");
+    }
+
+    #[test]
+    fn a_label_image_round_trips_and_a_bad_label_map_is_named() {
+        let k = small();
+        let truth = GroundTruthSegmentation {
+            ids: (0..8).map(|i| i % 3).collect(),
+            labels: vec![
+                SegmentLabel {
+                    id: 1,
+                    body: "apple".into(),
+                },
+                SegmentLabel {
+                    id: 2,
+                    body: "yarn".into(),
+                },
+            ],
+        };
+        let (image, labels) = segmentation_messages(Header::default(), 4, 2, &truth);
+        assert_eq!(segmentation(&image, &labels, &k), Ok(truth));
+        let mut twice = labels.clone();
+        twice.class_map[1].class_id = 1;
+        let e = segmentation(&image, &twice, &k).expect_err("id 1 twice");
+        assert_eq!((e.message, e.field), ("the label info", "class_map"));
+        let mut background = labels.clone();
+        background.class_map[0].class_id = 0;
+        assert_eq!(
+            segmentation(&image, &background, &k)
+                .expect_err("id 0")
+                .field,
+            "class_map"
+        );
+        let mut depth_like = image;
+        depth_like.encoding = "32FC1".into();
+        assert_eq!(
+            segmentation(&depth_like, &labels, &k)
+                .expect_err("32FC1")
+                .field,
+            "encoding"
+        );
     }
 }

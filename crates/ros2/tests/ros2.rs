@@ -122,6 +122,9 @@ fn the_client_picks_and_places_on_the_served_simulator() {
         .expect("a frame in process");
     assert_eq!(frame.rgb.dimensions(), direct.rgb.dimensions());
     assert_eq!(frame.intrinsics, direct.intrinsics);
+    // The simulator's segmentation travels with the frame, for its stand-in VLM.
+    assert_eq!(frame.ground_truth, direct.ground_truth);
+    assert!(frame.ground_truth.is_some());
     assert!(
         (frame.base_from_camera.translation.vector - direct.base_from_camera.translation.vector)
             .norm()
@@ -418,4 +421,92 @@ fn a_stale_nan_or_unknown_joint_state_refuses_motion() {
         "the arm never moved"
     );
     drop(served);
+}
+
+/// The Python peer (Cyclone DDS from PyPI, installed by `./dev test` into
+/// `.cache/pip-cyclonedds`) running `role` on `topic` for `seconds`.
+fn cyclonedds_peer(role: &str, topic: &str, seconds: f64) -> std::process::Child {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let packages = root.join(".cache/pip-cyclonedds");
+    assert!(
+        packages.join("cyclonedds").is_dir(),
+        "the ROS 2 tests' peer is not installed in {}: run ./dev test (or scripts/setup-ros2-peer.sh)",
+        packages.display()
+    );
+    std::process::Command::new("python3")
+        .arg(root.join("crates/ros2/tests/cyclonedds_peer.py"))
+        .args([role, topic, &seconds.to_string()])
+        .env("PYTHONPATH", packages)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("python3 runs the peer")
+}
+
+/// The wire types against a DDS that is not ours: Cyclone DDS hears the served simulator's
+/// `/joint_states` with the six UR10e joint names at the served rate, and a JointState that
+/// Cyclone publishes (joints out of order, a gripper joint among them) reads here by name.
+#[test]
+fn a_third_party_dds_peer_reads_the_served_joint_states_and_writes_ones_we_read() {
+    if !in_own_network(
+        "a_third_party_dds_peer_reads_the_served_joint_states_and_writes_ones_we_read",
+    ) {
+        return;
+    }
+    let (_sim, _served) = served_exp1a();
+    let listen_s = 3.0;
+    let listener = cyclonedds_peer("listen", "/joint_states", listen_s);
+    let mut publisher = cyclonedds_peer("publish", "/peer_joint_states", 10.0);
+
+    let context = Context::new().expect("DDS");
+    let mut node = context
+        .new_node(
+            NodeName::new("/", "interop_reader").expect("name"),
+            NodeOptions::new(),
+        )
+        .expect("node");
+    let topic = node
+        .create_topic(
+            &Name::parse("/peer_joint_states").expect("name"),
+            ros2_client::MessageTypeName::new("sensor_msgs", "JointState"),
+            &ros2_client::QosProfile::publisher_default(),
+        )
+        .expect("topic");
+    let reader = node
+        .create_subscription::<JointState>(&topic, None)
+        .expect("subscription");
+    let names: Vec<String> = graspgraph_ros2::UR_JOINT_NAMES
+        .iter()
+        .map(|n| n.to_string())
+        .collect();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let read = loop {
+        if let Ok(Some((state, _))) = reader.take() {
+            break Some(state);
+        }
+        if Instant::now() > deadline {
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    drop(publisher.kill());
+    drop(publisher.wait());
+    let state = read.expect("a JointState from Cyclone DDS within 10 s");
+    let joints = graspgraph_ros2::wire::arm_joints(&names, &state).expect("the arm's joints");
+    assert_eq!(joints, vec![0.1, -0.2, 0.3, 0.4, -0.5, 0.6]);
+    assert_eq!(state.header.frame_id, "base");
+
+    let heard = listener.wait_with_output().expect("the listener ends");
+    let line = String::from_utf8_lossy(&heard.stdout);
+    let summary: serde_json::Value =
+        serde_json::from_str(line.trim()).unwrap_or_else(|e| panic!("{e}: {line}"));
+    assert_eq!(
+        summary["names"],
+        serde_json::json!(graspgraph_ros2::UR_JOINT_NAMES)
+    );
+    // 200 Hz served; discovery takes part of the listening time.
+    let messages = summary["messages"].as_u64().unwrap_or(0);
+    assert!(
+        messages as f64 >= 0.25 * graspgraph_ros2::JOINT_STATE_RATE_HZ * listen_s,
+        "{summary}"
+    );
 }

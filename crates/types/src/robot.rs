@@ -221,4 +221,10 @@ pub trait Robot {
     /// for scoring); a real arm knows no such thing and answers `None`, and the planner then
     /// avoids what the camera saw.
     fn planning_scene(&self) -> Option<PlanningScene>;
+    /// Whether [`Robot::open_gripper`]'s reports say what a released body came to rest on as
+    /// seen (a simulator's do). A robot that cannot see it (a real arm) reports the table, and
+    /// the caller records the support the place meant instead.
+    fn observes_release(&self) -> bool {
+        true
+    }
 }

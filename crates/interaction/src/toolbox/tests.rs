@@ -30,6 +30,8 @@ struct FakeArm {
     grasps: VecDeque<String>,
     /// Every object with where it is: 4 cm cubes for the planner to reach.
     objects: Vec<(String, [f64; 3])>,
+    /// Whether its release reports say what a body came to rest on (a real arm's do not).
+    sees_releases: bool,
 }
 
 impl Robot for FakeArm {
@@ -70,6 +72,10 @@ impl Robot for FakeArm {
 
     fn held_object(&self) -> Option<String> {
         self.held.clone()
+    }
+
+    fn observes_release(&self) -> bool {
+        self.sees_releases
     }
 
     fn planning_scene(&self) -> Option<PlanningScene> {
@@ -223,6 +229,17 @@ struct Rig {
 
 impl Rig {
     fn new(plan: Plan, answers: &[bool], grasps: &[&str], tools: ToolSet) -> Self {
+        Self::with_arm(plan, answers, grasps, tools, true)
+    }
+
+    /// [`Rig::new`] over an arm whose release reports do or do not say where a body rests.
+    fn with_arm(
+        plan: Plan,
+        answers: &[bool],
+        grasps: &[&str],
+        tools: ToolSet,
+        sees_releases: bool,
+    ) -> Self {
         let graph = SceneGraph::from_json_str(GRAPH).expect("the fixture is a valid graph");
         let arm = FakeArm {
             joints: vec![0.0, -1.2, 1.6, -1.97, -1.57, 0.0],
@@ -240,6 +257,7 @@ impl Rig {
             .iter()
             .filter_map(|name| Some((name.to_string(), position_of(name)?)))
             .collect(),
+            sees_releases,
         };
         let scans = Arc::new(AtomicUsize::new(0));
         let shown = Arc::new(Mutex::new(Vec::new()));
@@ -532,6 +550,30 @@ fn a_placed_object_is_stale_until_localised_again_and_rests_where_the_robot_said
         "{}",
         scan_call.text
     );
+}
+
+#[test]
+fn a_robot_that_cannot_see_where_a_body_rests_records_the_place_it_meant() {
+    let plan = Plan::new(vec![pick("blue_block"), place("apple")]);
+    let mut rig = Rig::with_arm(
+        Plan::default(),
+        &[true; 8],
+        &["blue_block"],
+        ToolSet::vlm(),
+        false,
+    );
+    rig.toolbox.propose(plan);
+    let picked = rig.call(ToolName::PickObject, json!({"object_name": "blue_block"}));
+    assert!(picked.ok, "{}", picked.text);
+    let placed = rig.call(
+        ToolName::PlaceObject,
+        json!({"place_position_name": "apple"}),
+    );
+    assert!(placed.ok, "{}", placed.text);
+    // The arm reported the table, as a real gripper does; the place meant the apple.
+    assert_eq!(rig.toolbox.graph().parent("blue_block"), Some("apple"));
+    assert_eq!(rig.toolbox.rules().resting_on("blue_block"), Some("apple"));
+    assert!(placed.text.contains("on top of apple"), "{}", placed.text);
 }
 
 #[test]
