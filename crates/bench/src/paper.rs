@@ -15,6 +15,7 @@
 //! Table I, the paper's numbers beside ours) and `table.png` (ours against the paper's).
 
 use graspgraph_cognitive::{SymbolicState, verify};
+use graspgraph_harness::backend::RobotLink;
 use graspgraph_harness::episode::GenerationReport;
 use graspgraph_harness::episode::{
     Driver, EpisodeReport, EpisodeSpec, GoalSource, PerceptionMode, offered_tools, run_episode,
@@ -91,6 +92,9 @@ pub struct SuiteSettings {
     pub seed: u64,
     /// Trials run at once (at least 1).
     pub jobs: usize,
+    /// Which robot each trial drives: its simulator in process, or served over ROS 2 in
+    /// process and driven through the ROS 2 backend.
+    pub robot: RobotLink,
     /// Where the motion planner's obstacles come from.
     pub obstacles: Obstacles,
     /// What the scan tool localises with.
@@ -112,6 +116,7 @@ impl SuiteSettings {
             trials: None,
             seed: 0,
             jobs: 1,
+            robot: RobotLink::Simulator,
             obstacles: Obstacles::GroundTruth,
             perception: PerceptionMode::Vlm,
             initial_graph: None,
@@ -285,6 +290,8 @@ pub struct SuiteResults {
     pub goal: Option<String>,
     /// Who ran the plans: `model` or `code`.
     pub executor: String,
+    /// `sim` (in process) or `ros2` (each trial's simulator served over ROS 2).
+    pub robot: String,
     /// `perceived`, `ground-truth` or `static`.
     pub obstacles: String,
     /// `vlm` or `oracle`.
@@ -430,6 +437,10 @@ pub fn run_suite(
         planner: planning.route().planner.to_string(),
         goal: planning.route().goal.map(str::to_string),
         executor: planning.route().executor.to_string(),
+        robot: match settings.robot {
+            RobotLink::Simulator => "sim".to_string(),
+            RobotLink::SimulatorOverRos2(_) | RobotLink::Ros2(_) => "ros2".to_string(),
+        },
         obstacles: match settings.obstacles {
             Obstacles::Perceived(_) => "perceived".to_string(),
             Obstacles::GroundTruth => "ground-truth".to_string(),
@@ -559,6 +570,7 @@ fn run_trial(
     let mut spec = EpisodeSpec::new(laid_out, seed);
     spec.configuration = configuration;
     spec.request = Some(request.clone());
+    spec.robot = settings.robot.clone();
     spec.obstacles = settings.obstacles.clone();
     spec.perception = settings.perception;
     spec.budgets = settings.budgets;
@@ -758,9 +770,10 @@ pub fn table_markdown(results: &SuiteResults) -> String {
         ]
     };
     let mut out = format!(
-        "# Table I: ours (paper)\n\nPlanner {}, perception {}, obstacles {}, initial graphs {}, seed {}; \
+        "# Table I: ours (paper)\n\nPlanner {}, robot {}, perception {}, obstacles {}, initial graphs {}, seed {}; \
          PF, TCR, SGH in percent, each cell ours (paper). Trials: {}.\n\n",
         planner_label(results),
+        results.robot,
         results.perception,
         results.obstacles,
         results.initial_graph,

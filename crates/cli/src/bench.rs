@@ -2,10 +2,12 @@
 
 use std::process::ExitCode;
 
+use crate::robot::RobotChoice;
 use crate::route::{ExecutorChoice, PlannerChoice, Route};
 use clap::{Args, Subcommand};
 use graspgraph_bench::paper::{self, GoalMode, Planning, RouteName, SuiteSettings, TrialModels};
 use graspgraph_bench::{motion, perception, planner, render};
+use graspgraph_harness::backend::RobotLink;
 use graspgraph_harness::episode::GoalSource;
 use graspgraph_harness::episode::PerceptionMode;
 use graspgraph_interaction::Budgets;
@@ -170,6 +172,11 @@ pub struct PaperArgs {
     /// goal with the planner model's help).
     #[arg(long, value_enum)]
     goal: Option<GoalChoice>,
+    /// Which robot each trial drives: its simulator in process, or the same simulator served
+    /// over ROS 2 in process (under the config's `[robot.ros2]` names, one DDS domain per trial
+    /// at once) and driven through the ROS 2 backend.
+    #[arg(long, value_enum, default_value_t = RobotChoice::Sim)]
+    robot: RobotChoice,
     #[command(flatten)]
     obstacles: crate::run::ObstacleArgs,
     /// What the scan tool localises with.
@@ -197,6 +204,14 @@ pub struct PaperArgs {
 
 fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
     use std::io::IsTerminal;
+    let setup = args.models.resolve()?;
+    let robot = match args.robot {
+        RobotChoice::Sim => RobotLink::Simulator,
+        RobotChoice::Ros2 => {
+            setup.robot.ros2.validate()?;
+            RobotLink::SimulatorOverRos2(setup.robot.ros2.clone())
+        }
+    };
     let settings = SuiteSettings {
         experiments: if args.experiments.is_empty() {
             SuiteSettings::paper().experiments
@@ -208,7 +223,8 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
         jobs: args
             .jobs
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
-        obstacles: args.obstacles.obstacles(),
+        obstacles: args.obstacles.obstacles(&robot),
+        robot,
         perception: match args.perception {
             PerceptionChoice::Vlm => PerceptionMode::Vlm,
             PerceptionChoice::Oracle => PerceptionMode::Oracle,
@@ -220,7 +236,6 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
         },
         progress: std::io::stderr().is_terminal(),
     };
-    let setup = args.models.resolve()?;
     let route = Route::resolve(args.planner, args.executor, &setup);
     let goal = match (route.planner, args.goal) {
         (PlannerChoice::Symbolic, goal) => goal,

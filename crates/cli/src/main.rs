@@ -55,6 +55,7 @@ mod interrupt;
 mod kill;
 mod models;
 mod progress;
+mod robot;
 mod route;
 mod run;
 mod scenario;
@@ -129,7 +130,8 @@ mod tests {
     use super::Cli;
     use clap::{CommandFactory, Parser};
 
-    /// The words of an example line up to a pipe or redirection, double quotes grouping words.
+    /// The words of an example line's first command (up to a pipe, redirection, `&` or `;`),
+    /// double quotes grouping words.
     fn words(line: &str) -> Vec<String> {
         let mut words = Vec::new();
         let mut word = String::new();
@@ -137,7 +139,7 @@ mod tests {
         for c in line.chars() {
             match c {
                 '"' => quoted = !quoted,
-                '|' | '>' if !quoted => break,
+                '|' | '>' | '&' | ';' if !quoted => break,
                 c if c.is_whitespace() && !quoted => {
                     if !word.is_empty() {
                         words.push(std::mem::take(&mut word));
@@ -182,14 +184,17 @@ mod tests {
                 .filter(|l| l.starts_with("graspgraph "))
                 .collect();
             assert!(!examples.is_empty(), "{path:?} has no example in its help");
+            let mut shown = false;
             for example in examples {
                 let words = words(example);
                 if let Err(e) = Cli::try_parse_from(&words) {
                     panic!("the example of {path:?} does not parse: {example}\n{e}");
                 }
-                // An example of a group shows one of its commands; a command's shows itself.
-                assert!(words.starts_with(&path), "{path:?}: {example}");
+                shown |= words.starts_with(&path);
             }
+            // An example of a group shows one of its commands; a command's shows itself (beside
+            // the commands it works with).
+            assert!(shown, "{path:?}: no example shows it\n{help}");
         }
     }
 }

@@ -6,6 +6,7 @@
 //! endpoint `GEMINI_API_KEY`, OpenRouter `OPENROUTER_API_KEY`; a `--config` file names the
 //! variable itself (`api_key_env`).
 
+use crate::robot::RobotConfig;
 use crate::route::RouteConfig;
 use anyhow::{Context, bail};
 use graspgraph_cognitive::goal::{ChatAnswerer, LikelihoodAnswerer, QuestionAnswerer};
@@ -61,8 +62,8 @@ pub struct ModelArgs {
         deserialize_with = "given"
     )]
     local: Option<Option<PathBuf>>,
-    /// A TOML file with `[interaction]`, `[planner]`, `[vlm]` and `[route]` tables (flags
-    /// override it).
+    /// A TOML file with `[interaction]`, `[planner]`, `[vlm]`, `[route]` and `[robot]` tables
+    /// (flags override it).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
 }
@@ -112,6 +113,7 @@ struct ConfigFile {
     planner: Option<ModelConfig>,
     vlm: Option<VlmConfig>,
     route: Option<RouteConfig>,
+    robot: Option<RobotConfig>,
 }
 
 /// The `[vlm]` table: `profile` and a `[vlm.model]` table.
@@ -134,6 +136,8 @@ pub struct ModelSetup {
     pub vlm: Option<(ModelConfig, ModelProfile)>,
     /// Who plans and who runs the plan, as the config file says (flags override it).
     pub route: RouteConfig,
+    /// Which robot, as the config file says (`--robot` overrides it).
+    pub robot: RobotConfig,
 }
 
 impl ModelArgs {
@@ -228,8 +232,20 @@ impl ModelArgs {
             planner,
             vlm,
             route: file.route.unwrap_or_default(),
+            robot: file.robot.unwrap_or_default(),
         })
     }
+}
+
+/// The `[robot]` table of the config file at `path` (the defaults without a file or table).
+///
+/// # Errors
+/// An unreadable or invalid config file.
+pub fn robot_config(path: Option<&Path>) -> anyhow::Result<RobotConfig> {
+    Ok(match path {
+        Some(path) => read_config(path)?.robot.unwrap_or_default(),
+        None => RobotConfig::default(),
+    })
 }
 
 fn read_config(path: &Path) -> anyhow::Result<ConfigFile> {

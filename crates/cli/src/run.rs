@@ -1,6 +1,6 @@
-//! `graspgraph run` and `graspgraph chat`: a request executed on the simulator by the
-//! interaction layer, with the report, scene graph, journal, transcript and annotated images
-//! written to the out folder.
+//! `graspgraph run` and `graspgraph chat`: a request executed on the simulator (or a robot over
+//! ROS 2, `--robot ros2`) by the interaction layer, with the report, scene graph, journal,
+//! transcript and annotated images written to the out folder.
 //!
 //! A run first writes `run.json` (what it was asked: request, scenario, seed, models; never a
 //! key). Ctrl-C or SIGTERM stops it cleanly: no tool call or motion starts after the signal, the
@@ -12,8 +12,10 @@
 use crate::interrupt::Interruption;
 use crate::models::{ModelArgs, Recording};
 use crate::progress::Status;
+use crate::robot::RobotChoice;
 use crate::route::{ExecutorChoice, PlannerChoice, Route};
 use anyhow::{Context, bail};
+use graspgraph_harness::backend::RobotLink;
 use graspgraph_harness::episode::{EpisodeReport, EpisodeSpec, run_episode};
 use graspgraph_interaction::{AlwaysConfirm, Budgets, Confirmer, Obstacles, User};
 use graspgraph_perception::ObstacleConfig;
@@ -42,11 +44,11 @@ pub enum ObstacleChoice {
 /// The obstacle flags shared by `run`, `chat` and `bench paper`.
 #[derive(Debug, Clone, Copy, clap::Args, Serialize, Deserialize)]
 pub struct ObstacleArgs {
-    /// Where the motion planner's obstacles come from (perceived is what a robot without a
-    /// simulator's world model has; on the simulator it does not yet reach ground truth's
-    /// completion rate).
-    #[arg(long, value_enum, default_value_t = ObstacleChoice::GroundTruth)]
-    obstacles: ObstacleChoice,
+    /// Where the motion planner's obstacles come from (default: ground truth on a simulator,
+    /// perceived on a robot over ROS 2, which has no world model; on the simulator perceived
+    /// does not yet reach ground truth's completion rate).
+    #[arg(long, value_enum)]
+    obstacles: Option<ObstacleChoice>,
     /// Clearance kept from every perceived body and occupied voxel, metres (perceived
     /// obstacles only).
     #[arg(long, value_name = "METRES", default_value_t = ObstacleConfig::default().margin_m, value_parser = parse_margin)]
@@ -54,9 +56,14 @@ pub struct ObstacleArgs {
 }
 
 impl ObstacleArgs {
-    /// The interaction layer's obstacle source.
-    pub fn obstacles(&self) -> Obstacles {
-        match self.obstacles {
+    /// The interaction layer's obstacle source for `robot` (ground truth by default where a
+    /// simulator is behind it).
+    pub fn obstacles(&self, robot: &RobotLink) -> Obstacles {
+        let default = match robot {
+            RobotLink::Ros2(_) => ObstacleChoice::Perceived,
+            RobotLink::Simulator | RobotLink::SimulatorOverRos2(_) => ObstacleChoice::GroundTruth,
+        };
+        match self.obstacles.unwrap_or(default) {
             ObstacleChoice::Perceived => Obstacles::Perceived(ObstacleConfig {
                 margin_m: self.obstacle_margin_m,
                 ..ObstacleConfig::default()
@@ -117,6 +124,9 @@ pub struct EpisodeArgs {
     /// Output folder.
     #[arg(long, default_value = "out/run")]
     out: PathBuf,
+    /// Which robot to drive (default: the config's `[robot] kind`, else the simulator).
+    #[arg(long, value_enum)]
+    robot: Option<RobotChoice>,
     #[command(flatten)]
     obstacles: ObstacleArgs,
     /// Where the initial scene graph comes from.
@@ -221,7 +231,7 @@ pub struct RunArgs {
         long,
         value_name = "DIR",
         conflicts_with_all = [
-            "request", "scenario", "seed", "configuration", "out", "obstacles", "obstacle_margin_m",
+            "request", "scenario", "seed", "configuration", "out", "robot", "obstacles", "obstacle_margin_m",
             "initial_graph",
             "force", "planner", "executor", "llm_url", "llm_model", "interaction_url", "interaction_model",
             "planner_url", "planner_model", "vlm_url", "vlm_model", "vlm_profile", "local", "config",
@@ -253,6 +263,8 @@ struct RunRecord {
     scenario: String,
     seed: u64,
     configuration: usize,
+    #[serde(default)]
+    robot: Option<RobotChoice>,
     obstacles: ObstacleArgs,
     initial_graph: InitialGraphChoice,
     planner: Option<PlannerChoice>,
@@ -277,6 +289,7 @@ impl RunRecord {
             scenario,
             seed: args.seed,
             configuration: args.configuration,
+            robot: args.robot,
             obstacles: args.obstacles,
             initial_graph: args.initial_graph,
             planner: args.planner,
@@ -292,6 +305,7 @@ impl RunRecord {
             seed: self.seed,
             configuration: self.configuration,
             out: out.to_owned(),
+            robot: self.robot,
             obstacles: self.obstacles,
             initial_graph: self.initial_graph,
             max_wall_s: max_wall_s.or(self.max_wall_s),
@@ -519,7 +533,8 @@ fn episode(
     let mut spec = EpisodeSpec::new(scenario, args.seed);
     spec.configuration = args.configuration;
     spec.request = Some(record.request.clone());
-    spec.obstacles = args.obstacles.obstacles();
+    spec.robot = setup.robot.link(args.robot)?;
+    spec.obstacles = args.obstacles.obstacles(&spec.robot);
     spec.vlm = setup.vlm(&recording)?;
     spec.confirmer = confirmer;
     spec.user = user;
@@ -581,11 +596,15 @@ fn summarise(report: &EpisodeReport, interruption: &Interruption) -> std::io::Re
         "{} tool calls ({ok} ok); ending: {}; goal {}; scene graph {}",
         report.tool_calls.len(),
         report.ending,
-        if report.goal_met { "met" } else { "not met" },
-        if report.scene_graph_correct {
-            "correct"
-        } else {
-            "wrong"
+        match (report.ground_truth, report.goal_met) {
+            (true, true) => "met",
+            (true, false) => "not met",
+            (false, _) => "not judged (no ground truth)",
+        },
+        match (report.scene_graph_checked, report.scene_graph_correct) {
+            (false, _) => "not checked",
+            (true, true) => "correct",
+            (true, false) => "wrong",
         },
     )?;
     Ok(if report.ending == "interrupted" {

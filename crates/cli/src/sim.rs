@@ -1,7 +1,9 @@
 //! `graspgraph sim ...`: the simulator. `render` writes what the wrist camera sees from one of a
 //! scenario's vantage points: `rgb.png`, `depth.png` (colour-mapped for people), `depth.pfm`
 //! (metres, for programs; 0 where depth is missing) and `seg.png` (one colour per body), with
-//! `seg.json` naming the body of each instance id.
+//! `seg.json` naming the body of each instance id. `serve --ros2` serves a scenario trial's
+//! simulated arm, gripper and camera as a ROS 2 peer until Ctrl-C or SIGTERM, so that
+//! `graspgraph run --robot ros2` drives it over the wire as it would a real UR arm.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -13,6 +15,9 @@ use graspgraph_sim::render::{RenderOptions, look_at, render};
 use graspgraph_types::{DepthImage, Intrinsics};
 
 use crate::scenario::load_trial;
+use graspgraph_ros2::{GroundTruthReport, serve_with_ground_truth};
+use graspgraph_sim::robot::SimRobot;
+use std::sync::{Arc, Mutex, PoisonError};
 
 /// Arguments of `graspgraph sim`.
 #[derive(Debug, Args)]
@@ -24,6 +29,33 @@ pub struct SimArgs {
 /// The simulator subcommands.
 #[derive(Debug, Subcommand)]
 enum SimCommand {
+    /// Serves a scenario trial's simulated arm, gripper and camera over ROS 2 (the UR driver's
+    /// FollowJointTrajectory action, /joint_states at 200 Hz, a GripperCommand action, colour,
+    /// depth, camera info and the simulator's segmentation on each capture, and a ground-truth
+    /// service saying whether the scenario's goal holds) until Ctrl-C or SIGTERM.
+    #[command(
+        after_help = "Example:\n  graspgraph sim serve --scenario exp1a --ros2\n\nOn one machine, with DDS discovery kept on loopback in a network namespace:\n  sudo unshare -n sh -c 'ip link set lo up multicast on; ip route add 224.0.0.0/4 dev lo;\n    graspgraph sim serve --scenario exp1a --ros2 & server=$!; sleep 2;\n    graspgraph run \"Move the orange between the apple and yarn\" --scenario exp1a --robot ros2 --yes;\n    kill -INT $server; wait'"
+    )]
+    Serve {
+        /// An embedded id (exp1a ... exp3c) or a path to a scenario file.
+        #[arg(long)]
+        scenario: String,
+        /// Serve over ROS 2 (the one transport; required, so that the command says it talks
+        /// on the network).
+        #[arg(long, required = true)]
+        ros2: bool,
+        /// Index of the scenario's start/end configuration (as `run --configuration`).
+        #[arg(long, default_value_t = 0)]
+        configuration: usize,
+        /// Seed of the layout and the sensor noise (as `run --seed`: the same seed lays out
+        /// the world the run's scene graph describes).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// A TOML file whose `[robot.ros2]` table names the topics, actions, domain and limits
+        /// (the run's `--config` with the same table finds them).
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+    },
     /// Renders a scenario's initial scene from a vantage point.
     #[command(
         after_help = "Example:\n  graspgraph sim render --scenario exp3a --view top --zivid --out out/render"
@@ -53,6 +85,13 @@ enum SimCommand {
 /// Runs the chosen subcommand.
 pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
     match args.command {
+        SimCommand::Serve {
+            scenario,
+            ros2: _,
+            configuration,
+            seed,
+            config,
+        } => serve(&scenario, configuration, seed, config.as_deref()),
         SimCommand::Render {
             scenario,
             view,
@@ -111,8 +150,66 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
                 vantage.name,
                 out.display()
             )?;
+            Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// `sim serve --ros2`: serves until Ctrl-C or SIGTERM, then says whether the goal holds.
+fn serve(
+    scenario: &str,
+    configuration: usize,
+    seed: u64,
+    config: Option<&Path>,
+) -> anyhow::Result<ExitCode> {
+    let interruption = crate::interrupt::Interruption::install()?;
+    let ros2 = crate::models::robot_config(config)?.ros2;
+    let scenario = graspgraph_sim::scenario::Scenario::resolve(scenario)?;
+    let trial = scenario.trial(configuration, seed)?;
+    let goal = trial.goal.clone();
+    let judge = move |sim: &SimRobot| {
+        let world = sim.world();
+        let unmet: Vec<String> = graspgraph_sim::goal::unmet(world, &goal)
+            .map(|u| u.iter().map(|p| format!("{p:?}")).collect())
+            .unwrap_or_else(|e| vec![e.to_string()]);
+        GroundTruthReport {
+            goal_met: unmet.is_empty(),
+            unmet,
+            collisions: world.collisions().into_iter().map(str::to_string).collect(),
+        }
+    };
+    let sim = Arc::new(Mutex::new(trial.robot(seed)));
+    let served = serve_with_ground_truth(Arc::clone(&sim), &ros2, Some(Box::new(judge.clone())))?;
+    note!(
+        "serving {} / {} (seed {seed}) over ROS 2 on domain {}: {}, {}, {}, camera {} (capture {}); Ctrl-C stops",
+        scenario.id,
+        trial.configuration,
+        ros2.domain_id,
+        ros2.arm_action,
+        ros2.gripper_action,
+        ros2.joint_state_topic,
+        ros2.colour_topic,
+        ros2.capture_service,
+    );
+    while !interruption.stop().is_raised() {
+        std::thread::sleep(graspgraph_providers::STOP_POLL);
+    }
+    served.stop();
+    let report = judge(&sim.lock().unwrap_or_else(PoisonError::into_inner));
+    out!(
+        "stopped; on the simulator's ground truth the goal {}{}",
+        if report.goal_met {
+            "holds"
+        } else {
+            "does not hold"
+        },
+        if report.unmet.is_empty() {
+            String::new()
+        } else {
+            format!(" (unmet: {})", report.unmet.join("; "))
+        }
+    )?;
+    // A signal is how a server is stopped: that is success.
     Ok(ExitCode::SUCCESS)
 }
 

@@ -1027,3 +1027,88 @@ fn after_yes_a_model_that_deviates_from_the_confirmed_plan_is_refused_and_nothin
         "the apple and the orange stay where they were"
     );
 }
+
+/// Runs `script` under `sh` inside a network namespace of its own with only loopback, multicast
+/// on (DDS discovery never leaves it), `$0` the graspgraph binary and `$1` `dir`. A failed
+/// `unshare` or `ip` fails the test saying so.
+fn in_own_network(script: &str, dir: &std::path::Path) -> Output {
+    // One namespace at a time: two DDS runs at once would share two cores.
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let setup = "ip link set lo up multicast on && ip route add 224.0.0.0/4 dev lo || { echo 'cannot set up loopback multicast in the namespace' >&2; exit 97; }\n";
+    let output = Command::new("unshare")
+        .args(["-n", "sh", "-c", &format!("{setup}{script}")])
+        .arg(env!("CARGO_BIN_EXE_graspgraph"))
+        .arg(dir)
+        .output()
+        .expect(
+            "`unshare` runs: the ROS 2 tests need a network namespace of their own (root or CAP_SYS_ADMIN)",
+        );
+    assert_ne!(output.status.code(), Some(97), "{}", text(&output.stderr));
+    output
+}
+
+/// The issue's check: the simulator served over ROS 2 by one process, and `graspgraph run
+/// --robot ros2` in another drives it to the goal over the wire (perceived obstacles: nothing
+/// in the run knows the world), scored by the served simulator's ground truth.
+#[test]
+fn a_run_over_ros2_drives_the_simulator_served_by_another_process_to_the_goal() {
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let script = r#"
+"$0" sim serve --scenario exp1a --ros2 > "$1/serve.out" 2> "$1/serve.err" &
+server=$!
+"$0" run "Move the orange between the apple and yarn" --scenario exp1a --robot ros2 --yes --out "$1/run"
+status=$?
+kill -INT $server
+wait $server
+echo "server exit $?" >> "$1/serve.out"
+exit $status
+"#;
+    let output = in_own_network(script, dir.path());
+    let serve_out = std::fs::read_to_string(dir.path().join("serve.out")).unwrap_or_default();
+    let serve_err = std::fs::read_to_string(dir.path().join("serve.err")).unwrap_or_default();
+    assert!(
+        output.status.success(),
+        "run: {}\n{}\nserver: {serve_out}{serve_err}",
+        text(&output.stdout),
+        text(&output.stderr)
+    );
+    let report = read_json(&dir.path().join("run/report.json"));
+    assert_eq!(report["goal_met"], true, "{report}");
+    assert_eq!(
+        report["ground_truth"], true,
+        "scored by the served simulator"
+    );
+    assert_eq!(report["scene_graph_checked"], false);
+    assert_eq!(report["collisions"], serde_json::json!([]), "{report}");
+    let calls = report["tool_calls"].as_array().expect("tool calls");
+    for tool in ["pick_object", "place_object"] {
+        assert!(
+            calls.iter().any(|c| c["name"] == tool && c["ok"] == true),
+            "{tool} over ROS 2: {report}"
+        );
+    }
+    assert!(
+        serve_out.contains("the goal holds") && serve_out.contains("server exit 0"),
+        "{serve_out}{serve_err}"
+    );
+}
+
+/// `bench paper --robot ros2`: each trial's simulator served over ROS 2 in process (two at once,
+/// each on a DDS domain of its own) reaches the goals the in-process simulator reaches.
+#[test]
+fn bench_paper_over_ros2_completes_the_reference_plans() {
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let script = r#"exec "$0" bench paper --robot ros2 --planner oracle --experiments exp1a,exp1c --trials 2 --jobs 2 --json --out "$1/paper""#;
+    let output = in_own_network(script, dir.path());
+    assert!(output.status.success(), "{}", text(&output.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_str(&text(&output.stdout)).expect("one JSON object");
+    for id in ["exp1a", "exp1c"] {
+        let e = &summary["experiments"][id];
+        assert_eq!(e["tcr"], 1.0, "{id}: {summary}");
+        assert_eq!(e["collisions"], 0, "{id}: {summary}");
+    }
+}

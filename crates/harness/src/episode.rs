@@ -14,6 +14,7 @@
 //! left in the gripper is put back where it was picked, the robot looks again (a scan; each of
 //! these confirmed like any motion) and the remaining steps are planned from the current state.
 
+use crate::backend::{self, RobotLink, Truth, simulated_world, with_simulator};
 use crate::score::{GraphScore, scene_graph_errors, score_generated};
 use crate::seeing::SeeingAnswerer;
 use graspgraph_cognitive::Step;
@@ -177,10 +178,11 @@ impl Localiser for GroundTruthScan {
         if names.is_empty() {
             return Err(PerceptionError::NoTargets);
         }
-        let world = sim_world(cell);
+        let world = simulated_world(cell.robot());
         let mut report = ScanReport::default();
         for name in names {
             let seen = world
+                .as_ref()
                 .filter(|w| w.shut_in_by(name).is_none())
                 .and_then(|w| w.centroid(name));
             match seen {
@@ -207,6 +209,9 @@ pub struct EpisodeSpec {
     pub seed: u64,
     /// The request; `None` takes the scenario's request variant `seed % variants`.
     pub request: Option<String>,
+    /// Which robot the episode drives: the simulator in process (the default), served over
+    /// ROS 2, or a robot on the ROS 2 network.
+    pub robot: RobotLink,
     /// Where the motion planner's obstacles come from: the simulator's ground truth (the
     /// default), what the camera saw, or the simulator's fixed bodies only (as the paper's
     /// planner).
@@ -244,6 +249,7 @@ impl EpisodeSpec {
             configuration: 0,
             seed,
             request: None,
+            robot: RobotLink::Simulator,
             obstacles: Obstacles::GroundTruth,
             perception: PerceptionMode::Vlm,
             slip_probability: 0.0,
@@ -270,8 +276,13 @@ pub struct EpisodeReport {
     pub seed: u64,
     /// The request.
     pub request: String,
-    /// Whether the scenario's goal holds on the simulator's ground truth at the end.
+    /// Whether the scenario's goal holds at the end on the simulator's ground truth (in
+    /// process, or asked of a simulator served over ROS 2); false when there is none to judge
+    /// by ([`EpisodeReport::ground_truth`]).
     pub goal_met: bool,
+    /// Whether the episode was scored on a simulator's ground truth; false for a robot whose
+    /// world nothing here knows (a real arm over ROS 2): `unmet` then says so.
+    pub ground_truth: bool,
     /// [`EpisodeReport::goal_met`] when the request is one of the scenario's variants (the goal
     /// is the goal of those requests); `None` for a request of the user's own.
     pub completed: Option<bool>,
@@ -285,6 +296,9 @@ pub struct EpisodeReport {
     /// Whether the final scene graph agrees with ground truth (containment exactly,
     /// claimed coordinates as [`crate::score::SGH_TOLERANCE_M`] says).
     pub scene_graph_correct: bool,
+    /// Whether the final scene graph was checked against the simulated world at all (not for
+    /// a simulator served in another process, which reports its goal only, nor for a real arm).
+    pub scene_graph_checked: bool,
     /// Where the final scene graph disagrees with ground truth, one line each.
     pub scene_graph_errors: Vec<String>,
     /// Every tool call.
@@ -369,6 +383,9 @@ pub enum EpisodeError {
         /// What is wrong.
         detail: String,
     },
+    /// The robot could not be reached over ROS 2.
+    #[error("the robot over ROS 2: {0}")]
+    Robot(#[from] graspgraph_ros2::Ros2Error),
     /// The scenario's reference plan or tool list names an unknown tool.
     #[error("scenario '{scenario}': {detail}")]
     BadScenario {
@@ -449,13 +466,14 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
             .cloned()
             .unwrap_or_default()
     });
-    let robot = trial
+    let sim = trial
         .robot(spec.seed)
         .with_slip_probability(spec.slip_probability);
+    let robot = backend::connect(&spec.robot, sim)?;
     let mut executor = Executor::new(RobotModel::ur10e());
     executor.config.planner.seed = spec.seed;
     let mut cell = RobotCell::new(
-        Box::new(robot),
+        robot,
         executor,
         trial.vantage_points.clone(),
         spec.obstacles.clone(),
@@ -463,6 +481,12 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
     // An interrupted run's journal, its completed motions done again on the fresh world.
     let resumed = match &spec.out_dir {
         Some(dir) if spec.resume && dir.join(INITIAL_GRAPH_FILE).exists() => {
+            if matches!(spec.robot, RobotLink::Ros2(_)) {
+                return Err(EpisodeError::Resume {
+                    dir: dir.clone(),
+                    detail: "a run on a robot over ROS 2 cannot be continued: the journal's motions would be done again on the arm itself".into(),
+                });
+            }
             if matches!(driver.planner, PlanSource::Reference) {
                 return Err(EpisodeError::Resume {
                     dir: dir.clone(),
@@ -474,7 +498,8 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         }
         _ => None,
     };
-    let trajectories_before = sim_robot(&cell).map_or(0, SimRobot::trajectories_executed);
+    let trajectories_before =
+        with_simulator(cell.robot(), SimRobot::trajectories_executed).unwrap_or(0);
     let mut vlm = spec
         .vlm
         .unwrap_or_else(|| Box::new(simulator_vlm(&trial.world)));
@@ -641,18 +666,35 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
     if toolbox.interrupted() && !COMPLETE_ENDINGS.contains(&ending.as_str()) {
         ending = "interrupted".to_string();
     }
-    let robot_trajectories = sim_robot(toolbox.cell())
-        .map_or(0, SimRobot::trajectories_executed)
-        .saturating_sub(trajectories_before);
-    let world = cell_world(toolbox.cell(), &trial)?.clone();
-    let unmet: Vec<String> = graspgraph_sim::goal::unmet(&world, &trial.goal)
-        .map(|u| u.iter().map(|p| format!("{p:?}")).collect())
-        .unwrap_or_else(|e| vec![e.to_string()]);
+    let robot_trajectories =
+        with_simulator(toolbox.cell().robot(), SimRobot::trajectories_executed)
+            .unwrap_or(0)
+            .saturating_sub(trajectories_before);
     let final_graph = toolbox.graph().clone();
     if let Some(dir) = &spec.out_dir {
         final_graph.save(dir.join("scene_graph.json"))?;
     }
-    let mut scene_graph_errors = scene_graph_errors(&final_graph, &world);
+    let truth = backend::ground_truth(toolbox.cell().robot());
+    let scene_graph_checked = matches!(truth, Truth::World(_));
+    let (unmet, mut scene_graph_errors, collisions) = match &truth {
+        Truth::World(world) => (
+            graspgraph_sim::goal::unmet(world, &trial.goal)
+                .map(|u| u.iter().map(|p| format!("{p:?}")).collect())
+                .unwrap_or_else(|e| vec![e.to_string()]),
+            scene_graph_errors(&final_graph, world),
+            world.collisions().into_iter().map(str::to_string).collect(),
+        ),
+        Truth::Served(report) => (
+            report.unmet.clone(),
+            vec!["not checked: the served simulator reports its goal, not its world".to_string()],
+            report.collisions.clone(),
+        ),
+        Truth::Unknown(why) => (
+            vec![format!("the goal was not judged: {why}")],
+            vec![format!("not checked: {why}")],
+            Vec::new(),
+        ),
+    };
     if let Some(GenerationReport {
         ok: false, error, ..
     }) = &graph_generation
@@ -676,14 +718,16 @@ pub fn run_episode(spec: EpisodeSpec, driver: Driver) -> Result<EpisodeReport, E
         request,
         goal: goal_words,
         goal_met: unmet.is_empty(),
+        ground_truth: !matches!(truth, Truth::Unknown(_)),
         completed,
         unmet,
         initial_graph,
         graph_generation,
-        scene_graph_correct: scene_graph_errors.is_empty(),
+        scene_graph_correct: scene_graph_checked && scene_graph_errors.is_empty(),
+        scene_graph_checked,
         scene_graph_errors,
         tool_calls: toolbox.records().to_vec(),
-        collisions: world.collisions().into_iter().map(str::to_string).collect(),
+        collisions,
         ending,
         final_message,
         wall_s: started.elapsed().as_secs_f64(),
@@ -751,7 +795,7 @@ fn reopen(
         })?;
     }
     let world = cell_world(cell, trial)?;
-    let disagreements = crate::score::containment_errors(journal.graph(), world);
+    let disagreements = crate::score::containment_errors(journal.graph(), &world);
     if !disagreements.is_empty() {
         return Err(fail(format!(
             "the simulated world, rebuilt from the journal's {} motion(s), disagrees with its scene graph: {}",
@@ -901,18 +945,15 @@ fn generate_start(
     Ok(match generate_scene_graph(cell, vlm, model, &options) {
         Ok(generated) => {
             cell.observe(&generated.scan);
-            let score = score_generated(
-                &generated.graph,
-                cell_world(cell, trial)?,
-                &trial.scene_graph,
-            );
+            let score = simulated_world(cell.robot())
+                .map(|world| score_generated(&generated.graph, &world, &trial.scene_graph));
             Start {
                 generation: Some(GenerationReport {
                     ok: true,
                     error: None,
                     seen: generated.seen,
                     attempts: generated.attempts,
-                    score: Some(score),
+                    score,
                 }),
                 graph: generated.graph,
                 initial_graph: InitialGraph::Generated,
@@ -936,19 +977,9 @@ fn generate_start(
 /// a plan: the arm moves, so it needs a yes like any plan).
 const GENERATION_NOTICE: &str = "1. Move the camera over the table and look (the arm moves; nothing is picked).\n2. Have the models write the initial scene graph from what the camera sees and localise every object in it.\nThen the request is planned and shown for confirmation.";
 
-/// The simulated robot behind a robot cell, if it is the simulator.
-fn sim_robot(cell: &RobotCell) -> Option<&SimRobot> {
-    cell.robot().as_any().downcast_ref::<SimRobot>()
-}
-
-/// The simulated world behind a robot cell, if its robot is the simulator.
-fn sim_world(cell: &RobotCell) -> Option<&World> {
-    sim_robot(cell).map(SimRobot::world)
-}
-
 /// The simulated world behind a trial's robot cell.
-fn cell_world<'c>(cell: &'c RobotCell, trial: &Trial) -> Result<&'c World, EpisodeError> {
-    sim_world(cell).ok_or_else(|| EpisodeError::BadScenario {
+fn cell_world(cell: &RobotCell, trial: &Trial) -> Result<World, EpisodeError> {
+    simulated_world(cell.robot()).ok_or_else(|| EpisodeError::BadScenario {
         scenario: trial.scenario.clone(),
         detail: "the robot backend is not the simulator".into(),
     })

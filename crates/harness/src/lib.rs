@@ -3,6 +3,7 @@
 //! and reports; `score` judges the result on the simulator's ground truth; `seeing` answers a
 //! goal's visual questions with the VLM. `graspgraph run` and the benchmarks both use it.
 
+pub mod backend;
 pub mod episode;
 pub mod score;
 pub mod seeing;

@@ -152,6 +152,7 @@ fn rates_are_fractions_of_trials_and_tables_show_ours_beside_the_paper() {
         planner: "llm".into(),
         goal: None,
         executor: "model".into(),
+        robot: "sim".into(),
         obstacles: "static".into(),
         perception: "vlm".into(),
         initial_graph: "scenario".into(),
