@@ -458,24 +458,15 @@ fn share_out(group: Vec<[f64; 3]>, bodies: &[&KnownBody], plane: &Plane) -> Vec<
             continue;
         }
         let outline = convex_hull(&shares[c]);
-        let (kept, taken): (Vec<_>, Vec<_>) = std::mem::take(&mut shares[c])
-            .into_iter()
-            .map(|p| {
-                let to_shell = distance_to_outline(&outline, &p).min(p[2] - plane.z_at(p[0], p[1]));
-                let to_inner = inner
-                    .iter()
-                    .map(|&k| (k, distance2(&p, &bodies[k].centroid_m).sqrt()))
-                    .min_by(|a, b| a.1.total_cmp(&b.1));
-                match to_inner {
-                    Some((k, d)) if d < to_shell => (p, Some(k)),
-                    _ => (p, None),
-                }
-            })
-            .partition(|(_, to)| to.is_none());
-        shares[c] = kept.into_iter().map(|(p, _)| p).collect();
-        for (p, k) in taken {
-            if let Some(k) = k {
-                shares[k].push(p);
+        for p in std::mem::take(&mut shares[c]) {
+            let to_shell = distance_to_outline(&outline, &p).min(p[2] - plane.z_at(p[0], p[1]));
+            let to_inner = inner
+                .iter()
+                .map(|&k| (k, distance2(&p, &bodies[k].centroid_m).sqrt()))
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            match to_inner {
+                Some((k, d)) if d < to_shell => shares[k].push(p),
+                _ => shares[c].push(p),
             }
         }
     }

@@ -16,7 +16,9 @@ use crate::msg::{
     Image, JointState, JointTolerance, JointTrajectory, JointTrajectoryPoint, LabelInfo, Time,
     TriggerRequest, TriggerResponse, follow_joint_trajectory_error,
 };
-use crate::node::{POLL, name, poll_for, reliable, secs, spinning_node, wait_until};
+use crate::node::{
+    POLL, dds, name, poll_for, reliable, secs, spinning_node, status_qos, topic, wait_until,
+};
 use crate::wire;
 use crate::{GroundTruthReport, Ros2Error};
 use graspgraph_execution::{DOF, JointVector, RobotModel, check_trajectory};
@@ -93,26 +95,18 @@ impl std::fmt::Debug for Ros2Robot {
 }
 
 fn action_qos() -> ActionClientQosPolicies {
-    use ros2_client::qos::{Durability, History};
-    let service = reliable(10);
     ActionClientQosPolicies {
-        goal_service: service.clone(),
-        result_service: service.clone(),
-        cancel_service: service.clone(),
-        feedback_subscription: service.clone(),
-        status_subscription: service
-            .durability(Durability::TransientLocal)
-            .history(History::KeepLast { depth: 1 }),
+        goal_service: reliable(10),
+        result_service: reliable(10),
+        cancel_service: reliable(10),
+        feedback_subscription: reliable(10),
+        status_subscription: status_qos(),
     }
 }
 
 /// How long after the first capture's camera info its label info may arrive, when the camera
 /// publishes segmentation at all.
 const SEGMENTATION_GRACE: Duration = Duration::from_millis(500);
-
-fn dds<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> Ros2Error + '_ {
-    move |e| Ros2Error::Dds(format!("{what}: {e:?}"))
-}
 
 impl Ros2Robot {
     /// Connects: joins the DDS domain, waits (up to `connect_timeout_s`) for the arm's and the
@@ -124,10 +118,6 @@ impl Ros2Robot {
     pub fn connect(config: Ros2Config, model: RobotModel) -> Result<Self, Ros2Error> {
         config.validate()?;
         let mut node = spinning_node(config.domain_id, &config.node_name)?;
-        let topic = |node: &Node, full: &str, ty| -> Result<_, Ros2Error> {
-            node.create_topic(&name(full)?, ty, &reliable(10))
-                .map_err(dds(full))
-        };
         let joint_topic = topic(&node, &config.joint_state_topic, msg::names::joint_state())?;
         let joint_states: Subscription<JointState> = node
             .create_subscription(&joint_topic, None)

@@ -2,7 +2,10 @@
 //! matched ours), and the small waiting helpers both sides use.
 
 use crate::Ros2Error;
-use ros2_client::{Context, ContextOptions, Name, Node, NodeName, NodeOptions, QosProfile};
+use ros2_client::dds::rustdds::Topic;
+use ros2_client::{
+    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
+};
 use std::future::Future;
 use std::pin::pin;
 use std::task::Context as TaskContext;
@@ -42,6 +45,25 @@ pub(crate) fn reliable(depth: usize) -> QosProfile {
         .reliability_reliable(WhenFull::DEFAULT)
         .durability(Durability::Volatile)
         .history(History::KeepLast { depth })
+}
+
+/// The action status topic's QoS on both sides: the latest status kept for late joiners.
+pub(crate) fn status_qos() -> QosProfile {
+    use ros2_client::qos::{Durability, History};
+    reliable(1)
+        .durability(Durability::TransientLocal)
+        .history(History::KeepLast { depth: 1 })
+}
+
+/// A DDS error as a [`Ros2Error`], saying what was being set up.
+pub(crate) fn dds<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> Ros2Error + '_ {
+    move |e| Ros2Error::Dds(format!("{what}: {e:?}"))
+}
+
+/// The topic `full` of message type `ty`, reliable as ROS 2's default.
+pub(crate) fn topic(node: &Node, full: &str, ty: MessageTypeName) -> Result<Topic, Ros2Error> {
+    node.create_topic(&name(full)?, ty, &reliable(10))
+        .map_err(dds(full))
 }
 
 /// Polls a fresh future from `start` every [`POLL`] until one is ready at once or `timeout`

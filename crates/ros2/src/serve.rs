@@ -10,12 +10,11 @@ use crate::msg::{
     GripperCommandGoal, GripperCommandResult, Header, JointState, Time, TriggerRequest,
     TriggerResponse, follow_joint_trajectory_error,
 };
-use crate::node::{POLL, name, reliable, spinning_node};
+use crate::node::{POLL, dds, name, reliable, spinning_node, status_qos, topic};
 use crate::{GroundTruthReport, Ros2Error, wire};
 use graspgraph_types::{
     ExpectedGrasp, Isometry3, Robot, RobotError, Trajectory, TrajectoryPoint, WristCamera,
 };
-use ros2_client::Node;
 use ros2_client::action::{ActionServerQosPolicies, AsyncActionServer, GoalEndStatus};
 use ros2_client::service::ServiceMapping;
 use std::future::Future;
@@ -77,21 +76,13 @@ fn lock<R>(robot: &Mutex<R>) -> std::sync::MutexGuard<'_, R> {
 }
 
 fn server_qos() -> ActionServerQosPolicies {
-    use ros2_client::qos::{Durability, History};
-    let service = reliable(10);
     ActionServerQosPolicies {
-        goal_service: service.clone(),
-        result_service: service.clone(),
-        cancel_service: service.clone(),
-        feedback_publisher: service.clone(),
-        status_publisher: service
-            .durability(Durability::TransientLocal)
-            .history(History::KeepLast { depth: 1 }),
+        goal_service: reliable(10),
+        result_service: reliable(10),
+        cancel_service: reliable(10),
+        feedback_publisher: reliable(10),
+        status_publisher: status_qos(),
     }
-}
-
-fn dds<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> Ros2Error + '_ {
-    move |e| Ros2Error::Dds(format!("{what}: {e:?}"))
 }
 
 fn spawn(name: &str, f: impl FnOnce() + Send + 'static) -> Result<JoinHandle<()>, Ros2Error> {
@@ -131,10 +122,6 @@ where
     config.validate()?;
     let mut node = spinning_node(config.domain_id, &format!("{}_served", config.node_name))?;
     let stop = Arc::new(AtomicBool::new(false));
-    let topic = |node: &Node, full: &str, ty| -> Result<_, Ros2Error> {
-        node.create_topic(&name(full)?, ty, &reliable(10))
-            .map_err(dds(full))
-    };
     let joint_topic = topic(&node, &config.joint_state_topic, msg::names::joint_state())?;
     let joint_states = node
         .create_publisher::<JointState>(&joint_topic, None)
