@@ -695,9 +695,11 @@ impl Executor {
     /// over the target and its bottom a small gap (plus `drop_m`) above the support under it, and
     /// the height of the TCP above the held object's bottom.
     ///
-    /// On a point (no `onto`), the highest surface under the object's footprint must also lie
-    /// under its centre: an object let go over the edge of a lower neighbour (a lid over an apple)
-    /// would rest tilted on it and topple.
+    /// Into an open container, what it already holds under the footprint bears the object too.
+    /// On a point (no `onto`), or on a container's contents, the highest surface under the
+    /// object's footprint must also lie under its centre: an object let go over the edge of a
+    /// lower neighbour (a lid over an apple, a wrench half over a screwdriver in a box) would rest
+    /// tilted on it and topple.
     fn release_pose(
         &self,
         scene: &PlanningScene,
@@ -729,10 +731,19 @@ impl Executor {
             })
             .fold(0.0, f64::max);
         let xy = target.point.coords.xy();
+        // Into an open container (walls around the point), what it already holds under the
+        // footprint bears the object too: the container's floor, or the contents' tops.
+        let into = target.onto.as_ref().filter(|n| {
+            scene
+                .obstacles
+                .iter()
+                .find(|o| &o.name == *n)
+                .is_some_and(|o| o.shapes.iter().any(|s| !footprint_overlaps(s, &xy, 1e-9)))
+        });
         let under: Vec<(&NamedObstacle, &PlacedShape)> = scene
             .obstacles
             .iter()
-            .filter(|o| target.onto.as_ref().is_none_or(|n| n == &o.name))
+            .filter(|o| into.is_some() || target.onto.as_ref().is_none_or(|n| n == &o.name))
             .flat_map(|o| o.shapes.iter().map(move |s| (o, s)))
             .filter(|(_, s)| footprint_overlaps(s, &xy, footprint))
             .collect();
@@ -743,18 +754,21 @@ impl Executor {
                 Some(acc.map_or(z, |a| a.max(z)))
             })
             .ok_or(NoRelease::NothingUnder)?;
-        if target.onto.is_none() {
-            let highest = || {
-                under
-                    .iter()
-                    .filter(|(_, s)| s.top_z() >= support - SAME_SURFACE_M)
-            };
-            if !highest().any(|(_, s)| footprint_overlaps(s, &xy, 1e-9)) {
-                let on = highest()
-                    .next()
-                    .map_or_else(String::new, |(o, _)| o.name.clone());
-                return Err(NoRelease::WouldTopple { on });
-            }
+        // On a point, or on what a container holds, the highest surface must lie under the
+        // centre; a container's own walls and floor hold whatever rests on them.
+        let highest = || {
+            under
+                .iter()
+                .filter(|(_, s)| s.top_z() >= support - SAME_SURFACE_M)
+        };
+        let on_contents = into.is_some_and(|n| highest().all(|(o, _)| &o.name != n));
+        if (target.onto.is_none() || on_contents)
+            && !highest().any(|(_, s)| footprint_overlaps(s, &xy, 1e-9))
+        {
+            let on = highest()
+                .next()
+                .map_or_else(String::new, |(o, _)| o.name.clone());
+            return Err(NoRelease::WouldTopple { on });
         }
         let tcp_z =
             support + self.config.collision.margin_m + self.config.release_gap_m + drop_m - bottom;

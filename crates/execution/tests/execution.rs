@@ -635,6 +635,40 @@ fn pick_out_of_one_bin_and_place_into_another() {
     assert!(dx.hypot(dy) > 0.05, "{:?}", report.position);
 }
 
+/// Regression: a place into a box took only the box's floor as support, so where the fingers
+/// did not fit down to the floor beside what the box held, the object was let go from higher up
+/// with its centre beside the contents, and would rest tilted on their edge (a wrench half over
+/// a screwdriver in a toolbox toppled).
+#[test]
+fn a_place_into_a_box_over_its_contents_rests_on_them_centred() {
+    let exec = Executor::new(RobotModel::ur10e());
+    let mut bar = tall("bar", 0.6, -0.3, Vector3::new(0.08, 0.02, 0.02));
+    bar.manipulable = true;
+    // A block on the bin's floor (top at 0.01 m) that every spot the bar fits at overlaps.
+    let mut block = tall("block", 0.6, 0.3, Vector3::new(0.09, 0.03, 0.015));
+    block.shapes[0].pose.translation.z += 0.01;
+    let mut robot = FakeRobot::new(vec![table(), bin("bin", 0.6, 0.3), block, bar]);
+    robot.manipulated = Some("bar".into());
+    pick(&exec, &mut robot, "bar", Point3::new(0.6, -0.3, 0.02)).expect("pick succeeds");
+    let target = PlaceTarget {
+        point: Point3::new(0.6, 0.3, 0.0),
+        onto: Some("bin".into()),
+    };
+    let report = place(&exec, &mut robot, &target).expect("place into the bin");
+    assert_eq!(report.support, Support::Body("block".into()), "{report:?}");
+    let (dx, dy) = (report.position[0] - 0.6, report.position[1] - 0.3);
+    assert!(
+        dx.abs() <= 0.09 && dy.abs() <= 0.03,
+        "{:?}",
+        report.position
+    );
+    assert!(
+        (report.position[2] - (0.04 + 0.02)).abs() < 1e-9,
+        "{:?}",
+        report.position
+    );
+}
+
 #[test]
 fn a_lid_is_picked_by_its_knob_and_a_wide_box_is_refused() {
     let exec = Executor::new(RobotModel::ur10e());
