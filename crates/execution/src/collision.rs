@@ -441,6 +441,52 @@ fn grown_sideways(shape: &PlacedShape, margin_m: f64) -> (PlacedShape, f64) {
     }
 }
 
+/// Whether the footprints (the shapes seen from above) of two upright shapes overlap: each is
+/// flattened onto one plane, boxes about their yaw, round shapes as discs, and GJK measures
+/// the gap between them.
+pub(crate) fn footprints_overlap(a: &PlacedShape, b: &PlacedShape) -> bool {
+    let (a, ra) = footprint(a);
+    let (b, rb) = footprint(b);
+    distance(&a, &b, ra + rb) <= ra + rb
+}
+
+/// A shape's footprint as a flat core at z = 0 and its swept radius.
+fn footprint(shape: &PlacedShape) -> (Core, f64) {
+    // As thin as a core may be: GJK stays well conditioned at this thickness.
+    const FLAT_M: f64 = 1e-6;
+    let t = shape.pose.translation.vector;
+    let centre = Vector3::new(t.x, t.y, 0.0);
+    let yaw = shape.pose.rotation.euler_angles().2;
+    let rotation = *nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).matrix();
+    match shape.shape {
+        Shape::Box { half_extents } => (
+            Core::Box {
+                centre,
+                rotation,
+                half: Vector3::new(half_extents.x, half_extents.y, FLAT_M),
+            },
+            0.0,
+        ),
+        Shape::Cylinder { radius, .. } | Shape::Sphere { radius } => (
+            Core::Cylinder {
+                centre,
+                rotation,
+                radius,
+                half_height: FLAT_M,
+            },
+            0.0,
+        ),
+        Shape::Capsule {
+            radius,
+            half_height,
+        } => {
+            let axis = shape.pose.rotation * Vector3::new(0.0, 0.0, half_height);
+            let flat = Vector3::new(axis.x, axis.y, 0.0);
+            (Core::Segment(centre - flat, centre + flat), radius)
+        }
+    }
+}
+
 /// Lower and upper corners of the axis-aligned box around a placed shape, base frame.
 pub(crate) fn shape_aabb(shape: &PlacedShape) -> (Vector3, Vector3) {
     let (_, swept) = core_of(shape, &Isometry3::identity());
@@ -572,6 +618,38 @@ mod tests {
         );
         assert_eq!(world.check(&m, &DOWN), None);
         assert_eq!(world.check(&m, &[0.0, -1.57, 0.0, -1.57, 0.0, 0.0]), None);
+    }
+
+    #[test]
+    fn footprints_overlap_as_seen_from_above_whatever_the_heights() {
+        use super::footprints_overlap;
+        use graspgraph_types::UnitQuaternion;
+        let upright = |shape: Shape, x: f64, y: f64, z: f64, yaw: f64| {
+            PlacedShape::new(
+                shape,
+                Isometry3::from_parts(
+                    Vector3::new(x, y, z).into(),
+                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+                ),
+            )
+        };
+        let square = |half: f64| Shape::Box {
+            half_extents: Vector3::new(half, half, 0.03),
+        };
+        let held = upright(square(0.03), 0.0, 0.0, 0.2, 0.0);
+        // Beside the corner: inside the circle around the square (0.042 m), clear of the square.
+        let corner = upright(square(0.01), 0.045, 0.045, 0.0, 0.0);
+        assert!(!footprints_overlap(&held, &corner));
+        // Beside its side, 1 cm off; turned 45°, the square's corner reaches it.
+        let side = upright(square(0.01), 0.05, 0.0, 0.0, 0.0);
+        assert!(!footprints_overlap(&held, &side));
+        let turned = upright(square(0.03), 0.0, 0.0, 0.2, std::f64::consts::FRAC_PI_4);
+        assert!(footprints_overlap(&turned, &side));
+        // A ball far below whose disc reaches into the square.
+        let ball = upright(Shape::Sphere { radius: 0.02 }, 0.045, 0.0, -1.0, 0.0);
+        assert!(footprints_overlap(&held, &ball));
+        let away = upright(Shape::Sphere { radius: 0.02 }, 0.055, 0.0, -1.0, 0.0);
+        assert!(!footprints_overlap(&held, &away));
     }
 
     #[test]

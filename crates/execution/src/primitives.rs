@@ -10,7 +10,7 @@
 //! descends straight, opens and retreats straight up.
 
 use crate::collision::{
-    Collision, CollisionOptions, CollisionWorld, half_width_across, shape_aabb,
+    Collision, CollisionOptions, CollisionWorld, footprints_overlap, half_width_across, shape_aabb,
 };
 use crate::model::{DOF, JointVector, RobotModel};
 use crate::planner::{MotionPlanner, PathError, PlannerConfig};
@@ -724,13 +724,13 @@ impl Executor {
             .iter()
             .map(|s| s.pose.translation.z - s.shape.half_height())
             .fold(f64::INFINITY, f64::min);
-        let footprint = shapes
-            .iter()
-            .map(|s| {
-                (s.pose.translation.vector.xy() - centre.xy()).norm() + horizontal_radius(&s.shape)
-            })
-            .fold(0.0, f64::max);
         let xy = target.point.coords.xy();
+        // The held shapes as they will stand, centred over the point.
+        let over = Isometry3::translation(xy.x - centre.x, xy.y - centre.y, 0.0);
+        let placed: Vec<PlacedShape> = shapes
+            .iter()
+            .map(|s| PlacedShape::new(s.shape, over * s.pose))
+            .collect();
         // Into an open container (walls around the point), what it already holds under the
         // footprint bears the object too: the container's floor, or the contents' tops.
         let into = target.onto.as_ref().filter(|n| {
@@ -745,7 +745,7 @@ impl Executor {
             .iter()
             .filter(|o| into.is_some() || target.onto.as_ref().is_none_or(|n| n == &o.name))
             .flat_map(|o| o.shapes.iter().map(move |s| (o, s)))
-            .filter(|(_, s)| footprint_overlaps(s, &xy, footprint))
+            .filter(|(_, s)| placed.iter().any(|h| footprints_overlap(h, s)))
             .collect();
         let support = under
             .iter()

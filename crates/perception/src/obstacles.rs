@@ -561,52 +561,73 @@ fn bounds3(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
 
 /// Columns from the table plane up to the highest voxel in each `edge_m` square of the grid,
 /// runs of neighbouring squares along x merged into one box. `voxel_m` is the edge of the
-/// voxels whose centroids `points` are (a column reaches half of one above the highest).
+/// voxels whose centroids `points` are: a column reaches half a voxel beyond the centroids in
+/// it, sideways and above (as a body's box does), not out to the square's edges.
 fn occupancy_columns(
     points: &[[f64; 3]],
     plane: &Plane,
     edge_m: f64,
     voxel_m: f64,
 ) -> Vec<PlacedShape> {
-    let mut top: std::collections::BTreeMap<(i64, i64), f64> = std::collections::BTreeMap::new();
+    /// What a square holds: the extent of its centroids (lower x, lower y, upper x, upper y)
+    /// and the height of the highest.
+    #[derive(Clone, Copy)]
+    struct Cell {
+        lo: [f64; 2],
+        hi: [f64; 2],
+        top: f64,
+    }
+    let half = voxel_m / 2.0;
+    let mut cells: std::collections::BTreeMap<(i64, i64), Cell> = std::collections::BTreeMap::new();
     for p in points {
         // Within the workspace the casts keep the cell index.
-        let cell = (
+        let key = (
             (p[1] / edge_m).floor() as i64,
             (p[0] / edge_m).floor() as i64,
         );
-        let h = plane.distance(p) + voxel_m / 2.0;
-        let entry = top.entry(cell).or_insert(h);
-        *entry = entry.max(h);
+        let h = plane.distance(p) + half;
+        let cell = cells.entry(key).or_insert(Cell {
+            lo: [p[0], p[1]],
+            hi: [p[0], p[1]],
+            top: h,
+        });
+        cell.lo = [cell.lo[0].min(p[0]), cell.lo[1].min(p[1])];
+        cell.hi = [cell.hi[0].max(p[0]), cell.hi[1].max(p[1])];
+        cell.top = cell.top.max(h);
     }
     let mut out = Vec::new();
-    let mut run: Option<(i64, i64, i64, f64)> = None; // (row, first column, last column, top)
-    let close = |run: (i64, i64, i64, f64), out: &mut Vec<PlacedShape>| {
-        let (row, first, last, h) = run;
-        let x0 = first as f64 * edge_m;
-        let x1 = (last + 1) as f64 * edge_m;
-        let y0 = row as f64 * edge_m;
+    // A run of squares along x: its row, last column, and what its squares hold together.
+    let mut run: Option<(i64, i64, Cell)> = None;
+    let close = |cell: Cell, out: &mut Vec<PlacedShape>| {
+        let (x0, x1) = (cell.lo[0] - half, cell.hi[0] + half);
+        let (y0, y1) = (cell.lo[1] - half, cell.hi[1] + half);
         out.push(upright_box(
             plane,
             0.0,
-            [(x0 + x1) / 2.0, y0 + edge_m / 2.0],
-            [(x1 - x0) / 2.0, edge_m / 2.0],
-            [0.0, h],
+            [(x0 + x1) / 2.0, (y0 + y1) / 2.0],
+            [(x1 - x0) / 2.0, (y1 - y0) / 2.0],
+            [0.0, cell.top],
         ));
     };
-    for (&(row, column), &h) in &top {
+    for (&(row, column), &cell) in &cells {
         run = match run {
-            Some((r, first, last, t)) if r == row && last + 1 == column => {
-                Some((r, first, column, t.max(h)))
-            }
-            Some(done) => {
+            Some((r, last, joined)) if r == row && last + 1 == column => Some((
+                r,
+                column,
+                Cell {
+                    lo: [joined.lo[0].min(cell.lo[0]), joined.lo[1].min(cell.lo[1])],
+                    hi: [joined.hi[0].max(cell.hi[0]), joined.hi[1].max(cell.hi[1])],
+                    top: joined.top.max(cell.top),
+                },
+            )),
+            Some((_, _, done)) => {
                 close(done, &mut out);
-                Some((row, column, column, h))
+                Some((row, column, cell))
             }
-            None => Some((row, column, column, h)),
+            None => Some((row, column, cell)),
         };
     }
-    if let Some(done) = run {
+    if let Some((_, _, done)) = run {
         close(done, &mut out);
     }
     out
@@ -899,4 +920,37 @@ fn container_floor(
     // The floor: as high as the middle was seen (a floor thinner than the table threshold is
     // not seen at all; the caller keeps one voxel).
     Some(middle.map_or(0.0, |h| (relative(h) * height_m).max(0.0)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Plane, occupancy_columns};
+    use graspgraph_types::Shape;
+
+    /// Regression: a column ran out to the edges of its grid squares, up to a whole square
+    /// beyond the depth seen on one side and not even half a voxel on the other.
+    #[test]
+    fn a_column_reaches_half_a_voxel_beyond_the_voxels_in_it() {
+        let plane = Plane {
+            normal: [0.0, 0.0, 1.0],
+            offset: 0.0,
+        };
+        // One row of three squares 1 cm wide, the voxels off their centres.
+        let points = [
+            [0.0123, 0.5012, 0.02],
+            [0.0251, 0.5049, 0.04],
+            [0.0377, 0.5031, 0.03],
+        ];
+        let columns = occupancy_columns(&points, &plane, 0.01, 0.01);
+        assert_eq!(columns.len(), 1, "one run: {columns:?}");
+        let Shape::Box { half_extents } = columns[0].shape else {
+            panic!("a box: {columns:?}");
+        };
+        let c = columns[0].pose.translation.vector;
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+        assert!(close(c.x - half_extents.x, 0.0073) && close(c.x + half_extents.x, 0.0427));
+        assert!(close(c.y - half_extents.y, 0.4962) && close(c.y + half_extents.y, 0.5099));
+        // From the table up to half a voxel above the highest.
+        assert!(close(c.z - half_extents.z, 0.0) && close(c.z + half_extents.z, 0.045));
+    }
 }

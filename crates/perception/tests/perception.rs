@@ -646,6 +646,14 @@ fn depth_no_scanned_body_explains_is_occupied_until_the_graph_names_it() {
         !inside_boxes(&occupied, &Point3::new(orange.x, orange.y, orange.z + 0.08)),
         "not far above it"
     );
+    // Sideways the columns reach half a voxel beyond the surface seen, not out to the edges of
+    // the grid's squares: the orange rests on the table, so its radius is its centre's height.
+    let reach =
+        orange.z + graspgraph_perception::cloud::CloudConfig::default().voxel_m / 2.0 + 0.001;
+    for (dx, dy) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
+        let beside = Point3::new(orange.x + dx * reach, orange.y + dy * reach, orange.z);
+        assert!(!inside_boxes(&occupied, &beside), "{beside:?} is free");
+    }
     // Once the scene graph knows an orange there, the depth is the orange.
     perceived.resolve(&[KnownBody::new(
         "orange",
