@@ -3,7 +3,8 @@
 //! A real robot cannot ask its world where the bodies are; the motion planner avoids what the
 //! wrist camera saw instead. One look ([`observe`]: the frames of a scan, or a single frame
 //! from where the arm stands) gives an [`Observation`]:
-//! - the table: the fitted plane, as a slab under it over the part of the table the views saw;
+//! - the table: the fitted plane, as a slab under it over the part of the table the views saw
+//!   and a margin of unseen table around it;
 //! - each located body's voxels (the scan's fused cluster matched to its boxes);
 //! - the rest of the depth above the table, every voxel of the whole views' fused cloud that no
 //!   located body explains, in connected groups.
@@ -62,6 +63,12 @@ const TABLE_HALF_THICKNESS_M: f64 = 0.02;
 /// A body whose lowest voxel is within this of the table plane stands on the table, metres
 /// (its box then reaches down to the plane: the camera never sees the underside).
 const STANDING_GAP_M: f64 = 0.03;
+
+/// How far the table is taken to reach beyond the part of it the views saw, metres. One look
+/// sees only part of the table; where the camera has not looked the arm must not pass under its
+/// plane (the arm's upper links swept through the unseen table on the way to the second vantage
+/// point). A place there is taken to be over the table too.
+const UNSEEN_TABLE_M: f64 = 0.3;
 
 /// Pixel stride of the sample that finds how far the table reaches.
 const TABLE_SAMPLE_STRIDE: usize = 4;
@@ -138,7 +145,7 @@ pub fn observe(
 }
 
 /// The table as a slab under its plane, over the horizontal extent of the points on the plane
-/// in a strided sample of every frame.
+/// in a strided sample of every frame and [`UNSEEN_TABLE_M`] around it.
 fn table_slab(frames: &[Frame], plane: &Plane, cloud: &CloudConfig) -> PlacedShape {
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
     for frame in frames {
@@ -162,6 +169,8 @@ fn table_slab(frames: &[Frame], plane: &Plane, cloud: &CloudConfig) -> PlacedSha
         lo = [0.0; 2];
         hi = [0.0; 2];
     }
+    lo = [lo[0] - UNSEEN_TABLE_M, lo[1] - UNSEEN_TABLE_M];
+    hi = [hi[0] + UNSEEN_TABLE_M, hi[1] + UNSEEN_TABLE_M];
     let (cx, cy) = ((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0);
     let normal = Vector3::from(plane.normal);
     let rotation = UnitQuaternion::rotation_between(&Vector3::z(), &normal)

@@ -609,6 +609,38 @@ fn a_perceived_scene_holds_a_box_around_each_scanned_object_within_the_margin() 
     );
 }
 
+/// Regression: one look sees only part of the table, and the table's slab covered only that
+/// part, so the arm's upper links were planned through the unseen table on the way to the next
+/// vantage point.
+#[test]
+fn the_table_is_taken_to_reach_on_where_one_look_did_not_see() {
+    use graspgraph_perception::cloud::CloudConfig;
+    use graspgraph_perception::obstacles::TABLE;
+    use graspgraph_perception::{ObstacleConfig, PerceivedScene, observe};
+    let mut views = SimViews::new("exp1a");
+    let view = views.vantage_points()[0].clone();
+    let frame = views.capture_at(&view).expect("one look");
+    let observation = observe(&[frame], Vec::new(), &CloudConfig::default()).expect("a plane");
+    let scene = PerceivedScene::new(observation, &ObstacleConfig::default());
+    let table = &scene
+        .planning_scene()
+        .obstacles
+        .iter()
+        .find(|o| o.name == TABLE)
+        .expect("the table")
+        .shapes;
+    let truth = *views.world.table();
+    let half = [truth.size_m[0] / 2.0, truth.size_m[1] / 2.0];
+    for (sx, sy) in [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)] {
+        let corner = Point3::new(
+            truth.centre_xy[0] + sx * (half[0] - 0.05),
+            truth.centre_xy[1] + sy * (half[1] - 0.05),
+            truth.height_m - 0.01,
+        );
+        assert!(inside_boxes(table, &corner), "{corner:?} lies in the table");
+    }
+}
+
 #[test]
 fn depth_no_scanned_body_explains_is_occupied_until_the_graph_names_it() {
     use graspgraph_perception::obstacles::UNEXPLAINED;
