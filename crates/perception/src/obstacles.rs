@@ -832,13 +832,16 @@ pub fn body_shapes(
             (!h.is_nan()).then_some((i, j, h))
         })
         .collect();
-    let knob: Vec<&(usize, usize, f64)> = seen
-        .iter()
-        .filter(|(_, _, h)| relative(*h) >= KNOB_FRACTION)
-        .collect();
+    // The plate's level is where most squares are: what the views saw below it (the sides of
+    // the box a lid closes) lies under the plate, not in its height map.
+    let mut levels: Vec<f64> = seen.iter().map(|&(_, _, h)| h).collect();
+    levels.sort_by(f64::total_cmp);
+    let plate_level = levels.get(levels.len() / 2).copied().unwrap_or(bottom);
+    let knob_from = plate_level + KNOB_RISE_VOXELS * voxel_m;
+    let knob: Vec<&(usize, usize, f64)> = seen.iter().filter(|(_, _, h)| *h >= knob_from).collect();
     let plate_top = seen
         .iter()
-        .filter(|(_, _, h)| relative(*h) < KNOB_FRACTION)
+        .filter(|(_, _, h)| *h < knob_from)
         .map(|(_, _, h)| h + half_voxel)
         .fold(f64::NEG_INFINITY, f64::max);
     let is_lid = seen.len() >= LID_MIN_SQUARES
@@ -876,8 +879,8 @@ const RIM_SQUARES_PER_SIDE: usize = 2;
 const CONTAINER_MIN_SQUARES: usize = 8;
 /// A container is at least this tall, metres.
 const CONTAINER_MIN_HEIGHT_M: f64 = 0.04;
-/// A knob rises above this share of a lid's height...
-const KNOB_FRACTION: f64 = 0.6;
+/// A knob rises at least this many voxels above the level of its lid's plate...
+const KNOB_RISE_VOXELS: f64 = 1.5;
 /// ...over at most this share of the squares seen.
 const KNOB_SHARE: f64 = 0.15;
 /// A lid's plate covers at least this many squares.
@@ -933,8 +936,40 @@ fn container_floor(
 
 #[cfg(test)]
 mod tests {
-    use super::{Plane, occupancy_columns};
+    use super::{Plane, body_shapes, occupancy_columns};
     use graspgraph_types::Shape;
+
+    /// Regression: the voxels a scan took in with a lid shut on a box (the box's sides under
+    /// the plate's rim) set the lid's bottom so low that the whole plate counted as knob, and
+    /// the lid became one box 26 cm across that no grasp could hold.
+    #[test]
+    fn a_lid_on_a_box_is_its_plate_and_knob_whatever_lies_under_its_rim() {
+        let plane = Plane {
+            normal: [0.0, 0.0, 1.0],
+            offset: 0.0,
+        };
+        let mut points = Vec::new();
+        for i in 0..30 {
+            for j in 0..20 {
+                let (x, y) = (0.105 + 0.01 * f64::from(i), -0.925 + 0.01 * f64::from(j));
+                let knob = (13..=16).contains(&i) && (8..=11).contains(&j);
+                points.push([x, y, if knob { 0.158 } else { 0.13 }]);
+                // The box's sides, seen under the rim.
+                if i == 0 || i == 29 || j == 0 || j == 19 {
+                    points.extend([0.075, 0.09, 0.105].map(|z| [x, y, z]));
+                }
+            }
+        }
+        let shapes = body_shapes(&points, &plane, 0.01, 0.005);
+        assert_eq!(shapes.len(), 2, "plate and knob: {shapes:?}");
+        let top = |k: usize| shapes[k].pose.translation.z + shapes[k].shape.half_height();
+        let Shape::Box { half_extents } = shapes[1].shape else {
+            panic!("a box: {shapes:?}");
+        };
+        assert!(half_extents.x < 0.03 && half_extents.y < 0.03, "{shapes:?}");
+        assert!((top(1) - 0.163).abs() < 1e-9, "{shapes:?}");
+        assert!((top(0) - 0.135).abs() < 1e-9, "{shapes:?}");
+    }
 
     /// Regression: a column ran out to the edges of its grid squares, up to a whole square
     /// beyond the depth seen on one side and not even half a voxel on the other.
