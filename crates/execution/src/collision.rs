@@ -424,8 +424,9 @@ impl CollisionWorld {
 }
 
 /// A body's shape grown by its margin ([`graspgraph_types::NamedObstacle::margin_m`]): a box
-/// along its own x and y (the sides of an upright box, which a camera sees in part; its top it
-/// sees), any other shape all round (returned as the radius to sweep it by).
+/// along its own x and y, an upright cylinder in radius (the sides of an upright body, which a
+/// camera sees in part; its top it sees), any other shape all round (returned as the radius to
+/// sweep it by).
 fn grown_sideways(shape: &PlacedShape, margin_m: f64) -> (PlacedShape, f64) {
     match shape.shape {
         Shape::Box { half_extents } if margin_m > 0.0 => (
@@ -437,8 +438,26 @@ fn grown_sideways(shape: &PlacedShape, margin_m: f64) -> (PlacedShape, f64) {
             ),
             0.0,
         ),
+        Shape::Cylinder {
+            radius,
+            half_height,
+        } if margin_m > 0.0 && upright(shape) => (
+            PlacedShape::new(
+                Shape::Cylinder {
+                    radius: radius + margin_m,
+                    half_height,
+                },
+                shape.pose,
+            ),
+            0.0,
+        ),
         _ => (*shape, margin_m),
     }
+}
+
+/// Whether the shape's own z axis is the base frame's (a tolerance for rounding).
+fn upright(shape: &PlacedShape) -> bool {
+    (shape.pose.rotation * Vector3::z()).z > 1.0 - 1e-9
 }
 
 /// Whether the footprints (the shapes seen from above) of two upright shapes overlap: each is
@@ -618,6 +637,28 @@ mod tests {
         );
         assert_eq!(world.check(&m, &DOWN), None);
         assert_eq!(world.check(&m, &[0.0, -1.57, 0.0, -1.57, 0.0, 0.0]), None);
+    }
+
+    #[test]
+    fn a_margin_grows_upright_boxes_and_cylinders_sideways_only() {
+        let cylinder = PlacedShape::new(
+            Shape::Cylinder {
+                radius: 0.05,
+                half_height: 0.01,
+            },
+            Isometry3::translation(0.0, 0.0, 0.05),
+        );
+        let (grown, extra) = grown_sideways(&cylinder, 0.005);
+        assert_eq!(extra, 0.0);
+        assert_eq!(
+            grown.shape,
+            Shape::Cylinder {
+                radius: 0.055,
+                half_height: 0.01
+            }
+        );
+        let ball = PlacedShape::new(Shape::Sphere { radius: 0.05 }, Isometry3::identity());
+        assert_eq!(grown_sideways(&ball, 0.005), (ball, 0.005));
     }
 
     #[test]

@@ -373,14 +373,19 @@ mod tests {
             .expect("the simulator")
     }
 
-    /// Centre of the axis-aligned box around upright boxes (what a perceived body is made of).
+    /// Centre of the axis-aligned box around upright boxes and cylinders (what a perceived body
+    /// is made of).
     fn centre(shapes: &[PlacedShape], frame: &Isometry3) -> [f64; 3] {
         let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
         for s in shapes {
             let pose = frame * s.pose;
             let h = match s.shape {
                 graspgraph_types::Shape::Box { half_extents } => half_extents,
-                other => panic!("perceived bodies are boxes, not {other:?}"),
+                graspgraph_types::Shape::Cylinder {
+                    radius,
+                    half_height,
+                } => graspgraph_types::Vector3::new(radius, radius, half_height),
+                other => panic!("perceived bodies are boxes and cylinders, not {other:?}"),
             };
             let r = pose.rotation.to_rotation_matrix().matrix().abs() * h;
             for i in 0..3 {

@@ -268,7 +268,7 @@ impl PerceivedScene {
                     .filter(|p| {
                         !bodies
                             .iter()
-                            .any(|b| within_boxes(&b.shapes, p, ATTACHED_DEPTH_M))
+                            .any(|b| within_shapes(&b.shapes, p, ATTACHED_DEPTH_M))
                     })
                     .collect::<Vec<_>>()
             })
@@ -534,16 +534,23 @@ fn distance_to_outline(outline: &[[f64; 2]], p: &[f64; 3]) -> f64 {
 /// Unexplained voxels this close to a located body's shapes are taken as its own, metres.
 const ATTACHED_DEPTH_M: f64 = 0.01;
 
-/// Whether `p` lies in one of the boxes grown by `grow_m` on every side.
-fn within_boxes(shapes: &[PlacedShape], p: &[f64; 3], grow_m: f64) -> bool {
-    shapes.iter().any(|s| match s.shape {
-        Shape::Box { half_extents } => {
-            let local = s
-                .pose
-                .inverse_transform_point(&graspgraph_types::Point3::new(p[0], p[1], p[2]));
-            (0..3).all(|i| local[i].abs() <= half_extents[i] + grow_m)
+/// Whether `p` lies in one of the shapes (boxes and upright cylinders, what perceived bodies
+/// are made of) grown by `grow_m` on every side.
+fn within_shapes(shapes: &[PlacedShape], p: &[f64; 3], grow_m: f64) -> bool {
+    shapes.iter().any(|s| {
+        let local = s
+            .pose
+            .inverse_transform_point(&graspgraph_types::Point3::new(p[0], p[1], p[2]));
+        match s.shape {
+            Shape::Box { half_extents } => {
+                (0..3).all(|i| local[i].abs() <= half_extents[i] + grow_m)
+            }
+            Shape::Cylinder {
+                radius,
+                half_height,
+            } => local.x.hypot(local.y) <= radius + grow_m && local.z.abs() <= half_height + grow_m,
+            _ => false,
         }
-        _ => false,
     })
 }
 
@@ -667,6 +674,62 @@ fn upright_box(
     )
 }
 
+/// A round footprint fills at most this share of its tightest rectangle (a disc: π/4), a
+/// rectangular one nearly all of it.
+const ROUND_FILL: f64 = 0.88;
+
+/// A round footprint's rectangle is at most this much longer than wide (a body seen only in
+/// part stays a box: a disc around the part seen would reach past the side seen).
+const ROUND_ASPECT: f64 = 1.1;
+
+/// Whether the voxels' footprint is round, and then its centre (in the frame yawed by `yaw`)
+/// and radius: the convex outline of the centroids fills a disc's share of the rectangle
+/// `bounds` (around them, half a voxel out) and the rectangle is about square.
+fn round(
+    points: &[[f64; 3]],
+    yaw: f64,
+    [lo, hi]: [[f64; 2]; 2],
+    voxel_m: f64,
+) -> Option<([f64; 2], f64)> {
+    let (w, h) = (hi[0] - lo[0] - voxel_m, hi[1] - lo[1] - voxel_m);
+    if w <= voxel_m || h <= voxel_m || w.max(h) > ROUND_ASPECT * w.min(h) {
+        return None;
+    }
+    let yawed_points: Vec<[f64; 3]> = points
+        .iter()
+        .map(|p| {
+            let q = yawed(p, yaw);
+            [q[0], q[1], 0.0]
+        })
+        .collect();
+    let outline = convex_hull(&yawed_points);
+    let area = (0..outline.len())
+        .map(|i| {
+            let (a, b) = (outline[i], outline[(i + 1) % outline.len()]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum::<f64>()
+        / 2.0;
+    if area > ROUND_FILL * w * h {
+        return None;
+    }
+    // The disc the rectangle (half a voxel beyond the voxels) holds along its longer side.
+    let centre = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+    Some((centre, (hi[0] - lo[0]).max(hi[1] - lo[1]) / 2.0))
+}
+
+/// An upright cylinder on the table plane at `xy`, from `heights[0]` to `heights[1]` above it.
+fn upright_cylinder(plane: &Plane, xy: [f64; 2], radius: f64, heights: [f64; 2]) -> PlacedShape {
+    let z = plane.z_at(xy[0], xy[1]) + (heights[0] + heights[1]) / 2.0;
+    PlacedShape::new(
+        Shape::Cylinder {
+            radius,
+            half_height: ((heights[1] - heights[0]) / 2.0).max(1e-4),
+        },
+        Isometry3::translation(xy[0], xy[1], z),
+    )
+}
+
 /// Yaw steps searched for a body's tightest footprint rectangle.
 const YAW_STEPS: usize = 45;
 
@@ -706,8 +769,8 @@ fn footprint_bounds(points: &[[f64; 3]], yaw: f64) -> ([f64; 2], [f64; 2]) {
 /// - an open container (a rim all round, the middle low): its floor over the whole footprint and
 ///   its walls, a box per run of high squares along each row of the map;
 /// - a lid (a small high part, the knob, over a low wide one, the plate): both, one box each;
-/// - anything else: one box from the table (or its lowest voxel, when it stands on something
-///   else) up to the top seen.
+/// - anything else: from the table (or its lowest voxel, when it stands on something else) up
+///   to the top seen, an upright cylinder when its footprint is round, else one box.
 ///
 /// No points, no shapes.
 pub fn body_shapes(
@@ -740,7 +803,12 @@ pub fn body_shapes(
             z,
         )
     };
-    let whole = || vec![shape([lo[0], hi[0]], [lo[1], hi[1]], [bottom, top])];
+    let whole = || {
+        vec![round(points, yaw, [lo, hi], voxel_m).map_or_else(
+            || shape([lo[0], hi[0]], [lo[1], hi[1]], [bottom, top]),
+            |(centre, radius)| upright_cylinder(plane, to_base(centre), radius, [bottom, top]),
+        )]
+    };
     if top - bottom <= 0.0 {
         return whole();
     }
@@ -969,6 +1037,50 @@ mod tests {
         assert!(half_extents.x < 0.03 && half_extents.y < 0.03, "{shapes:?}");
         assert!((top(1) - 0.163).abs() < 1e-9, "{shapes:?}");
         assert!((top(0) - 0.135).abs() < 1e-9, "{shapes:?}");
+    }
+
+    /// A round body (a fruit, a disc) is an upright cylinder around its voxels, not the box
+    /// whose corners reach out 41 % farther; a square one stays a box.
+    #[test]
+    fn a_round_footprint_is_a_cylinder_and_a_square_one_a_box() {
+        let plane = Plane {
+            normal: [0.0, 0.0, 1.0],
+            offset: 0.0,
+        };
+        let grid = |keep: &dyn Fn(f64, f64) -> bool| {
+            let mut points = Vec::new();
+            for i in -4..=4 {
+                for j in -4..=4 {
+                    let (x, y) = (0.01 * f64::from(i), 0.01 * f64::from(j));
+                    if keep(x, y) {
+                        points.push([0.3 + x, -0.6 + y, 0.035 + 0.01 * f64::from((i + j) % 2)]);
+                    }
+                }
+            }
+            points
+        };
+        let disc = body_shapes(
+            &grid(&|x, y| x.hypot(y) <= 0.04 + 1e-9),
+            &plane,
+            0.01,
+            0.005,
+        );
+        let [ball] = disc.as_slice() else {
+            panic!("one shape: {disc:?}");
+        };
+        let Shape::Cylinder { radius, .. } = ball.shape else {
+            panic!("a cylinder: {disc:?}");
+        };
+        // Around every voxel centre (the farthest 4 cm out), within half a voxel beyond them.
+        let c = ball.pose.translation.vector;
+        let off = (c.x - 0.3).hypot(c.y + 0.6);
+        assert!(off < 0.002, "{c:?}");
+        assert!(radius >= 0.04 + off && radius <= 0.045 + 1e-9, "{radius}");
+        let square = body_shapes(&grid(&|_, _| true), &plane, 0.01, 0.005);
+        assert!(
+            matches!(square.as_slice(), [s] if matches!(s.shape, Shape::Box { .. })),
+            "{square:?}"
+        );
     }
 
     /// Regression: a column ran out to the edges of its grid squares, up to a whole square

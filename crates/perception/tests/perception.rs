@@ -505,15 +505,21 @@ fn extent_along(
     (lo, hi)
 }
 
-/// Whether `point` lies in one of the shapes (boxes only: what a perceived scene is made of),
-/// faces included (a point on the face two neighbouring boxes share lies in both).
-fn inside_boxes(shapes: &[graspgraph_types::PlacedShape], point: &Point3) -> bool {
-    shapes.iter().any(|s| match s.shape {
-        graspgraph_types::Shape::Box { half_extents } => {
-            let local = s.pose.inverse_transform_point(point);
-            (0..3).all(|i| local[i].abs() <= half_extents[i] + 1e-9)
+/// Whether `point` lies in one of the shapes (boxes and upright cylinders: what a perceived scene
+/// is made of), faces included (a point on the face two neighbouring boxes share lies in both).
+fn inside_shapes(shapes: &[graspgraph_types::PlacedShape], point: &Point3) -> bool {
+    shapes.iter().any(|s| {
+        let local = s.pose.inverse_transform_point(point);
+        match s.shape {
+            graspgraph_types::Shape::Box { half_extents } => {
+                (0..3).all(|i| local[i].abs() <= half_extents[i] + 1e-9)
+            }
+            graspgraph_types::Shape::Cylinder {
+                radius,
+                half_height,
+            } => local.x.hypot(local.y) <= radius + 1e-9 && local.z.abs() <= half_height + 1e-9,
+            _ => false,
         }
-        _ => false,
     })
 }
 
@@ -588,7 +594,7 @@ fn a_perceived_scene_holds_a_box_around_each_scanned_object_within_the_margin() 
         assert!(seen.shapes.len() > 4, "{container}: {:?}", seen.shapes);
         let c = views.world.centroid(container).expect("container");
         assert!(
-            !inside_boxes(&seen.shapes, &Point3::new(c.x, c.y, 0.05)),
+            !inside_shapes(&seen.shapes, &Point3::new(c.x, c.y, 0.05)),
             "{container}: the middle is free"
         );
         let radius = views
@@ -598,7 +604,7 @@ fn a_perceived_scene_holds_a_box_around_each_scanned_object_within_the_margin() 
             .shape
             .footprint_half_m()[0];
         assert!(
-            inside_boxes(&seen.shapes, &Point3::new(c.x + radius - 0.003, c.y, 0.06)),
+            inside_shapes(&seen.shapes, &Point3::new(c.x + radius - 0.003, c.y, 0.06)),
             "{container}: a wall stands at its rim"
         );
     }
@@ -637,7 +643,10 @@ fn the_table_is_taken_to_reach_on_where_one_look_did_not_see() {
             truth.centre_xy[1] + sy * (half[1] - 0.05),
             truth.height_m - 0.01,
         );
-        assert!(inside_boxes(table, &corner), "{corner:?} lies in the table");
+        assert!(
+            inside_shapes(table, &corner),
+            "{corner:?} lies in the table"
+        );
     }
 }
 
@@ -669,13 +678,13 @@ fn depth_no_scanned_body_explains_is_occupied_until_the_graph_names_it() {
     };
     let occupied = voxels(&perceived);
     assert!(
-        inside_boxes(&occupied, &orange),
+        inside_shapes(&occupied, &orange),
         "the orange's centre is occupied"
     );
     let top = Point3::new(orange.x, orange.y, orange.z + 0.03);
-    assert!(inside_boxes(&occupied, &top), "up to its top");
+    assert!(inside_shapes(&occupied, &top), "up to its top");
     assert!(
-        !inside_boxes(&occupied, &Point3::new(orange.x, orange.y, orange.z + 0.08)),
+        !inside_shapes(&occupied, &Point3::new(orange.x, orange.y, orange.z + 0.08)),
         "not far above it"
     );
     // Sideways the columns reach half a voxel beyond the surface seen, not out to the edges of
@@ -684,7 +693,7 @@ fn depth_no_scanned_body_explains_is_occupied_until_the_graph_names_it() {
         orange.z + graspgraph_perception::cloud::CloudConfig::default().voxel_m / 2.0 + 0.001;
     for (dx, dy) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
         let beside = Point3::new(orange.x + dx * reach, orange.y + dy * reach, orange.z);
-        assert!(!inside_boxes(&occupied, &beside), "{beside:?} is free");
+        assert!(!inside_shapes(&occupied, &beside), "{beside:?} is free");
     }
     // Once the scene graph knows an orange there, the depth is the orange.
     perceived.resolve(&[KnownBody::new(
@@ -698,8 +707,8 @@ fn depth_no_scanned_body_explains_is_occupied_until_the_graph_names_it() {
         .iter()
         .find(|o| o.name == "orange")
         .expect("named");
-    assert!(inside_boxes(&body.shapes, &orange));
-    assert!(!inside_boxes(&voxels(&perceived), &orange));
+    assert!(inside_shapes(&body.shapes, &orange));
+    assert!(!inside_shapes(&voxels(&perceived), &orange));
 }
 
 #[test]
@@ -747,17 +756,17 @@ fn a_box_named_from_depth_keeps_its_walls_beside_what_the_graph_puts_in_it() {
             .footprint_half_m()[0];
     // The wall the lemon lies against, at the lemon's side, half-way up the box.
     let wall = Point3::new(rim - 0.003, ly, 0.06);
-    assert!(inside_boxes(&toolbox, &wall), "the wall stays the box's");
+    assert!(inside_shapes(&toolbox, &wall), "the wall stays the box's");
     assert!(
-        !inside_boxes(&lemon, &wall),
+        !inside_shapes(&lemon, &wall),
         "the lemon does not reach into the wall"
     );
     assert!(
-        inside_boxes(&lemon, &Point3::new(lx, ly, lz)),
+        inside_shapes(&lemon, &Point3::new(lx, ly, lz)),
         "the lemon is where it lies"
     );
     assert!(
-        !inside_boxes(&toolbox, &Point3::new(lx, ly, lz)),
+        !inside_shapes(&toolbox, &Point3::new(lx, ly, lz)),
         "the box's middle is free of the lemon"
     );
 }
