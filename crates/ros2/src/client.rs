@@ -674,14 +674,32 @@ impl Robot for Ros2Robot {
             .last()
             .map(|p| p.positions.clone())
             .unwrap_or_default();
+        // The joint states received just after the result may have left the driver before the
+        // arm stopped: the arm is off only if it stays off through the settling time.
         let settle = secs(self.config.goal_time_tolerance_s + self.config.joint_state_max_age_s);
+        let off_from_end = |here: &JointVector| {
+            (0..DOF)
+                .map(|i| (here[i] - end[i]).abs())
+                .fold(0.0, f64::max)
+        };
+        let tolerance = self.config.goal_tolerance_rad;
+        let settled = poll_for(settle, || {
+            Ok(self
+                .sample()
+                .filter(|s| s.received > finished)
+                .and_then(|s| s.joints.ok())
+                .filter(|here| off_from_end(here) <= tolerance))
+        })
+        .ok()
+        .flatten();
+        if settled.is_some() {
+            return Ok(());
+        }
         let here = self
-            .joints_after(finished, settle)
+            .joints_after(finished, Duration::ZERO)
             .map_err(|e| self.fail(e.to_string()))?;
-        let off = (0..DOF)
-            .map(|i| (here[i] - end[i]).abs())
-            .fold(0.0, f64::max);
-        if off > self.config.goal_tolerance_rad {
+        let off = off_from_end(&here);
+        if off > tolerance {
             return Err(self.fail(format!(
                 "{action} reported success but the arm is {off:.4} rad from the trajectory's end (tolerance {:.4} rad)",
                 self.config.goal_tolerance_rad

@@ -225,6 +225,23 @@ fn fake_arm(answer: &'static str) -> std::thread::JoinHandle<()> {
                 match answer {
                     "reject" => drop(server.reject_goal(handle).await),
                     "silent" => {}
+                    "lie" => {
+                        // Success, while the arm never moves.
+                        let accepted = server.accept_goal(handle).await.expect("accept");
+                        let executing = server
+                            .start_executing_goal(accepted)
+                            .await
+                            .expect("execute");
+                        let result = msg::FollowJointTrajectoryResult {
+                            error_code: msg::follow_joint_trajectory_error::SUCCESSFUL,
+                            error_string: String::new(),
+                        };
+                        drop(
+                            server
+                                .send_result_response(executing, GoalEndStatus::Succeeded, result)
+                                .await,
+                        );
+                    }
                     _ => {
                         let accepted = server.accept_goal(handle).await.expect("accept");
                         let executing = server
@@ -320,6 +337,19 @@ fn an_aborted_goal_is_a_fault_naming_the_drivers_error() {
         a_failed_goal_is_a_fault_and_nothing_more_is_sent(
             "abort",
             "Aborted with error -4 (path tolerance violated): protective stop",
+        );
+    }
+}
+
+/// The joint states are waited on through the settling time before a success is doubted (the
+/// first received after the result may have left the driver before the arm stopped), and a
+/// success they never bear out is still a fault.
+#[test]
+fn a_success_the_joint_states_never_bear_out_is_a_fault() {
+    if in_own_network("a_success_the_joint_states_never_bear_out_is_a_fault") {
+        a_failed_goal_is_a_fault_and_nothing_more_is_sent(
+            "lie",
+            "reported success but the arm is 0.0500 rad from the trajectory's end",
         );
     }
 }
