@@ -738,7 +738,7 @@ impl Executor {
                 .obstacles
                 .iter()
                 .find(|o| &o.name == *n)
-                .is_some_and(|o| o.shapes.iter().any(|s| !footprint_overlaps(s, &xy, 1e-9)))
+                .is_some_and(|o| !floor_and_walls(o, &xy).1.is_empty())
         });
         let under: Vec<(&NamedObstacle, &PlacedShape)> = scene
             .obstacles
@@ -1069,13 +1069,8 @@ fn place_candidates(
         });
         return (std::iter::once(target.point).chain(rings).collect(), &[0.0]);
     };
-    // Shapes whose footprint holds the point are the floor or the body itself; the others are
-    // walls.
     let centre = |s: &PlacedShape| s.pose.translation.vector.xy();
-    let (floor, walls): (Vec<&PlacedShape>, Vec<&PlacedShape>) = body
-        .shapes
-        .iter()
-        .partition(|s| footprint_overlaps(s, &xy, 1e-9));
+    let (floor, walls) = floor_and_walls(body, &xy);
     if walls.is_empty() {
         return (vec![target.point], &[0.0]);
     }
@@ -1109,6 +1104,17 @@ fn place_candidates(
         d(b).total_cmp(&d(a))
     });
     (out, &CONTAINER_DROPS_M)
+}
+
+/// A body's shapes split at `xy`: those whose footprint holds the point (a container's floor,
+/// or the body itself) and the others (its walls: an open container has some).
+fn floor_and_walls<'a>(
+    body: &'a NamedObstacle,
+    xy: &nalgebra::Vector2<f64>,
+) -> (Vec<&'a PlacedShape>, Vec<&'a PlacedShape>) {
+    body.shapes
+        .iter()
+        .partition(|s| footprint_overlaps(s, xy, 1e-9))
 }
 
 /// Why no release pose exists at a place candidate.

@@ -189,16 +189,28 @@ fn the_client_picks_and_places_on_the_served_simulator() {
     );
 }
 
+/// A node of a peer the test plays (a driver, a publisher), on the default domain.
+fn peer_node(name: &str) -> ros2_client::Node {
+    Context::new()
+        .expect("DDS")
+        .new_node(NodeName::new("/", name).expect("name"), NodeOptions::new())
+        .expect("node")
+}
+
+/// The `sensor_msgs/JointState` topic `name` with ROS 2's default QoS.
+fn joint_state_topic(node: &ros2_client::Node, name: &str) -> ros2_client::dds::rustdds::Topic {
+    node.create_topic(
+        &Name::parse(name).expect("name"),
+        ros2_client::MessageTypeName::new("sensor_msgs", "JointState"),
+        &ros2_client::QosProfile::publisher_default(),
+    )
+    .expect("topic")
+}
+
 /// A fake arm driver on the default action name whose every goal gets `answer`.
 fn fake_arm(answer: &'static str) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
-        let context = Context::new().expect("DDS");
-        let mut node = context
-            .new_node(
-                NodeName::new("/", "fake_arm").expect("name"),
-                NodeOptions::new(),
-            )
-            .expect("node");
+        let mut node = peer_node("fake_arm");
         let spinner = node.spinner().expect("spinner");
         std::thread::spawn(move || futures::executor::block_on(spinner.spin()));
         let qos = ros2_client::QosProfile::publisher_default();
@@ -366,20 +378,8 @@ fn a_driver_that_never_answers_is_a_fault_after_its_deadline() {
 
 fn publish_states(states: Vec<JointState>, every: Duration, stop_after: Option<usize>) {
     std::thread::spawn(move || {
-        let context = Context::new().expect("DDS");
-        let mut node = context
-            .new_node(
-                NodeName::new("/", "fake_states").expect("name"),
-                NodeOptions::new(),
-            )
-            .expect("node");
-        let topic = node
-            .create_topic(
-                &Name::parse("/joint_states").expect("name"),
-                ros2_client::MessageTypeName::new("sensor_msgs", "JointState"),
-                &ros2_client::QosProfile::publisher_default(),
-            )
-            .expect("topic");
+        let mut node = peer_node("fake_states");
+        let topic = joint_state_topic(&node, "/joint_states");
         let publisher = node
             .create_publisher::<JointState>(&topic, None)
             .expect("publisher");
@@ -487,20 +487,8 @@ fn a_third_party_dds_peer_reads_the_served_joint_states_and_writes_ones_we_read(
     let listener = cyclonedds_peer("listen", "/joint_states", listen_s);
     let mut publisher = cyclonedds_peer("publish", "/peer_joint_states", 10.0);
 
-    let context = Context::new().expect("DDS");
-    let mut node = context
-        .new_node(
-            NodeName::new("/", "interop_reader").expect("name"),
-            NodeOptions::new(),
-        )
-        .expect("node");
-    let topic = node
-        .create_topic(
-            &Name::parse("/peer_joint_states").expect("name"),
-            ros2_client::MessageTypeName::new("sensor_msgs", "JointState"),
-            &ros2_client::QosProfile::publisher_default(),
-        )
-        .expect("topic");
+    let mut node = peer_node("interop_reader");
+    let topic = joint_state_topic(&node, "/peer_joint_states");
     let reader = node
         .create_subscription::<JointState>(&topic, None)
         .expect("subscription");
