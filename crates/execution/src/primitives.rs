@@ -132,6 +132,19 @@ pub enum MotionError {
         /// The place point.
         point: [f64; 3],
     },
+    /// A body under the held object's footprint at the place point rises above the surface the
+    /// point lies on. Nothing moved.
+    #[error("at ({:.3}, {:.3}) '{object}' would rest on '{by}', {:.3} m above the point, not on the surface there. Nothing moved; get a free point with room for the whole of '{object}'", point[0], point[1], rise_m)]
+    SpotTaken {
+        /// The held object.
+        object: String,
+        /// The body standing there.
+        by: String,
+        /// The place point.
+        point: [f64; 3],
+        /// How far that body's top rises above the point, metres.
+        rise_m: f64,
+    },
     /// The gripper did not take hold of the object; the arm went back up empty-handed.
     #[error("the grasp failed: {0}")]
     GraspFailed(GraspFailure),
@@ -611,6 +624,15 @@ impl Executor {
                             });
                             continue;
                         }
+                        Err(NoRelease::Taken { by, rise_m }) => {
+                            last.get_or_insert(MotionError::SpotTaken {
+                                object: held.name.clone(),
+                                by,
+                                point,
+                                rise_m,
+                            });
+                            continue;
+                        }
                     };
                 // Above the walls or neighbours around the target with the held object's bottom,
                 // and with the finger tips on the way out.
@@ -754,6 +776,16 @@ impl Executor {
                 Some(acc.map_or(z, |a| a.max(z)))
             })
             .ok_or(NoRelease::NothingUnder)?;
+        // On a point, the object rests on the surface the point lies on: a higher top under its
+        // footprint is a body standing there (a spot beside the apple must not stack on it).
+        let rise_m = support - target.point.z;
+        if target.onto.is_none() && rise_m > POINT_SURFACE_M {
+            let by = under
+                .iter()
+                .find(|(_, s)| s.top_z() >= support)
+                .map_or_else(String::new, |(o, _)| o.name.clone());
+            return Err(NoRelease::Taken { by, rise_m });
+        }
         // On a point, or on what a container holds, the highest surface must lie under the
         // centre; a container's own walls and floor hold whatever rests on them.
         let highest = || {
@@ -1001,8 +1033,11 @@ fn look_rotation(forward: &Vector3, roll: f64) -> UnitQuaternion {
         * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll)
 }
 
-/// How far from a requested point on the table (no `onto` body) a place may move to find room.
-const POINT_TOLERANCE_M: f64 = 0.025;
+/// How far from a requested point on the table (no `onto` body) a place may move to find room,
+/// metres. A model's point is good to a few centimetres, and a spot asked for "next to" a group
+/// may lie in a gap between its bodies that the object fits but its fingers do not; about a
+/// fruit's width away there is room, and the result says how far the object moved.
+const POINT_TOLERANCE_M: f64 = 0.08;
 
 /// Gap left on each side between an object and the finger pads as they open around it, metres.
 const FINGER_CLEARANCE_M: f64 = 0.01;
@@ -1126,7 +1161,18 @@ enum NoRelease {
         /// The body of that surface.
         on: String,
     },
+    /// On a point, a body stands under the footprint above the point's surface.
+    Taken {
+        /// That body.
+        by: String,
+        /// How far its top rises above the point, metres.
+        rise_m: f64,
+    },
 }
+
+/// How far above a place point (no body named) the surface it rests on may lie, metres: a
+/// point from the depth image lies on the surface seen there, to within its noise.
+const POINT_SURFACE_M: f64 = 0.02;
 
 /// Tops within this height of each other are one surface for a released object, metres.
 const SAME_SURFACE_M: f64 = 0.005;

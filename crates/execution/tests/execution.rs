@@ -544,30 +544,85 @@ fn place_onto_another_object_stacks_it() {
     assert!((report.position[2] - (0.06 + 0.025)).abs() < 1e-9);
 }
 
+/// Pegs 1 cm thick and `height` tall, 5 cm apart over a 0.4 m square centred at (`x`, `y`), as
+/// one body named `name`: the held 6 cm cube covers one from every point within the tolerance
+/// of a point near the middle.
+fn pegs(name: &str, x: f64, y: f64, height: f64) -> NamedObstacle {
+    let shapes = (-4..=4)
+        .flat_map(|i| (-4..=4).map(move |j| (i, j)))
+        .map(|(i, j)| {
+            PlacedShape::new(
+                Shape::Box {
+                    half_extents: Vector3::new(0.005, 0.005, height / 2.0),
+                },
+                Isometry3::translation(
+                    x + 0.05 * f64::from(i),
+                    y + 0.05 * f64::from(j),
+                    height / 2.0,
+                ),
+            )
+        })
+        .collect();
+    NamedObstacle {
+        name: name.into(),
+        shapes,
+        manipulable: false,
+        margin_m: 0.0,
+    }
+}
+
 #[test]
-fn a_place_over_the_edge_of_a_lower_neighbour_is_refused_and_nothing_moves() {
+fn a_place_at_a_point_onto_a_neighbour_is_refused_and_nothing_moves() {
     let exec = Executor::new(RobotModel::ur10e());
-    // A peg 1 cm thick: the held cube's footprint covers it from every candidate within the
-    // point's tolerance, and no candidate lies over it: the cube would rest tilted on it.
+    let mut bodies = clutter();
+    bodies.push(pegs("pegs", 0.2, 0.6, 0.04));
+    let mut robot = FakeRobot::new(bodies);
+    robot.manipulated = Some("red_cube".into());
+    pick(&exec, &mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03)).expect("pick succeeds");
+    let moves = robot.executed;
+    let at = |x: f64, y: f64| PlaceTarget {
+        point: Point3::new(x, y, 0.0),
+        onto: None,
+    };
+    // A point on the table among the pegs is not a place on their tops, between them or over
+    // one.
+    for (x, y) in [(0.225, 0.625), (0.2, 0.6)] {
+        let err = place(&exec, &mut robot, &at(x, y)).expect_err("pegs stand there");
+        assert!(
+            matches!(&err, MotionError::SpotTaken { object, by, rise_m, .. }
+                if object == "red_cube" && by == "pegs" && (rise_m - 0.04).abs() < 1e-9),
+            "{err}"
+        );
+        assert!(err.to_string().contains("Nothing moved"), "{err}");
+    }
+    assert_eq!(robot.executed, moves, "no motion");
+    assert_eq!(robot.held_object().as_deref(), Some("red_cube"));
+}
+
+#[test]
+fn a_place_at_a_blocked_point_on_the_table_finds_room_beside_it() {
+    let exec = Executor::new(RobotModel::ur10e());
+    // One peg, 8 cm tall, stands at the point: the cube goes down on the table next to it.
     let mut bodies = clutter();
     bodies.push(tall("peg", 0.5, 0.3, Vector3::new(0.005, 0.005, 0.04)));
     let mut robot = FakeRobot::new(bodies);
     robot.manipulated = Some("red_cube".into());
     pick(&exec, &mut robot, "red_cube", Point3::new(0.7, 0.0, 0.03)).expect("pick succeeds");
-    let moves = robot.executed;
-    let beside_the_peg = PlaceTarget {
-        point: Point3::new(0.51, 0.3, 0.0),
+    let target = PlaceTarget {
+        point: Point3::new(0.5, 0.3, 0.0),
         onto: None,
     };
-    let err =
-        place(&exec, &mut robot, &beside_the_peg).expect_err("the cube cannot rest beside the peg");
+    let report = place(&exec, &mut robot, &target).expect("there is room beside the peg");
+    assert_eq!(report.support, Support::Table);
+    let [dx, dy] = [report.position[0] - 0.5, report.position[1] - 0.3];
+    // Clear of the peg (the cube's half side and the peg's), within the point's tolerance.
+    assert!(dx.abs().max(dy.abs()) > 0.035, "{:?}", report.position);
+    assert!(dx.hypot(dy) <= 0.08 + 1e-9, "{:?}", report.position);
     assert!(
-        matches!(&err, MotionError::WouldTopple { object, on, .. } if object == "red_cube" && on == "peg"),
-        "{err}"
+        (report.position[2] - 0.03).abs() < 0.02,
+        "{:?}",
+        report.position
     );
-    assert!(err.to_string().contains("Nothing moved"), "{err}");
-    assert_eq!(robot.executed, moves, "no motion");
-    assert_eq!(robot.held_object().as_deref(), Some("red_cube"));
 }
 
 /// An open bin: a floor and four walls 0.25 m high, as one body.

@@ -533,9 +533,19 @@ impl Toolbox {
                 "'{held}' was released, but the scene graph could not be updated"
             ));
         };
+        // Where the point was blocked the place found room nearby: say how far.
+        let [dx, dy] = [0, 1].map(|i| report.position[i] - base_from_place_m[i]);
+        let moved = if !is_body && dx.hypot(dy) > MOVED_M {
+            format!(
+                " It rests {:.0} cm from the point, the nearest spot with room.",
+                100.0 * dx.hypot(dy)
+            )
+        } else {
+            String::new()
+        };
         Ok((
             ToolOutcome::ok(
-                format!("placed '{held}' at '{target}'. Scene graph updated: {change}"),
+                format!("placed '{held}' at '{target}'.{moved} Scene graph updated: {change}"),
                 Value::Null,
             ),
             Observed::CameToRest { on: rests_on },
@@ -710,6 +720,9 @@ impl Toolbox {
         ))
     }
 }
+
+/// How far from a place point an object may come to rest before the result says so, metres.
+const MOVED_M: f64 = 0.015;
 
 /// A release as the place meant it, for a robot that cannot see what a body came to rest on:
 /// inside the target when the graph calls it a container, on it when it is another body, else

@@ -553,6 +553,34 @@ fn a_placed_object_is_stale_until_localised_again_and_rests_where_the_robot_said
 }
 
 #[test]
+fn a_place_that_came_to_rest_away_from_its_point_says_how_far() {
+    let spot = json!({"object_name": "spot", "affordance": ["placeable"], "contains": [],
+        "position_in_cartesian_space": "Position is explicitly defined",
+        "things_to_know": "A spot on the apple's top.", "coordinates": [0.3, -0.6, 0.06]});
+    let plan = Plan::new(vec![
+        Step::new(ToolName::AddObjectToScenegraph, spot.clone()),
+        pick("blue_block"),
+        place("spot"),
+    ]);
+    let mut rig = Rig::running(plan, &["blue_block"]);
+    let added = rig.call(ToolName::AddObjectToScenegraph, spot);
+    assert!(added.ok, "{}", added.text);
+    let picked = rig.call(ToolName::PickObject, json!({"object_name": "blue_block"}));
+    assert!(picked.ok, "{}", picked.text);
+    // The fake arm has no table; it lets go at (0.4, -0.5), 14 cm from the spot.
+    let placed = rig.call(
+        ToolName::PlaceObject,
+        json!({"place_position_name": "spot"}),
+    );
+    assert!(placed.ok, "{}", placed.text);
+    assert!(
+        placed.text.contains("It rests 14 cm from the point"),
+        "{}",
+        placed.text
+    );
+}
+
+#[test]
 fn a_robot_that_cannot_see_where_a_body_rests_records_the_place_it_meant() {
     let plan = Plan::new(vec![pick("blue_block"), place("apple")]);
     let mut rig = Rig::with_arm(
