@@ -5,8 +5,9 @@
 //! The planner's obstacles come from the camera ([`Obstacles::Perceived`], what a real robot
 //! has) or from the robot's own world model (a simulator's ground truth). Perceived: before the
 //! arm first moves the cell looks from where it stands, before the first pick or place it looks
-//! from every vantage point too (unless a scan has), and every scan replaces what it saw
-//! ([`RobotCell::observe`]); bodies the scene graph knows name the depth at their coordinates
+//! from every vantage point too (unless a scan has); until the whole table has been seen, each
+//! view a scan or that survey captures joins the scene the next move is planned in; every scan
+//! replaces what it saw ([`RobotCell::observe`]); bodies the scene graph knows name the depth at their coordinates
 //! ([`RobotCell::know`]); a picked body travels with the hand and a placed one rests where the
 //! robot reported it. A simulator can instead be asked for its ground truth.
 //!
@@ -83,6 +84,9 @@ pub struct RobotCell {
     known: Vec<KnownBody>,
     /// Whether the perceived scene comes from every vantage point (a scan or a survey).
     seen_all: bool,
+    /// Until then, the frames it was fused from: each frame a scan captures joins them, so
+    /// that its next move to a vantage point is planned in all that the camera has seen.
+    frames: Vec<Frame>,
     /// The run's stop request: no motion starts once it is raised.
     stop: Stop,
     /// Motions begun so far (picks, places, moves to vantage points).
@@ -112,6 +116,7 @@ impl RobotCell {
             perceived: None,
             known: Vec::new(),
             seen_all: false,
+            frames: Vec::new(),
             stop: Stop::new(),
             motions: 0,
         }
@@ -161,6 +166,7 @@ impl RobotCell {
         let config = config.clone();
         self.take(observation, &config);
         self.seen_all = true;
+        self.frames.clear();
     }
 
     /// Makes `observation` the perceived scene (the held object stays in the hand), named after
@@ -244,8 +250,8 @@ impl RobotCell {
         let capture = |robot: &mut Box<dyn RobotBackend>| {
             robot.capture().map_err(|e| CellError::Look(e.to_string()))
         };
-        let mut frames = vec![capture(&mut self.robot)?];
-        self.take_look(&frames, config)?;
+        self.frames = vec![capture(&mut self.robot)?];
+        self.take_look(config)?;
         if !survey {
             return Ok(());
         }
@@ -260,17 +266,20 @@ impl RobotCell {
                 .move_to_vantage(robot, &scene, &mount, &view)
                 .is_ok()
             {
-                frames.push(capture(&mut self.robot)?);
-                self.take_look(&frames, config)?;
+                let frame = capture(&mut self.robot)?;
+                self.frames.push(frame);
+                self.take_look(config)?;
             }
         }
         self.seen_all = true;
+        self.frames.clear();
         Ok(())
     }
 
-    /// Makes `frames` the perceived scene, named after the bodies the scene graph knows.
-    fn take_look(&mut self, frames: &[Frame], config: &ObstacleConfig) -> Result<(), CellError> {
-        let observation = observe(frames, Vec::new(), &CloudConfig::default())
+    /// Makes the frames of the current look the perceived scene, named after the bodies the
+    /// scene graph knows.
+    fn take_look(&mut self, config: &ObstacleConfig) -> Result<(), CellError> {
+        let observation = observe(&self.frames, Vec::new(), &CloudConfig::default())
             .map_err(|e| CellError::Look(PerceptionError::from(e).to_string()))?;
         self.take(observation, config);
         Ok(())
@@ -352,7 +361,21 @@ impl Viewpoints for RobotCell {
         self.executor
             .move_to_vantage(robot, &scene, &mount, view)
             .map_err(|e| unreachable(e.to_string()))?;
-        Ok(self.robot.capture()?)
+        let frame = self.robot.capture()?;
+        // Before the whole table has been seen, what this view shows joins the scene the next
+        // move is planned in.
+        if let Obstacles::Perceived(config) = &self.obstacles
+            && !self.seen_all
+            && !self.frames.is_empty()
+        {
+            let config = config.clone();
+            self.frames.push(frame.clone());
+            // A view that adds nothing usable leaves the scene as it was.
+            if self.take_look(&config).is_err() {
+                self.frames.pop();
+            }
+        }
+        Ok(frame)
     }
 }
 
@@ -450,6 +473,63 @@ mod tests {
         for i in 0..3 {
             assert!((at[i] - released.position[i]).abs() < 1e-9, "{at:?}");
         }
+        assert!(
+            sim(&cell).world().collisions().is_empty(),
+            "{:?}",
+            sim(&cell).world().collisions()
+        );
+    }
+
+    #[test]
+    fn each_view_of_a_scan_joins_the_scene_its_next_move_is_planned_in() {
+        let trial = Scenario::embedded("exp3b")
+            .and_then(|s| s.trial(0, 1))
+            .expect("exp3b lays out");
+        let mut cell = RobotCell::new(
+            Box::new(trial.robot(1)),
+            Executor::new(RobotModel::ur10e()),
+            trial.vantage_points.clone(),
+            Obstacles::Perceived(ObstacleConfig::default()),
+        );
+        // The table's extent and the shapes of what stands on it, as perceived.
+        let seen = |cell: &RobotCell| {
+            let scene = cell.planning_scene().expect("seen");
+            let table = scene
+                .obstacles
+                .iter()
+                .find(|o| o.name == obstacles::TABLE)
+                .and_then(|o| o.shapes.first().copied())
+                .expect("a table");
+            let area = match table.shape {
+                graspgraph_types::Shape::Box { half_extents } => {
+                    4.0 * half_extents.x * half_extents.y
+                }
+                other => panic!("the table is a slab, not {other:?}"),
+            };
+            let shapes: usize = scene.obstacles.iter().map(|o| o.shapes.len()).sum();
+            (area, shapes)
+        };
+        // What a scan does: the first move looks from where the arm stands, then each view.
+        let views = cell.vantage_points();
+        cell.capture_at(&views[0]).expect("the first view");
+        let before = seen(&cell);
+        for view in &views[1..] {
+            cell.capture_at(view).expect("reachable");
+        }
+        // The views saw more of the table than the look from the start and the first view.
+        let after = seen(&cell);
+        assert!(after.0 > before.0 + 0.1, "{after:?} after {before:?}");
+        // Once a scan's observation replaces the scene, the frames are let go.
+        let mut vlm = SimulatorVlm::new(trial.world.aliases());
+        let report = scan(
+            &mut cell,
+            &mut vlm,
+            &["lemon".to_string()],
+            &PerceptionOptions::default(),
+        )
+        .expect("scan");
+        cell.observe(&report);
+        assert!(cell.frames.is_empty());
         assert!(
             sim(&cell).world().collisions().is_empty(),
             "{:?}",
