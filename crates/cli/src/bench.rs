@@ -223,7 +223,7 @@ fn run_paper(args: &PaperArgs) -> anyhow::Result<()> {
         jobs: args
             .jobs
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
-        obstacles: args.obstacles.obstacles(&robot),
+        obstacles: args.obstacles.obstacles(),
         robot,
         perception: match args.perception {
             PerceptionChoice::Vlm => PerceptionMode::Vlm,

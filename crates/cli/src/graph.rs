@@ -17,6 +17,7 @@ use graspgraph_harness::score::score_generated;
 use graspgraph_interaction::{
     GenerateError, GenerateOptions, GeneratedGraph, Obstacles, RobotCell, generate_scene_graph,
 };
+use graspgraph_perception::ObstacleConfig;
 use graspgraph_scene_graph::{EdgesKey, SceneGraph, SceneGraphError, diff};
 use graspgraph_sim::scenario::{Scenario, Trial};
 
@@ -191,7 +192,8 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
         Box::new(trial.robot(args.seed)),
         executor,
         trial.vantage_points.clone(),
-        Obstacles::GroundTruth,
+        // As a real robot: the moves between vantage points avoid what the camera has seen.
+        Obstacles::Perceived(ObstacleConfig::default()),
     );
     let mut options = GenerateOptions::default();
     options.perception.annotations = args.run_dir.as_ref().map(|d| d.join("images"));

@@ -15,7 +15,6 @@ use crate::progress::Status;
 use crate::robot::RobotChoice;
 use crate::route::{ExecutorChoice, PlannerChoice, Route};
 use anyhow::{Context, bail};
-use graspgraph_harness::backend::RobotLink;
 use graspgraph_harness::episode::{EpisodeReport, EpisodeSpec, run_episode};
 use graspgraph_interaction::{AlwaysConfirm, Budgets, Confirmer, Obstacles, User};
 use graspgraph_perception::ObstacleConfig;
@@ -44,11 +43,11 @@ pub enum ObstacleChoice {
 /// The obstacle flags shared by `run`, `chat` and `bench paper`.
 #[derive(Debug, Clone, Copy, clap::Args, Serialize, Deserialize)]
 pub struct ObstacleArgs {
-    /// Where the motion planner's obstacles come from (default: ground truth on a simulator,
-    /// perceived on a robot over ROS 2, which has no world model; on the simulator perceived
-    /// does not yet reach ground truth's completion rate).
-    #[arg(long, value_enum)]
-    obstacles: Option<ObstacleChoice>,
+    /// Where the motion planner's obstacles come from: perceived by default, as on a real robot,
+    /// which has no world model; ground truth and static only where a simulator answers for its
+    /// bodies.
+    #[arg(long, value_enum, default_value = "perceived")]
+    obstacles: ObstacleChoice,
     /// Clearance kept from every perceived body and occupied voxel, metres (perceived
     /// obstacles only).
     #[arg(long, value_name = "METRES", default_value_t = ObstacleConfig::default().margin_m, value_parser = parse_margin)]
@@ -56,14 +55,9 @@ pub struct ObstacleArgs {
 }
 
 impl ObstacleArgs {
-    /// The interaction layer's obstacle source for `robot` (ground truth by default where a
-    /// simulator is behind it).
-    pub fn obstacles(&self, robot: &RobotLink) -> Obstacles {
-        let default = match robot {
-            RobotLink::Ros2(_) => ObstacleChoice::Perceived,
-            RobotLink::Simulator | RobotLink::SimulatorOverRos2(_) => ObstacleChoice::GroundTruth,
-        };
-        match self.obstacles.unwrap_or(default) {
+    /// The interaction layer's obstacle source.
+    pub fn obstacles(&self) -> Obstacles {
+        match self.obstacles {
             ObstacleChoice::Perceived => Obstacles::Perceived(ObstacleConfig {
                 margin_m: self.obstacle_margin_m,
                 ..ObstacleConfig::default()
@@ -534,7 +528,7 @@ fn episode(
     spec.configuration = args.configuration;
     spec.request = Some(record.request.clone());
     spec.robot = setup.robot.link(args.robot)?;
-    spec.obstacles = args.obstacles.obstacles(&spec.robot);
+    spec.obstacles = args.obstacles.obstacles();
     spec.vlm = setup.vlm(&recording)?;
     spec.confirmer = confirmer;
     spec.user = user;

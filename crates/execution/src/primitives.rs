@@ -1035,9 +1035,10 @@ fn look_rotation(forward: &Vector3, roll: f64) -> UnitQuaternion {
 
 /// How far from a requested point on the table (no `onto` body) a place may move to find room,
 /// metres. A model's point is good to a few centimetres, and a spot asked for "next to" a group
-/// may lie in a gap between its bodies that the object fits but its fingers do not; about a
-/// fruit's width away there is room, and the result says how far the object moved.
-const POINT_TOLERANCE_M: f64 = 0.08;
+/// may lie in a gap between its bodies that the object fits but the open fingers, or the
+/// camera's margins around bodies it saw from one side, do not: about a hand's width away there
+/// is room. The nearest room wins, and the place's result says how far the object moved.
+const POINT_TOLERANCE_M: f64 = 0.12;
 
 /// Gap left on each side between an object and the finger pads as they open around it, metres.
 const FINGER_CLEARANCE_M: f64 = 0.01;

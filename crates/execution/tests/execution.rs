@@ -617,7 +617,7 @@ fn a_place_at_a_blocked_point_on_the_table_finds_room_beside_it() {
     let [dx, dy] = [report.position[0] - 0.5, report.position[1] - 0.3];
     // Clear of the peg (the cube's half side and the peg's), within the point's tolerance.
     assert!(dx.abs().max(dy.abs()) > 0.035, "{:?}", report.position);
-    assert!(dx.hypot(dy) <= 0.08 + 1e-9, "{:?}", report.position);
+    assert!(dx.hypot(dy) <= 0.12 + 1e-9, "{:?}", report.position);
     assert!(
         (report.position[2] - 0.03).abs() < 0.02,
         "{:?}",
