@@ -223,6 +223,8 @@ pub struct PerceivedScene {
     /// read from them: while a body still stands as seen, a body the scene graph comes to know
     /// inside it (a fruit in a box) is shared out of its voxels again.
     from_groups: Vec<(String, Vec<[f64; 3]>, Vec<PlacedShape>)>,
+    /// The located bodies with their voxels and the shapes read from them.
+    located: Vec<(String, Vec<[f64; 3]>, Vec<PlacedShape>)>,
     config: ObstacleConfig,
 }
 
@@ -246,42 +248,29 @@ impl PerceivedScene {
             }],
             attached: None,
         };
+        let mut seen = Vec::new();
         for (name, points) in located {
             let shapes = body_shapes(&points, &plane, voxel_m, config.cell_m);
             if !shapes.is_empty() {
                 scene.obstacles.push(NamedObstacle {
-                    name,
-                    shapes,
+                    name: name.clone(),
+                    shapes: shapes.clone(),
                     manipulable: true,
                     margin_m: config.margin_m,
                 });
+                seen.push((name, points, shapes));
             }
         }
-        // What the scan did not assign to a body but lies against it (a voxel of its side that
-        // one view saw outside its box) is that body's, not occupied space of its own.
-        let bodies = &scene.obstacles[1..];
-        let unexplained = unexplained
-            .into_iter()
-            .map(|group| {
-                group
-                    .into_iter()
-                    .filter(|p| {
-                        !bodies
-                            .iter()
-                            .any(|b| within_shapes(&b.shapes, p, ATTACHED_DEPTH_M))
-                    })
-                    .collect::<Vec<_>>()
-            })
-            .filter(|group| !group.is_empty())
-            .collect();
         let mut out = Self {
             scene,
             plane,
             voxel_m,
             unexplained,
             from_groups: Vec::new(),
+            located: seen,
             config: config.clone(),
         };
+        out.absorb_fragments();
         out.rebuild_unexplained();
         out
     }
@@ -351,10 +340,132 @@ impl PerceivedScene {
                 }
             }
         }
-        if named_any {
-            self.scene.obstacles.extend(bodies);
+        self.scene.obstacles.extend(bodies);
+        if self.absorb_fragments() || named_any {
             self.rebuild_unexplained();
         }
+    }
+
+    /// Gives to the bodies seen (located, or named from groups) the unexplained voxels against
+    /// them ([`ATTACHED_DEPTH_M`]) over their footprints, letting go of those beside them; then
+    /// each group of unexplained voxels that lies against one body and over its footprint, and
+    /// no other, until none is left: a thin lid's plate
+    /// seen in patches, or a knob's top seen apart from its side, is that body, not occupied
+    /// space beside it (where the fingers closing on the knob would meet it, and the knob read
+    /// from half its voxels would be half as wide as it is). A body moved since it was seen
+    /// keeps its shape. Returns whether any group was given.
+    fn absorb_fragments(&mut self) -> bool {
+        let reach = 2.0 * self.voxel_m.max(self.config.cell_m);
+        let cell = |p: &[f64; 3]| [0, 1, 2].map(|i| (p[i] / reach).floor() as i64);
+        // Both kinds of body in one list, split again at the end.
+        let split = self.located.len();
+        let mut bodies = std::mem::take(&mut self.located);
+        bodies.append(&mut self.from_groups);
+        let as_seen: Vec<usize> = (0..bodies.len())
+            .filter(|&k| {
+                let (name, _, shapes) = &bodies[k];
+                self.scene
+                    .obstacles
+                    .iter()
+                    .any(|o| &o.name == name && &o.shapes == shapes)
+            })
+            .collect();
+        let mut grown = vec![false; bodies.len()];
+        // What lies against a body is that body's, not occupied space of its own: a voxel over
+        // its footprint joins it, one of its side that a view saw outside its shapes is let go.
+        let against = |p: &[f64; 3]| {
+            as_seen
+                .iter()
+                .copied()
+                .find(|&k| within_shapes(&bodies[k].2, p, ATTACHED_DEPTH_M, false))
+                .map(|k| (k, within_shapes(&bodies[k].2, p, 0.0, true)))
+        };
+        let mut joining: Vec<(usize, [f64; 3])> = Vec::new();
+        self.unexplained = std::mem::take(&mut self.unexplained)
+            .into_iter()
+            .map(|group| {
+                group
+                    .into_iter()
+                    .filter(|p| match against(p) {
+                        Some((k, true)) => {
+                            joining.push((k, *p));
+                            false
+                        }
+                        Some((_, false)) => false,
+                        None => true,
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .filter(|group| !group.is_empty())
+            .collect();
+        for (k, p) in joining {
+            bodies[k].1.push(p);
+            grown[k] = true;
+        }
+        loop {
+            // Which body's voxels lie in each cell of the reach's size.
+            let mut owner: std::collections::HashMap<[i64; 3], usize> =
+                std::collections::HashMap::new();
+            for &k in &as_seen {
+                for p in &bodies[k].1 {
+                    owner.insert(cell(p), k);
+                }
+            }
+            let touching = |group: &[[f64; 3]]| {
+                let mut owners = HashSet::new();
+                for p in group {
+                    let [x, y, z] = cell(p);
+                    for d in 0..27 {
+                        let at = [x + d % 3 - 1, y + d / 3 % 3 - 1, z + d / 9 - 1];
+                        owners.extend(owner.get(&at).copied());
+                    }
+                }
+                owners
+            };
+            // Within the body's footprint: what stands beside it is a neighbour (an unscanned
+            // fruit against a screwdriver), not a part of it.
+            let over = |k: usize, group: &[[f64; 3]]| {
+                group
+                    .iter()
+                    .all(|p| within_shapes(&bodies[k].2, p, reach, true))
+            };
+            let groups: Vec<(Vec<[f64; 3]>, Option<usize>)> = std::mem::take(&mut self.unexplained)
+                .into_iter()
+                .map(|group| {
+                    let owners: Vec<usize> = touching(&group)
+                        .into_iter()
+                        .filter(|&k| over(k, &group))
+                        .collect();
+                    let sole = (owners.len() == 1).then(|| owners[0]);
+                    (group, sole)
+                })
+                .collect();
+            let mut joined = false;
+            for (group, sole) in groups {
+                match sole {
+                    Some(k) => {
+                        bodies[k].1.extend(group);
+                        grown[k] = true;
+                        joined = true;
+                    }
+                    None => self.unexplained.push(group),
+                }
+            }
+            if !joined {
+                break;
+            }
+        }
+        for (k, _) in grown.iter().enumerate().filter(|(_, g)| **g) {
+            let (name, points, shapes) = &mut bodies[k];
+            let new = body_shapes(points, &self.plane, self.voxel_m, self.config.cell_m);
+            if let Some(o) = self.scene.obstacles.iter_mut().find(|o| &o.name == name) {
+                o.shapes.clone_from(&new);
+            }
+            *shapes = new;
+        }
+        self.from_groups = bodies.split_off(split);
+        self.located = bodies;
+        grown.contains(&true)
     }
 
     /// Puts back among the unexplained groups the voxels of every body named from a group that
@@ -531,24 +642,25 @@ fn distance_to_outline(outline: &[[f64; 2]], p: &[f64; 3]) -> f64 {
         .max(0.0)
 }
 
-/// Unexplained voxels this close to a located body's shapes are taken as its own, metres.
+/// Unexplained voxels this close to a seen body's shapes are taken as its own, metres.
 const ATTACHED_DEPTH_M: f64 = 0.01;
 
-/// Whether `p` lies in one of the shapes (boxes and upright cylinders, what perceived bodies
-/// are made of) grown by `grow_m` on every side.
-fn within_shapes(shapes: &[PlacedShape], p: &[f64; 3], grow_m: f64) -> bool {
+/// Whether `p` lies in any of `shapes` (upright boxes and cylinders) grown by `grow_m`, or with
+/// `footprint` over one of them seen from above, whatever its height.
+fn within_shapes(shapes: &[PlacedShape], p: &[f64; 3], grow_m: f64, footprint: bool) -> bool {
     shapes.iter().any(|s| {
         let local = s
             .pose
             .inverse_transform_point(&graspgraph_types::Point3::new(p[0], p[1], p[2]));
+        let height = |half_height: f64| footprint || local.z.abs() <= half_height + grow_m;
         match s.shape {
             Shape::Box { half_extents } => {
-                (0..3).all(|i| local[i].abs() <= half_extents[i] + grow_m)
+                (0..2).all(|i| local[i].abs() <= half_extents[i] + grow_m) && height(half_extents.z)
             }
             Shape::Cylinder {
                 radius,
                 half_height,
-            } => local.x.hypot(local.y) <= radius + grow_m && local.z.abs() <= half_height + grow_m,
+            } => local.x.hypot(local.y) <= radius + grow_m && height(half_height),
             _ => false,
         }
     })
@@ -1004,8 +1116,85 @@ fn container_floor(
 
 #[cfg(test)]
 mod tests {
-    use super::{Plane, body_shapes, occupancy_columns};
-    use graspgraph_types::Shape;
+    use super::{
+        Observation, ObstacleConfig, PerceivedScene, Plane, UNEXPLAINED, body_shapes,
+        occupancy_columns,
+    };
+    use graspgraph_types::{Isometry3, PlacedShape, Shape, Vector3};
+
+    /// Regression: a lid's knob whose top the views saw apart from its side stayed half
+    /// unexplained depth: the knob read from the other half was 1 cm wide, and the fingers
+    /// closing on it were refused for the rest of the knob (or, without it, would have met it).
+    #[test]
+    fn depth_over_a_seen_body_joins_it_and_depth_beside_it_does_not() {
+        let plane = Plane {
+            normal: [0.0, 0.0, 1.0],
+            offset: 0.0,
+        };
+        let voxel = 0.005;
+        let at =
+            |i: i32, j: i32, z: f64| [0.4 + voxel * f64::from(i), -0.5 + voxel * f64::from(j), z];
+        // A plate 30 x 20 cm, 1 cm thick, with a knob 3 cm across of which the scan took only
+        // the near half (its side and top); the top of the far half is a group of its own.
+        let mut lid = Vec::new();
+        let mut far_knob = Vec::new();
+        for i in -30..30 {
+            for j in -20..20 {
+                let knob = (-3..3).contains(&i) && (-3..3).contains(&j);
+                if !knob {
+                    lid.push(at(i, j, 0.01));
+                } else if i < 0 {
+                    lid.extend([0.01, 0.02, 0.03, 0.04].map(|z| at(i, j, z)));
+                } else {
+                    far_knob.push(at(i, j, 0.04));
+                }
+            }
+        }
+        // A fruit against the plate's edge, beside it.
+        let fruit: Vec<[f64; 3]> = (30..40)
+            .flat_map(|i| (-5..5).map(move |j| (i, j)))
+            .map(|(i, j)| at(i, j, 0.05))
+            .collect();
+        let observation = Observation {
+            plane,
+            table: PlacedShape::new(
+                Shape::Box {
+                    half_extents: Vector3::new(1.0, 1.0, 0.02),
+                },
+                Isometry3::translation(0.0, -0.5, -0.02),
+            ),
+            located: vec![("lid".to_string(), lid)],
+            unexplained: vec![far_knob, fruit],
+            voxel_m: voxel,
+        };
+        let scene = PerceivedScene::new(observation, &ObstacleConfig::default());
+        let obstacles = &scene.planning_scene().obstacles;
+        let lid = obstacles.iter().find(|o| o.name == "lid").expect("the lid");
+        let knob = lid
+            .shapes
+            .iter()
+            .max_by(|a, b| a.top_z().total_cmp(&b.top_z()))
+            .expect("shapes");
+        let Shape::Box { half_extents } = knob.shape else {
+            panic!("a box knob: {:?}", lid.shapes);
+        };
+        // The whole knob: 6 voxels across, within half a voxel beyond them on either side.
+        assert!(
+            (2.0 * half_extents.x - 0.03).abs() <= 0.005 + 1e-9,
+            "{:?}",
+            lid.shapes
+        );
+        let rest = obstacles
+            .iter()
+            .find(|o| o.name == UNEXPLAINED)
+            .expect("the fruit stays unexplained depth");
+        for column in &rest.shapes {
+            assert!(
+                column.pose.translation.x > 0.4 + 0.15 - 0.005,
+                "a column over the lid: {column:?}"
+            );
+        }
+    }
 
     /// Regression: the voxels a scan took in with a lid shut on a box (the box's sides under
     /// the plate's rim) set the lid's bottom so low that the whole plate counted as knob, and
