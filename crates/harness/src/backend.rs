@@ -4,14 +4,9 @@
 
 use graspgraph_execution::RobotModel;
 use graspgraph_interaction::RobotBackend;
-use graspgraph_ros2::{GroundTruthReport, Ros2Config, Ros2Error, Ros2Robot, Served, serve};
+use graspgraph_ros2::{GroundTruthReport, Ros2Config, Ros2Error, Ros2Robot, ServedLocally};
 use graspgraph_sim::robot::SimRobot;
 use graspgraph_sim::world::World;
-use graspgraph_types::{
-    CameraMount, ExpectedGrasp, Frame, GraspReport, PlanningScene, ReleaseReport, Robot,
-    RobotError, SensorError, Trajectory, WristCamera,
-};
-use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
 /// Which robot an episode drives.
@@ -32,92 +27,6 @@ pub enum RobotLink {
     Ros2(Ros2Config),
 }
 
-/// The simulator served over ROS 2 and the client that drives it: every command goes over the
-/// wire; only ground truth (the planning scene under ground-truth obstacles, and the score) is
-/// read from the served simulator directly.
-pub(crate) struct ServedSimulator {
-    client: Ros2Robot,
-    sim: Arc<Mutex<SimRobot>>,
-    // Dropped after the client: the client's endpoints go first.
-    _served: Served,
-    _domain: Domain,
-}
-
-/// The DDS domains of the simulators served in this process now.
-static DOMAINS_IN_USE: Mutex<std::collections::BTreeSet<u16>> =
-    Mutex::new(std::collections::BTreeSet::new());
-
-/// The highest DDS domain id (its ports must fit in 16 bits).
-const MAX_DOMAIN_ID: u16 = 232;
-
-/// A DDS domain held for one served simulator, free again once dropped.
-struct Domain(u16);
-
-impl Domain {
-    fn take(from: u16) -> Result<Self, Ros2Error> {
-        let mut used = DOMAINS_IN_USE
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner);
-        let id = (from..=MAX_DOMAIN_ID)
-            .find(|id| !used.contains(id))
-            .ok_or_else(|| {
-                Ros2Error::Dds(format!(
-                    "no free DDS domain between {from} and {MAX_DOMAIN_ID} for another served simulator: run fewer trials at once or lower robot.ros2.domain_id"
-                ))
-            })?;
-        used.insert(id);
-        Ok(Self(id))
-    }
-}
-
-impl Drop for Domain {
-    fn drop(&mut self) {
-        DOMAINS_IN_USE
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .remove(&self.0);
-    }
-}
-
-impl ServedSimulator {
-    fn sim(&self) -> std::sync::MutexGuard<'_, SimRobot> {
-        self.sim.lock().unwrap_or_else(PoisonError::into_inner)
-    }
-}
-
-impl Robot for ServedSimulator {
-    fn joint_positions(&self) -> Vec<f64> {
-        self.client.joint_positions()
-    }
-    fn execute(&mut self, trajectory: &Trajectory) -> Result<(), RobotError> {
-        self.client.execute(trajectory)
-    }
-    fn close_gripper(&mut self, expected: &ExpectedGrasp) -> Result<GraspReport, RobotError> {
-        self.client.close_gripper(expected)
-    }
-    fn open_gripper(&mut self, width_m: f64) -> Result<Option<ReleaseReport>, RobotError> {
-        self.client.open_gripper(width_m)
-    }
-    fn held_object(&self) -> Option<String> {
-        self.client.held_object()
-    }
-    fn planning_scene(&self) -> Option<PlanningScene> {
-        self.sim().planning_scene()
-    }
-    fn observes_release(&self) -> bool {
-        self.client.observes_release()
-    }
-}
-
-impl WristCamera for ServedSimulator {
-    fn mount(&self) -> CameraMount {
-        self.client.mount()
-    }
-    fn capture(&mut self) -> Result<Frame, SensorError> {
-        self.client.capture()
-    }
-}
-
 /// The backend an episode's cell drives for `link`, from the trial's simulated robot.
 ///
 /// # Errors
@@ -126,20 +35,7 @@ pub(crate) fn connect(link: &RobotLink, sim: SimRobot) -> Result<Box<dyn RobotBa
     Ok(match link {
         RobotLink::Simulator => Box::new(sim),
         RobotLink::SimulatorOverRos2(config) => {
-            let domain = Domain::take(config.domain_id)?;
-            let config = Ros2Config {
-                domain_id: domain.0,
-                ..config.clone()
-            };
-            let sim = Arc::new(Mutex::new(sim));
-            let served = serve(Arc::clone(&sim), &config)?;
-            let client = Ros2Robot::connect(config, RobotModel::ur10e())?;
-            Box::new(ServedSimulator {
-                client,
-                sim,
-                _served: served,
-                _domain: domain,
-            })
+            Box::new(ServedLocally::start(sim, config, RobotModel::ur10e())?)
         }
         RobotLink::Ros2(config) => {
             Box::new(Ros2Robot::connect(config.clone(), RobotModel::ur10e())?)
@@ -157,8 +53,8 @@ pub(crate) fn with_simulator<T>(
     if let Some(sim) = any.downcast_ref::<SimRobot>() {
         return Some(read(sim));
     }
-    any.downcast_ref::<ServedSimulator>()
-        .map(|served| read(&served.sim()))
+    any.downcast_ref::<ServedLocally<SimRobot>>()
+        .map(|served| read(&served.served()))
 }
 
 /// The simulated world behind a backend (a copy), if there is one.

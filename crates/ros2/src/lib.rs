@@ -8,6 +8,8 @@
 //!   is sent; a driver fault stops the backend.
 //! - [`serve`]: any robot and camera (the simulator) served as a ROS 2 peer under the same
 //!   names, so the whole system runs over ROS 2 without hardware.
+//! - [`ServedLocally`]: a robot served in this process and the client that drives it, each on
+//!   a DDS domain of its own (a simulator run over the wire, still at hand to score).
 //! - [`Ros2Config`]: the `[robot.ros2]` table both read.
 //! - [`GroundTruthReport`]: a served simulator's answer to "does the goal hold?", so that a run
 //!   over ROS 2 in another process is still scored on ground truth.
@@ -24,6 +26,7 @@
 
 mod client;
 mod config;
+mod local;
 pub mod msg;
 mod node;
 mod serve;
@@ -31,6 +34,7 @@ pub mod wire;
 
 pub use client::Ros2Robot;
 pub use config::{ConfigError, HandEye, Ros2Config, UR_JOINT_NAMES};
+pub use local::ServedLocally;
 pub use serve::{JOINT_STATE_RATE_HZ, Served, serve, serve_with_ground_truth};
 
 /// What a served simulator says of its own world when asked over its ground-truth service

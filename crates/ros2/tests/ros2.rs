@@ -7,13 +7,10 @@
 
 use graspgraph_execution::{Executor, PlaceTarget, RobotModel};
 use graspgraph_ros2::msg::{self, JointState};
-use graspgraph_ros2::{Ros2Config, Ros2Robot, serve};
+use graspgraph_ros2::{Ros2Config, Ros2Robot, ServedLocally, serve};
 use graspgraph_sim::robot::SimRobot;
 use graspgraph_sim::scenario::Scenario;
-use graspgraph_types::{
-    ExpectedGrasp, Frame, GraspReport, PlanningScene, Point3, ReleaseReport, Robot, RobotError,
-    Trajectory, WristCamera,
-};
+use graspgraph_types::{Frame, Point3, Robot, RobotError, Trajectory, WristCamera};
 use ros2_client::action::{ActionServerQosPolicies, AsyncActionServer, GoalEndStatus};
 use ros2_client::service::ServiceMapping;
 use ros2_client::{Context, Name, NodeName, NodeOptions};
@@ -71,55 +68,27 @@ fn served_exp1a() -> (Arc<Mutex<SimRobot>>, graspgraph_ros2::Served) {
     (sim, served)
 }
 
-/// The ROS 2 client, planned for on the served simulator's ground truth (what the planner
-/// avoids comes from elsewhere for a real arm).
-struct OnGroundTruth<'a> {
-    client: &'a mut Ros2Robot,
-    sim: Arc<Mutex<SimRobot>>,
-}
-
-impl Robot for OnGroundTruth<'_> {
-    fn joint_positions(&self) -> Vec<f64> {
-        self.client.joint_positions()
-    }
-    fn execute(&mut self, trajectory: &Trajectory) -> Result<(), RobotError> {
-        self.client.execute(trajectory)
-    }
-    fn close_gripper(&mut self, expected: &ExpectedGrasp) -> Result<GraspReport, RobotError> {
-        self.client.close_gripper(expected)
-    }
-    fn open_gripper(&mut self, width_m: f64) -> Result<Option<ReleaseReport>, RobotError> {
-        self.client.open_gripper(width_m)
-    }
-    fn held_object(&self) -> Option<String> {
-        self.client.held_object()
-    }
-    fn planning_scene(&self) -> Option<PlanningScene> {
-        self.sim.lock().expect("sim lock").planning_scene()
-    }
-}
-
 #[test]
 fn the_client_picks_and_places_on_the_served_simulator() {
     if !in_own_network("the_client_picks_and_places_on_the_served_simulator") {
         return;
     }
-    let (sim, _served) = served_exp1a();
-    let mut client = Ros2Robot::connect(config(), RobotModel::ur10e()).expect("connects");
-    let served_q = sim.lock().expect("sim").joint_positions();
-    let read_q = client.joint_positions();
+    let trial = Scenario::embedded("exp1a")
+        .expect("exp1a is embedded")
+        .trial(0, 1)
+        .expect("exp1a lays out");
+    let mut robot = ServedLocally::start(trial.robot(1), &config(), RobotModel::ur10e())
+        .expect("serves and connects");
+    let served_q = robot.served().joint_positions();
+    let read_q = robot.client().joint_positions();
     assert!(
         served_q
             .iter()
             .zip(&read_q)
             .all(|(a, b)| (a - b).abs() < 1e-12)
     );
-    let frame: Frame = client.capture().expect("a frame over ROS 2");
-    let direct = sim
-        .lock()
-        .expect("sim")
-        .capture()
-        .expect("a frame in process");
+    let frame: Frame = robot.capture().expect("a frame over ROS 2");
+    let direct = robot.served().capture().expect("a frame in process");
     assert_eq!(frame.rgb.dimensions(), direct.rgb.dimensions());
     assert_eq!(frame.intrinsics, direct.intrinsics);
     // The simulator's segmentation travels with the frame, for its stand-in VLM.
@@ -131,17 +100,12 @@ fn the_client_picks_and_places_on_the_served_simulator() {
             < 1e-9
     );
 
-    let orange = sim
-        .lock()
-        .expect("sim")
+    let orange = robot
+        .served()
         .world()
         .centroid("orange")
         .expect("an orange");
     let executor = Executor::new(RobotModel::ur10e());
-    let mut robot = OnGroundTruth {
-        client: &mut client,
-        sim: Arc::clone(&sim),
-    };
     // Planned on the simulator's ground truth: this test is about the wire, not perception.
     let mut scene = robot
         .planning_scene()
@@ -155,10 +119,7 @@ fn the_client_picks_and_places_on_the_served_simulator() {
         "gap {}",
         grasp.width_m
     );
-    assert_eq!(
-        sim.lock().expect("sim").held_object().as_deref(),
-        Some("orange")
-    );
+    assert_eq!(robot.served().held_object().as_deref(), Some("orange"));
     let target = Point3::new(orange.x + 0.15, orange.y, orange.z);
     let release = executor
         .place(
@@ -171,13 +132,12 @@ fn the_client_picks_and_places_on_the_served_simulator() {
         )
         .expect("places over ROS 2");
     assert_eq!(release.object, "orange");
-    let truth = sim
-        .lock()
-        .expect("sim")
+    let truth = robot
+        .served()
         .world()
         .centroid("orange")
         .expect("the orange");
-    assert!(sim.lock().expect("sim").held_object().is_none());
+    assert!(robot.served().held_object().is_none());
     assert!(
         (truth.xy() - target.xy()).norm() < 0.02,
         "the orange lies at {truth} on the simulator, asked {target}"
