@@ -419,17 +419,24 @@ mod tests {
         [0, 1, 2].map(|i| (lo[i] + hi[i]) / 2.0)
     }
 
-    #[test]
-    fn on_perceived_obstacles_a_picked_body_travels_with_the_hand_and_rests_where_reported() {
-        let trial = Scenario::embedded("exp3a")
-            .and_then(|s| s.trial(0, 3))
-            .expect("exp3a lays out");
-        let mut cell = RobotCell::new(
-            Box::new(trial.robot(3)),
+    /// A trial of the embedded scenario `id` and a cell on its simulator, planning on perceived
+    /// obstacles.
+    fn perceived_cell(id: &str, seed: u64) -> (graspgraph_sim::scenario::Trial, RobotCell) {
+        let trial = Scenario::embedded(id)
+            .and_then(|s| s.trial(0, seed))
+            .expect("the scenario lays out");
+        let cell = RobotCell::new(
+            Box::new(trial.robot(seed)),
             Executor::new(RobotModel::ur10e()),
             trial.vantage_points.clone(),
             Obstacles::Perceived(ObstacleConfig::default()),
         );
+        (trial, cell)
+    }
+
+    #[test]
+    fn on_perceived_obstacles_a_picked_body_travels_with_the_hand_and_rests_where_reported() {
+        let (trial, mut cell) = perceived_cell("exp3a", 3);
         assert!(cell.planning_scene().is_none(), "nothing seen yet");
         let mut vlm = SimulatorVlm::new(trial.world.aliases());
         let targets = trial.world.body_names();
@@ -482,15 +489,7 @@ mod tests {
 
     #[test]
     fn each_view_of_a_scan_joins_the_scene_its_next_move_is_planned_in() {
-        let trial = Scenario::embedded("exp3b")
-            .and_then(|s| s.trial(0, 1))
-            .expect("exp3b lays out");
-        let mut cell = RobotCell::new(
-            Box::new(trial.robot(1)),
-            Executor::new(RobotModel::ur10e()),
-            trial.vantage_points.clone(),
-            Obstacles::Perceived(ObstacleConfig::default()),
-        );
+        let (trial, mut cell) = perceived_cell("exp3b", 1);
         // The table's extent and the shapes of what stands on it, as perceived.
         let seen = |cell: &RobotCell| {
             let scene = cell.planning_scene().expect("seen");
