@@ -21,7 +21,7 @@ use graspgraph_execution::{Executor, MotionError, ObstacleMode, PlaceTarget, Poi
 use graspgraph_perception::cloud::CloudConfig;
 use graspgraph_perception::{
     CaptureError, KnownBody, Observation, ObstacleConfig, PerceivedScene, PerceptionError,
-    ScanReport, Viewpoints, observe,
+    ScanReport, UNSEEN, Viewpoints, observe,
 };
 use graspgraph_providers::Stop;
 use graspgraph_types::{
@@ -182,12 +182,43 @@ impl RobotCell {
         self.perceived.insert(scene).resolve(&self.known);
     }
 
-    /// The perceived scene as the planner takes it: empty before the camera first looked.
+    /// The perceived scene as the planner takes it: empty before the camera first looked. Until
+    /// the whole table has been seen, the space no view has looked at is occupied, but for the
+    /// space the arm stands in, which is its own (the unseen squares under its links now);
+    /// after a scan or a survey the views have seen what they can.
     fn perceived_scene(&self) -> PlanningScene {
-        self.perceived
+        let mut scene = self
+            .perceived
             .as_ref()
             .map(|p| p.planning_scene().clone())
-            .unwrap_or_default()
+            .unwrap_or_default();
+        if self.seen_all {
+            scene.obstacles.retain(|o| o.name != UNSEEN);
+            return scene;
+        }
+        let q = self.robot.joint_positions();
+        if let (Some(unseen), Ok(q)) = (
+            scene.obstacles.iter_mut().find(|o| o.name == UNSEEN),
+            <[f64; 6]>::try_from(q.as_slice()),
+        ) {
+            let links = self.executor.model.link_capsules(&q);
+            unseen.shapes.retain(|s| {
+                let c = s.pose.translation.vector;
+                let h = match s.shape {
+                    graspgraph_types::Shape::Box { half_extents } => half_extents,
+                    _ => return true,
+                };
+                !links.iter().any(|l| {
+                    let lo = [l.a.x.min(l.b.x) - l.radius, l.a.y.min(l.b.y) - l.radius];
+                    let hi = [l.a.x.max(l.b.x) + l.radius, l.a.y.max(l.b.y) + l.radius];
+                    c.x + h.x >= lo[0]
+                        && c.x - h.x <= hi[0]
+                        && c.y + h.y >= lo[1]
+                        && c.y - h.y <= hi[1]
+                })
+            });
+        }
+        scene
     }
 
     /// The bodies the scene graph knows and their coordinates (base frame, metres): depth the
@@ -533,6 +564,67 @@ mod tests {
             sim(&cell).world().collisions().is_empty(),
             "{:?}",
             sim(&cell).world().collisions()
+        );
+    }
+
+    #[test]
+    fn until_the_table_is_seen_the_space_no_view_saw_is_occupied_but_where_the_arm_stands() {
+        let (trial, mut cell) = perceived_cell("exp1a", 2);
+        let views = cell.vantage_points();
+        cell.capture_at(&views[0]).expect("the first view");
+        let scene = cell.perceived_scene();
+        let unseen = scene
+            .obstacles
+            .iter()
+            .find(|o| o.name == UNSEEN)
+            .expect("the start look and one view leave part of the table unseen");
+        assert!(!unseen.manipulable && !unseen.shapes.is_empty());
+        let q: [f64; 6] = cell
+            .robot()
+            .joint_positions()
+            .try_into()
+            .expect("six joints");
+        let links = cell.executor.model.link_capsules(&q);
+        let centre = views[0].look_at;
+        for s in &unseen.shapes {
+            let graspgraph_types::Shape::Box { half_extents: h } = s.shape else {
+                panic!("unseen space is boxes: {s:?}");
+            };
+            let c = s.pose.translation.vector;
+            // Up to 0.25 m over the table, from the plane.
+            assert!(
+                (c.z + h.z - 0.25).abs() < 0.02 && (c.z - h.z).abs() < 0.02,
+                "{s:?}"
+            );
+            // Not where the views looked.
+            assert!(
+                (c.x - centre[0]).abs() > h.x || (c.y - centre[1]).abs() > h.y,
+                "{s:?}"
+            );
+            // Not under the arm.
+            for l in &links {
+                let under = [0, 1].map(|i| {
+                    let (a, b) = (l.a[i].min(l.b[i]), l.a[i].max(l.b[i]));
+                    c[i] + h[i] >= a - l.radius && c[i] - h[i] <= b + l.radius
+                });
+                assert!(!(under[0] && under[1]), "{s:?} under {l:?}");
+            }
+        }
+        // Once a scan has seen the table, the views have seen what they can.
+        let mut vlm = SimulatorVlm::new(trial.world.aliases());
+        let report = scan(
+            &mut cell,
+            &mut vlm,
+            &["orange".to_string()],
+            &PerceptionOptions::default(),
+        )
+        .expect("scan");
+        cell.observe(&report);
+        assert!(
+            cell.perceived_scene()
+                .obstacles
+                .iter()
+                .all(|o| o.name != UNSEEN)
         );
     }
 

@@ -50,7 +50,7 @@ pub mod vlm;
 pub use apriltags::{TagSighting, detect_apriltags, visible_apriltags};
 pub use endpoint::EndpointVlm;
 pub use error::{AprilTagError, CaptureError, PerceptionError};
-pub use obstacles::{KnownBody, Observation, ObstacleConfig, PerceivedScene, observe};
+pub use obstacles::{KnownBody, Observation, ObstacleConfig, PerceivedScene, UNSEEN, observe};
 pub use scan::{LocatedObject, PerceptionOptions, PointAnswer, ScanReport, point, scan, vqa};
 pub use simulator_vlm::SimulatorVlm;
 pub use viewpoints::{Viewpoints, capture_top};

@@ -7,7 +7,9 @@
 //!   and a margin of unseen table around it;
 //! - each located body's voxels (the scan's fused cluster matched to its boxes);
 //! - the rest of the depth above the table, every voxel of the whole views' fused cloud that no
-//!   located body explains, in connected groups.
+//!   located body explains, in connected groups;
+//! - the space over the table that no frame looked at, up to a height (the caller decides how
+//!   long it counts: the interaction layer's cell, until the whole table has been seen).
 //!
 //! A [`PerceivedScene`] turns an observation into a [`PlanningScene`] and keeps it in step with
 //! the scene graph and the robot: the bodies' shapes are read from their voxels (a box from the
@@ -84,6 +86,9 @@ pub struct Observation {
     pub located: Vec<(String, Vec<[f64; 3]>)>,
     /// The voxels above the table that no located body explains, in connected groups.
     pub unexplained: Vec<Vec<[f64; 3]>>,
+    /// The space over the table that no frame looked at, as boxes from the plane up to
+    /// [`UNSEEN_HEIGHT_M`] (the robot's own base left out).
+    pub unseen: Vec<PlacedShape>,
     /// Edge of the voxels, metres.
     pub voxel_m: f64,
 }
@@ -135,13 +140,82 @@ pub fn observe(
         })
         .filter(|group| group.len() >= cloud.min_cluster_voxels)
         .collect();
+    let table = table_slab(frames, &fused.plane, cloud);
     Ok(Observation {
+        unseen: unseen_space(frames, &fused.plane, &table),
         plane: fused.plane,
-        table: table_slab(frames, &fused.plane, cloud),
+        table,
         located,
         unexplained,
         voxel_m,
     })
+}
+
+/// Name of the obstacle made of the space over the table that no frame has looked at.
+pub const UNSEEN: &str = "unseen space";
+
+/// How high over the table space no frame has looked at counts as occupied, metres: taller than
+/// what stands on a table, lower than the vantage points the arm moves between.
+const UNSEEN_HEIGHT_M: f64 = 0.25;
+
+/// Edge of the squares of the table tested for having been looked at, metres.
+const UNSEEN_CELL_M: f64 = 0.025;
+
+/// Around the robot's base axis the space is its own (its base and shoulder), never an
+/// obstacle for it, metres.
+const ROBOT_BASE_CLEAR_M: f64 = 0.35;
+
+/// The squares of the table under `table` whose centre on the plane no frame's image holds, in
+/// runs along x, as boxes from the plane up to [`UNSEEN_HEIGHT_M`].
+fn unseen_space(frames: &[Frame], plane: &Plane, table: &PlacedShape) -> Vec<PlacedShape> {
+    let Shape::Box { half_extents } = table.shape else {
+        return Vec::new();
+    };
+    let centre = table.pose.translation.vector;
+    let (nx, ny) = (
+        (2.0 * half_extents.x / UNSEEN_CELL_M).ceil() as usize,
+        (2.0 * half_extents.y / UNSEEN_CELL_M).ceil() as usize,
+    );
+    let (x0, y0) = (centre.x - half_extents.x, centre.y - half_extents.y);
+    let looked_at = |x: f64, y: f64| {
+        let p = graspgraph_types::Point3::new(x, y, plane.z_at(x, y));
+        frames.iter().any(|f| {
+            let c = f.base_from_camera.inverse_transform_point(&p);
+            let k = &f.intrinsics;
+            c.z > 0.0 && {
+                let (u, v) = (k.fx * c.x / c.z + k.cx, k.fy * c.y / c.z + k.cy);
+                (0.0..f64::from(k.width)).contains(&u) && (0.0..f64::from(k.height)).contains(&v)
+            }
+        })
+    };
+    let mut out = Vec::new();
+    for j in 0..ny {
+        let y = y0 + (j as f64 + 0.5) * UNSEEN_CELL_M;
+        let mut run: Option<usize> = None;
+        for i in 0..=nx {
+            let x = x0 + (i as f64 + 0.5) * UNSEEN_CELL_M;
+            let unseen = i < nx && x.hypot(y) > ROBOT_BASE_CLEAR_M && !looked_at(x, y);
+            match (unseen, run) {
+                (true, None) => run = Some(i),
+                (false, Some(start)) => {
+                    let (a, b) = (
+                        x0 + start as f64 * UNSEEN_CELL_M,
+                        x0 + i as f64 * UNSEEN_CELL_M,
+                    );
+                    out.push(upright_box(
+                        plane,
+                        0.0,
+                        [(a + b) / 2.0, y],
+                        [(b - a) / 2.0, UNSEEN_CELL_M / 2.0],
+                        [0.0, UNSEEN_HEIGHT_M],
+                    ));
+                    run = None;
+                }
+                _ => {}
+            }
+        }
+    }
+    out
 }
 
 /// The table as a slab under its plane, over the horizontal extent of the points on the plane
@@ -237,6 +311,7 @@ impl PerceivedScene {
             table,
             located,
             unexplained,
+            unseen,
             voxel_m,
         } = observation;
         let mut scene = PlanningScene {
@@ -248,6 +323,14 @@ impl PerceivedScene {
             }],
             attached: None,
         };
+        if !unseen.is_empty() {
+            scene.obstacles.push(NamedObstacle {
+                name: UNSEEN.to_string(),
+                shapes: unseen,
+                manipulable: false,
+                margin_m: 0.0,
+            });
+        }
         let mut seen = Vec::new();
         for (name, points) in located {
             let shapes = body_shapes(&points, &plane, voxel_m, config.cell_m);
@@ -1165,6 +1248,7 @@ mod tests {
             ),
             located: vec![("lid".to_string(), lid)],
             unexplained: vec![far_knob, fruit],
+            unseen: Vec::new(),
             voxel_m: voxel,
         };
         let scene = PerceivedScene::new(observation, &ObstacleConfig::default());
