@@ -217,6 +217,9 @@ pub struct PlacePlan {
     pub retreated: JointVector,
     /// Gap between the finger pads once opened to let go, metres.
     pub finger_opening_m: f64,
+    /// How far the object falls onto its support once let go (the collision margin, the
+    /// release gap and any drop into a container), metres.
+    pub fall_m: f64,
 }
 
 /// Drives a [`Robot`] through the primitives with one robot model and configuration.
@@ -646,12 +649,13 @@ impl Executor {
                     .approach_m
                     .max(around + clear + drop_m - z)
                     .max(around + clear + tip - z);
+                let fall_m = self.config.collision.margin_m + self.config.release_gap_m + drop;
                 match self.plan_place_at(
                     opening_m,
                     [&world, &after],
                     start,
                     &release,
-                    above_m,
+                    [above_m, fall_m],
                     &what,
                 ) {
                     Ok(plan) => return Ok(plan),
@@ -665,14 +669,15 @@ impl Executor {
     }
 
     /// Plans a place at one release pose with the fingers `opening_m` apart; `after` is the
-    /// world once the object is let go.
+    /// world once the object is let go, `above_m` the height of the pose above the release and
+    /// `fall_m` how far the object falls once let go.
     fn plan_place_at(
         &self,
         opening_m: f64,
         [world, after]: [&CollisionWorld; 2],
         start: &JointVector,
         release: &Isometry3,
-        above_m: f64,
+        [above_m, fall_m]: [f64; 2],
         what: &str,
     ) -> Result<PlacePlan, MotionError> {
         let up = |p: &Isometry3, h: f64| {
@@ -710,6 +715,7 @@ impl Executor {
             retreat: time_parameterize(model, &retreat),
             base_from_tool_release: *release,
             finger_opening_m: opening_m,
+            fall_m,
         })
     }
 
@@ -932,10 +938,15 @@ impl Executor {
         let plan = self.plan_place(scene, &start, target)?;
         execute(robot, &plan.approach)?;
         execute(robot, &plan.descend)?;
-        let report = robot
+        let mut report = robot
             .open_gripper(plan.finger_opening_m)
             .map_err(MotionError::Robot)?
             .ok_or(MotionError::NotHolding)?;
+        // A robot that cannot see where the body came to rest reports where the tool let it go:
+        // it falls the gap left under it onto its support.
+        if !robot.observes_release() {
+            report.position[2] -= plan.fall_m;
+        }
         let here = current_joints(robot)?;
         *scene = scene_after_release(scene, &self.model.base_from_tool(&here), &report);
         execute(robot, &plan.retreat)?;

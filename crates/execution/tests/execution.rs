@@ -254,6 +254,9 @@ struct FakeRobot {
     manipulated: Option<String>,
     executed: usize,
     scripted_failure: Option<GraspFailure>,
+    /// Reports a released body where the tool let it go, not where it came to rest, as a real
+    /// arm over ROS 2 does.
+    blind_release: bool,
 }
 
 impl FakeRobot {
@@ -270,6 +273,7 @@ impl FakeRobot {
             manipulated: None,
             executed: 0,
             scripted_failure: None,
+            blind_release: false,
         }
     }
 
@@ -363,6 +367,7 @@ impl Robot for FakeRobot {
             .map(|s| PlacedShape::new(s.shape, tcp * s.pose))
             .collect();
         let centre = shapes[0].pose.translation.vector;
+        let let_go = centre;
         let bottom = shapes[0].pose.translation.z - shapes[0].shape.half_height();
         // Drop onto the highest body under the centroid.
         let (support, top) = self
@@ -381,7 +386,11 @@ impl Robot for FakeRobot {
         for s in &mut shapes {
             s.pose.translation.z -= bottom - top;
         }
-        let position = shapes[0].pose.translation.vector;
+        let position = if self.blind_release {
+            let_go
+        } else {
+            shapes[0].pose.translation.vector
+        };
         let name = held.name.clone();
         self.scene.obstacles.push(NamedObstacle { shapes, ..held });
         Ok(Some(ReleaseReport {
@@ -403,6 +412,10 @@ impl Robot for FakeRobot {
 
     fn planning_scene(&self) -> Option<PlanningScene> {
         Some(self.scene.clone())
+    }
+
+    fn observes_release(&self) -> bool {
+        !self.blind_release
     }
 }
 
@@ -569,6 +582,45 @@ fn pegs(name: &str, x: f64, y: f64, height: f64) -> NamedObstacle {
         manipulable: false,
         margin_m: 0.0,
     }
+}
+
+#[test]
+fn a_robot_that_cannot_see_a_release_has_the_body_rest_on_its_support() {
+    let exec = Executor::new(RobotModel::ur10e());
+    let mut robot = FakeRobot::new(clutter());
+    robot.blind_release = true;
+    robot.manipulated = Some("green_cube".into());
+    let mut scene = robot.scene.clone();
+    exec.pick(
+        &mut robot,
+        &mut scene,
+        "green_cube",
+        Point3::new(0.55, -0.2, 0.025),
+    )
+    .expect("pick succeeds");
+    let target = PlaceTarget {
+        point: Point3::new(0.7, 0.2, 0.0),
+        onto: Some("blue_cube".into()),
+    };
+    let report = exec
+        .place(&mut robot, &mut scene, &target)
+        .expect("place succeeds");
+    let z = |scene: &PlanningScene| {
+        scene
+            .obstacles
+            .iter()
+            .find(|o| o.name == "green_cube")
+            .map(|o| o.shapes[0].pose.translation.z)
+            .expect("the cube")
+    };
+    // On the blue cube's top (0.06 m), as it lies in the robot's world, though the robot said
+    // where the tool let it go.
+    assert!((z(&scene) - z(&robot.scene)).abs() < 1e-9, "{}", z(&scene));
+    assert!(
+        (report.position[2] - (0.06 + 0.025)).abs() < 1e-9,
+        "{:?}",
+        report.position
+    );
 }
 
 #[test]
