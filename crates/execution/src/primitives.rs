@@ -605,57 +605,55 @@ impl Executor {
             for dyaw in TURNS_RAD {
                 let rotation = top_down(start_yaw + dyaw);
                 let point = [target.point.x, target.point.y, target.point.z];
-                let (release, drop_m) =
-                    match self.release_pose(scene, held, &rotation, target, drop) {
-                        Ok(release) => release,
-                        Err(NoRelease::NothingUnder) => {
-                            let no_support = MotionError::NoSupport {
-                                point,
-                                onto: target.onto.clone(),
-                            };
-                            if i == 0 && target.onto.is_none() {
-                                return Err(no_support);
-                            }
-                            last.get_or_insert(no_support);
-                            continue;
+                let release = match self.release_pose(scene, held, &rotation, target, drop) {
+                    Ok(release) => release,
+                    Err(NoRelease::NothingUnder) => {
+                        let no_support = MotionError::NoSupport {
+                            point,
+                            onto: target.onto.clone(),
+                        };
+                        if i == 0 && target.onto.is_none() {
+                            return Err(no_support);
                         }
-                        Err(NoRelease::WouldTopple { on }) => {
-                            last.get_or_insert(MotionError::WouldTopple {
-                                object: held.name.clone(),
-                                on,
-                                point,
-                            });
-                            continue;
-                        }
-                        Err(NoRelease::Taken { by, rise_m }) => {
-                            last.get_or_insert(MotionError::SpotTaken {
-                                object: held.name.clone(),
-                                by,
-                                point,
-                                rise_m,
-                            });
-                            continue;
-                        }
-                    };
+                        last.get_or_insert(no_support);
+                        continue;
+                    }
+                    Err(NoRelease::WouldTopple { on }) => {
+                        last.get_or_insert(MotionError::WouldTopple {
+                            object: held.name.clone(),
+                            on,
+                            point,
+                        });
+                        continue;
+                    }
+                    Err(NoRelease::Taken { by, rise_m }) => {
+                        last.get_or_insert(MotionError::SpotTaken {
+                            object: held.name.clone(),
+                            by,
+                            point,
+                            rise_m,
+                        });
+                        continue;
+                    }
+                };
                 // Above the walls or neighbours around the target with the held object's bottom,
                 // and with the finger tips on the way out.
                 let xy = target.point.coords.xy();
                 let around = surround_top(scene, &xy, SURROUND_M, None);
                 let clear = self.config.collision.margin_m + 0.01;
                 let tip = self.model.gripper.finger_tip_below_tcp_m;
-                let z = release.translation.z;
+                let z = release.tcp.translation.z;
                 let above_m = self
                     .config
                     .approach_m
-                    .max(around + clear + drop_m - z)
+                    .max(around + clear + release.tcp_above_bottom_m - z)
                     .max(around + clear + tip - z);
-                let fall_m = self.config.collision.margin_m + self.config.release_gap_m + drop;
                 match self.plan_place_at(
                     opening_m,
                     [&world, &after],
                     start,
-                    &release,
-                    [above_m, fall_m],
+                    &release.tcp,
+                    [above_m, release.fall_m],
                     &what,
                 ) {
                     Ok(plan) => return Ok(plan),
@@ -719,9 +717,8 @@ impl Executor {
         })
     }
 
-    /// The TCP pose that releases `held` with the given tool rotation so that its centroid is
-    /// over the target and its bottom a small gap (plus `drop_m`) above the support under it, and
-    /// the height of the TCP above the held object's bottom.
+    /// The release of `held` with the given tool rotation so that its centroid is over the
+    /// target and its bottom a small gap (plus `drop_m`) above the support under it.
     ///
     /// Into an open container, what it already holds under the footprint bears the object too.
     /// On a point (no `onto`), or on a container's contents, the highest surface under the
@@ -735,7 +732,7 @@ impl Executor {
         rotation: &UnitQuaternion,
         target: &PlaceTarget,
         drop_m: f64,
-    ) -> Result<(Isometry3, f64), NoRelease> {
+    ) -> Result<Release, NoRelease> {
         let oriented = Isometry3::from_parts(Vector3::zeros().into(), *rotation);
         let shapes: Vec<PlacedShape> = held
             .shapes
@@ -808,10 +805,13 @@ impl Executor {
                 .map_or_else(String::new, |(o, _)| o.name.clone());
             return Err(NoRelease::WouldTopple { on });
         }
-        let tcp_z =
-            support + self.config.collision.margin_m + self.config.release_gap_m + drop_m - bottom;
-        let tcp = Vector3::new(xy.x - centre.x, xy.y - centre.y, tcp_z);
-        Ok((Isometry3::from_parts(tcp.into(), *rotation), -bottom))
+        let fall_m = self.config.collision.margin_m + self.config.release_gap_m + drop_m;
+        let tcp = Vector3::new(xy.x - centre.x, xy.y - centre.y, support + fall_m - bottom);
+        Ok(Release {
+            tcp: Isometry3::from_parts(tcp.into(), *rotation),
+            tcp_above_bottom_m: -bottom,
+            fall_m,
+        })
     }
 
     fn free_ik(
@@ -1162,6 +1162,16 @@ fn floor_and_walls<'a>(
     body.shapes
         .iter()
         .partition(|s| footprint_overlaps(s, xy, 1e-9))
+}
+
+/// A release pose and what follows from it.
+struct Release {
+    /// The TCP pose at release.
+    tcp: Isometry3,
+    /// Height of the TCP above the held object's bottom, metres.
+    tcp_above_bottom_m: f64,
+    /// How far the object falls onto its support once let go, metres.
+    fall_m: f64,
 }
 
 /// Why no release pose exists at a place candidate.
