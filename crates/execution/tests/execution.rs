@@ -536,14 +536,18 @@ fn the_scene_carries_the_picked_body_with_the_hand_and_keeps_it_where_it_came_to
     assert_eq!(placed.margin_m, 0.01);
 }
 
-#[test]
-fn place_onto_another_object_stacks_it() {
+/// Picks the green cube and places it onto the blue one on a fake robot that does or does not
+/// see where a released body rests; returns the robot, the planning scene the primitives kept
+/// and the place's report.
+fn stack_green_on_blue(blind_release: bool) -> (FakeRobot, PlanningScene, ReleaseReport) {
     let exec = Executor::new(RobotModel::ur10e());
     let mut robot = FakeRobot::new(clutter());
+    robot.blind_release = blind_release;
     robot.manipulated = Some("green_cube".into());
-    pick(
-        &exec,
+    let mut scene = robot.scene.clone();
+    exec.pick(
         &mut robot,
+        &mut scene,
         "green_cube",
         Point3::new(0.55, -0.2, 0.025),
     )
@@ -552,7 +556,15 @@ fn place_onto_another_object_stacks_it() {
         point: Point3::new(0.7, 0.2, 0.0),
         onto: Some("blue_cube".into()),
     };
-    let report = place(&exec, &mut robot, &target).expect("place succeeds");
+    let report = exec
+        .place(&mut robot, &mut scene, &target)
+        .expect("place succeeds");
+    (robot, scene, report)
+}
+
+#[test]
+fn place_onto_another_object_stacks_it() {
+    let (_, _, report) = stack_green_on_blue(false);
     assert_eq!(report.support, Support::Body("blue_cube".into()));
     assert!((report.position[2] - (0.06 + 0.025)).abs() < 1e-9);
 }
@@ -586,25 +598,7 @@ fn pegs(name: &str, x: f64, y: f64, height: f64) -> NamedObstacle {
 
 #[test]
 fn a_robot_that_cannot_see_a_release_has_the_body_rest_on_its_support() {
-    let exec = Executor::new(RobotModel::ur10e());
-    let mut robot = FakeRobot::new(clutter());
-    robot.blind_release = true;
-    robot.manipulated = Some("green_cube".into());
-    let mut scene = robot.scene.clone();
-    exec.pick(
-        &mut robot,
-        &mut scene,
-        "green_cube",
-        Point3::new(0.55, -0.2, 0.025),
-    )
-    .expect("pick succeeds");
-    let target = PlaceTarget {
-        point: Point3::new(0.7, 0.2, 0.0),
-        onto: Some("blue_cube".into()),
-    };
-    let report = exec
-        .place(&mut robot, &mut scene, &target)
-        .expect("place succeeds");
+    let (robot, scene, report) = stack_green_on_blue(true);
     let z = |scene: &PlanningScene| {
         scene
             .obstacles
