@@ -6,10 +6,11 @@
 //! has) or from the robot's own world model (a simulator's ground truth). Perceived: before the
 //! arm first moves the cell looks from where it stands, before the first pick or place it looks
 //! from every vantage point too (unless a scan has); until the whole table has been seen, each
-//! view a scan or that survey captures joins the scene the next move is planned in; every scan
-//! replaces what it saw ([`RobotCell::observe`]); bodies the scene graph knows name the depth at their coordinates
-//! ([`RobotCell::know`]); a picked body travels with the hand and a placed one rests where the
-//! robot reported it. A simulator can instead be asked for its ground truth.
+//! view a scan or that survey captures joins the scene the next move is planned in, and the
+//! space no view has looked at is occupied but for where the arm stands; every scan replaces
+//! what it saw ([`RobotCell::observe`]); bodies the scene graph knows name the depth at their
+//! coordinates ([`RobotCell::know`]); a picked body travels with the hand and a placed one
+//! rests where the robot reported it. A simulator can instead be asked for its ground truth.
 //!
 //! The run's stop request ([`RobotCell::set_stop`]) is checked before every motion (a pick, a
 //! place, each move to a vantage point, a survey's included): once it is raised no motion starts.

@@ -432,11 +432,11 @@ impl PerceivedScene {
     /// Gives to the bodies seen (located, or named from groups) the unexplained voxels against
     /// them ([`ATTACHED_DEPTH_M`]) over their footprints, letting go of those beside them; then
     /// each group of unexplained voxels that lies against one body and over its footprint, and
-    /// no other, until none is left: a thin lid's plate
-    /// seen in patches, or a knob's top seen apart from its side, is that body, not occupied
-    /// space beside it (where the fingers closing on the knob would meet it, and the knob read
-    /// from half its voxels would be half as wide as it is). A body moved since it was seen
-    /// keeps its shape. Returns whether any group was given.
+    /// no other, until none is left: a thin lid's plate seen in patches, or a knob's top seen
+    /// apart from its side, is that body, not occupied space beside it (where the fingers
+    /// closing on the knob would meet it, and the knob read from half its voxels would be half
+    /// as wide as it is). A body moved since it was seen keeps its shape. Returns whether any
+    /// group was given.
     fn absorb_fragments(&mut self) -> bool {
         let reach = 2.0 * self.voxel_m.max(self.config.cell_m);
         let cell = |p: &[f64; 3]| [0, 1, 2].map(|i| (p[i] / reach).floor() as i64);
@@ -1205,15 +1205,20 @@ mod tests {
     };
     use graspgraph_types::{Isometry3, PlacedShape, Shape, Vector3};
 
+    /// The table plane z = 0.
+    fn flat_table() -> Plane {
+        Plane {
+            normal: [0.0, 0.0, 1.0],
+            offset: 0.0,
+        }
+    }
+
     /// Regression: a lid's knob whose top the views saw apart from its side stayed half
     /// unexplained depth: the knob read from the other half was 1 cm wide, and the fingers
     /// closing on it were refused for the rest of the knob (or, without it, would have met it).
     #[test]
     fn depth_over_a_seen_body_joins_it_and_depth_beside_it_does_not() {
-        let plane = Plane {
-            normal: [0.0, 0.0, 1.0],
-            offset: 0.0,
-        };
+        let plane = flat_table();
         let voxel = 0.005;
         let at =
             |i: i32, j: i32, z: f64| [0.4 + voxel * f64::from(i), -0.5 + voxel * f64::from(j), z];
@@ -1285,10 +1290,7 @@ mod tests {
     /// the lid became one box 26 cm across that no grasp could hold.
     #[test]
     fn a_lid_on_a_box_is_its_plate_and_knob_whatever_lies_under_its_rim() {
-        let plane = Plane {
-            normal: [0.0, 0.0, 1.0],
-            offset: 0.0,
-        };
+        let plane = flat_table();
         let mut points = Vec::new();
         for i in 0..30 {
             for j in 0..20 {
@@ -1316,10 +1318,7 @@ mod tests {
     /// whose corners reach out 41 % farther; a square one stays a box.
     #[test]
     fn a_round_footprint_is_a_cylinder_and_a_square_one_a_box() {
-        let plane = Plane {
-            normal: [0.0, 0.0, 1.0],
-            offset: 0.0,
-        };
+        let plane = flat_table();
         let grid = |keep: &dyn Fn(f64, f64) -> bool| {
             let mut points = Vec::new();
             for i in -4..=4 {
@@ -1360,10 +1359,7 @@ mod tests {
     /// beyond the depth seen on one side and not even half a voxel on the other.
     #[test]
     fn a_column_reaches_half_a_voxel_beyond_the_voxels_in_it() {
-        let plane = Plane {
-            normal: [0.0, 0.0, 1.0],
-            offset: 0.0,
-        };
+        let plane = flat_table();
         // One row of three squares 1 cm wide, the voxels off their centres.
         let points = [
             [0.0123, 0.5012, 0.02],
