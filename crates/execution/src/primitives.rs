@@ -423,7 +423,7 @@ impl Executor {
             })?;
         // Close where the estimate lies; on a compound body's part beside it (the knob of a lid
         // located by its plate), on the part's own axis.
-        let xy = if body.shapes.len() > 1 && !footprint_overlaps(part, &estimate, 1e-9) {
+        let centre_xy = if body.shapes.len() > 1 && !footprint_overlaps(part, &estimate, 1e-9) {
             part.pose.translation.vector.xy()
         } else {
             estimate
@@ -446,50 +446,59 @@ impl Executor {
             .iter()
             .map(|s| s.pose.translation.z - s.shape.half_height())
             .fold(f64::INFINITY, f64::min);
-        // The finger tips stay above the part's own bottom and above any other part of the
-        // body beneath it (a lid's plate under its knob).
-        // ... and above whatever other body lies under the grasp axis below the part (the
-        // disc a disc is stacked on, as seen: a perceived top may stand a little proud of
-        // where the part's own bottom was seen).
-        let floor = body
-            .shapes
-            .iter()
-            .filter(|s| !std::ptr::eq(*s, part) && s.top_z() <= part.pose.translation.z)
-            .chain(
-                scene
-                    .obstacles
-                    .iter()
-                    .filter(|o| o.name != object)
-                    .flat_map(|o| o.shapes.iter())
-                    .filter(|s| {
-                        footprint_overlaps(s, &xy, 1e-9) && s.top_z() <= part.pose.translation.z
-                    }),
-            )
-            .map(PlacedShape::top_z)
-            .fold(part_bottom, f64::max);
-        let lowest_tcp = floor
-            + self.model.gripper.finger_tip_below_tcp_m
-            + self.config.collision.margin_m
-            + 0.003;
-        let z = centroid
-            .z
-            .max(top - self.config.grasp_depth_m)
-            .max(lowest_tcp);
-        // Above whatever stands around the object (container walls, tall neighbours) before
-        // moving sideways: the finger tips at the pre-grasp, the object's bottom after the lift.
-        let margin = self.config.collision.margin_m + 0.01;
-        let around = surround_top(scene, &xy, SURROUND_M, Some(object));
-        let pre_m = self
-            .config
-            .approach_m
-            .max(around + self.model.gripper.finger_tip_below_tcp_m + margin - z);
-        let lift_m = self.config.lift_m.max(around + margin - bottom);
         // The approach avoids the object too; only the descent and lift may come close to it.
         let all = self.world(scene, None);
         let others = self.world(scene, Some(object));
         let what = format!("the grasp of '{object}'");
+        let yaws = grasp_yaws(part, max_opening_m);
         let mut last = None;
-        for yaw in grasp_yaws(part, max_opening_m) {
+        // At the centre in every direction first, then off it along a long part's axis with
+        // the fingers across it.
+        let tries = yaws.iter().map(|&yaw| (centre_xy, yaw)).chain(
+            grasp_slides(part, &centre_xy)
+                .into_iter()
+                .flat_map(|xy| yaws.iter().take(2).map(move |&yaw| (xy, yaw))),
+        );
+        for (xy, yaw) in tries {
+            // The finger tips stay above the part's own bottom and above any other part of the
+            // body beneath it (a lid's plate under its knob) ...
+            // ... and above whatever other body lies under the grasp axis below the part (the
+            // disc a disc is stacked on, as seen: a perceived top may stand a little proud of
+            // where the part's own bottom was seen).
+            let floor = body
+                .shapes
+                .iter()
+                .filter(|s| !std::ptr::eq(*s, part) && s.top_z() <= part.pose.translation.z)
+                .chain(
+                    scene
+                        .obstacles
+                        .iter()
+                        .filter(|o| o.name != object)
+                        .flat_map(|o| o.shapes.iter())
+                        .filter(|s| {
+                            footprint_overlaps(s, &xy, 1e-9) && s.top_z() <= part.pose.translation.z
+                        }),
+                )
+                .map(PlacedShape::top_z)
+                .fold(part_bottom, f64::max);
+            let lowest_tcp = floor
+                + self.model.gripper.finger_tip_below_tcp_m
+                + self.config.collision.margin_m
+                + 0.003;
+            let z = centroid
+                .z
+                .max(top - self.config.grasp_depth_m)
+                .max(lowest_tcp);
+            // Above whatever stands around the object (container walls, tall neighbours) before
+            // moving sideways: the finger tips at the pre-grasp, the object's bottom after the
+            // lift.
+            let margin = self.config.collision.margin_m + 0.01;
+            let around = surround_top(scene, &xy, SURROUND_M, Some(object));
+            let pre_m = self
+                .config
+                .approach_m
+                .max(around + self.model.gripper.finger_tip_below_tcp_m + margin - z);
+            let lift_m = self.config.lift_m.max(around + margin - bottom);
             let grasp = Isometry3::from_parts(Vector3::new(xy.x, xy.y, z).into(), top_down(yaw));
             match self.plan_pick_at(
                 opening_m,
@@ -1219,6 +1228,43 @@ fn surround_top(
         .filter(|s| footprint_overlaps(s, xy, radius))
         .map(PlacedShape::top_z)
         .fold(f64::MIN, f64::max)
+}
+
+/// Step between the grasp positions tried along a long part's axis, metres.
+const GRASP_SLIDE_M: f64 = 0.015;
+
+/// Where else to close on a long part when its centre is blocked (a fruit against the middle
+/// of a tool's handle): points along the longer horizontal axis of a box at least twice as long
+/// as it is wide, [`GRASP_SLIDE_M`] apart, nearest `xy` first, within the middle half of its
+/// length (a grasp farther out would let it tip in the fingers).
+fn grasp_slides(part: &PlacedShape, xy: &nalgebra::Vector2<f64>) -> Vec<nalgebra::Vector2<f64>> {
+    let Shape::Box { half_extents } = part.shape else {
+        return Vec::new();
+    };
+    let (long, narrow) = if half_extents.x >= half_extents.y {
+        (half_extents.x, half_extents.y)
+    } else {
+        (half_extents.y, half_extents.x)
+    };
+    if long < 2.0 * narrow {
+        return Vec::new();
+    }
+    let axis = (part.pose.rotation
+        * if half_extents.x >= half_extents.y {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        })
+    .xy()
+    .normalize();
+    let centre = part.pose.translation.vector.xy();
+    // Steps are counted from `xy`, kept where they lie within the middle half.
+    let steps = (long / GRASP_SLIDE_M).floor() as i32;
+    (1..=steps)
+        .flat_map(|k| [k, -k])
+        .map(|k| xy + axis * (f64::from(k) * GRASP_SLIDE_M))
+        .filter(|p| (p - centre).dot(&axis).abs() <= 0.5 * long)
+        .collect()
 }
 
 /// Yaws to try for a top-down grasp of a part: across the narrow side of a box first, then

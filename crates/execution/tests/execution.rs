@@ -819,6 +819,47 @@ fn a_lid_is_picked_by_its_knob_and_a_wide_box_is_refused() {
 }
 
 #[test]
+fn a_long_part_blocked_at_its_middle_is_grasped_off_centre() {
+    // A 0.26 m tool turned 30°, a ball against the middle of its side: closing at the centre
+    // puts a finger (with the collision margin) into the ball, and so does closing less than
+    // 5.1 cm from it.
+    let exec = Executor::new(RobotModel::ur10e());
+    let (centre, yaw) = (Point3::new(0.7, -0.1, 0.015), 30f64.to_radians());
+    let across = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
+    let bar = NamedObstacle {
+        name: "bar".into(),
+        shapes: vec![PlacedShape::new(
+            Shape::Box {
+                half_extents: Vector3::new(0.13, 0.015, 0.015),
+            },
+            Isometry3::from_parts(
+                centre.coords.into(),
+                graspgraph_types::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+            ),
+        )],
+        manipulable: true,
+        margin_m: 0.0,
+    };
+    let ball_at = centre + across * 0.046 + Vector3::z() * 0.015;
+    let ball = NamedObstacle {
+        name: "ball".into(),
+        shapes: vec![PlacedShape::new(
+            Shape::Sphere { radius: 0.03 },
+            Isometry3::translation(ball_at.x, ball_at.y, ball_at.z),
+        )],
+        manipulable: true,
+        margin_m: 0.0,
+    };
+    let mut robot = FakeRobot::new(vec![table(), bar, ball]);
+    robot.manipulated = Some("bar".into());
+    let grasp = pick(&exec, &mut robot, "bar", centre).expect("grasped off its centre");
+    assert_eq!(grasp.object, "bar");
+    // The bar's centre lies along its axis from the TCP, within the middle half of its length.
+    let off = grasp.tool_from_object.translation.vector.xy().norm();
+    assert!((0.051..=0.065 + 1e-9).contains(&off), "{off}");
+}
+
+#[test]
 fn bad_input_is_refused_before_any_motion() {
     let exec = Executor::new(RobotModel::ur10e());
     let mut robot = FakeRobot::new(clutter());
