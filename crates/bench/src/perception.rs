@@ -190,7 +190,7 @@ pub fn measure(
     let options = PerceptionOptions::default();
     let mut reports = Vec::with_capacity(repeats.max(1));
     for _ in 0..repeats.max(1) {
-        reports.push(scan(&mut rig, &mut vlm, &targets, &options)?);
+        reports.push(scan(&mut rig, &mut vlm, &targets, &[], &options)?);
     }
     let per_view = |f: &dyn Fn(&graspgraph_perception::cloud::StageTimings) -> f64| {
         median(

@@ -170,6 +170,7 @@ impl Localiser for GroundTruthScan {
         cell: &mut RobotCell,
         _vlm: &mut (dyn Vlm + Send),
         names: &[String],
+        _neighbours: &[String],
         _options: &PerceptionOptions,
     ) -> Result<ScanReport, PerceptionError> {
         if let Some(held) = cell.robot().held_object() {

@@ -428,8 +428,8 @@ mod tests {
             .expect("the simulator")
     }
 
-    /// Centre of the axis-aligned box around upright boxes and cylinders (what a perceived body
-    /// is made of).
+    /// Centre of the axis-aligned box around upright boxes, cylinders and spheres (what a
+    /// perceived body is made of).
     fn centre(shapes: &[PlacedShape], frame: &Isometry3) -> [f64; 3] {
         let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
         for s in shapes {
@@ -440,7 +440,10 @@ mod tests {
                     radius,
                     half_height,
                 } => graspgraph_types::Vector3::new(radius, radius, half_height),
-                other => panic!("perceived bodies are boxes and cylinders, not {other:?}"),
+                graspgraph_types::Shape::Sphere { radius } => {
+                    graspgraph_types::Vector3::repeat(radius)
+                }
+                other => panic!("perceived bodies are boxes, cylinders and spheres, not {other:?}"),
             };
             let r = pose.rotation.to_rotation_matrix().matrix().abs() * h;
             for i in 0..3 {
@@ -472,8 +475,14 @@ mod tests {
         assert!(cell.planning_scene().is_none(), "nothing seen yet");
         let mut vlm = SimulatorVlm::new(trial.world.aliases());
         let targets = trial.world.body_names();
-        let report =
-            scan(&mut cell, &mut vlm, &targets, &PerceptionOptions::default()).expect("scan");
+        let report = scan(
+            &mut cell,
+            &mut vlm,
+            &targets,
+            &[],
+            &PerceptionOptions::default(),
+        )
+        .expect("scan");
         cell.observe(&report);
         let scene = cell.planning_scene().expect("seen");
         for name in &targets {
@@ -556,6 +565,7 @@ mod tests {
             &mut cell,
             &mut vlm,
             &["lemon".to_string()],
+            &[],
             &PerceptionOptions::default(),
         )
         .expect("scan");
@@ -617,6 +627,7 @@ mod tests {
             &mut cell,
             &mut vlm,
             &["orange".to_string()],
+            &[],
             &PerceptionOptions::default(),
         )
         .expect("scan");

@@ -224,7 +224,7 @@ pub fn generate_scene_graph(
     for name in &objects {
         graph.set_coordinates(name, None)?;
     }
-    let report = scan::scan(cell, vlm, &objects, &options.perception)?;
+    let report = scan::scan(cell, vlm, &objects, &[], &options.perception)?;
     for located in &report.located {
         graph.set_coordinates(&located.name, Some(located.position))?;
     }

@@ -137,7 +137,8 @@ pub trait TaskPlanner: Send {
 
 /// Where the scan tool's positions come from.
 pub trait Localiser: Send {
-    /// Localises the scene-graph nodes `names` from the robot cell.
+    /// Localises the scene-graph nodes `names` from the robot cell; `neighbours`, bodies known
+    /// to lie near them, may be looked for too to tell them apart, but are not reported.
     ///
     /// # Errors
     /// [`PerceptionError`] when the scan cannot run (the camera is blocked while holding,
@@ -147,6 +148,7 @@ pub trait Localiser: Send {
         cell: &mut RobotCell,
         vlm: &mut (dyn Vlm + Send),
         names: &[String],
+        neighbours: &[String],
         options: &PerceptionOptions,
     ) -> Result<ScanReport, PerceptionError>;
 }
@@ -161,9 +163,10 @@ impl Localiser for PerceptionScan {
         cell: &mut RobotCell,
         vlm: &mut (dyn Vlm + Send),
         names: &[String],
+        neighbours: &[String],
         options: &PerceptionOptions,
     ) -> Result<ScanReport, PerceptionError> {
-        scan::scan(cell, vlm, names, options)
+        scan::scan(cell, vlm, names, neighbours, options)
     }
 }
 
@@ -251,6 +254,37 @@ pub fn known_bodies(graph: &SceneGraph, rules: &SymbolicState) -> Vec<KnownBody>
             Some(KnownBody::new(n, at, inside))
         })
         .collect()
+}
+
+/// A body whose coordinates lie within this of a scan target's, horizontally, is its
+/// neighbour, metres: half the longest object on a table top (a 0.3 m tool) and the radius of
+/// a fruit at its end, with room to spare for coordinates that have aged.
+const NEIGHBOUR_M: f64 = 0.25;
+
+/// What a scan of `targets` looks for too, so that a target touching one of them is told apart
+/// from it: the bodies of `graph` (not the table, nor points added as places) that may lie
+/// against a target. Those within [`NEIGHBOUR_M`] of a target's coordinates come first, nearest
+/// first; then those whose coordinates are not known, or all of them when no target's are.
+fn scan_neighbours(graph: &SceneGraph, rules: &SymbolicState, targets: &[String]) -> Vec<String> {
+    let table = graph.default_container();
+    let coordinates = |name: &str| graph.node(name).and_then(|n| n.coordinates);
+    let at: Vec<[f64; 3]> = targets.iter().filter_map(|t| coordinates(t)).collect();
+    let mut near: Vec<(f64, &str)> = graph
+        .object_names()
+        .filter(|n| *n != table && !rules.is_location(n) && !targets.iter().any(|t| t == n))
+        .filter_map(|n| {
+            let distance_m = match coordinates(n) {
+                Some(c) if !at.is_empty() => at
+                    .iter()
+                    .map(|a| (c[0] - a[0]).hypot(c[1] - a[1]))
+                    .fold(f64::INFINITY, f64::min),
+                _ => NEIGHBOUR_M,
+            };
+            (distance_m <= NEIGHBOUR_M).then_some((distance_m, n))
+        })
+        .collect();
+    near.sort_by(|a, b| a.0.total_cmp(&b.0));
+    near.into_iter().map(|(_, name)| name.to_string()).collect()
 }
 
 impl Toolbox {
@@ -558,9 +592,16 @@ impl Toolbox {
             .map(graspgraph_scene_graph::coerce::string_list)
             .and_then(Result::ok)
             .unwrap_or_default();
+        let neighbours = scan_neighbours(self.graph.graph(), &self.rules, &names);
         let report = self
             .localiser
-            .localise(&mut self.cell, self.vlm.as_mut(), &names, &self.perception)
+            .localise(
+                &mut self.cell,
+                self.vlm.as_mut(),
+                &names,
+                &neighbours,
+                &self.perception,
+            )
             .map_err(|e| format!("scan failed: {e}"))?;
         self.cell.observe(&report);
         for located in &report.located {

@@ -24,7 +24,7 @@
 //! stands on it. (A flat lid seen in part once passed the residual test alone as a shallow cap of
 //! a 0.3 m sphere centred under the table.)
 
-use crate::cloud::FusedCloud;
+use crate::cloud::{FusedCloud, Plane};
 use crate::geometry::{box_area, box_overlap, project};
 use graspgraph_types::{Frame, Point3};
 use rayon::prelude::*;
@@ -348,28 +348,36 @@ const FIT_WIDTH_SLACK_M: f64 = 0.01;
 /// A fitted sphere may reach this far below the table plane (fit noise), metres.
 const FIT_BELOW_TABLE_M: f64 = 0.01;
 
+/// The sphere the points lie on, when one explains them ([`fits`]), spans their heights and
+/// does not reach through the table: its centre and radius.
+pub(crate) fn seen_sphere(points: &[[f64; 3]], plane: &Plane) -> Option<([f64; 3], f64)> {
+    let (lo, hi) = bounds(points);
+    let (centre, radius, rms) = fit_sphere(points)?;
+    (fits(rms, radius, lo, hi)
+        && centre[2] - radius < lo[2] + 0.01
+        && centre[2] + radius > hi[2] - 0.01
+        && centre[2] - radius > plane.z_at(centre[0], centre[1]) - FIT_BELOW_TABLE_M)
+        .then_some((centre, radius))
+}
+
+/// Whether a fitted round shape explains points within `lo`–`hi`: its RMS residual within
+/// [`FIT_TOLERANCE`] of its radius, the radius at most half their horizontal extent (plus
+/// [`FIT_WIDTH_SLACK_M`]): a round shape seen from above shows its whole width, where a
+/// shallow cap fitted to a flat lid would not (its radius set by the plate's slight curvature).
+fn fits(rms: f64, radius: f64, lo: [f64; 3], hi: [f64; 3]) -> bool {
+    let half_width = ((hi[0] - lo[0]).max(hi[1] - lo[1])) / 2.0;
+    rms < (FIT_TOLERANCE * radius).max(FIT_FLOOR_M) && radius < half_width + FIT_WIDTH_SLACK_M
+}
+
 /// The object's centroid from its voxels: sphere fit, upright-cylinder fit, else bounding box.
 fn centroid_estimate(fused: &FusedCloud, members: &[usize], stacked: bool) -> [f64; 3] {
     let points: Vec<[f64; 3]> = members.iter().map(|&j| fused.voxels[j].centroid).collect();
-    let (bbox_lo, bbox_hi) = bounds(&points);
-    let bbox = box_centre(fused, bbox_lo, bbox_hi, stacked);
-    let (lo_z, hi_z) = (bbox_lo[2], bbox_hi[2]);
-    // A round shape seen from above shows its whole width, so its radius cannot exceed half the
-    // points' horizontal extent (a shallow cap fitted to a flat lid would: its radius is set by
-    // the plate's slight curvature, not by its width).
-    let half_width = ((bbox_hi[0] - bbox_lo[0]).max(bbox_hi[1] - bbox_lo[1])) / 2.0;
-    let accept = |rms: f64, radius: f64| {
-        rms < (FIT_TOLERANCE * radius).max(FIT_FLOOR_M) && radius < half_width + FIT_WIDTH_SLACK_M
-    };
-    if let Some((centre, radius, rms)) = fit_sphere(&points)
-        && accept(rms, radius)
-        && centre[2] - radius < lo_z + 0.01
-        && centre[2] + radius > hi_z - 0.01
-        // Nothing reaches through the table.
-        && centre[2] - radius > fused.plane.z_at(centre[0], centre[1]) - FIT_BELOW_TABLE_M
-    {
+    if let Some((centre, _)) = seen_sphere(&points, &fused.plane) {
         return centre;
     }
+    let (bbox_lo, bbox_hi) = bounds(&points);
+    let bbox = box_centre(fused, bbox_lo, bbox_hi, stacked);
+    let hi_z = bbox_hi[2];
     // The side wall of an upright cylinder: voxels below the top cap.
     let side: Vec<[f64; 3]> = points
         .iter()
@@ -377,7 +385,7 @@ fn centroid_estimate(fused: &FusedCloud, members: &[usize], stacked: bool) -> [f
         .filter(|p| p[2] < hi_z - 0.006)
         .collect();
     if let Some(([x, y], radius, rms)) = fit_circle(&side)
-        && accept(rms, radius)
+        && fits(rms, radius, bbox_lo, bbox_hi)
     {
         return [x, y, bbox[2]];
     }
@@ -450,7 +458,7 @@ fn fit_circle(points: &[[f64; 3]]) -> Option<([f64; 2], f64, f64)> {
 }
 
 /// Corners of the points' axis-aligned bounding box.
-fn bounds(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+pub(crate) fn bounds(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
     points.iter().fold(
         ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
         |(lo, hi), p| {

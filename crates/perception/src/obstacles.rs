@@ -25,6 +25,7 @@
 
 use crate::cloud::{CloudConfig, CloudError, Plane, fuse_views};
 use crate::geometry::pixel_to_ray;
+use crate::locate::{bounds, seen_sphere};
 use graspgraph_types::{
     Frame, Isometry3, NamedObstacle, PlacedShape, PlanningScene, Shape, UnitQuaternion, Vector3,
 };
@@ -392,7 +393,7 @@ impl PerceivedScene {
         let mut named_any = false;
         let groups = std::mem::take(&mut self.unexplained);
         for group in groups {
-            let (lo, hi) = bounds3(&group);
+            let (lo, hi) = bounds(&group);
             let within = |c: &[f64; 3]| {
                 (0..2).all(|i| c[i] >= lo[i] - reach && c[i] <= hi[i] + reach)
                     && c[2] >= self.plane.z_at(c[0], c[1]) - reach
@@ -573,7 +574,7 @@ impl PerceivedScene {
         let reach = 2.0 * self.voxel_m.max(self.config.cell_m);
         let mut kept = Vec::new();
         for (name, points, shapes) in std::mem::take(&mut self.from_groups) {
-            let (lo, hi) = bounds3(&points);
+            let (lo, hi) = bounds(&points);
             let holds = missing
                 .iter()
                 .any(|c| (0..3).all(|i| c[i] >= lo[i] - reach && c[i] <= hi[i] + reach));
@@ -744,7 +745,15 @@ fn within_shapes(shapes: &[PlacedShape], p: &[f64; 3], grow_m: f64, footprint: b
                 radius,
                 half_height,
             } => local.x.hypot(local.y) <= radius + grow_m && height(half_height),
-            _ => false,
+            Shape::Sphere { radius } => {
+                let across = if footprint {
+                    local.x.hypot(local.y)
+                } else {
+                    local.coords.norm()
+                };
+                across <= radius + grow_m
+            }
+            Shape::Capsule { .. } => false,
         }
     })
 }
@@ -756,18 +765,6 @@ const STACK_BIAS_M2: f64 = 1e-5;
 
 fn distance2(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     (0..3).map(|i| (a[i] - b[i]).powi(2)).sum()
-}
-
-fn bounds3(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
-    points.iter().fold(
-        ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-        |(lo, hi), p| {
-            (
-                [lo[0].min(p[0]), lo[1].min(p[1]), lo[2].min(p[2])],
-                [hi[0].max(p[0]), hi[1].max(p[1]), hi[2].max(p[2])],
-            )
-        },
-    )
 }
 
 /// Columns from the table plane up to the highest voxel in each `edge_m` square of the grid,
@@ -869,6 +866,11 @@ fn upright_box(
     )
 }
 
+/// The share of a ball's voxels that may lie farther out than a voxel beyond its fitted sphere:
+/// a few of a neighbour's (a container's floor under a fruit) must not make the ball larger,
+/// and more than a few say the points are no ball.
+const BALL_OUTLIERS: f64 = 0.02;
+
 /// A round footprint fills at most this share of its tightest rectangle (a disc: π/4), a
 /// rectangular one nearly all of it.
 const ROUND_FILL: f64 = 0.88;
@@ -964,6 +966,8 @@ fn footprint_bounds(points: &[[f64; 3]], yaw: f64) -> ([f64; 2], [f64; 2]) {
 /// - an open container (a rim all round, the middle low): its floor over the whole footprint and
 ///   its walls, a box per run of high squares along each row of the map;
 /// - a lid (a small high part, the knob, over a low wide one, the plate): both, one box each;
+/// - a ball (the voxels lie on a sphere, [`seen_sphere`], all but [`BALL_OUTLIERS`] of them
+///   within a voxel of it): that sphere;
 /// - anything else: from the table (or its lowest voxel, when it stands on something else) up
 ///   to the top seen, an upright cylinder when its footprint is round, else one box.
 ///
@@ -999,6 +1003,21 @@ pub fn body_shapes(
         )
     };
     let whole = || {
+        // The fit is to the surface itself (the voxels' centroids lie on it), so the sphere is
+        // not grown by half a voxel as the boxes around the centroids are: measured on the
+        // simulator's fruit, the fitted radius is within 0.2 mm of the true one.
+        if let Some((centre, radius)) = seen_sphere(points, plane) {
+            let outside = points
+                .iter()
+                .filter(|p| distance2(p, &centre).sqrt() > radius + voxel_m)
+                .count();
+            if outside as f64 <= BALL_OUTLIERS * points.len() as f64 {
+                return vec![PlacedShape::new(
+                    Shape::Sphere { radius },
+                    Isometry3::translation(centre[0], centre[1], centre[2]),
+                )];
+            }
+        }
         vec![round(points, yaw, [lo, hi], voxel_m).map_or_else(
             || shape([lo[0], hi[0]], [lo[1], hi[1]], [bottom, top]),
             |(centre, radius)| upright_cylinder(plane, to_base(centre), radius, [bottom, top]),
@@ -1283,6 +1302,59 @@ mod tests {
                 "a column over the lid: {column:?}"
             );
         }
+    }
+
+    /// Regression: a fruit seen from one side only (its far side hidden by a neighbour) was a
+    /// box around the part seen, whose corners reached 1.5 cm past the fruit where the fingers
+    /// of a place beside it went.
+    #[test]
+    fn a_ball_seen_in_part_is_its_sphere_and_a_can_stays_a_cylinder() {
+        let plane = flat_table();
+        let (c, r) = ([0.3, -0.6, 0.04], 0.04);
+        // The visible surface, 2.5 mm apart: the top and the side facing -x.
+        let mut ball = Vec::new();
+        for i in 0..40 {
+            for j in 0..80 {
+                let polar = std::f64::consts::PI * f64::from(i) / 40.0;
+                let azimuth = std::f64::consts::TAU * f64::from(j) / 80.0;
+                let p = [
+                    c[0] + r * polar.sin() * azimuth.cos(),
+                    c[1] + r * polar.sin() * azimuth.sin(),
+                    c[2] + r * polar.cos(),
+                ];
+                if p[0] < c[0] + 0.01 && p[2] > 0.012 {
+                    ball.push(p);
+                }
+            }
+        }
+        // A few voxels of what it rests against.
+        ball.extend((0..4).map(|k| [0.33 + 0.005 * f64::from(k), -0.6, 0.003]));
+        let shapes = body_shapes(&ball, &plane, 0.005, 0.005);
+        let [sphere] = shapes.as_slice() else {
+            panic!("one shape: {shapes:?}");
+        };
+        let Shape::Sphere { radius } = sphere.shape else {
+            panic!("a sphere: {shapes:?}");
+        };
+        let off = (sphere.pose.translation.vector - Vector3::from(c)).norm();
+        assert!(off < 0.001 && (radius - r).abs() < 0.001, "{off} {radius}");
+        // An upright can of the same size: its side and top, no sphere.
+        let mut can = Vec::new();
+        for k in 0..80 {
+            let a = std::f64::consts::TAU * f64::from(k) / 80.0;
+            for h in 0..16 {
+                can.push([c[0] + r * a.cos(), c[1] + r * a.sin(), 0.005 * f64::from(h)]);
+            }
+            for ring in 1..8 {
+                let q = r * f64::from(ring) / 8.0;
+                can.push([c[0] + q * a.cos(), c[1] + q * a.sin(), 0.08]);
+            }
+        }
+        let shapes = body_shapes(&can, &plane, 0.005, 0.005);
+        assert!(
+            matches!(shapes.as_slice(), [s] if matches!(s.shape, Shape::Cylinder { .. })),
+            "{shapes:?}"
+        );
     }
 
     /// Regression: the voxels a scan took in with a lid shut on a box (the box's sides under

@@ -200,6 +200,13 @@ fn drop_below_table(
 /// not seen, never guessed; a centre found below the table plane is reported unlocated, with a note.
 /// The whole views are fused once more for the planning scene ([`ScanReport::observation`]).
 ///
+/// `neighbours` are objects known to lie near the targets. Each is looked for and boxed like a
+/// target but not reported: a target touching one of them shares a cluster with it, and the
+/// boxes of both split that cluster, where the target's box alone would take in the part of the
+/// neighbour it covers (a long tool lying diagonally in the image covers the fruit at its end).
+/// A neighbour located joins the observation as a body of its own. The targets come first in
+/// the [`MAX_SCAN_TARGETS`] a scan takes; the neighbours past it are left out.
+///
 /// # Errors
 /// [`PerceptionError::CameraBlocked`] while holding an object; capture, VLM transport and cloud
 /// errors. An unreadable VLM answer does not fail the scan: it is noted and that view skipped.
@@ -207,10 +214,21 @@ pub fn scan(
     viewpoints: &mut (impl Viewpoints + ?Sized),
     vlm: &mut (impl Vlm + ?Sized),
     targets: &[String],
+    neighbours: &[String],
     options: &PerceptionOptions,
 ) -> Result<ScanReport, PerceptionError> {
     ensure_camera_free(viewpoints)?;
-    let targets = &distinct_targets(targets)?;
+    let mut targets = distinct_targets(targets)?;
+    let asked = targets.len();
+    for name in neighbours {
+        if targets.len() < MAX_SCAN_TARGETS
+            && !name.trim().is_empty()
+            && !targets.iter().any(|t| label_key(t) == label_key(name))
+        {
+            targets.push(name.clone());
+        }
+    }
+    let targets = &targets;
     let views = viewpoints.vantage_points();
     if views.is_empty() {
         return Err(PerceptionError::NoVantagePoints);
@@ -301,7 +319,14 @@ pub fn scan(
         targets.len(),
         options.cloud.voxel_m,
     );
-    drop_below_table(&mut located, &fused.plane, targets, &mut report.notes);
+    let (asked_found, neighbours_found) = located.split_at_mut(asked);
+    drop_below_table(asked_found, &fused.plane, targets, &mut report.notes);
+    drop_below_table(
+        neighbours_found,
+        &fused.plane,
+        &targets[asked..],
+        &mut Vec::new(),
+    );
     report.timings.match_ms = ms(clock);
     let clock = Instant::now();
     let bodies = targets
@@ -311,7 +336,7 @@ pub fn scan(
         .collect();
     report.observation = Some(observe(&frames, bodies, &options.cloud)?);
     report.obstacles_ms = ms(clock);
-    for (t, target) in targets.iter().enumerate() {
+    for (t, target) in targets.iter().enumerate().take(asked) {
         match &located[t] {
             Some(found) => report.located.push(LocatedObject {
                 name: target.clone(),
@@ -523,7 +548,7 @@ mod tests {
             ..PerceptionOptions::default()
         };
         let targets = ["orange".to_string(), "small_box".into(), "yarn".into()];
-        let report = scan(&mut rig, &mut vlm, &targets, &options).expect("scan");
+        let report = scan(&mut rig, &mut vlm, &targets, &[], &options).expect("scan");
         assert_eq!(report.not_seen, vec!["yarn".to_string()]);
         assert_eq!(report.located.len(), 2);
         for found in &report.located {
@@ -544,6 +569,44 @@ mod tests {
     }
 
     #[test]
+    fn a_neighbour_looked_for_too_is_split_from_the_target_it_touches() {
+        // A 0.2 m bar lying diagonally, with an orange against its end: the bar's boxes cover
+        // much of the orange in every view.
+        let (yaw, half_length) = (std::f64::consts::FRAC_PI_4, 0.1);
+        let bar_xy = [0.5, 0.0];
+        let end = [
+            bar_xy[0] + half_length * yaw.cos(),
+            bar_xy[1] + half_length * yaw.sin(),
+        ];
+        let orange_xy = [end[0] + 0.045 * yaw.cos(), end[1] + 0.045 * yaw.sin()];
+        let scene = SynthScene::table_with(
+            0.0,
+            vec![
+                SynthObject::cuboid("screwdriver", bar_xy, [half_length, 0.015, 0.015]).turned(yaw),
+                SynthObject::sphere("orange", orange_xy, 0.04),
+            ],
+        );
+        let truth = scene.objects[0].centre(0.0);
+        let mut rig = SynthRig::new(scene, 5);
+        let mut vlm = SimulatorVlm::new(HashMap::new());
+        let options = PerceptionOptions::default();
+        let bar = ["screwdriver".to_string()];
+        let error_m = |report: &ScanReport| {
+            assert_eq!(report.located.len(), 1, "{report:?}");
+            assert_eq!(report.located[0].name, "screwdriver");
+            (graspgraph_types::Point3::from(report.located[0].position) - truth).norm()
+        };
+        let alone = scan(&mut rig, &mut vlm, &bar, &[], &options).expect("scan");
+        let beside = scan(&mut rig, &mut vlm, &bar, &["orange".into()], &options).expect("scan");
+        // Measured: 18.2 mm off alone (the orange's near half taken in), 0.3 mm beside it.
+        assert!(error_m(&alone) > 0.01, "{:.1} mm", 1e3 * error_m(&alone));
+        assert!(error_m(&beside) < 0.003, "{:.1} mm", 1e3 * error_m(&beside));
+        // The neighbour is a body of the observation, not unexplained depth.
+        let observed = beside.observation.expect("observed");
+        assert!(observed.located.iter().any(|(name, _)| name == "orange"));
+    }
+
+    #[test]
     fn an_unreachable_vantage_point_is_skipped_with_a_note() {
         let mut rig = rig();
         rig.views[2].camera_position[2] = 20.0;
@@ -552,6 +615,7 @@ mod tests {
             &mut rig,
             &mut vlm,
             &["orange".into()],
+            &[],
             &PerceptionOptions::default(),
         )
         .expect("scan with four views");
@@ -568,7 +632,7 @@ mod tests {
         let mut vlm = SimulatorVlm::new(HashMap::new());
         let options = PerceptionOptions::default();
         let errors = [
-            scan(&mut rig, &mut vlm, &["orange".into()], &options).err(),
+            scan(&mut rig, &mut vlm, &["orange".into()], &[], &options).err(),
             point(&mut rig, &mut vlm, "free spot on the table", &options).err(),
             vqa(&mut rig, &mut vlm, "Is there an orange?", &options).err(),
             capture_top(&mut rig).err(),

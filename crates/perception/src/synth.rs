@@ -13,9 +13,18 @@ use rand_distr_lite::normal;
 /// The solid of a test object, resting on the table.
 #[derive(Debug, Clone, Copy)]
 pub enum SynthShape {
-    Sphere { radius: f64 },
-    Cuboid { half: [f64; 3] },
-    Cylinder { radius: f64, half_height: f64 },
+    Sphere {
+        radius: f64,
+    },
+    /// A box turned by `yaw` (radians) about the vertical through its centre.
+    Cuboid {
+        half: [f64; 3],
+        yaw: f64,
+    },
+    Cylinder {
+        radius: f64,
+        half_height: f64,
+    },
 }
 
 /// A named test object standing on the table at `xy`.
@@ -43,7 +52,7 @@ impl SynthObject {
         Self::new(
             name,
             xy,
-            SynthShape::Cuboid { half },
+            SynthShape::Cuboid { half, yaw: 0.0 },
             half[2],
             [240, 240, 240],
         )
@@ -73,6 +82,13 @@ impl SynthObject {
         self.colour = colour;
         self
     }
+    /// A cuboid turned by `yaw` radians about the vertical (other shapes are round about it).
+    pub fn turned(mut self, yaw: f64) -> Self {
+        if let SynthShape::Cuboid { yaw: turn, .. } = &mut self.shape {
+            *turn = yaw;
+        }
+        self
+    }
     /// Centre in the base frame.
     pub fn centre(&self, table_z: f64) -> Point3 {
         Point3::new(self.xy[0], self.xy[1], table_z + self.lift)
@@ -94,7 +110,11 @@ impl SynthObject {
                     .then(|| (-b - disc.sqrt()) / (2.0 * a))
                     .filter(|t| *t > 0.0)
             }
-            SynthShape::Cuboid { half } => {
+            SynthShape::Cuboid { half, yaw } => {
+                // The ray in the box's own axes, centred on it.
+                let turn = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), -yaw);
+                let (origin, dir) = (Point3::from(turn * (origin - c)), turn * dir);
+                let c = Point3::origin();
                 let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
                 for axis in 0..3 {
                     let (lo, hi) = (c[axis] - half[axis], c[axis] + half[axis]);

@@ -41,7 +41,7 @@ impl SimViews {
     /// Scans `targets` from every view with the stand-in VLM and the default options.
     fn scan(&mut self, targets: &[String]) -> graspgraph_perception::ScanReport {
         let mut vlm = self.vlm();
-        scan(self, &mut vlm, targets, &PerceptionOptions::default()).expect("scan")
+        scan(self, &mut vlm, targets, &[], &PerceptionOptions::default()).expect("scan")
     }
 
     /// The stand-in VLM with the bodies' aliases and categories.
@@ -137,7 +137,7 @@ fn camera_tools_refuse_while_holding_and_do_not_move() {
     let mut vlm = views.vlm();
     let options = PerceptionOptions::default();
     let refused = [
-        scan(&mut views, &mut vlm, &["apple".into()], &options).err(),
+        scan(&mut views, &mut vlm, &["apple".into()], &[], &options).err(),
         point(&mut views, &mut vlm, "a free spot on the table", &options).err(),
         vqa(&mut views, &mut vlm, "How many fruits are there?", &options).err(),
         visible_apriltags(&mut views).err(),
@@ -360,6 +360,7 @@ fn scan_world(
         &mut views,
         &mut vlm,
         &targets,
+        &[],
         &PerceptionOptions::default(),
     )
     .expect("scan");
@@ -518,7 +519,8 @@ fn inside_shapes(shapes: &[graspgraph_types::PlacedShape], point: &Point3) -> bo
                 radius,
                 half_height,
             } => local.x.hypot(local.y) <= radius + 1e-9 && local.z.abs() <= half_height + 1e-9,
-            _ => false,
+            graspgraph_types::Shape::Sphere { radius } => local.coords.norm() <= radius + 1e-9,
+            graspgraph_types::Shape::Capsule { .. } => false,
         }
     })
 }

@@ -127,6 +127,7 @@ impl Localiser for FakeScan {
         cell: &mut RobotCell,
         _vlm: &mut (dyn Vlm + Send),
         names: &[String],
+        _neighbours: &[String],
         _options: &PerceptionOptions,
     ) -> Result<ScanReport, PerceptionError> {
         if let Some(held) = cell.robot().held_object() {
@@ -815,4 +816,31 @@ mod fuzz {
                 }
             });
     }
+}
+
+#[test]
+fn a_scan_looks_for_the_bodies_near_its_targets_and_those_not_localised() {
+    let graph = SceneGraph::from_json_str(GRAPH).expect("the fixture is a valid graph");
+    let rules = SymbolicState::live(graph.clone());
+    let neighbours = |targets: &[&str]| {
+        let targets: Vec<String> = targets.iter().map(|t| t.to_string()).collect();
+        scan_neighbours(&graph, &rules, &targets)
+    };
+    // The apple's nearest localised body (the red block) lies 0.28 m away; the lemon's
+    // whereabouts are unknown.
+    assert_eq!(neighbours(&["apple"]), ["lemon"]);
+    // The block on the red block first, the lemon after it.
+    assert_eq!(neighbours(&["red_block"]), ["blue_block", "lemon"]);
+    // Where no target has coordinates, any body may lie against them.
+    assert_eq!(
+        neighbours(&["lemon"]),
+        [
+            "toolbox",
+            "toolbox_lid",
+            "wrench",
+            "apple",
+            "red_block",
+            "blue_block"
+        ]
+    );
 }
