@@ -204,7 +204,9 @@ fn drop_below_table(
 /// target but not reported: a target touching one of them shares a cluster with it, and the
 /// boxes of both split that cluster, where the target's box alone would take in the part of the
 /// neighbour it covers (a long tool lying diagonally in the image covers the fruit at its end).
-/// A neighbour located joins the observation as a body of its own. The targets come first in
+/// A neighbour located joins the observation as a body of its own, so it is looked for in every
+/// view, not only in those that show a target: asked only there, its body was seen from fewer
+/// sides, and exp1c at seed 3 fell from 1.00 to 0.85. The targets come first in
 /// the [`MAX_SCAN_TARGETS`] a scan takes; the neighbours past it are left out.
 ///
 /// # Errors
