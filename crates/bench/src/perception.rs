@@ -9,6 +9,7 @@
 //! VLM's time is reported apart (a real model's is network latency). Centroid errors are against
 //! the simulator's ground-truth centroids.
 
+use crate::median;
 use graspgraph_perception::cloud::{CloudConfig, fuse_views, write_ply};
 use graspgraph_perception::geometry::organised_cloud;
 use graspgraph_perception::{CaptureError, PerceptionOptions, SimulatorVlm, Viewpoints, scan};
@@ -133,15 +134,6 @@ impl Viewpoints for Rendered {
                 view: view.name.clone(),
                 reason: "not a vantage point of this benchmark".into(),
             })
-    }
-}
-
-fn median(mut values: Vec<f64>) -> f64 {
-    values.sort_by(f64::total_cmp);
-    match values.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => values[n / 2],
-        n => (values[n / 2 - 1] + values[n / 2]) / 2.0,
     }
 }
 

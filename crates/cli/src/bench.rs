@@ -6,7 +6,7 @@ use crate::robot::RobotChoice;
 use crate::route::{ExecutorChoice, PlannerChoice, Route};
 use clap::{Args, Subcommand};
 use graspgraph_bench::paper::{self, GoalMode, Planning, RouteName, SuiteSettings, TrialModels};
-use graspgraph_bench::{motion, perception, planner, render};
+use graspgraph_bench::{apriltags, motion, perception, planner, render};
 use graspgraph_harness::backend::RobotLink;
 use graspgraph_harness::episode::GoalSource;
 use graspgraph_harness::episode::PerceptionMode;
@@ -41,6 +41,18 @@ pub enum BenchCommand {
         /// Also write each view's cloud and the fused cloud as PLY files into this folder.
         #[arg(long, value_name = "DIR")]
         export_ply: Option<std::path::PathBuf>,
+    },
+    /// AprilTags: tag36h11 detection on top views of seeded Exp. II-B layouts at Zivid 2
+    /// resolution, on one thread (grey conversion and detection timed apart, tags found).
+    #[command(after_help = "Example:\n  graspgraph bench apriltags --export out/tags")]
+    Apriltags {
+        /// Print one JSON object: width, height, layouts, detections, grey_ms, detect_ms,
+        /// total_ms (medians), tags_in_view, tags_found.
+        #[arg(long)]
+        json: bool,
+        /// Also write each layout's grey image as a PNG file into this folder.
+        #[arg(long, value_name = "DIR")]
+        export: Option<std::path::PathBuf>,
     },
     /// Rendering: RGB + depth + segmentation frames at Zivid 2 resolution (1944×1200) of a
     /// 20-body tabletop scene (ms per frame; the bar is 30 ms in a release build).
@@ -97,6 +109,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 out!("{}", serde_json::to_string(&figures)?)?;
             } else {
                 for line in perception::summary(&figures) {
+                    out!("{line}")?;
+                }
+            }
+        }
+        BenchCommand::Apriltags { json, export } => {
+            let figures = apriltags::measure(export.as_deref())?;
+            if json {
+                out!("{}", serde_json::to_string(&figures)?)?;
+            } else {
+                for line in apriltags::summary(&figures) {
                     out!("{line}")?;
                 }
             }

@@ -9,6 +9,7 @@ use crate::viewpoints::{Viewpoints, capture_top};
 use apriltag::{Detector, DetectorBuilder, Image, families::Tag36h11};
 use graspgraph_types::Frame;
 use serde::{Deserialize, Serialize};
+use std::cell::RefCell;
 
 /// One visible tag.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -27,28 +28,22 @@ const MAX_HAMMING: usize = 1;
 /// Frames at least this wide are decimated by 2 before quad detection (for speed).
 const DECIMATE_FROM_WIDTH_PX: usize = 1000;
 
-fn detector() -> Result<Detector, AprilTagError> {
-    DetectorBuilder::new()
-        .add_family_bits(Tag36h11::default(), MAX_HAMMING)
-        .build()
-        .map_err(|e| AprilTagError(e.to_string()))
+thread_local! {
+    /// The detector of this thread, built on its first detection: building one (the tag
+    /// family's quick-decode table) costs more than a detection on a small frame.
+    static DETECTOR: RefCell<Option<Detector>> = const { RefCell::new(None) };
 }
 
-/// Detects the tag36h11 tags in a frame and lifts each centre to the base frame with the robust
-/// depth around it. Tags without depth at their centre are skipped. Sorted by id.
+/// The frame's colour image as the detector's grey image: Rec. 601 luma in 8-bit fixed point
+/// (77, 150 and 29 of 256 sum to 256: white stays 255), row by row over both buffers, a shift
+/// instead of a division and no per-pixel indexing, so that the loop vectorises.
 ///
 /// # Errors
-/// [`AprilTagError`] when the C library cannot allocate its image or detector.
-pub fn detect_apriltags(frame: &Frame) -> Result<Vec<TagSighting>, AprilTagError> {
+/// [`AprilTagError`] when the C library cannot allocate the image.
+pub fn grey_image(frame: &Frame) -> Result<Image, AprilTagError> {
     let (w, h) = (frame.rgb.width() as usize, frame.rgb.height() as usize);
-    if w == 0 || h == 0 {
-        return Ok(Vec::new());
-    }
     let mut image =
         Image::zeros_with_alignment(w, h, 96).map_err(|e| AprilTagError(e.to_string()))?;
-    // Rec. 601 luma in 8-bit fixed point (77, 150 and 29 of 256 sum to 256: white stays 255),
-    // row by row over both buffers: a shift instead of a division and no per-pixel indexing,
-    // so the loop vectorises.
     let stride = image.stride();
     let rows = image.as_slice_mut().chunks_exact_mut(stride);
     for (row, rgb) in rows.zip(frame.rgb.as_raw().chunks_exact(3 * w)) {
@@ -58,16 +53,37 @@ pub fn detect_apriltags(frame: &Frame) -> Result<Vec<TagSighting>, AprilTagError
             *grey = (luma >> 8) as u8;
         }
     }
-    let mut detector = detector()?;
-    // The detector halves the image before finding quads by default, which loses tags of a few
-    // pixels per cell (a 4.5 cm disc tag on the small camera preset); only big frames need it.
-    detector.set_decimation(if w >= DECIMATE_FROM_WIDTH_PX {
-        2.0
-    } else {
-        1.0
-    });
-    let mut sightings: Vec<TagSighting> = detector
-        .detect(&image)
+    Ok(image)
+}
+
+/// Detects the tag36h11 tags in `image` (the grey image of `frame`, [`grey_image`]) and lifts
+/// each centre to the base frame with the robust depth around it. Tags without depth at their
+/// centre are skipped. Sorted by id. The thread's detector is built on its first call.
+///
+/// # Errors
+/// [`AprilTagError`] when the C library cannot allocate its detector.
+pub fn detect_in(image: &Image, frame: &Frame) -> Result<Vec<TagSighting>, AprilTagError> {
+    let detections = DETECTOR.with_borrow_mut(|slot| {
+        let detector = match slot {
+            Some(detector) => detector,
+            None => slot.insert(
+                DetectorBuilder::new()
+                    .add_family_bits(Tag36h11::default(), MAX_HAMMING)
+                    .build()
+                    .map_err(|e| AprilTagError(e.to_string()))?,
+            ),
+        };
+        // The detector halves the image before finding quads by default, which loses tags of
+        // a few pixels per cell (a 4.5 cm disc tag on the small camera preset); only big frames
+        // need it.
+        detector.set_decimation(if image.width() >= DECIMATE_FROM_WIDTH_PX {
+            2.0
+        } else {
+            1.0
+        });
+        Ok::<_, AprilTagError>(detector.detect(image))
+    })?;
+    let mut sightings: Vec<TagSighting> = detections
         .into_iter()
         .filter(|d| d.hamming() <= MAX_HAMMING)
         .filter_map(|d| {
@@ -83,6 +99,17 @@ pub fn detect_apriltags(frame: &Frame) -> Result<Vec<TagSighting>, AprilTagError
     sightings.sort_by_key(|s| s.id);
     sightings.dedup_by_key(|s| s.id);
     Ok(sightings)
+}
+
+/// Detects the tag36h11 tags in a frame: [`grey_image`], then [`detect_in`].
+///
+/// # Errors
+/// [`AprilTagError`] when the C library cannot allocate its image or detector.
+pub fn detect_apriltags(frame: &Frame) -> Result<Vec<TagSighting>, AprilTagError> {
+    if frame.rgb.width() == 0 || frame.rgb.height() == 0 {
+        return Ok(Vec::new());
+    }
+    detect_in(&grey_image(frame)?, frame)
 }
 
 /// The ids and positions of the AprilTags visible from the top view.
