@@ -104,6 +104,13 @@ pub struct PerceptionFigures {
     pub objects: usize,
     /// Objects the scan did not locate (should be none).
     pub not_located: Vec<String>,
+    /// The whole of every view fused (no boxes: what the planning scene is built from, and what
+    /// the exported view clouds hold), time per view, median over repeats, milliseconds.
+    pub whole_views_ms_per_view: Median,
+    /// Voxels above the table in the whole views' fused cloud.
+    pub whole_views_voxels: usize,
+    /// Clusters in the whole views' fused cloud.
+    pub whole_views_clusters: usize,
     /// Stand-in VLM time per scan, median, milliseconds (not part of `ms_per_view`).
     pub vlm_ms_per_scan: f64,
     /// Worker threads of the pipeline.
@@ -192,6 +199,17 @@ pub fn measure(
                 .collect(),
         )
     };
+    let config = CloudConfig::default();
+    let mut whole_ms = Vec::with_capacity(reports.len());
+    let mut whole = None;
+    for _ in 0..reports.len() {
+        let clock = std::time::Instant::now();
+        let fused = fuse_views(&rig.frames, &config)?;
+        whole_ms.push(clock.elapsed().as_secs_f64() * 1e3 / views as f64);
+        whole = Some(fused);
+    }
+    let (whole_voxels, whole_clusters) =
+        whole.map_or((0, 0), |f| (f.voxels.len(), f.clusters.len()));
     let first = &reports[0];
     let errors_mm: Vec<f64> = first
         .located
@@ -223,6 +241,11 @@ pub fn measure(
         },
         objects: targets.len(),
         not_located,
+        whole_views_ms_per_view: Median {
+            median: median(whole_ms),
+        },
+        whole_views_voxels: whole_voxels,
+        whole_views_clusters: whole_clusters,
         vlm_ms_per_scan: median(reports.iter().map(|r| r.vlm_ms).collect()),
         threads: rayon::current_num_threads(),
         repeats: reports.len(),
@@ -284,6 +307,12 @@ pub fn summary(figures: &PerceptionFigures) -> Vec<String> {
             s.matching
         ),
         format!(
+            "  whole views fused (no boxes): median {:.1} ms per view, {} voxels in {} clusters",
+            figures.whole_views_ms_per_view.median,
+            figures.whole_views_voxels,
+            figures.whole_views_clusters
+        ),
+        format!(
             "  centroid error over {} objects: mean {:.2} mm, max {:.2} mm; not located: {}",
             figures.objects,
             figures.centroid_error_mm.mean,
@@ -299,4 +328,26 @@ pub fn summary(figures: &PerceptionFigures) -> Vec<String> {
             figures.vlm_ms_per_scan
         ),
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_scan_locates_every_object_within_a_millimetre_and_the_whole_views_hold_them() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let figures = measure(1, Some(dir.path())).expect("measured");
+        assert!(figures.not_located.is_empty(), "{:?}", figures.not_located);
+        assert!(
+            figures.centroid_error_mm.max <= 1.0,
+            "{:?}",
+            figures.centroid_error_mm
+        );
+        // The whole views hold every object apart (and nothing else on this table).
+        assert_eq!(figures.whole_views_clusters, figures.objects);
+        assert!(figures.whole_views_voxels > 1000);
+        assert!(dir.path().join("fused.ply").is_file());
+        assert!(dir.path().join("view_top.ply").is_file());
+    }
 }

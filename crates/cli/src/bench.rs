@@ -35,6 +35,7 @@ pub enum BenchCommand {
     #[command(after_help = "Example:\n  graspgraph bench perception --export-ply out/clouds")]
     Perception {
         /// Print one JSON object: points_per_view, views, ms_per_view {median}, stages_ms,
+        /// whole_views_ms_per_view {median}, whole_views_voxels, whole_views_clusters,
         /// centroid_error_mm {mean, max}.
         #[arg(long)]
         json: bool,
