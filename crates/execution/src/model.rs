@@ -99,6 +99,9 @@ pub struct Gripper {
     pub max_opening_m: f64,
     /// How far the finger tips reach beyond the TCP along the tool z axis, metres.
     pub finger_tip_below_tcp_m: f64,
+    /// Radius of the capsule bounding each finger, metres: a finger's centre stands this far
+    /// outside the pad it closes with.
+    pub finger_radius_m: f64,
 }
 
 /// A capsule of the robot placed in the base frame, as [`RobotModel::link_capsules`] returns it.
@@ -224,6 +227,7 @@ impl RobotModel {
             gripper: Gripper {
                 max_opening_m: RG6_MAX_OPENING_M,
                 finger_tip_below_tcp_m: RG6_TIP_BELOW_TCP_M,
+                finger_radius_m: FINGER_RADIUS_M,
             },
         };
         model.self_collision_pairs = ur10e_self_pairs();

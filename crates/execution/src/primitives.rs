@@ -462,9 +462,19 @@ impl Executor {
         for (xy, yaw) in tries {
             // The finger tips stay above the part's own bottom and above any other part of the
             // body beneath it (a lid's plate under its knob) ...
-            // ... and above whatever other body lies under the grasp axis below the part (the
+            // ... and above whatever other body lies below the part under the grasp axis (the
             // disc a disc is stacked on, as seen: a perceived top may stand a little proud of
-            // where the part's own bottom was seen).
+            // where the part's own bottom was seen) or under a finger (the rim of a wider disc
+            // beneath, seen apart from its middle).
+            let across = nalgebra::Vector2::new(yaw.sin(), -yaw.cos())
+                * (opening_m / 2.0 + self.model.gripper.finger_radius_m);
+            let fingers = [xy + across, xy - across];
+            let under = |s: &PlacedShape| {
+                footprint_overlaps(s, &xy, 1e-9)
+                    || fingers
+                        .iter()
+                        .any(|f| footprint_overlaps(s, f, self.model.gripper.finger_radius_m))
+            };
             let floor = body
                 .shapes
                 .iter()
@@ -475,9 +485,7 @@ impl Executor {
                         .iter()
                         .filter(|o| o.name != object)
                         .flat_map(|o| o.shapes.iter())
-                        .filter(|s| {
-                            footprint_overlaps(s, &xy, 1e-9) && s.top_z() <= part.pose.translation.z
-                        }),
+                        .filter(|s| under(s) && s.top_z() <= part.pose.translation.z),
                 )
                 .map(PlacedShape::top_z)
                 .fold(part_bottom, f64::max);

@@ -860,6 +860,56 @@ fn a_long_part_blocked_at_its_middle_is_grasped_off_centre() {
 }
 
 #[test]
+fn the_fingers_stay_above_the_rim_of_a_wider_body_beneath_the_part() {
+    // A disc on a wider one, as perceived: the lower disc is the ring its top shows around the
+    // upper disc (four boxes 1.5 cm wide, tops 2.85 cm above the table), the upper disc from
+    // 2.5 cm up to 6 cm (its bottom seen lower than the ring's top). Closing as low as the upper
+    // disc's own bottom allows puts the finger tips 9.5 mm above the ring, inside the 1 cm
+    // collision margin.
+    let exec = Executor::new(RobotModel::ur10e());
+    let (x, y) = (0.7, -0.1);
+    let upper = NamedObstacle {
+        name: "upper".into(),
+        shapes: vec![PlacedShape::new(
+            Shape::Cylinder {
+                radius: 0.05,
+                half_height: 0.0175,
+            },
+            Isometry3::translation(x, y, 0.0425),
+        )],
+        manipulable: true,
+        margin_m: 0.0,
+    };
+    let side = |dx: f64, dy: f64, half: [f64; 2]| {
+        PlacedShape::new(
+            Shape::Box {
+                half_extents: Vector3::new(half[0], half[1], 0.01425),
+            },
+            Isometry3::translation(x + dx, y + dy, 0.01425),
+        )
+    };
+    let ring = NamedObstacle {
+        name: "lower".into(),
+        shapes: vec![
+            side(0.0575, 0.0, [0.0075, 0.065]),
+            side(-0.0575, 0.0, [0.0075, 0.065]),
+            side(0.0, 0.0575, [0.05, 0.0075]),
+            side(0.0, -0.0575, [0.05, 0.0075]),
+        ],
+        manipulable: true,
+        margin_m: 0.0,
+    };
+    let mut robot = FakeRobot::new(vec![table(), ring, upper]);
+    robot.manipulated = Some("upper".into());
+    let grasp = pick(&exec, &mut robot, "upper", Point3::new(x, y, 0.0425))
+        .expect("grasped above the ring");
+    // The tool z axis points down: the disc's centre lies that far below the TCP. The finger
+    // tips (1.5 cm below it) stay more than the margin above the ring.
+    let tcp_z = 0.0425 + grasp.tool_from_object.translation.z;
+    assert!(tcp_z - 0.015 > 0.0285 + 0.01 && tcp_z < 0.06, "{tcp_z}");
+}
+
+#[test]
 fn bad_input_is_refused_before_any_motion() {
     let exec = Executor::new(RobotModel::ur10e());
     let mut robot = FakeRobot::new(clutter());
