@@ -963,8 +963,9 @@ fn footprint_bounds(points: &[[f64; 3]], yaw: f64) -> ([f64; 2], [f64; 2]) {
 
 /// A body's shapes from its voxels (centroids, voxels `voxel_m` wide), read from a height map of
 /// `cell_m` squares over its tightest footprint rectangle:
-/// - an open container (a rim all round, the middle low): its floor over the whole footprint and
-///   its walls, a box per run of high squares along each row of the map;
+/// - an open container (a rim all round, the middle low): its floor over the whole footprint (a
+///   disc when the footprint is round) and its walls, a box per run of high squares along each
+///   row of the map;
 /// - a lid (a small high part, the knob, over a low wide one, the plate): both, one box each;
 /// - a ball (the voxels lie on a sphere, [`seen_sphere`], all but [`BALL_OUTLIERS`] of them
 ///   within a voxel of it): that sphere;
@@ -1065,7 +1066,15 @@ pub fn body_shapes(
     };
     if let Some(shapes) = container_floor(&grid, nx, ny, &relative, top - bottom).map(|floor_h| {
         let floor_top = (bottom + floor_h).max(bottom + voxel_m);
-        let mut shapes = vec![shape([lo[0], hi[0]], [lo[1], hi[1]], [bottom, floor_top])];
+        // A round container's floor is a disc: the corners of the square around it lie
+        // outside it, where an object let go would fall past the wall onto the table.
+        let floor = round(points, yaw, [lo, hi], voxel_m).map_or_else(
+            || shape([lo[0], hi[0]], [lo[1], hi[1]], [bottom, floor_top]),
+            |(centre, radius)| {
+                upright_cylinder(plane, to_base(centre), radius, [bottom, floor_top])
+            },
+        );
+        let mut shapes = vec![floor];
         for j in 0..ny {
             let mut i = 0;
             while i < nx {
@@ -1388,6 +1397,43 @@ mod tests {
 
     /// A round body (a fruit, a disc) is an upright cylinder around its voxels, not the box
     /// whose corners reach out 41 % farther; a square one stays a box.
+    /// Regression: a round bowl's floor was the square around it, and a place aimed at a corner
+    /// of the square (outside the bowl) let the orange fall onto the table (exp3a, seed
+    /// 14069437478821769144).
+    #[test]
+    fn a_round_container_stands_on_a_disc_and_a_square_one_on_a_box() {
+        let plane = flat_table();
+        let (c, r) = ([0.3, -0.6], 0.15);
+        // The rim seen all round (two voxels thick, 12 cm high), the floor not seen.
+        let rim = |inside: &dyn Fn(f64, f64) -> bool| {
+            let mut points = Vec::new();
+            for i in -32..=32 {
+                for j in -32..=32 {
+                    let (x, y) = (0.005 * f64::from(i), 0.005 * f64::from(j));
+                    if inside(x, y) {
+                        points.extend([0.04, 0.08, 0.118].map(|z| [c[0] + x, c[1] + y, z]));
+                    }
+                }
+            }
+            points
+        };
+        let bowl = rim(&|x, y| (r - 0.01..=r).contains(&x.hypot(y)));
+        let shapes = body_shapes(&bowl, &plane, 0.005, 0.005);
+        assert!(shapes.len() > 2, "a floor and walls: {shapes:?}");
+        let Shape::Cylinder { radius, .. } = shapes[0].shape else {
+            panic!("a disc floor: {:?}", shapes[0]);
+        };
+        let at = shapes[0].pose.translation.vector;
+        assert!((at.x - c[0]).hypot(at.y - c[1]) < 0.003, "{at:?}");
+        assert!((radius - r).abs() < 0.006, "{radius}");
+        let tray = rim(&|x, y| (r - 0.01..=r).contains(&x.abs().max(y.abs())));
+        let shapes = body_shapes(&tray, &plane, 0.005, 0.005);
+        assert!(
+            matches!(shapes[0].shape, Shape::Box { .. }) && shapes.len() > 2,
+            "{shapes:?}"
+        );
+    }
+
     #[test]
     fn a_round_footprint_is_a_cylinder_and_a_square_one_a_box() {
         let plane = flat_table();
