@@ -577,13 +577,24 @@ impl Toolbox {
         } else {
             String::new()
         };
-        Ok((
+        // Let go over a body, it may still roll or topple off it: then the place did not do
+        // what was asked (the scene graph says where the object is).
+        let outcome = if is_body && rests_on != target {
+            ToolOutcome {
+                ok: false,
+                text: format!(
+                    "'{held}' was let go over '{target}' but came to rest elsewhere. Scene graph updated: {change}. Localise it and place it again"
+                ),
+                value: Value::Null,
+                violation: None,
+            }
+        } else {
             ToolOutcome::ok(
                 format!("placed '{held}' at '{target}'.{moved} Scene graph updated: {change}"),
                 Value::Null,
-            ),
-            Observed::CameToRest { on: rests_on },
-        ))
+            )
+        };
+        Ok((outcome, Observed::CameToRest { on: rests_on }))
     }
 
     fn scan(&mut self, args: &Map<String, Value>) -> Executed {

@@ -528,8 +528,16 @@ fn a_placed_object_is_stale_until_localised_again_and_rests_where_the_robot_said
         ToolName::PlaceObject,
         json!({"place_position_name": "apple"}),
     );
-    assert!(placed.ok, "{}", placed.text);
-    // The fake arm reports every release on the table: the rules believe the robot.
+    // The fake arm reports every release on the table: the place did not do what was asked,
+    // and the rules and the graph believe the robot.
+    assert!(
+        !placed.ok
+            && placed.violation.is_none()
+            && placed.text.contains("came to rest elsewhere")
+            && placed.text.contains("on the table"),
+        "{}",
+        placed.text
+    );
     assert_eq!(rig.toolbox.rules().resting_on("blue_block"), Some("table"));
     assert_eq!(rig.toolbox.graph().parent("blue_block"), Some("table"));
     let moved = rig.moves();
@@ -711,7 +719,8 @@ fn a_completed_pick_and_place_are_journaled_each_in_one_entry_naming_the_motion(
         ToolName::PlaceObject,
         json!({"place_position_name": "apple"}),
     );
-    assert!(placed.ok, "{}", placed.text);
+    // It ran (the fake arm lets the block go onto the table, not the apple).
+    assert!(placed.violation.is_none(), "{}", placed.text);
     let entries = rig.toolbox.journaled_graph().entries();
     assert_eq!(entries.len(), 2, "one entry each: {entries:?}");
     let motions = CompletedMotion::in_journal(entries);
