@@ -967,8 +967,8 @@ fn footprint_bounds(points: &[[f64; 3]], yaw: f64) -> ([f64; 2], [f64; 2]) {
 ///   disc when the footprint is round) and its walls, a box per run of high squares along each
 ///   row of the map;
 /// - a lid (a small high part, the knob, over a low wide one, the plate): both, one box each;
-/// - a ball (the voxels lie on a sphere, [`seen_sphere`], all but [`BALL_OUTLIERS`] of them
-///   within a voxel of it): that sphere;
+/// - a ball (a sphere fitted by least squares explains the voxels, as the scan's centroid fit
+///   accepts it, and all but 2 % of them lie within a voxel of it): that sphere;
 /// - anything else: from the table (or its lowest voxel, when it stands on something else) up
 ///   to the top seen, an upright cylinder when its footprint is round, else one box.
 ///
