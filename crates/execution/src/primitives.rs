@@ -451,6 +451,14 @@ impl Executor {
         let others = self.world(scene, Some(object));
         let what = format!("the grasp of '{object}'");
         let yaws = grasp_yaws(part, max_opening_m);
+        // The finger tips stay above the part's own bottom and above any other part of the
+        // body beneath it (a lid's plate under its knob) ...
+        let own_floor = body
+            .shapes
+            .iter()
+            .filter(|s| !std::ptr::eq(*s, part) && s.top_z() <= part.pose.translation.z)
+            .map(PlacedShape::top_z)
+            .fold(part_bottom, f64::max);
         let mut last = None;
         // At the centre in every direction first, then off it along a long part's axis with
         // the fingers across it.
@@ -460,8 +468,6 @@ impl Executor {
                 .flat_map(|xy| yaws.iter().take(2).map(move |&yaw| (xy, yaw))),
         );
         for (xy, yaw) in tries {
-            // The finger tips stay above the part's own bottom and above any other part of the
-            // body beneath it (a lid's plate under its knob) ...
             // ... and above whatever other body lies below the part under the grasp axis (the
             // disc a disc is stacked on, as seen: a perceived top may stand a little proud of
             // where the part's own bottom was seen) or under a finger (the rim of a wider disc
@@ -475,20 +481,14 @@ impl Executor {
                         .iter()
                         .any(|f| footprint_overlaps(s, f, self.model.gripper.finger_radius_m))
             };
-            let floor = body
-                .shapes
+            let floor = scene
+                .obstacles
                 .iter()
-                .filter(|s| !std::ptr::eq(*s, part) && s.top_z() <= part.pose.translation.z)
-                .chain(
-                    scene
-                        .obstacles
-                        .iter()
-                        .filter(|o| o.name != object)
-                        .flat_map(|o| o.shapes.iter())
-                        .filter(|s| under(s) && s.top_z() <= part.pose.translation.z),
-                )
+                .filter(|o| o.name != object)
+                .flat_map(|o| o.shapes.iter())
+                .filter(|s| under(s) && s.top_z() <= part.pose.translation.z)
                 .map(PlacedShape::top_z)
-                .fold(part_bottom, f64::max);
+                .fold(own_floor, f64::max);
             let lowest_tcp = floor
                 + self.model.gripper.finger_tip_below_tcp_m
                 + self.config.collision.margin_m
@@ -1249,22 +1249,15 @@ fn grasp_slides(part: &PlacedShape, xy: &nalgebra::Vector2<f64>) -> Vec<nalgebra
     let Shape::Box { half_extents } = part.shape else {
         return Vec::new();
     };
-    let (long, narrow) = if half_extents.x >= half_extents.y {
-        (half_extents.x, half_extents.y)
+    let (long, narrow, along) = if half_extents.x >= half_extents.y {
+        (half_extents.x, half_extents.y, Vector3::x())
     } else {
-        (half_extents.y, half_extents.x)
+        (half_extents.y, half_extents.x, Vector3::y())
     };
     if long < 2.0 * narrow {
         return Vec::new();
     }
-    let axis = (part.pose.rotation
-        * if half_extents.x >= half_extents.y {
-            Vector3::x()
-        } else {
-            Vector3::y()
-        })
-    .xy()
-    .normalize();
+    let axis = (part.pose.rotation * along).xy().normalize();
     let centre = part.pose.translation.vector.xy();
     // Steps are counted from `xy`, kept where they lie within the middle half.
     let steps = (long / GRASP_SLIDE_M).floor() as i32;

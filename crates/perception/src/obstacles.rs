@@ -729,8 +729,8 @@ fn distance_to_outline(outline: &[[f64; 2]], p: &[f64; 3]) -> f64 {
 /// Unexplained voxels this close to a seen body's shapes are taken as its own, metres.
 const ATTACHED_DEPTH_M: f64 = 0.01;
 
-/// Whether `p` lies in any of `shapes` (upright boxes and cylinders) grown by `grow_m`, or with
-/// `footprint` over one of them seen from above, whatever its height.
+/// Whether `p` lies in any of `shapes` (upright boxes and cylinders, spheres) grown by `grow_m`,
+/// or with `footprint` over one of them seen from above, whatever its height.
 fn within_shapes(shapes: &[PlacedShape], p: &[f64; 3], grow_m: f64, footprint: bool) -> bool {
     shapes.iter().any(|s| {
         let local = s

@@ -123,15 +123,21 @@ fn label_key(text: &str) -> String {
 /// The most distinct targets one scan takes: each costs a VLM query per vantage point.
 pub const MAX_SCAN_TARGETS: usize = 16;
 
-/// The targets without repeats (by label: case, spaces and dashes ignored) or blank names, in
-/// the order asked, at most [`MAX_SCAN_TARGETS`] of them.
-fn distinct_targets(targets: &[String]) -> Result<Vec<String>, PerceptionError> {
+/// The names without repeats (by label: case, spaces and dashes ignored) or blank ones, in the
+/// order given.
+fn distinct<'a>(names: impl IntoIterator<Item = &'a String>) -> Vec<String> {
     let mut seen = std::collections::HashSet::new();
-    let distinct: Vec<String> = targets
-        .iter()
+    names
+        .into_iter()
         .filter(|t| !t.trim().is_empty() && seen.insert(label_key(t)))
         .cloned()
-        .collect();
+        .collect()
+}
+
+/// The targets without repeats or blank names ([`distinct`]), in the order asked, at most
+/// [`MAX_SCAN_TARGETS`] of them.
+fn distinct_targets(targets: &[String]) -> Result<Vec<String>, PerceptionError> {
+    let distinct = distinct(targets);
     match distinct.len() {
         0 => Err(PerceptionError::NoTargets),
         count if count > MAX_SCAN_TARGETS => Err(PerceptionError::TooManyTargets {
@@ -220,16 +226,10 @@ pub fn scan(
     options: &PerceptionOptions,
 ) -> Result<ScanReport, PerceptionError> {
     ensure_camera_free(viewpoints)?;
-    let mut targets = distinct_targets(targets)?;
-    let asked = targets.len();
-    for name in neighbours {
-        if targets.len() < MAX_SCAN_TARGETS
-            && !name.trim().is_empty()
-            && !targets.iter().any(|t| label_key(t) == label_key(name))
-        {
-            targets.push(name.clone());
-        }
-    }
+    let asked = distinct_targets(targets)?.len();
+    // The targets first, then the neighbours that are not among them.
+    let mut targets = distinct(targets.iter().chain(neighbours));
+    targets.truncate(MAX_SCAN_TARGETS);
     let targets = &targets;
     let views = viewpoints.vantage_points();
     if views.is_empty() {
